@@ -1,0 +1,45 @@
+cmake_minimum_required(VERSION 3.25)
+# C is enabled on purpose: PCL's CMake config (later layers) needs MPI::MPI_C (see environment notes).
+project(i2p VERSION 0.1.0 DESCRIPTION "Image-to-point-cloud registration service (DPA-I2P)" LANGUAGES C CXX)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+find_program(CCACHE_PROGRAM ccache)
+if(CCACHE_PROGRAM)
+  set(CMAKE_CXX_COMPILER_LAUNCHER "${CCACHE_PROGRAM}")
+  set(CMAKE_C_COMPILER_LAUNCHER "${CCACHE_PROGRAM}")
+endif()
+
+option(I2P_WERROR "Treat warnings as errors in the project's own targets" ON)
+# Warnings (as errors) for our own targets only; third-party headers come in as SYSTEM includes.
+function(i2p_target_warnings target)
+  target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor
+                                           -Wconversion -Wno-sign-conversion)
+  if(I2P_WERROR)
+    target_compile_options(${target} PRIVATE -Werror)
+  endif()
+endfunction()
+
+find_package(Threads REQUIRED)
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs)
+find_package(CLI11 CONFIG REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(spdlog REQUIRED)
+
+# Where the tests and the demo look for the shared KITTI frames (overridable; tests skip when absent).
+set(I2P_KITTI_ROOT "${CMAKE_SOURCE_DIR}/../shared/data/kitti" CACHE PATH "Folder holding KITTI's training/")
+
+add_subdirectory(core)
+add_subdirectory(tools)
+
+include(CTest)
+if(BUILD_TESTING)
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,48 @@
+# One library per layer; each depends only on the layers above it (see README "Layout").
+#   common    Result/Error (header-only)
+#   geometry  poses, pinhole camera, projection, rays, metrics        -> Eigen only
+#   data      KITTI, depth priors, simulated priors, protocol         -> geometry (+ OpenCV inside .cpp files)
+#   engines   the registration engine interface and implementations  -> data
+#   eval      the evaluation harness behind i2p-eval                  -> engines
+# The solvers and model layers arrive with the issues that fill them (geometric engine, DPA-I2P network).
+
+add_library(i2p_common INTERFACE)
+add_library(i2p::common ALIAS i2p_common)
+target_include_directories(i2p_common INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/common/include)
+
+add_library(i2p_geometry
+  geometry/src/pose.cpp
+  geometry/src/camera.cpp
+  geometry/src/metrics.cpp)
+add_library(i2p::geometry ALIAS i2p_geometry)
+target_include_directories(i2p_geometry PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/geometry/include)
+target_link_libraries(i2p_geometry PUBLIC Eigen3::Eigen i2p::common)
+i2p_target_warnings(i2p_geometry)
+
+add_library(i2p_data
+  data/src/image.cpp
+  data/src/point_cloud.cpp
+  data/src/npy.cpp
+  data/src/depth_prior.cpp
+  data/src/simulated_prior.cpp
+  data/src/kitti.cpp
+  data/src/protocol.cpp)
+add_library(i2p::data ALIAS i2p_data)
+target_include_directories(i2p_data PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/data/include)
+target_link_libraries(i2p_data PUBLIC i2p::geometry PRIVATE ${OpenCV_LIBS})
+i2p_target_warnings(i2p_data)
+
+add_library(i2p_engines
+  engines/src/reference_engines.cpp)
+add_library(i2p::engines ALIAS i2p_engines)
+target_include_directories(i2p_engines PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/engines/include)
+target_link_libraries(i2p_engines PUBLIC i2p::data)
+i2p_target_warnings(i2p_engines)
+
+add_library(i2p_eval
+  eval/src/kitti_source.cpp
+  eval/src/harness.cpp)
+add_library(i2p::eval ALIAS i2p_eval)
+target_include_directories(i2p_eval PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/eval/include)
+target_link_libraries(i2p_eval PUBLIC i2p::engines PRIVATE nlohmann_json::nlohmann_json Threads::Threads)
+i2p_target_warnings(i2p_eval)

@@ -1,0 +1,35 @@
+// 8-bit RGB image, row-major, 3 bytes per pixel (R, G, B). Decoding and resampling use OpenCV internally;
+// OpenCV types never appear in this interface.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <span>
+#include <vector>
+
+#include "i2p/common/result.hpp"
+
+namespace i2p::data {
+
+struct ImageRgb8 {
+  int width = 0;
+  int height = 0;
+  std::vector<std::uint8_t> rgb;  // width * height * 3
+
+  bool empty() const { return rgb.empty(); }
+  const std::uint8_t* pixel(int col, int row) const { return &rgb[(static_cast<size_t>(row) * width + col) * 3]; }
+};
+
+Result<ImageRgb8> read_image(const std::filesystem::path& path);
+// PNG or JPEG bytes.
+Result<ImageRgb8> decode_image(std::span<const std::uint8_t> bytes);
+Status write_png(const std::filesystem::path& path, const ImageRgb8& image);
+
+// Bilinear resampling to width x height (pixel-centre aligned, as cv::resize with INTER_LINEAR).
+ImageRgb8 resize_image(const ImageRgb8& image, int width, int height);
+// Precondition: the window lies inside the image.
+ImageRgb8 crop_image(const ImageRgb8& image, int x0, int y0, int width, int height);
+// Grey levels in [0, 255] as floats, row-major.
+std::vector<float> to_grey(const ImageRgb8& image);
+
+}  // namespace i2p::data

@@ -1,0 +1,87 @@
+// The evaluation protocol of the KITTI baselines (shared/guide/protocol.md), as settings and a pipeline:
+//   image (and its depth prior) resized by image_scale, then cropped to crop_height x crop_width (centre crop
+//   for evaluation, random crop for training), K scaled and shifted accordingly;
+//   cloud in the camera frame, voxel grid of voxel_m, sampled to num_points;
+//   perturbation P: t_x, t_z ~ U(-max_translation_m, max_translation_m), t_y = 0, yaw about the camera's y axis
+//   ~ U(-max_yaw_rad, max_yaw_rad); the engine gets P * cloud and must return T_gt = P^-1.
+#pragma once
+
+#include <cmath>
+#include <cstdint>
+#include <optional>
+#include <string>
+
+#include "i2p/common/result.hpp"
+#include "i2p/data/depth_prior.hpp"
+#include "i2p/data/image.hpp"
+#include "i2p/data/point_cloud.hpp"
+#include "i2p/geometry/camera.hpp"
+#include "i2p/geometry/pose.hpp"
+
+namespace i2p::data {
+
+struct ProtocolSettings {
+  double image_scale = 0.5;
+  int crop_width = 512;   // px, after scaling
+  int crop_height = 160;  // px
+  double voxel_m = 0.1;
+  int num_points = 40960;
+  double max_translation_m = 10.0;
+  double max_yaw_rad = M_PI;
+
+  static ProtocolSettings kitti() { return {}; }
+  static ProtocolSettings nuscenes() {
+    ProtocolSettings s;
+    s.crop_width = 320;
+    return s;
+  }
+  Status validate() const;
+};
+
+enum class CropMode { kCentre, kRandom };
+
+// What a registration engine receives: nothing here is ground truth.
+struct RegistrationInput {
+  std::string id;
+  ImageRgb8 image;                 // the cropped image
+  geometry::PinholeCamera camera;  // intrinsics of the cropped image
+  DepthPrior prior;                // same size as the image (may be empty when the engine needs none)
+  PointCloud cloud;                // in the cloud's own frame
+  std::optional<geometry::Pose> T_cam_cloud_init;  // optional initial guess
+};
+
+struct Sample {
+  RegistrationInput input;
+  std::string frame_id;
+  geometry::Pose T_cam_cloud_gt;  // = P^-1
+};
+
+// One frame before perturbation: full-size image, its camera and depth prior, and the cloud in the camera
+// frame already voxelised (make_protocol_frame does it once; every perturbation of the frame reuses it).
+struct ProtocolFrame {
+  std::string id;
+  ImageRgb8 image;
+  geometry::PinholeCamera camera;
+  DepthPrior prior;
+  PointCloud cloud_cam_voxelised;
+};
+
+ProtocolFrame make_protocol_frame(std::string id, ImageRgb8 image, const geometry::PinholeCamera& camera,
+                                  DepthPrior prior, const PointCloud& cloud_cam, const ProtocolSettings& settings);
+
+// The image-side preparation: resize by image_scale and crop (the prior exactly like the image).
+struct PreparedView {
+  ImageRgb8 image;
+  geometry::PinholeCamera camera;
+  DepthPrior prior;
+  int crop_x0 = 0, crop_y0 = 0;  // in the resized image
+};
+Result<PreparedView> prepare_view(const ImageRgb8& image, const geometry::PinholeCamera& camera, const DepthPrior& prior,
+                                  const ProtocolSettings& settings, CropMode mode, Rng& rng);
+
+geometry::Pose random_perturbation(const ProtocolSettings& settings, Rng& rng);
+
+// A full sample; deterministic in (frame, settings, mode, seed).
+Result<Sample> make_sample(const ProtocolFrame& frame, const ProtocolSettings& settings, CropMode mode, std::uint64_t seed);
+
+}  // namespace i2p::data

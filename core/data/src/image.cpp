@@ -1,0 +1,80 @@
+#include "i2p/data/image.hpp"
+
+#include <cstring>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+namespace i2p::data {
+
+namespace {
+
+ImageRgb8 from_bgr(const cv::Mat& bgr) {
+  ImageRgb8 out;
+  out.width = bgr.cols;
+  out.height = bgr.rows;
+  out.rgb.resize(static_cast<size_t>(bgr.cols) * bgr.rows * 3);
+  cv::Mat dst(bgr.rows, bgr.cols, CV_8UC3, out.rgb.data());
+  cv::cvtColor(bgr, dst, cv::COLOR_BGR2RGB);
+  return out;
+}
+
+cv::Mat view(const ImageRgb8& image) {
+  return cv::Mat(image.height, image.width, CV_8UC3, const_cast<std::uint8_t*>(image.rgb.data()));
+}
+
+Result<ImageRgb8> from_decoded(const cv::Mat& m, const std::string& what) {
+  if (m.empty()) return invalid_argument(what + ": not a decodable PNG or JPEG image");
+  if (m.depth() != CV_8U) return invalid_argument(what + ": only 8-bit images are supported");
+  cv::Mat bgr;
+  if (m.channels() == 1) {
+    cv::cvtColor(m, bgr, cv::COLOR_GRAY2BGR);
+  } else if (m.channels() == 4) {
+    cv::cvtColor(m, bgr, cv::COLOR_BGRA2BGR);
+  } else {
+    bgr = m;
+  }
+  return from_bgr(bgr);
+}
+
+}  // namespace
+
+Result<ImageRgb8> read_image(const std::filesystem::path& path) {
+  if (!std::filesystem::exists(path)) return not_found("image file " + path.string() + " does not exist");
+  return from_decoded(cv::imread(path.string(), cv::IMREAD_UNCHANGED), "image file " + path.string());
+}
+
+Result<ImageRgb8> decode_image(std::span<const std::uint8_t> bytes) {
+  if (bytes.empty()) return invalid_argument("image bytes are empty");
+  const cv::Mat buf(1, static_cast<int>(bytes.size()), CV_8UC1, const_cast<std::uint8_t*>(bytes.data()));
+  return from_decoded(cv::imdecode(buf, cv::IMREAD_UNCHANGED), "image bytes");
+}
+
+Status write_png(const std::filesystem::path& path, const ImageRgb8& image) {
+  cv::Mat bgr;
+  cv::cvtColor(view(image), bgr, cv::COLOR_RGB2BGR);
+  if (!cv::imwrite(path.string(), bgr)) return io_error("could not write " + path.string());
+  return {};
+}
+
+ImageRgb8 resize_image(const ImageRgb8& image, int width, int height) {
+  ImageRgb8 out{width, height, std::vector<std::uint8_t>(static_cast<size_t>(width) * height * 3)};
+  cv::Mat dst(height, width, CV_8UC3, out.rgb.data());
+  cv::resize(view(image), dst, cv::Size(width, height), 0, 0, cv::INTER_LINEAR);
+  return out;
+}
+
+ImageRgb8 crop_image(const ImageRgb8& image, int x0, int y0, int width, int height) {
+  ImageRgb8 out{width, height, std::vector<std::uint8_t>(static_cast<size_t>(width) * height * 3)};
+  for (int r = 0; r < height; ++r)
+    std::memcpy(&out.rgb[static_cast<size_t>(r) * width * 3], image.pixel(x0, y0 + r), static_cast<size_t>(width) * 3);
+  return out;
+}
+
+std::vector<float> to_grey(const ImageRgb8& image) {
+  std::vector<float> grey(static_cast<size_t>(image.width) * image.height);
+  for (size_t i = 0; i < grey.size(); ++i)
+    grey[i] = 0.299f * image.rgb[3 * i] + 0.587f * image.rgb[3 * i + 1] + 0.114f * image.rgb[3 * i + 2];
+  return grey;
+}
+
+}  // namespace i2p::data

@@ -1,0 +1,115 @@
+#include "i2p/data/point_cloud.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <fstream>
+#include <numeric>
+#include <unordered_map>
+
+namespace i2p::data {
+
+Result<PointCloud> parse_packed_float32(const void* data, size_t bytes, int floats_per_point) {
+  if (floats_per_point != 3 && floats_per_point != 4)
+    return invalid_argument("points: floats per point must be 3 (xyz) or 4 (xyzi), got " +
+                            std::to_string(floats_per_point));
+  const size_t stride = sizeof(float) * static_cast<size_t>(floats_per_point);
+  if (bytes == 0) return invalid_argument("points: the point cloud is empty");
+  if (bytes % stride != 0)
+    return invalid_argument("points: " + std::to_string(bytes) + " bytes is not a multiple of " +
+                            std::to_string(stride) + " (" + std::to_string(floats_per_point) + " float32 per point)");
+  const Eigen::Index n = static_cast<Eigen::Index>(bytes / stride);
+  std::vector<float> raw(bytes / sizeof(float));
+  std::memcpy(raw.data(), data, bytes);  // little-endian hosts only (x86_64, aarch64)
+  PointCloud cloud;
+  cloud.xyz_m.resize(3, n);
+  if (floats_per_point == 4) cloud.intensity.resize(n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const float* p = &raw[static_cast<size_t>(i) * floats_per_point];
+    for (int k = 0; k < floats_per_point; ++k)
+      if (!std::isfinite(p[k]))
+        return invalid_argument("points: point " + std::to_string(i) + " has a non-finite value");
+    cloud.xyz_m.col(i) << p[0], p[1], p[2];
+    if (floats_per_point == 4) cloud.intensity[i] = p[3];
+  }
+  return cloud;
+}
+
+Result<PointCloud> read_kitti_bin(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return not_found("point cloud file " + path.string() + " cannot be opened");
+  std::vector<char> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  auto cloud = parse_packed_float32(bytes.data(), bytes.size(), 4);
+  if (!cloud) return Error{cloud.error().code, path.string() + ": " + cloud.error().message};
+  return cloud;
+}
+
+PointCloud voxel_downsample(const PointCloud& cloud, double voxel_m) {
+  struct Acc {
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    double intensity = 0;
+    int count = 0;
+    Eigen::Index first = 0;
+  };
+  const bool with_i = cloud.has_intensity();
+  std::unordered_map<std::uint64_t, Acc> cells;
+  cells.reserve(static_cast<size_t>(cloud.size()));
+  const double inv = 1.0 / voxel_m;
+  for (Eigen::Index i = 0; i < cloud.size(); ++i) {
+    const Eigen::Vector3f p = cloud.xyz_m.col(i);
+    // 21 bits per axis covers +-104 km at 0.1 m.
+    auto key_of = [&](float v) {
+      return static_cast<std::uint64_t>(static_cast<std::int64_t>(std::floor(v * inv)) + (1 << 20)) & 0x1FFFFF;
+    };
+    const std::uint64_t key = (key_of(p.x()) << 42) | (key_of(p.y()) << 21) | key_of(p.z());
+    auto [it, inserted] = cells.try_emplace(key);
+    Acc& a = it->second;
+    if (inserted) a.first = i;
+    a.sum += p.cast<double>();
+    if (with_i) a.intensity += cloud.intensity[i];
+    ++a.count;
+  }
+  // Deterministic order: by first occurrence in the input.
+  std::vector<const Acc*> order;
+  order.reserve(cells.size());
+  for (const auto& kv : cells) order.push_back(&kv.second);
+  std::sort(order.begin(), order.end(), [](const Acc* a, const Acc* b) { return a->first < b->first; });
+  PointCloud out;
+  out.xyz_m.resize(3, static_cast<Eigen::Index>(order.size()));
+  if (with_i) out.intensity.resize(static_cast<Eigen::Index>(order.size()));
+  for (size_t j = 0; j < order.size(); ++j) {
+    out.xyz_m.col(static_cast<Eigen::Index>(j)) = (order[j]->sum / order[j]->count).cast<float>();
+    if (with_i) out.intensity[static_cast<Eigen::Index>(j)] = static_cast<float>(order[j]->intensity / order[j]->count);
+  }
+  return out;
+}
+
+PointCloud sample_points(const PointCloud& cloud, Eigen::Index n, Rng& rng) {
+  const Eigen::Index m = cloud.size();
+  std::vector<Eigen::Index> idx;
+  idx.reserve(static_cast<size_t>(n));
+  if (m >= n) {
+    // Partial Fisher-Yates: the first n of a random permutation.
+    std::vector<Eigen::Index> perm(static_cast<size_t>(m));
+    std::iota(perm.begin(), perm.end(), 0);
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const auto j = i + static_cast<Eigen::Index>(rng.index(static_cast<std::uint64_t>(m - i)));
+      std::swap(perm[static_cast<size_t>(i)], perm[static_cast<size_t>(j)]);
+      idx.push_back(perm[static_cast<size_t>(i)]);
+    }
+  } else {
+    for (Eigen::Index i = 0; i < m; ++i) idx.push_back(i);
+    while (static_cast<Eigen::Index>(idx.size()) < n)
+      idx.push_back(static_cast<Eigen::Index>(rng.index(static_cast<std::uint64_t>(m))));
+  }
+  PointCloud out;
+  out.xyz_m.resize(3, n);
+  if (cloud.has_intensity()) out.intensity.resize(n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    out.xyz_m.col(i) = cloud.xyz_m.col(idx[static_cast<size_t>(i)]);
+    if (cloud.has_intensity()) out.intensity[i] = cloud.intensity[idx[static_cast<size_t>(i)]];
+  }
+  return out;
+}
+
+}  // namespace i2p::data

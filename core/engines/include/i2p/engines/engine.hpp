@@ -1,0 +1,53 @@
+// One interface for every registration engine: a batch of inputs in, one result per input out.
+#pragma once
+
+#include <functional>
+#include <memory>
+#include <optional>
+#include <span>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "i2p/common/result.hpp"
+#include "i2p/data/protocol.hpp"
+#include "i2p/geometry/pose.hpp"
+
+namespace i2p::engines {
+
+struct StageTiming {
+  std::string stage;  // e.g. "global_search"
+  double us = 0;      // microseconds
+};
+
+struct RegistrationResult {
+  Status status;                   // per-input failure (the rest of the batch is unaffected)
+  geometry::Pose T_cam_cloud;      // maps the input cloud into the camera frame
+  double fitness = 0;              // engine-defined agreement in [0, 1] (e.g. inlier share)
+  int iterations = 0;
+  bool confident = false;          // false when the result is probably wrong
+  std::vector<StageTiming> stages;
+};
+
+class Engine {
+ public:
+  virtual ~Engine() = default;
+  virtual std::string name() const = 0;
+  // Must be safe to call concurrently from several threads (execution lanes).
+  // Returns exactly batch.size() results, in order.
+  virtual std::vector<RegistrationResult> register_batch(std::span<const data::RegistrationInput* const> batch) const = 0;
+};
+
+// Ground truth by input id, known only to an evaluation harness; only the oracle engine uses it.
+using GroundTruthLookup = std::function<std::optional<geometry::Pose>(const std::string& input_id)>;
+
+struct EngineOptions {
+  std::string checkpoint;          // engines with weights
+  GroundTruthLookup ground_truth;  // oracle
+};
+
+// Engines known to this build: "identity", "oracle" (and later ones as they land).
+std::vector<std::string> engine_names();
+Result<std::unique_ptr<Engine>> make_engine(const std::string& name, const EngineOptions& options);
+
+}  // namespace i2p::engines

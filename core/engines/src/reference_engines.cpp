@@ -1,0 +1,58 @@
+// Engines that prove the harness: identity (returns the identity pose) and oracle (returns the ground truth).
+#include <algorithm>
+
+#include "i2p/engines/engine.hpp"
+
+namespace i2p::engines {
+
+namespace {
+
+class IdentityEngine final : public Engine {
+ public:
+  std::string name() const override { return "identity"; }
+  std::vector<RegistrationResult> register_batch(std::span<const data::RegistrationInput* const> batch) const override {
+    std::vector<RegistrationResult> out(batch.size());
+    for (size_t i = 0; i < batch.size(); ++i) out[i].T_cam_cloud = batch[i]->T_cam_cloud_init.value_or(geometry::Pose{});
+    return out;
+  }
+};
+
+class OracleEngine final : public Engine {
+ public:
+  explicit OracleEngine(GroundTruthLookup gt) : gt_(std::move(gt)) {}
+  std::string name() const override { return "oracle"; }
+  std::vector<RegistrationResult> register_batch(std::span<const data::RegistrationInput* const> batch) const override {
+    std::vector<RegistrationResult> out(batch.size());
+    for (size_t i = 0; i < batch.size(); ++i) {
+      if (auto T = gt_(batch[i]->id)) {
+        out[i].T_cam_cloud = *T;
+        out[i].fitness = 1.0;
+        out[i].confident = true;
+      } else {
+        out[i].status = not_found("oracle: no ground truth for input '" + batch[i]->id + "'");
+      }
+    }
+    return out;
+  }
+
+ private:
+  GroundTruthLookup gt_;
+};
+
+}  // namespace
+
+std::vector<std::string> engine_names() { return {"identity", "oracle"}; }
+
+Result<std::unique_ptr<Engine>> make_engine(const std::string& name, const EngineOptions& options) {
+  if (name == "identity") return std::unique_ptr<Engine>(std::make_unique<IdentityEngine>());
+  if (name == "oracle") {
+    if (!options.ground_truth)
+      return invalid_argument("engine 'oracle' needs ground truth, which only an evaluation harness has");
+    return std::unique_ptr<Engine>(std::make_unique<OracleEngine>(options.ground_truth));
+  }
+  std::string known;
+  for (const auto& n : engine_names()) known += (known.empty() ? "" : ", ") + n;
+  return not_found("engine '" + name + "' is unknown (this build has: " + known + ")");
+}
+
+}  // namespace i2p::engines

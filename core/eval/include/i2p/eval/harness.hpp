@@ -1,0 +1,96 @@
+// The evaluation harness: runs one engine over a source of protocol samples and summarises the paper's
+// table row (RTE, RRE mean +- std, Acc) with the engine's latency.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include "i2p/common/result.hpp"
+#include "i2p/data/protocol.hpp"
+#include "i2p/data/simulated_prior.hpp"
+#include "i2p/engines/engine.hpp"
+#include "i2p/geometry/metrics.hpp"
+
+namespace i2p::eval {
+
+// A finite, indexable set of samples; sample(i) is deterministic and safe to call from several threads.
+class SampleSource {
+ public:
+  virtual ~SampleSource() = default;
+  virtual size_t size() const = 0;
+  virtual Result<data::Sample> sample(size_t index) const = 0;
+  virtual std::string data_name() const = 0;    // "kitti", "kitti-odometry", "synthetic"
+  virtual std::string prior_label() const = 0;  // e.g. "simulated (default) from LiDAR", "npy (uncertainty)"
+};
+
+enum class PriorSource { kSimulated, kNpy, kNone };
+Result<PriorSource> parse_prior_source(const std::string& name);  // "simulated" | "npy" | "none"
+
+struct KittiSourceOptions {
+  std::filesystem::path root;          // holds training/ (object) or sequences/ (odometry)
+  std::vector<std::string> frames;     // empty = every frame found
+  std::vector<std::string> sequences;  // odometry only; empty = all
+  int perturbations = 1;               // samples per frame
+  std::uint64_t seed = 0;
+  PriorSource prior = PriorSource::kSimulated;
+  data::PriorLevel prior_level = data::PriorLevel::kDefault;
+  data::ConfidenceKind npy_confidence_kind = data::ConfidenceKind::kUniDepthUncertainty;
+  data::ProtocolSettings protocol;
+  data::CropMode crop = data::CropMode::kCentre;
+};
+Result<std::unique_ptr<SampleSource>> make_kitti_source(const KittiSourceOptions& options);
+
+// Ground truth of the samples handed to the engine, filled by the harness; its lookup feeds the oracle.
+class GroundTruthTable {
+ public:
+  void put(const std::string& id, const geometry::Pose& T);
+  std::optional<geometry::Pose> get(const std::string& id) const;
+  engines::GroundTruthLookup lookup() const {
+    return [this](const std::string& id) { return get(id); };
+  }
+
+ private:
+  mutable std::mutex mutex_;
+  std::unordered_map<std::string, geometry::Pose> table_;
+};
+
+struct EvalOptions {
+  int threads = 1;  // samples prepared and registered in parallel
+  int batch = 1;    // inputs per register_batch call
+  bool progress = false;
+  geometry::SuccessThresholds thresholds;
+};
+
+struct SampleRecord {
+  std::string id, frame_id;
+  geometry::PoseError error;
+  engines::RegistrationResult result;
+  double latency_ms = 0;  // engine time per input (batch time / batch size)
+};
+
+struct EvalReport {
+  std::string engine, data, prior;
+  geometry::ErrorSummary summary;
+  double latency_ms_median = 0, latency_ms_p95 = 0;
+  int engine_errors = 0;  // inputs the engine answered with an error (counted as failures, pose = identity)
+  double confident_percent = 0;
+  std::vector<SampleRecord> records;  // in sample order
+};
+
+Result<EvalReport> evaluate(const engines::Engine& engine, const SampleSource& source, GroundTruthTable& ground_truth,
+                            const EvalOptions& options);
+
+// Linear-interpolated percentile (numpy's default), q in [0, 100].
+double percentile(std::vector<double> values, double q);
+
+std::string format_table(const EvalReport& report);
+std::string report_json(const EvalReport& report);  // the fields of `i2p-eval --json`
+Status write_json(const std::filesystem::path& path, const EvalReport& report);
+Status write_csv(const std::filesystem::path& path, const EvalReport& report);
+
+}  // namespace i2p::eval

@@ -1,0 +1,3 @@
+add_executable(i2p-eval eval/main.cpp)
+target_link_libraries(i2p-eval PRIVATE i2p::eval CLI11::CLI11 spdlog::spdlog)
+i2p_target_warnings(i2p-eval)

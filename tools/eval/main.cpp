@@ -1,0 +1,125 @@
+// i2p-eval: runs one registration engine over a dataset through the KITTI protocol and prints the paper's
+// table row (RTE, RRE mean +- std, Acc) with the engine's latency.
+#include <spdlog/spdlog.h>
+
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <iostream>
+#include <sstream>
+
+#include "i2p/eval/harness.hpp"
+
+namespace {
+
+std::vector<std::string> split_csv(const std::string& s) {
+  std::vector<std::string> out;
+  std::stringstream ss(s);
+  std::string item;
+  while (std::getline(ss, item, ','))
+    if (!item.empty()) out.push_back(item);
+  return out;
+}
+
+int fail(const i2p::Error& e) {
+  std::fprintf(stderr, "i2p-eval: %s: %s\n", i2p::to_string(e.code), e.message.c_str());
+  return e.code == i2p::ErrorCode::kInvalidArgument ? 2 : 1;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"Evaluate a registration engine on the image-to-point-cloud protocol (paper's table row)"};
+  std::string engine_name = "identity", checkpoint, data = "kitti", root, frames, sequences, prior = "simulated";
+  std::string prior_level = "default", confidence_kind = "uncertainty", json_path, csv_path, crop = "centre";
+  std::uint64_t seed = 0;
+  int count = 0, perturbations = 1, threads = 1, batch = 1;
+  bool no_progress = false;
+  i2p::data::ProtocolSettings protocol;
+  std::string names;
+  for (const auto& n : i2p::engines::engine_names()) names += (names.empty() ? "" : ", ") + n;
+
+  app.add_option("--engine", engine_name, "registration engine (" + names + ")")->capture_default_str();
+  app.add_option("--checkpoint", checkpoint, "weights for learned engines");
+  app.add_option("--data", data, "dataset kind: kitti (object or odometry layout) or synthetic")->capture_default_str();
+  app.add_option("--root", root, "folder holding training/ (object layout) or sequences/ (odometry layout)");
+  app.add_option("--frames", frames, "comma-separated frame ids (default: every frame found)");
+  app.add_option("--sequences", sequences, "odometry layout: comma-separated sequences, e.g. 09,10 (default: all)");
+  app.add_option("--perturbations", perturbations, "random perturbations per frame (n = frames x P)")->capture_default_str();
+  app.add_option("--count", count, "synthetic: number of scenes");
+  app.add_option("--seed", seed, "seed of perturbations, point sampling and simulated priors")->capture_default_str();
+  app.add_option("--prior", prior, "depth prior: simulated (from the LiDAR), npy (depth/ID.npy + confidence/ID.npy), none")
+      ->capture_default_str();
+  app.add_option("--prior-level", prior_level, "simulated prior level: default or poor")->capture_default_str();
+  app.add_option("--confidence-kind", confidence_kind,
+                 "meaning of confidence/ID.npy: uncertainty (UniDepthV2's raw output) or confidence (in [0,1])")
+      ->capture_default_str();
+  app.add_option("--crop", crop, "centre (evaluation) or random (training-style) crop")->capture_default_str();
+  app.add_option("--image-scale", protocol.image_scale, "image resize factor")->capture_default_str();
+  app.add_option("--crop-width", protocol.crop_width, "crop width after resizing (px)")->capture_default_str();
+  app.add_option("--crop-height", protocol.crop_height, "crop height after resizing (px)")->capture_default_str();
+  app.add_option("--voxel", protocol.voxel_m, "voxel size (m)")->capture_default_str();
+  app.add_option("--points", protocol.num_points, "points per sample")->capture_default_str();
+  app.add_option("--max-translation", protocol.max_translation_m, "t_x, t_z ~ U(-v, v) (m)")->capture_default_str();
+  app.add_option("--max-yaw-deg", [&](const CLI::results_t& r) {
+    protocol.max_yaw_rad = std::stod(r[0]) * M_PI / 180.0;
+    return true;
+  }, "yaw ~ U(-v, v) (deg, default 180)");
+  app.add_option("--json", json_path, "write the summary as JSON");
+  app.add_option("--csv", csv_path, "write one row per sample as CSV");
+  app.add_option("--threads", threads, "samples in parallel")->capture_default_str();
+  app.add_option("--batch", batch, "inputs per engine call")->capture_default_str();
+  app.add_flag("--no-progress", no_progress, "no progress bar");
+  CLI11_PARSE(app, argc, argv);
+
+  if (data == "synthetic")
+    return fail(i2p::Error{i2p::ErrorCode::kUnimplemented,
+                           "--data synthetic: the synthetic scene generator is not in this build yet"});
+  if (data != "kitti") return fail(i2p::invalid_argument("--data '" + data + "' is unknown (expected kitti or synthetic)"));
+  if (root.empty()) return fail(i2p::invalid_argument("--root is required with --data kitti"));
+
+  i2p::eval::KittiSourceOptions so;
+  so.root = root;
+  so.frames = split_csv(frames);
+  so.sequences = split_csv(sequences);
+  so.perturbations = perturbations;
+  so.seed = seed;
+  so.protocol = protocol;
+  auto prior_source = i2p::eval::parse_prior_source(prior);
+  if (!prior_source) return fail(prior_source.error());
+  so.prior = *prior_source;
+  auto level = i2p::data::parse_prior_level(prior_level);
+  if (!level) return fail(level.error());
+  so.prior_level = *level;
+  auto kind = i2p::data::parse_confidence_kind(confidence_kind);
+  if (!kind) return fail(kind.error());
+  so.npy_confidence_kind = *kind;
+  if (crop != "centre" && crop != "random") return fail(i2p::invalid_argument("--crop must be centre or random"));
+  so.crop = crop == "centre" ? i2p::data::CropMode::kCentre : i2p::data::CropMode::kRandom;
+
+  auto source = i2p::eval::make_kitti_source(so);
+  if (!source) return fail(source.error());
+
+  i2p::eval::GroundTruthTable ground_truth;
+  i2p::engines::EngineOptions eo;
+  eo.checkpoint = checkpoint;
+  eo.ground_truth = ground_truth.lookup();
+  auto engine = i2p::engines::make_engine(engine_name, eo);
+  if (!engine) return fail(engine.error());
+
+  spdlog::set_pattern("%v");
+  spdlog::info("i2p-eval: engine {} on {} ({} samples, prior {}, seed {}, {} thread(s))", (*engine)->name(),
+               (*source)->data_name(), (*source)->size(), (*source)->prior_label(), seed, threads);
+  i2p::eval::EvalOptions opts;
+  opts.threads = threads;
+  opts.batch = batch;
+  opts.progress = !no_progress;
+  auto report = i2p::eval::evaluate(**engine, **source, ground_truth, opts);
+  if (!report) return fail(report.error());
+
+  std::cout << i2p::eval::format_table(*report);
+  if (!json_path.empty())
+    if (auto st = i2p::eval::write_json(json_path, *report); !st) return fail(st.error());
+  if (!csv_path.empty())
+    if (auto st = i2p::eval::write_csv(csv_path, *report); !st) return fail(st.error());
+  return 0;
+}
