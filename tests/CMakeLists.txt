@@ -1,1 +1,31 @@
-# tests
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+add_library(i2p_test_support INTERFACE)
+target_include_directories(i2p_test_support INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_definitions(i2p_test_support INTERFACE
+  I2P_KITTI_ROOT="${I2P_KITTI_ROOT}"
+  I2P_EVAL_BINARY="$<TARGET_FILE:i2p-eval>")
+
+function(i2p_test name)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE GTest::gtest_main GTest::gmock i2p_test_support)
+  i2p_target_warnings(${name})
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+endfunction()
+
+i2p_test(test_geometry geometry_test.cpp)
+target_link_libraries(test_geometry PRIVATE i2p::geometry)
+
+i2p_test(test_data npy_test.cpp depth_prior_test.cpp point_cloud_test.cpp protocol_test.cpp)
+target_link_libraries(test_data PRIVATE i2p::data ${OpenCV_LIBS})
+
+i2p_test(test_kitti kitti_test.cpp)
+target_link_libraries(test_kitti PRIVATE i2p::data ${OpenCV_LIBS})
+
+i2p_test(test_prior_statistics simulated_prior_test.cpp)
+target_link_libraries(test_prior_statistics PRIVATE i2p::data)
+
+i2p_test(test_eval eval_test.cpp)
+target_link_libraries(test_eval PRIVATE i2p::eval nlohmann_json::nlohmann_json)
+add_dependencies(test_eval i2p-eval)

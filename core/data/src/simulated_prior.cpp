@@ -17,13 +17,16 @@ Result<PriorLevel> parse_prior_level(const std::string& name) {
 SimulatedPriorSettings SimulatedPriorSettings::for_level(PriorLevel level) {
   SimulatedPriorSettings s;
   if (level == PriorLevel::kPoor) {
-    s.global_scale_log_std *= 2;
-    s.lowfreq_log_std *= 2;
-    s.noise_log_std_base *= 2;
-    s.noise_log_std_per_m *= 2;
-    s.blob_log_bias *= 2;
+    // Slightly more than 2: exp() and the floor of error that the true depth itself carries (LiDAR
+    // densification) make AbsRel grow a little less than linearly in the error terms. Measured: x2.0 AbsRel.
+    constexpr double k = 2.1;
+    s.global_scale_log_std *= k;
+    s.lowfreq_log_std *= k;
+    s.noise_log_std_base *= k;
+    s.noise_log_std_per_m *= k;
+    s.blob_log_bias *= k;
     s.edge_band_px *= 2;
-    s.unknown_log_std *= 2;
+    s.unknown_log_std *= k;
   }
   return s;
 }

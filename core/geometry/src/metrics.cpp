@@ -14,9 +14,9 @@ constexpr double kRadToDeg = 180.0 / M_PI;
 //   [ sb       cb ca              -cb sa            ]
 //   [ -sc cb   sc sb ca + cc sa   -sc sb sa + cc ca ]
 Eigen::Vector3d euler_xzy_extrinsic_rad(const Eigen::Matrix3d& R) {
-  const double sb = std::clamp(R(1, 0), -1.0, 1.0);
-  const double b = std::asin(sb);
-  if (std::abs(std::abs(sb) - 1.0) > 1e-9) {
+  const double cb = std::hypot(R(0, 0), R(2, 0));  // |cos b| from the first column, accurate near +-pi/2
+  const double b = std::atan2(R(1, 0), cb);
+  if (cb > 1e-9) {
     const double a = std::atan2(-R(1, 2), R(1, 1));
     const double c = std::atan2(-R(2, 0), R(0, 0));
     return {a, b, c};

@@ -16,6 +16,7 @@ class Pose {
   Pose(const Eigen::Quaterniond& q, const Eigen::Vector3d& t_m);
 
   static Pose identity() { return {}; }
+  static Pose from_translation(const Eigen::Vector3d& t_m) { return {Eigen::Quaterniond::Identity(), t_m}; }
   // From a 4x4 homogeneous matrix [R t; 0 0 0 1]. The upper-left block is projected onto SO(3).
   static Pose from_matrix(const Eigen::Matrix4d& T);
   // From a rotation vector (axis * angle, radians) and a translation in metres.

@@ -1,0 +1,90 @@
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <set>
+
+#include "i2p/data/point_cloud.hpp"
+
+using namespace i2p::data;
+
+TEST(PackedPoints, ParsesAndRejects) {
+  const float xyzi[8] = {1, 2, 3, 0.5f, 4, 5, 6, 0.25f};
+  auto c = parse_packed_float32(xyzi, sizeof xyzi, 4);
+  ASSERT_TRUE(c.ok());
+  EXPECT_EQ(c->size(), 2);
+  EXPECT_FLOAT_EQ(c->xyz_m(2, 1), 6.0f);
+  EXPECT_FLOAT_EQ(c->intensity[1], 0.25f);
+  auto xyz = parse_packed_float32(xyzi, sizeof(float) * 6, 3);
+  ASSERT_TRUE(xyz.ok());
+  EXPECT_FALSE(xyz->has_intensity());
+
+  auto bad_count = parse_packed_float32(xyzi, 20, 4);
+  ASSERT_FALSE(bad_count.ok());
+  EXPECT_NE(bad_count.error().message.find("20 bytes is not a multiple of 16"), std::string::npos);
+  EXPECT_FALSE(parse_packed_float32(xyzi, 0, 3).ok());
+  float nan[3] = {1, NAN, 2};
+  auto n = parse_packed_float32(nan, sizeof nan, 3);
+  ASSERT_FALSE(n.ok());
+  EXPECT_NE(n.error().message.find("point 0 has a non-finite value"), std::string::npos);
+}
+
+TEST(VoxelGrid, ReplacesEachCellByItsCentroid) {
+  PointCloud c;
+  c.xyz_m.resize(3, 5);
+  c.xyz_m << 0.01f, 0.03f, 0.25f, -0.01f, 0.05f,  //
+      0.01f, 0.01f, 0.01f, 0.01f, 0.09f,          //
+      0.01f, 0.05f, 0.01f, 0.01f, 0.01f;
+  c.intensity.resize(5);
+  c.intensity << 1, 0, 1, 1, 0.5f;
+  const PointCloud v = voxel_downsample(c, 0.1);
+  // Cells: {0, 1, 4} -> [0, 0.1)^3, {2} -> x in [0.2, 0.3), {3} -> x in [-0.1, 0).
+  ASSERT_EQ(v.size(), 3);
+  EXPECT_NEAR(v.xyz_m(0, 0), (0.01f + 0.03f + 0.05f) / 3, 1e-6);
+  EXPECT_NEAR(v.xyz_m(1, 0), (0.01f + 0.01f + 0.09f) / 3, 1e-6);
+  EXPECT_NEAR(v.intensity[0], 0.5f, 1e-6);
+  EXPECT_NEAR(v.xyz_m(0, 1), 0.25f, 1e-6);
+  EXPECT_NEAR(v.xyz_m(0, 2), -0.01f, 1e-6);
+}
+
+TEST(Sampling, ExactCountWithoutRepetitionWhenEnough) {
+  PointCloud c;
+  c.xyz_m.resize(3, 1000);
+  for (int i = 0; i < 1000; ++i) c.xyz_m.col(i) << static_cast<float>(i), 0, 0;
+  Rng rng(5);
+  const PointCloud s = sample_points(c, 400, rng);
+  ASSERT_EQ(s.size(), 400);
+  std::set<float> seen;
+  for (int i = 0; i < 400; ++i) seen.insert(s.xyz_m(0, i));
+  EXPECT_EQ(seen.size(), 400u);
+  Rng again(5);
+  EXPECT_TRUE(sample_points(c, 400, again).xyz_m.isApprox(s.xyz_m));  // same seed, same sample
+}
+
+TEST(Sampling, RepeatsWhenFewerAndKeepsEveryPoint) {
+  PointCloud c;
+  c.xyz_m.resize(3, 10);
+  for (int i = 0; i < 10; ++i) c.xyz_m.col(i) << static_cast<float>(i), 1, 2;
+  Rng rng(9);
+  const PointCloud s = sample_points(c, 25, rng);
+  ASSERT_EQ(s.size(), 25);
+  std::set<float> seen;
+  for (int i = 0; i < 25; ++i) seen.insert(s.xyz_m(0, i));
+  EXPECT_EQ(seen.size(), 10u);
+}
+
+TEST(Rng, DeterministicUniformAndNormal) {
+  Rng a(42), b(42), c(43);
+  EXPECT_EQ(a.next(), b.next());
+  EXPECT_NE(Rng(42).next(), c.next());
+  double sum = 0, sq = 0;
+  Rng r(7);
+  for (int i = 0; i < 20000; ++i) {
+    const double x = r.normal();
+    sum += x;
+    sq += x * x;
+  }
+  EXPECT_NEAR(sum / 20000, 0, 0.03);
+  EXPECT_NEAR(sq / 20000, 1, 0.05);
+  for (int i = 0; i < 1000; ++i) EXPECT_LT(r.index(7), 7u);
+  EXPECT_NE(derive_seed(1, {2, 3}), derive_seed(1, {3, 2}));
+}
