@@ -2,8 +2,9 @@
 #   common    Result/Error (header-only)
 #   geometry  poses, pinhole camera, projection, rays, metrics        -> Eigen only
 #   data      KITTI, depth priors, simulated priors, protocol         -> geometry (+ OpenCV inside .cpp files)
+#   synth     procedural street scenes, camera renderer, LiDAR simulator -> data (no OpenCV)
 #   engines   the registration engine interface and implementations  -> data
-#   eval      the evaluation harness behind i2p-eval                  -> engines
+#   eval      the evaluation harness behind i2p-eval                  -> engines, synth
 # The solvers and model layers arrive with the issues that fill them (geometric engine, DPA-I2P network).
 
 add_library(i2p_common INTERFACE)
@@ -39,10 +40,22 @@ target_include_directories(i2p_engines PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/engine
 target_link_libraries(i2p_engines PUBLIC i2p::data)
 i2p_target_warnings(i2p_engines)
 
+# Synthetic driving scenes (no OpenCV): scene, camera renderer, LiDAR simulator, KITTI-like frames.
+add_library(i2p_synth
+  synth/src/scene.cpp
+  synth/src/generator.cpp
+  synth/src/render.cpp
+  synth/src/synthetic_frame.cpp
+  synth/src/dataset_writer.cpp)
+add_library(i2p::synth ALIAS i2p_synth)
+target_include_directories(i2p_synth PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/synth/include)
+target_link_libraries(i2p_synth PUBLIC i2p::data)
+i2p_target_warnings(i2p_synth)
+
 add_library(i2p_eval
-  eval/src/kitti_source.cpp
+  eval/src/sample_sources.cpp
   eval/src/harness.cpp)
 add_library(i2p::eval ALIAS i2p_eval)
 target_include_directories(i2p_eval PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/eval/include)
-target_link_libraries(i2p_eval PUBLIC i2p::engines PRIVATE nlohmann_json::nlohmann_json Threads::Threads)
+target_link_libraries(i2p_eval PUBLIC i2p::engines PRIVATE i2p::synth nlohmann_json::nlohmann_json Threads::Threads)
 i2p_target_warnings(i2p_eval)

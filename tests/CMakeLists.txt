@@ -29,3 +29,6 @@ target_link_libraries(test_prior_statistics PRIVATE i2p::data)
 i2p_test(test_eval eval_test.cpp)
 target_link_libraries(test_eval PRIVATE i2p::eval nlohmann_json::nlohmann_json)
 add_dependencies(test_eval i2p-eval)
+
+i2p_test(test_synth synth_test.cpp)
+target_link_libraries(test_synth PRIVATE i2p::synth i2p::eval)

@@ -9,6 +9,7 @@
 #include "i2p/data/kitti.hpp"
 #include "i2p/data/random.hpp"
 #include "i2p/data/simulated_prior.hpp"
+#include "prior_stats.hpp"
 #include "test_support.hpp"
 
 using namespace i2p::data;
@@ -61,79 +62,12 @@ GridF street_depth(std::uint64_t seed) {
   return d;
 }
 
-double spearman(std::vector<double> a, std::vector<double> b) {
-  auto ranks = [](const std::vector<double>& v) {
-    std::vector<size_t> idx(v.size());
-    std::iota(idx.begin(), idx.end(), 0);
-    std::sort(idx.begin(), idx.end(), [&](size_t i, size_t j) { return v[i] < v[j]; });
-    std::vector<double> r(v.size());
-    for (size_t k = 0; k < idx.size(); ++k) r[idx[k]] = static_cast<double>(k);
-    return r;
-  };
-  const auto ra = ranks(a), rb = ranks(b);
-  const double n = static_cast<double>(a.size()), mean = (n - 1) / 2;
-  double num = 0, da = 0, db = 0;
-  for (size_t i = 0; i < ra.size(); ++i) {
-    num += (ra[i] - mean) * (rb[i] - mean);
-    da += (ra[i] - mean) * (ra[i] - mean);
-    db += (rb[i] - mean) * (rb[i] - mean);
-  }
-  return num / std::sqrt(da * db);
-}
-
-struct Stats {
-  double abs_rel = 0;        // mean over images
-  double log_scale_std = 0;  // std over images of median(log(pred / true))
-  double uncertainty_rank_corr = 0;  // mean over images of Spearman(uncertainty, |log error - median|)
-};
-
-// `truths` are the true depths to compare with; `inputs` what the simulator starts from.
-Stats measure(const std::vector<GridF>& inputs, const std::vector<GridF>& truths, PriorLevel level) {
-  Stats s;
-  std::vector<double> scales;
-  for (size_t i = 0; i < inputs.size(); ++i) {
-    const auto sim = simulate_prior(inputs[i], SimulatedPriorSettings::for_level(level), 1000 + i);
-    s.abs_rel += abs_rel(sim.prior.depth_m, truths[i]);
-    std::vector<double> logerr, unc;
-    for (size_t k = 0; k < truths[i].size(); k += 3)
-      if (truths[i].values[k] > 0) {
-        logerr.push_back(std::log(sim.prior.depth_m.values[k] / truths[i].values[k]));
-        unc.push_back(sim.uncertainty.values[k]);
-      }
-    std::vector<double> sorted = logerr;
-    std::nth_element(sorted.begin(), sorted.begin() + static_cast<long>(sorted.size() / 2), sorted.end());
-    const double median = sorted[sorted.size() / 2];
-    scales.push_back(median);
-    for (double& e : logerr) e = std::abs(e - median);
-    s.uncertainty_rank_corr += spearman(unc, logerr);
-  }
-  s.abs_rel /= static_cast<double>(inputs.size());
-  s.uncertainty_rank_corr /= static_cast<double>(inputs.size());
-  const double m = std::accumulate(scales.begin(), scales.end(), 0.0) / static_cast<double>(scales.size());
-  for (double x : scales) s.log_scale_std += (x - m) * (x - m);
-  s.log_scale_std = std::sqrt(s.log_scale_std / static_cast<double>(scales.size()));
-  return s;
-}
-
-void check_levels(const std::vector<GridF>& inputs, const std::vector<GridF>& truths, const std::string& what) {
-  const Stats d = measure(inputs, truths, PriorLevel::kDefault);
-  const Stats p = measure(inputs, truths, PriorLevel::kPoor);
-  std::printf("%s: AbsRel default %.4f poor %.4f (x%.2f), log-scale std %.4f, uncertainty rank corr %.3f\n", what.c_str(),
-              d.abs_rel, p.abs_rel, p.abs_rel / d.abs_rel, d.log_scale_std, d.uncertainty_rank_corr);
-  EXPECT_GE(d.abs_rel, 0.05) << what;
-  EXPECT_LE(d.abs_rel, 0.07) << what;
-  EXPECT_GE(d.log_scale_std, 0.03) << what;
-  EXPECT_GE(p.abs_rel / d.abs_rel, 1.8) << what;
-  EXPECT_LE(p.abs_rel / d.abs_rel, 2.2) << what;
-  EXPECT_GT(d.uncertainty_rank_corr, 0.3) << what;
-}
-
 }  // namespace
 
 TEST(SimulatedPrior, StatisticsOnDenseScenes) {
   std::vector<GridF> depths;
   for (std::uint64_t s = 0; s < 40; ++s) depths.push_back(street_depth(s));
-  check_levels(depths, depths, "dense street scenes");
+  i2p::test::check_prior_levels(depths, depths, "dense street scenes");
 }
 
 TEST(SimulatedPrior, StatisticsOnKittiLidar) {
@@ -154,7 +88,7 @@ TEST(SimulatedPrior, StatisticsOnKittiLidar) {
       sparse.push_back(s);
     }
   }
-  check_levels(dense, sparse, "KITTI LiDAR");
+  i2p::test::check_prior_levels(dense, sparse, "KITTI LiDAR");
 }
 
 TEST(SimulatedPrior, DeterministicValidAndLabelled) {

@@ -1,3 +1,7 @@
 add_executable(i2p-eval eval/main.cpp)
 target_link_libraries(i2p-eval PRIVATE i2p::eval CLI11::CLI11 spdlog::spdlog)
 i2p_target_warnings(i2p-eval)
+
+add_executable(i2p-synth synth/main.cpp)
+target_link_libraries(i2p-synth PRIVATE i2p::synth CLI11::CLI11 Threads::Threads)
+i2p_target_warnings(i2p-synth)

@@ -45,7 +45,7 @@ int main(int argc, char** argv) {
   app.add_option("--frames", frames, "comma-separated frame ids (default: every frame found)");
   app.add_option("--sequences", sequences, "odometry layout: comma-separated sequences, e.g. 09,10 (default: all)");
   app.add_option("--perturbations", perturbations, "random perturbations per frame (n = frames x P)")->capture_default_str();
-  app.add_option("--count", count, "synthetic: number of scenes");
+  app.add_option("--count", count, "synthetic: number of scenes (n = count x perturbations)");
   app.add_option("--seed", seed, "seed of perturbations, point sampling and simulated priors")->capture_default_str();
   app.add_option("--prior", prior, "depth prior: simulated (from the LiDAR), npy (depth/ID.npy + confidence/ID.npy), none")
       ->capture_default_str();
@@ -71,32 +71,44 @@ int main(int argc, char** argv) {
   app.add_flag("--no-progress", no_progress, "no progress bar");
   CLI11_PARSE(app, argc, argv);
 
-  if (data == "synthetic")
-    return fail(i2p::Error{i2p::ErrorCode::kUnimplemented,
-                           "--data synthetic: the synthetic scene generator is not in this build yet"});
-  if (data != "kitti") return fail(i2p::invalid_argument("--data '" + data + "' is unknown (expected kitti or synthetic)"));
-  if (root.empty()) return fail(i2p::invalid_argument("--root is required with --data kitti"));
-
-  i2p::eval::KittiSourceOptions so;
-  so.root = root;
-  so.frames = split_csv(frames);
-  so.sequences = split_csv(sequences);
-  so.perturbations = perturbations;
-  so.seed = seed;
-  so.protocol = protocol;
   auto prior_source = i2p::eval::parse_prior_source(prior);
   if (!prior_source) return fail(prior_source.error());
-  so.prior = *prior_source;
   auto level = i2p::data::parse_prior_level(prior_level);
   if (!level) return fail(level.error());
-  so.prior_level = *level;
-  auto kind = i2p::data::parse_confidence_kind(confidence_kind);
-  if (!kind) return fail(kind.error());
-  so.npy_confidence_kind = *kind;
   if (crop != "centre" && crop != "random") return fail(i2p::invalid_argument("--crop must be centre or random"));
-  so.crop = crop == "centre" ? i2p::data::CropMode::kCentre : i2p::data::CropMode::kRandom;
+  const auto crop_mode = crop == "centre" ? i2p::data::CropMode::kCentre : i2p::data::CropMode::kRandom;
 
-  auto source = i2p::eval::make_kitti_source(so);
+  i2p::Result<std::unique_ptr<i2p::eval::SampleSource>> source = i2p::invalid_argument("");
+  if (data == "synthetic") {
+    if (count < 1) return fail(i2p::invalid_argument("--count is required (>= 1) with --data synthetic"));
+    i2p::eval::SyntheticSourceOptions so;
+    so.count = count;
+    so.perturbations = perturbations;
+    so.seed = seed;
+    so.prior = *prior_source;
+    so.prior_level = *level;
+    so.protocol = protocol;
+    so.crop = crop_mode;
+    source = i2p::eval::make_synthetic_source(so);
+  } else if (data == "kitti") {
+    if (root.empty()) return fail(i2p::invalid_argument("--root is required with --data kitti"));
+    i2p::eval::KittiSourceOptions so;
+    so.root = root;
+    so.frames = split_csv(frames);
+    so.sequences = split_csv(sequences);
+    so.perturbations = perturbations;
+    so.seed = seed;
+    so.protocol = protocol;
+    so.prior = *prior_source;
+    so.prior_level = *level;
+    auto kind = i2p::data::parse_confidence_kind(confidence_kind);
+    if (!kind) return fail(kind.error());
+    so.npy_confidence_kind = *kind;
+    so.crop = crop_mode;
+    source = i2p::eval::make_kitti_source(so);
+  } else {
+    return fail(i2p::invalid_argument("--data '" + data + "' is unknown (expected kitti or synthetic)"));
+  }
   if (!source) return fail(source.error());
 
   i2p::eval::GroundTruthTable ground_truth;

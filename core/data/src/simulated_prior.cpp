@@ -115,7 +115,8 @@ SimulatedPrior simulate_prior(const GridF& true_depth_m, const SimulatedPriorSet
   cv::Mat sigma_n(h, w, CV_32F);
   cv::Mat depth_filled;
   cv::exp(logd, depth_filled);
-  sigma_n = s.noise_log_std_base + s.noise_log_std_per_m * depth_filled;
+  // Noise grows with depth up to 80 m (beyond, a network's depth saturates rather than diverges).
+  sigma_n = s.noise_log_std_base + s.noise_log_std_per_m * cv::min(depth_filled, 80.0);
 
   // b: elliptic blobs with a smooth (Gaussian) profile.
   cv::Mat b = cv::Mat::zeros(h, w, CV_32F);

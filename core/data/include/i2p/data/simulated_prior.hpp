@@ -30,11 +30,11 @@ struct SimulatedPriorSettings {
   double global_scale_log_std = 0.05;   // per-image scale error (std of log scale)
   double lowfreq_log_std = 0.03;
   double noise_log_std_base = 0.012;
-  double noise_log_std_per_m = 0.0005;  // noise grows with depth
+  double noise_log_std_per_m = 0.0003;  // noise grows with depth (up to 80 m)
   double noise_correlation_px = 2.0;    // Gaussian correlation length of n
   int blob_count = 3;
   double blob_log_bias = 0.15;
-  double edge_band_px = 3.0;
+  double edge_band_px = 2.0;
   double edge_log_jump = 0.15;          // |log d - log d_neighbour| that counts as a discontinuity
   double unknown_log_std = 0.25;        // extra error where no true depth exists
   double uncertainty_jitter_log_std = 0.35;

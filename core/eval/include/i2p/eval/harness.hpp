@@ -45,6 +45,21 @@ struct KittiSourceOptions {
 };
 Result<std::unique_ptr<SampleSource>> make_kitti_source(const KittiSourceOptions& options);
 
+// Synthetic scenes generated on the fly: scene f is scene f of `i2p-synth --seed S` (id "%06d"), perturbed
+// like a KITTI frame with the same id, so `--data synthetic --seed S` and `--data kitti --root DIR --prior npy`
+// on `i2p-synth --out DIR --seed S` give the same samples.
+struct SyntheticSourceOptions {
+  int count = 1;
+  int perturbations = 1;
+  std::uint64_t seed = 0;
+  PriorSource prior = PriorSource::kSimulated;  // kSimulated or kNone
+  data::PriorLevel prior_level = data::PriorLevel::kDefault;
+  data::ProtocolSettings protocol;
+  data::CropMode crop = data::CropMode::kCentre;
+};
+Result<std::unique_ptr<SampleSource>> make_synthetic_source(const SyntheticSourceOptions& options);
+std::string synthetic_frame_id(size_t index);
+
 // Ground truth of the samples handed to the engine, filled by the harness; its lookup feeds the oracle.
 class GroundTruthTable {
  public:

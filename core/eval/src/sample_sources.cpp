@@ -1,0 +1,200 @@
+#include <deque>
+#include <future>
+#include <map>
+
+#include "i2p/data/kitti.hpp"
+#include "i2p/data/random.hpp"
+#include "i2p/eval/harness.hpp"
+#include "i2p/synth/generator.hpp"
+
+namespace i2p::eval {
+
+Result<PriorSource> parse_prior_source(const std::string& name) {
+  if (name == "simulated") return PriorSource::kSimulated;
+  if (name == "npy") return PriorSource::kNpy;
+  if (name == "none") return PriorSource::kNone;
+  return invalid_argument("--prior '" + name + "' is unknown (expected simulated, npy or none)");
+}
+
+namespace {
+
+std::uint64_t hash_id(const std::string& s) {  // FNV-1a, so a frame's samples do not depend on the selection
+  std::uint64_t h = 1469598103934665603ull;
+  for (unsigned char c : s) h = (h ^ c) * 1099511628211ull;
+  return h;
+}
+
+using FramePtr = std::shared_ptr<const data::ProtocolFrame>;
+
+// A source of frames, each perturbed `perturbations` times: sample i is perturbation i % P of frame i / P.
+// Frames are loaded once and shared by their perturbations; a small window of recent frames is kept.
+class FrameSampleSource : public SampleSource {
+ public:
+  FrameSampleSource(int perturbations, std::uint64_t seed, data::ProtocolSettings protocol, data::CropMode crop)
+      : perturbations_(perturbations), seed_(seed), protocol_(protocol), crop_(crop) {}
+
+  size_t size() const override { return frame_count() * static_cast<size_t>(perturbations_); }
+
+  Result<data::Sample> sample(size_t index) const override {
+    const size_t f = index / static_cast<size_t>(perturbations_);
+    const auto p = static_cast<std::uint64_t>(index % static_cast<size_t>(perturbations_));
+    auto frame = frame_at(f);
+    if (!frame) return frame.error();
+    const std::string& id = (*frame)->id;
+    // Seeded by the frame's id, so a frame's samples do not depend on which other frames are selected.
+    auto s = data::make_sample(**frame, protocol_, crop_, data::derive_seed(seed_, {hash_id(id), p}));
+    if (!s) return s.error();
+    s->input.id = id + "#" + std::to_string(p);
+    return s;
+  }
+
+ protected:
+  virtual size_t frame_count() const = 0;
+  virtual Result<FramePtr> load_frame(size_t f) const = 0;
+  std::uint64_t seed() const { return seed_; }
+  const data::ProtocolSettings& protocol() const { return protocol_; }
+
+ private:
+  Result<FramePtr> frame_at(size_t f) const {
+    std::shared_future<Result<FramePtr>> fut;
+    bool load = false;
+    std::promise<Result<FramePtr>> promise;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      auto it = cache_.find(f);
+      if (it != cache_.end()) {
+        fut = it->second;
+      } else {
+        fut = promise.get_future().share();
+        cache_.emplace(f, fut);
+        order_.push_back(f);
+        if (order_.size() > kCacheFrames) {
+          cache_.erase(order_.front());
+          order_.pop_front();
+        }
+        load = true;
+      }
+    }
+    if (load) promise.set_value(load_frame(f));
+    return fut.get();
+  }
+
+  static constexpr size_t kCacheFrames = 16;
+  int perturbations_;
+  std::uint64_t seed_;
+  data::ProtocolSettings protocol_;
+  data::CropMode crop_;
+  mutable std::mutex mutex_;
+  mutable std::map<size_t, std::shared_future<Result<FramePtr>>> cache_;
+  mutable std::deque<size_t> order_;
+};
+
+std::string level_name(data::PriorLevel level) { return level == data::PriorLevel::kPoor ? "poor" : "default"; }
+
+class KittiSource final : public FrameSampleSource {
+ public:
+  KittiSource(data::KittiDataset ds, KittiSourceOptions o)
+      : FrameSampleSource(o.perturbations, o.seed, o.protocol, o.crop), ds_(std::move(ds)), o_(std::move(o)) {}
+
+  std::string data_name() const override {
+    return ds_.layout() == data::KittiLayout::kObject ? "kitti" : "kitti-odometry";
+  }
+  std::string prior_label() const override {
+    switch (o_.prior) {
+      case PriorSource::kSimulated: return "simulated (" + level_name(o_.prior_level) + ") from LiDAR";
+      case PriorSource::kNpy:
+        return o_.npy_confidence_kind == data::ConfidenceKind::kUniDepthUncertainty ? "npy (uncertainty)"
+                                                                                    : "npy (confidence)";
+      case PriorSource::kNone: return "none";
+    }
+    return "";
+  }
+
+ protected:
+  size_t frame_count() const override { return ds_.frames().size(); }
+
+  Result<FramePtr> load_frame(size_t f) const override {
+    const auto& ref = ds_.frames()[f];
+    auto kf = data::KittiDataset::load(ref);
+    if (!kf) return kf.error();
+    const data::PointCloud cloud_cam{kf->T_cam_velo.apply(kf->cloud_velo.xyz_m), kf->cloud_velo.intensity};
+    data::DepthPrior prior;
+    if (o_.prior == PriorSource::kSimulated) {
+      prior = data::simulate_prior_from_lidar(cloud_cam, kf->camera, data::SimulatedPriorSettings::for_level(o_.prior_level),
+                                              data::derive_seed(seed(), {hash_id(ref.id), 0xD397Full}))
+                  .prior;
+    } else if (o_.prior == PriorSource::kNpy) {
+      auto loaded = data::load_depth_prior_npy(ref.depth_npy, ref.confidence_npy, o_.npy_confidence_kind);
+      if (!loaded) return Error{loaded.error().code, "--prior npy, frame " + ref.id + ": " + loaded.error().message};
+      prior = std::move(*loaded);
+      if (prior.width() != kf->image.width || prior.height() != kf->image.height)
+        return invalid_argument("--prior npy, frame " + ref.id + ": depth map is " + std::to_string(prior.width()) + "x" +
+                                std::to_string(prior.height()) + ", image is " + std::to_string(kf->image.width) + "x" +
+                                std::to_string(kf->image.height));
+    }
+    return FramePtr(std::make_shared<const data::ProtocolFrame>(
+        data::make_protocol_frame(ref.id, std::move(kf->image), kf->camera, std::move(prior), cloud_cam, protocol())));
+  }
+
+ private:
+  data::KittiDataset ds_;
+  KittiSourceOptions o_;
+};
+
+class SyntheticSource final : public FrameSampleSource {
+ public:
+  explicit SyntheticSource(SyntheticSourceOptions o)
+      : FrameSampleSource(o.perturbations, o.seed, o.protocol, o.crop), o_(std::move(o)) {}
+  std::string data_name() const override { return "synthetic"; }
+  std::string prior_label() const override {
+    return o_.prior == PriorSource::kNone ? "none" : "simulated (" + level_name(o_.prior_level) + ")";
+  }
+
+ protected:
+  size_t frame_count() const override { return static_cast<size_t>(o_.count); }
+  Result<FramePtr> load_frame(size_t f) const override {
+    synth::SynthSettings settings;
+    settings.prior_level = o_.prior_level;
+    // Scene f of seed S is scene f of `i2p-synth --seed S`.
+    auto frame = synth::make_synthetic_frame(data::derive_seed(seed(), {static_cast<std::uint64_t>(f)}), settings);
+    const data::PointCloud cloud_cam{frame.T_cam_velo.apply(frame.cloud_velo.xyz_m), frame.cloud_velo.intensity};
+    data::DepthPrior prior = o_.prior == PriorSource::kNone ? data::DepthPrior{} : std::move(frame.prior.prior);
+    return FramePtr(std::make_shared<const data::ProtocolFrame>(data::make_protocol_frame(
+        synthetic_frame_id(f), std::move(frame.image), frame.camera, std::move(prior), cloud_cam, protocol())));
+  }
+
+ private:
+  SyntheticSourceOptions o_;
+};
+
+}  // namespace
+
+Result<std::unique_ptr<SampleSource>> make_kitti_source(const KittiSourceOptions& o) {
+  if (o.perturbations < 1) return invalid_argument("--perturbations must be at least 1");
+  if (auto st = o.protocol.validate(); !st) return st.error();
+  auto ds = data::KittiDataset::open(o.root);
+  if (!ds) return ds.error();
+  if (!o.sequences.empty())
+    if (auto st = ds->select_sequences(o.sequences); !st) return st.error();
+  if (!o.frames.empty())
+    if (auto st = ds->select(o.frames); !st) return st.error();
+  return std::unique_ptr<SampleSource>(std::make_unique<KittiSource>(std::move(*ds), o));
+}
+
+
+std::string synthetic_frame_id(size_t index) {
+  char buf[16];
+  std::snprintf(buf, sizeof buf, "%06zu", index);
+  return buf;
+}
+
+Result<std::unique_ptr<SampleSource>> make_synthetic_source(const SyntheticSourceOptions& o) {
+  if (o.count < 1) return invalid_argument("--count must be at least 1 with --data synthetic");
+  if (o.perturbations < 1) return invalid_argument("--perturbations must be at least 1");
+  if (o.prior == PriorSource::kNpy)
+    return invalid_argument("--prior npy needs files: write them with i2p-synth --out DIR and use --data kitti --root DIR");
+  if (auto st = o.protocol.validate(); !st) return st.error();
+  return std::unique_ptr<SampleSource>(std::make_unique<SyntheticSource>(o));
+}
+
+}  // namespace i2p::eval

@@ -1,0 +1,69 @@
+// Synthetic KITTI-like frames: a procedural street scene (scene.hpp), a camera image with its exact depth,
+// a simulated Velodyne HDL-64E scan, the calibration, and the simulated UniDepth-like prior.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include "i2p/data/image.hpp"
+#include "i2p/data/point_cloud.hpp"
+#include "i2p/data/simulated_prior.hpp"
+#include "i2p/geometry/camera.hpp"
+#include "i2p/geometry/pose.hpp"
+#include "i2p/synth/scene.hpp"
+
+namespace i2p::synth {
+
+struct LidarSettings {
+  // HDL-64E: an upper block of 32 beams from +2.0 to -8.33 deg (1/3 deg apart) and a lower block of 32 from
+  // -8.83 to -24.8 deg (about 1/2 deg apart).
+  double upper_top_deg = 2.0, upper_bottom_deg = -8.33, lower_top_deg = -8.83, lower_bottom_deg = -24.8;
+  int beams_per_block = 32;
+  // Azimuth step: 0.17 deg gives KITTI's 100-130k points per scan (the shared KITTI scans measure 0.18 deg
+  // between ring neighbours).
+  double azimuth_step_deg = 0.17;
+  double max_range_m = 120.0, min_range_m = 2.5;
+  double range_noise_m = 0.02;
+  double dropout = 0.04;          // random loss of returns
+  double mount_height_m = 1.73;   // above the road, as KITTI's Velodyne
+};
+
+struct SynthSettings {
+  geometry::PinholeCamera camera{721.5377, 721.5377, 609.5593, 172.854, 1242, 375};  // KITTI cam 2
+  LidarSettings lidar;
+  data::PriorLevel prior_level = data::PriorLevel::kDefault;
+  double pixel_noise = 2.0;  // std of the image noise in 8-bit levels
+};
+
+struct SceneInfo {
+  std::string style;     // "urban", "suburban" or "open"
+  bool repetitive = false, low_texture = false, junction = false;
+  int primitives = 0;
+};
+
+struct SyntheticFrame {
+  data::ImageRgb8 image;
+  geometry::PinholeCamera camera;
+  data::GridF depth_gt_m;        // exact z-depth of every pixel, 0 = sky
+  data::PointCloud cloud_velo;   // the scan in the LiDAR frame, with intensity
+  geometry::Pose T_cam_velo;     // LiDAR -> camera 2
+  Eigen::Vector3d t_cam2_cam0_m; // cam 2's offset from cam 0 (KITTI's P2 offset)
+  data::SimulatedPrior prior;    // from depth_gt_m at settings.prior_level
+  SceneInfo info;
+};
+
+Scene generate_scene(std::uint64_t seed, SceneInfo* info = nullptr);
+// The scan of `scene` from a LiDAR at (0, 0, mount_height_m), points in the LiDAR frame, ring-major order.
+data::PointCloud simulate_scan(const Scene& scene, const LidarSettings& settings, std::uint64_t seed);
+// Camera image and exact depth of `scene` seen from T_world_cam.
+void render_camera(const Scene& scene, const geometry::PinholeCamera& camera, const geometry::Pose& T_world_cam,
+                   const Eigen::Vector3f& sun_dir_world, double pixel_noise, std::uint64_t seed, data::ImageRgb8& image,
+                   data::GridF& depth_m);
+
+SyntheticFrame make_synthetic_frame(std::uint64_t seed, const SynthSettings& settings = {});
+
+// The frame's calibration in KITTI's object format (P0..P3, R0_rect, Tr_velo_to_cam, Tr_imu_to_velo), so
+// the KITTI loaders read it unchanged.
+std::string kitti_calibration_text(const SyntheticFrame& frame);
+
+}  // namespace i2p::synth

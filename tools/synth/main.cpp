@@ -1,0 +1,111 @@
+// i2p-synth: synthetic KITTI-like datasets (object layout plus depth priors), preview figures, and scan
+// statistics compared with real KITTI scans.
+#include <CLI/CLI.hpp>
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <thread>
+
+#include "i2p/data/kitti.hpp"
+#include "i2p/data/random.hpp"
+#include "i2p/synth/dataset_writer.hpp"
+
+namespace fs = std::filesystem;
+using namespace i2p;
+
+namespace {
+
+int fail(const Error& e) {
+  std::fprintf(stderr, "i2p-synth: %s: %s\n", to_string(e.code), e.message.c_str());
+  return e.code == ErrorCode::kInvalidArgument ? 2 : 1;
+}
+
+std::string frame_id(int i) {
+  char buf[16];
+  std::snprintf(buf, sizeof buf, "%06d", i);
+  return buf;
+}
+
+void print_stats_row(const std::string& name, const synth::ScanStats& s) {
+  std::printf("| %s | %ld | %.1f | %.0f / %.0f / %.0f / %.0f / %.0f | %.1f | %.1f | %.2f |\n", name.c_str(), s.points,
+              s.median_range_m, 100 * s.range_share[0], 100 * s.range_share[1], 100 * s.range_share[2],
+              100 * s.range_share[3], 100 * s.range_share[4], 100 * s.frustum_share, 100 * s.ground_share, s.mean_intensity);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"Synthetic driving scenes in the KITTI object layout, with simulated UniDepth-like priors"};
+  std::string out, prior = "default", figures, stats_root;
+  int count = 10, threads = 1, first = 0;
+  std::uint64_t seed = 0;
+  app.add_option("--out", out, "dataset root to write (ROOT/training/...)");
+  app.add_option("--count", count, "number of scenes")->capture_default_str();
+  app.add_option("--first", first, "index of the first scene (scene i uses seed derive(S, i))")->capture_default_str();
+  app.add_option("--seed", seed, "dataset seed")->capture_default_str();
+  app.add_option("--prior", prior, "simulated prior level: default or poor")->capture_default_str();
+  app.add_option("--threads", threads, "scenes generated in parallel")->capture_default_str();
+  app.add_option("--figures", figures, "write preview pictures (image, LiDAR overlay) of the scenes to this folder");
+  app.add_option("--stats", stats_root, "print scan statistics of the KITTI-layout dataset at this root (e.g. real KITTI)");
+  CLI11_PARSE(app, argc, argv);
+
+  auto level = data::parse_prior_level(prior);
+  if (!level) return fail(level.error());
+  if (count < 0 || threads < 1) return fail(invalid_argument("--count must be >= 0 and --threads >= 1"));
+  if (out.empty() && figures.empty() && stats_root.empty())
+    return fail(invalid_argument("nothing to do: give --out, --figures or --stats"));
+
+  std::printf("| scans | points | median range (m) | range share %% 0-10 / 10-20 / 20-40 / 40-80 / 80+ m | in camera frustum %% | ground %% | mean intensity |\n");
+  std::printf("|---|---|---|---|---|---|---|\n");
+  if (!stats_root.empty()) {
+    auto ds = data::KittiDataset::open(stats_root);
+    if (!ds) return fail(ds.error());
+    for (const auto& ref : ds->frames()) {
+      auto f = data::KittiDataset::load(ref);
+      if (!f) return fail(f.error());
+      print_stats_row(stats_root + " " + ref.id, synth::scan_stats(f->cloud_velo, f->T_cam_velo, f->camera));
+    }
+  }
+  if (out.empty() && figures.empty()) return 0;
+
+  synth::SynthSettings settings;
+  settings.prior_level = *level;
+  std::atomic<int> next{0}, done{0};
+  std::atomic<bool> failed{false};
+  std::mutex print_mutex;
+  const auto t0 = std::chrono::steady_clock::now();
+  auto worker = [&] {
+    for (int k = next++; k < count && !failed; k = next++) {
+      const int index = first + k;
+      const auto f = synth::make_synthetic_frame(data::derive_seed(seed, {static_cast<std::uint64_t>(index)}), settings);
+      const std::string id = frame_id(index);
+      if (!out.empty())
+        if (auto st = synth::write_kitti_frame(f, out, id); !st) {
+          std::lock_guard<std::mutex> lock(print_mutex);
+          fail(st.error());
+          failed = true;
+          return;
+        }
+      if (!figures.empty()) {
+        fs::create_directories(figures);
+        (void)data::write_png(fs::path(figures) / ("synthetic_" + id + ".png"), f.image);
+        (void)data::write_png(fs::path(figures) / ("synthetic_" + id + "_lidar.png"),
+                              synth::lidar_overlay(f.image, f.cloud_velo, f.T_cam_velo, f.camera));
+      }
+      std::lock_guard<std::mutex> lock(print_mutex);
+      print_stats_row("synthetic " + id + " (" + f.info.style + (f.info.repetitive ? ", repetitive" : "") +
+                          (f.info.low_texture ? ", low texture" : "") + (f.info.junction ? ", junction" : "") + ")",
+                      synth::scan_stats(f.cloud_velo, f.T_cam_velo, f.camera));
+      ++done;
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int t = 1; t < threads; ++t) pool.emplace_back(worker);
+  worker();
+  for (auto& t : pool) t.join();
+  if (failed) return 1;
+  const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  std::fprintf(stderr, "i2p-synth: %d scene(s) in %.1f s (%.2f s per scene per thread)%s%s\n", done.load(), secs,
+               done ? secs * threads / done : 0.0, out.empty() ? "" : ", written to ", out.c_str());
+  return 0;
+}
