@@ -1,6 +1,8 @@
 // i2p-synth: synthetic KITTI-like datasets (object layout plus depth priors), preview figures, and scan
 // statistics compared with real KITTI scans.
 #include <CLI/CLI.hpp>
+#include <algorithm>
+#include <cmath>
 #include <atomic>
 #include <chrono>
 #include <cstdio>
@@ -38,6 +40,7 @@ int main(int argc, char** argv) {
   CLI::App app{"Synthetic driving scenes in the KITTI object layout, with simulated UniDepth-like priors"};
   std::string out, prior = "default", figures, stats_root;
   int count = 10, threads = 1, first = 0;
+  double figure_scale = 1.0;
   std::uint64_t seed = 0;
   app.add_option("--out", out, "dataset root to write (ROOT/training/...)");
   app.add_option("--count", count, "number of scenes")->capture_default_str();
@@ -46,12 +49,18 @@ int main(int argc, char** argv) {
   app.add_option("--prior", prior, "simulated prior level: default or poor")->capture_default_str();
   app.add_option("--threads", threads, "scenes generated in parallel")->capture_default_str();
   app.add_option("--figures", figures, "write preview pictures (image, LiDAR overlay) of the scenes to this folder");
+  app.add_option("--figure-scale", figure_scale, "resize factor of the pictures")->capture_default_str();
   app.add_option("--stats", stats_root, "print scan statistics of the KITTI-layout dataset at this root (e.g. real KITTI)");
   CLI11_PARSE(app, argc, argv);
 
   auto level = data::parse_prior_level(prior);
   if (!level) return fail(level.error());
   if (count < 0 || threads < 1) return fail(invalid_argument("--count must be >= 0 and --threads >= 1"));
+  auto save_figure = [&](const std::string& name, const data::ImageRgb8& img) {
+    fs::create_directories(figures);
+    const auto w = static_cast<int>(std::lround(img.width * figure_scale)), h = static_cast<int>(std::lround(img.height * figure_scale));
+    return data::write_png(fs::path(figures) / name, figure_scale == 1.0 ? img : data::resize_image(img, w, h));
+  };
   if (out.empty() && figures.empty() && stats_root.empty())
     return fail(invalid_argument("nothing to do: give --out, --figures or --stats"));
 
@@ -64,6 +73,12 @@ int main(int argc, char** argv) {
       auto f = data::KittiDataset::load(ref);
       if (!f) return fail(f.error());
       print_stats_row(stats_root + " " + ref.id, synth::scan_stats(f->cloud_velo, f->T_cam_velo, f->camera));
+      if (!figures.empty()) {
+        std::string name = "real_" + ref.id;
+        std::replace(name.begin(), name.end(), '/', '_');
+        (void)save_figure(name + ".png", f->image);
+        (void)save_figure(name + "_lidar.png", synth::lidar_overlay(f->image, f->cloud_velo, f->T_cam_velo, f->camera));
+      }
     }
   }
   if (out.empty() && figures.empty()) return 0;
@@ -87,10 +102,8 @@ int main(int argc, char** argv) {
           return;
         }
       if (!figures.empty()) {
-        fs::create_directories(figures);
-        (void)data::write_png(fs::path(figures) / ("synthetic_" + id + ".png"), f.image);
-        (void)data::write_png(fs::path(figures) / ("synthetic_" + id + "_lidar.png"),
-                              synth::lidar_overlay(f.image, f.cloud_velo, f.T_cam_velo, f.camera));
+        (void)save_figure("synthetic_" + id + ".png", f.image);
+        (void)save_figure("synthetic_" + id + "_lidar.png", synth::lidar_overlay(f.image, f.cloud_velo, f.T_cam_velo, f.camera));
       }
       std::lock_guard<std::mutex> lock(print_mutex);
       print_stats_row("synthetic " + id + " (" + f.info.style + (f.info.repetitive ? ", repetitive" : "") +
