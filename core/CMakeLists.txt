@@ -3,9 +3,10 @@
 #   geometry  poses, pinhole camera, projection, rays, metrics        -> Eigen only
 #   data      KITTI, depth priors, simulated priors, protocol         -> geometry (+ OpenCV inside .cpp files)
 #   synth     procedural street scenes, camera renderer, LiDAR simulator -> data (no OpenCV)
-#   engines   the registration engine interface and implementations  -> data
+#   solvers   nearest neighbours (nanoflann), similarity alignment     -> geometry
+#   engines   the registration engine interface and implementations  -> data, solvers (+ OpenCV inside)
 #   eval      the evaluation harness behind i2p-eval                  -> engines, synth
-# The solvers and model layers arrive with the issues that fill them (geometric engine, DPA-I2P network).
+# The model layer arrives with the DPA-I2P network.
 
 add_library(i2p_common INTERFACE)
 add_library(i2p::common ALIAS i2p_common)
@@ -33,11 +34,20 @@ target_include_directories(i2p_data PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/data/incl
 target_link_libraries(i2p_data PUBLIC i2p::geometry PRIVATE ${OpenCV_LIBS})
 i2p_target_warnings(i2p_data)
 
+add_library(i2p_solvers
+  solvers/src/point_index.cpp
+  solvers/src/similarity.cpp)
+add_library(i2p::solvers ALIAS i2p_solvers)
+target_include_directories(i2p_solvers PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/solvers/include)
+target_link_libraries(i2p_solvers PUBLIC i2p::geometry)
+i2p_target_warnings(i2p_solvers)
+
 add_library(i2p_engines
-  engines/src/reference_engines.cpp)
+  engines/src/reference_engines.cpp
+  engines/src/geometric_engine.cpp)
 add_library(i2p::engines ALIAS i2p_engines)
 target_include_directories(i2p_engines PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/engines/include)
-target_link_libraries(i2p_engines PUBLIC i2p::data)
+target_link_libraries(i2p_engines PUBLIC i2p::data PRIVATE i2p::solvers ${OpenCV_LIBS})
 i2p_target_warnings(i2p_engines)
 
 # Synthetic driving scenes (no OpenCV): scene, camera renderer, LiDAR simulator, KITTI-like frames.

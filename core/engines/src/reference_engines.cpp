@@ -2,6 +2,7 @@
 #include <algorithm>
 
 #include "i2p/engines/engine.hpp"
+#include "i2p/engines/geometric_engine.hpp"
 
 namespace i2p::engines {
 
@@ -41,9 +42,10 @@ class OracleEngine final : public Engine {
 
 }  // namespace
 
-std::vector<std::string> engine_names() { return {"identity", "oracle"}; }
+std::vector<std::string> engine_names() { return {"geometric", "identity", "oracle"}; }
 
 Result<std::unique_ptr<Engine>> make_engine(const std::string& name, const EngineOptions& options) {
+  if (name == "geometric") return make_geometric_engine();
   if (name == "identity") return std::unique_ptr<Engine>(std::make_unique<IdentityEngine>());
   if (name == "oracle") {
     if (!options.ground_truth)

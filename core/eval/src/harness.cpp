@@ -194,14 +194,17 @@ Status write_json(const std::filesystem::path& path, const EvalReport& report) {
 Status write_csv(const std::filesystem::path& path, const EvalReport& report) {
   std::ofstream out(path);
   if (!out) return io_error("--csv: cannot write " + path.string());
-  out << "id,frame,rte_m,rre_deg,rre_geodesic_deg,success,latency_ms,fitness,confident,iterations,error\n";
+  out << "id,frame,rte_m,rre_deg,rre_geodesic_deg,success,latency_ms,fitness,confident,iterations,stages_us,error\n";
   out << std::setprecision(9);
   for (const auto& r : report.records) {
     std::string err = r.result.status.ok() ? "" : r.result.status.error().message;
     std::replace(err.begin(), err.end(), ',', ';');
+    std::string stages;  // "stage=us;stage=us"
+    for (const auto& st : r.result.stages)
+      stages += (stages.empty() ? "" : ";") + st.stage + "=" + std::to_string(static_cast<long>(st.us));
     out << r.id << "," << r.frame_id << "," << r.error.rte_m << "," << r.error.rre_deg << "," << r.error.rre_geodesic_deg << ","
         << (r.error.success ? 1 : 0) << "," << r.latency_ms << "," << r.result.fitness << "," << (r.result.confident ? 1 : 0)
-        << "," << r.result.iterations << "," << err << "\n";
+        << "," << r.result.iterations << "," << stages << "," << err << "\n";
   }
   return {};
 }

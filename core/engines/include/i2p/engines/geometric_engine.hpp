@@ -1,0 +1,57 @@
+// The weights-free, depth-guided engine ("geometric"): the depth prior lifts the image to a surface in the
+// camera frame (the paper's RMDE surface points, Sec. III-B: p = D(u,v) [r_x, r_y, 1]), which is aligned to the
+// LiDAR cloud by a global bird's-eye-view search over heading and ground-plane translation, then a robust
+// similarity ICP that absorbs the prior's global scale error.
+//
+// Precondition (gravity alignment): the cloud's y axis is the camera's y axis (down), up to a small tilt, as in
+// the KITTI protocol and for any cloud levelled by an IMU; the heading and the ground-plane offset are free.
+#pragma once
+
+#include <memory>
+
+#include "i2p/engines/engine.hpp"
+
+namespace i2p::engines {
+
+struct GeometricSettings {
+  // Lifting: one surface point per lift_stride_px pixels with confidence >= min_confidence and depth within
+  // [min_depth_m, max_depth_m] (skips sky and unreliable pixels).
+  int lift_stride_px = 2;
+  float min_confidence = 0.3f;
+  float min_depth_m = 1.0f, max_depth_m = 50.0f;
+  // Global search: occupancy of "structure" (height above the ground in [band_low_m, band_high_m]) rasterised in
+  // bird's-eye view with bev_cell_m cells on a bev_size^2 grid, correlated by FFT for every heading bin.
+  double bev_cell_m = 1.0;
+  int bev_size = 128;
+  double yaw_step_deg = 3.0;
+  double search_radius_m = 15.0;  // |translation| on the ground plane; the KITTI protocol's +-10 m needs 14.1
+  double band_low_m = 0.3, band_high_m = 3.0;
+  double bev_blur_cells = 1.0;
+  int candidates = 8;             // hypotheses refined after the global search
+  bool global_search = true;      // false: refine only the input's initial guess (T_cam_cloud_init)
+  // Refinement: similarity ICP (Umeyama steps) from surface points to their nearest LiDAR points, Huber-weighted
+  // and confidence-weighted, with the correspondence gate shrinking from icp_gate_start_m to icp_gate_end_m.
+  int candidate_iterations = 6, candidate_points = 800;
+  int icp_iterations = 15, icp_points = 2500;
+  double icp_gate_start_m = 2.0, icp_gate_end_m = 0.4, huber_m = 0.2;
+  bool estimate_scale = true;
+  // A smooth scale field over the image (quadratic in the ray) instead of one number. Off: measured worse
+  // (RTE 1.01 m against 0.76 m from the true pose, 20 synthetic samples), the field trades off against the pose.
+  bool smooth_scale = false;
+  // Projective edge refinement: after the ICP, edge_iterations joint steps that add the distance (px) from the
+  // cloud's projected occluding edges to the prior's depth edges (|grad log D| >= edge_log_gradient per px).
+  int edge_iterations = 8;
+  double edge_log_gradient = 0.05;
+  float edge_truncate_px = 12.0f;
+  double edge_sigma_px = 1.5, edge_huber_px = 3.0, edge_weight = 1.0;
+  double min_scale = 0.8, max_scale = 1.25;
+  // Diagnostics: fitness = share of surface points within inlier_m of the cloud after refinement. A result is
+  // confident when fitness >= min_fitness and no distinct hypothesis comes within ambiguity_ratio of it.
+  double inlier_m = 0.4;
+  double min_fitness = 0.35;
+  double ambiguity_ratio = 0.9;
+};
+
+std::unique_ptr<Engine> make_geometric_engine(const GeometricSettings& settings = {});
+
+}  // namespace i2p::engines

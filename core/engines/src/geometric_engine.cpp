@@ -1,0 +1,521 @@
+#include "i2p/engines/geometric_engine.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <Eigen/Eigenvalues>
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "i2p/geometry/metrics.hpp"
+#include "i2p/solvers/point_index.hpp"
+#include "i2p/solvers/similarity.hpp"
+
+namespace i2p::engines {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double us_since(Clock::time_point t0) { return std::chrono::duration<double, std::micro>(Clock::now() - t0).count(); }
+
+// Unknowns of the refinement: the left perturbation [w, v] of T_cam_cloud and the prior's smooth scale field
+// log k(r) = sum_m s_m phi_m(r) over the ray coordinates r = (r_x, r_y): phi = {1, r_x, r_y, r_x^2, r_x r_y, r_y^2}.
+// The constant term is the global scale error; the others absorb the prior's smooth low-frequency error, which
+// otherwise bends the lifted surface and biases the pose (measured: ~0.6 m of RTE on the default simulated prior).
+constexpr int kScaleTerms = 6;
+constexpr int kParams = 6 + kScaleTerms;
+using ScaleField = Eigen::Matrix<double, kScaleTerms, 1>;
+inline ScaleField scale_basis(const Eigen::Vector3d& x) {
+  const double rx = x.x() / x.z(), ry = x.y() / x.z();
+  ScaleField phi;
+  phi << 1.0, rx, ry, rx * rx, rx * ry, ry * ry;
+  return phi;
+}
+
+// Surface points in the camera frame with their weights (the prior's confidence C-bar).
+struct Surface {
+  Eigen::Matrix3Xf points;
+  Eigen::VectorXf weights;
+  std::vector<char> structure;  // above the ground by band_low_m or more (set after the ground is known)
+};
+
+// RMDE's surface points (Sec. III-B): p = D(u, v) * [r_x, r_y, 1] for reliable pixels.
+Surface lift(const data::RegistrationInput& in, const GeometricSettings& s) {
+  Surface out;
+  const auto& prior = in.prior;
+  std::vector<Eigen::Vector3f> pts;
+  std::vector<float> w;
+  for (int r = s.lift_stride_px / 2; r < prior.height(); r += s.lift_stride_px)
+    for (int c = s.lift_stride_px / 2; c < prior.width(); c += s.lift_stride_px) {
+      const float d = prior.depth_m.at(c, r), conf = prior.confidence.at(c, r);
+      if (!(d >= s.min_depth_m && d <= s.max_depth_m) || conf < s.min_confidence) continue;
+      pts.push_back((in.camera.ray_unnormalised({c, r}) * d).cast<float>());
+      w.push_back(conf);
+    }
+  out.points.resize(3, static_cast<Eigen::Index>(pts.size()));
+  out.weights.resize(static_cast<Eigen::Index>(pts.size()));
+  for (size_t i = 0; i < pts.size(); ++i) {
+    out.points.col(static_cast<Eigen::Index>(i)) = pts[i];
+    out.weights[static_cast<Eigen::Index>(i)] = w[i];
+  }
+  return out;
+}
+
+// The ground's camera-frame y (the camera's y axis points down): the mode of y over points below the camera.
+double ground_y(const Eigen::Matrix3Xf& pts) {
+  constexpr double kBin = 0.05, kMax = 4.0;
+  std::vector<int> hist(static_cast<size_t>(kMax / kBin), 0);
+  for (Eigen::Index i = 0; i < pts.cols(); ++i) {
+    const double y = pts(1, i);
+    if (y > 0.5 && y < kMax) ++hist[static_cast<size_t>(y / kBin)];
+  }
+  const auto best = std::max_element(hist.begin(), hist.end());
+  if (*best == 0) return 1.65;  // KITTI's camera height as a fallback
+  return (static_cast<double>(best - hist.begin()) + 0.5) * kBin;
+}
+
+// Bird's-eye-view raster of the (x, z) positions of structure points: occupancy 1 - exp(-count / 3), blurred.
+class BevGrid {
+ public:
+  BevGrid(int size, double cell) : size_(size), cell_(cell) {}
+  cv::Mat raster(const std::vector<Eigen::Vector2f>& xz, const std::vector<float>& w, double blur) const {
+    cv::Mat m = cv::Mat::zeros(size_, size_, CV_32F);
+    for (size_t i = 0; i < xz.size(); ++i) {
+      const int c = static_cast<int>(std::floor(xz[i].x() / cell_)) + size_ / 2;
+      const int r = static_cast<int>(std::floor(xz[i].y() / cell_)) + size_ / 2;
+      if (c >= 0 && r >= 0 && c < size_ && r < size_) m.at<float>(r, c) += w[i];
+    }
+    cv::Mat occ;
+    cv::exp(m * (-1.0 / 3.0), occ);
+    occ = 1.0 - occ;
+    if (blur > 0) cv::GaussianBlur(occ, occ, cv::Size(0, 0), blur);
+    return occ;
+  }
+  int size() const { return size_; }
+  double cell() const { return cell_; }
+
+ private:
+  int size_;
+  double cell_;
+};
+
+struct Hypothesis {
+  double yaw = 0;     // T_cam_cloud's rotation about y (rad)
+  Eigen::Vector2d u = Eigen::Vector2d::Zero();  // the camera's ground-plane position in the cloud frame (x, z), m
+  double score = 0;
+};
+
+geometry::Pose hypothesis_pose(const Hypothesis& h, double ty) {
+  // Y = R^T (X - t)  =>  the camera centre in the cloud frame is u = -R^T t, so t = -R u.
+  const geometry::Pose R = geometry::Pose::from_yaw_y(h.yaw, Eigen::Vector3d::Zero());
+  const Eigen::Vector3d t = -(R * Eigen::Vector3d(h.u.x(), 0, h.u.y()));
+  return geometry::Pose(R.quaternion(), Eigen::Vector3d(t.x(), ty, t.z()));
+}
+
+struct IcpResult {
+  geometry::Pose T_cam_cloud;
+  ScaleField log_scale = ScaleField::Zero();  // prior depth = k(r) * true depth, log k(r) = log_scale . phi(r)
+  double fitness = 0;
+  int iterations = 0;
+  double scale_at(const Eigen::Vector3d& x) const { return std::exp(log_scale.dot(scale_basis(x))); }
+};
+
+// Unit normals of LiDAR points from their 10 nearest neighbours (PCA), computed on first use.
+class NormalCache {
+ public:
+  explicit NormalCache(const solvers::PointIndex& index)
+      : index_(index), normals_(3, index.points().cols()), done_(static_cast<size_t>(index.points().cols()), 0) {}
+  Eigen::Vector3f normal(int j) {
+    if (!done_[static_cast<size_t>(j)]) {
+      const auto nn = index_.nearest_k(index_.points().col(j), 10);
+      Eigen::Vector3f mean = Eigen::Vector3f::Zero();
+      for (int k : nn) mean += index_.points().col(k);
+      mean /= static_cast<float>(nn.size());
+      Eigen::Matrix3f cov = Eigen::Matrix3f::Zero();
+      for (int k : nn) {
+        const Eigen::Vector3f d = index_.points().col(k) - mean;
+        cov += d * d.transpose();
+      }
+      Eigen::SelfAdjointEigenSolver<Eigen::Matrix3f> es(cov);
+      normals_.col(j) = es.eigenvectors().col(0);
+      done_[static_cast<size_t>(j)] = 1;
+    }
+    return normals_.col(j);
+  }
+
+ private:
+  const solvers::PointIndex& index_;
+  Eigen::Matrix3Xf normals_;
+  std::vector<char> done_;
+};
+
+// Projective edge term (2D-3D): occluding edges of the LiDAR cloud, projected under the current pose, should
+// fall on the depth edges of the prior, whose image positions are exact even where its depths are not (in the
+// spirit of Levinson & Thrun, "Automatic online calibration of cameras and lasers", RSS 2013). The residual of
+// an edge point is the distance (px) from its projection to the nearest prior edge, read from a distance
+// transform; it constrains the pose through the image's angles rather than the prior's metric depth.
+class EdgeTerm {
+ public:
+  EdgeTerm(const data::RegistrationInput& in, const GeometricSettings& s) : cam_(in.camera), s_(s) {
+    const int w = in.prior.width(), h = in.prior.height();
+    cv::Mat logd(h, w, CV_32F);
+    for (int r = 0; r < h; ++r)
+      for (int c = 0; c < w; ++c) logd.at<float>(r, c) = std::log(std::max(in.prior.depth_m.at(c, r), 0.1f));
+    // Left and right contours of objects only (horizontal jumps of log depth): the ground's depth changes fast
+    // along image columns near the horizon without being an occluding edge.
+    cv::Mat gx;
+    cv::Sobel(logd, gx, CV_32F, 1, 0, 3, 0.125);
+    cv::Mat not_edge = cv::abs(gx) < static_cast<float>(s.edge_log_gradient);
+    cv::Mat dt;
+    cv::distanceTransform(not_edge, dt, cv::DIST_L2, cv::DIST_MASK_PRECISE);
+    dt_ = cv::min(dt, s.edge_truncate_px);
+    cv::Sobel(dt_, dtx_, CV_32F, 1, 0, 3, 0.125);
+    cv::Sobel(dt_, dty_, CV_32F, 0, 1, 3, 0.125);
+  }
+
+  // Foreground points at occluding edges of the cloud seen from pose T (a z-buffer at the image's size).
+  void select_edges(const Eigen::Matrix3Xf& cloud, const geometry::Pose& T) {
+    const int w = cam_.width, h = cam_.height;
+    std::vector<float> zbuf(static_cast<size_t>(w) * h, 0.0f);
+    std::vector<int> owner(static_cast<size_t>(w) * h, -1);
+    const Eigen::Matrix3Xf pc = T.apply(cloud);
+    for (Eigen::Index i = 0; i < pc.cols(); ++i) {
+      const float z = pc(2, i);
+      if (z < 1.0f || z > s_.max_depth_m) continue;
+      const int c = static_cast<int>(std::lround(cam_.fx * pc(0, i) / z + cam_.cx));
+      const int r = static_cast<int>(std::lround(cam_.fy * pc(1, i) / z + cam_.cy));
+      if (c < 0 || r < 0 || c >= w || r >= h) continue;
+      const size_t k = static_cast<size_t>(r) * w + c;
+      if (owner[k] < 0 || z < zbuf[k]) {
+        zbuf[k] = z;
+        owner[k] = static_cast<int>(i);
+      }
+    }
+    edges_.clear();
+    // A point is on a left or right occluding contour when a point within kWin px on its row (or the rows next
+    // to it) lies clearly behind it.
+    constexpr int kWin = 4;
+    for (int r = 0; r < h; ++r)
+      for (int c = 0; c < w; ++c) {
+        const size_t k = static_cast<size_t>(r) * w + c;
+        if (owner[k] < 0) continue;
+        bool edge = false;
+        for (int dr = -1; dr <= 1 && !edge; ++dr)
+          for (int dc = -kWin; dc <= kWin && !edge; ++dc) {
+            const int rr = r + dr, cc = c + dc;
+            if (std::abs(dc) < 1 || rr < 0 || cc < 0 || rr >= h || cc >= w) continue;
+            const size_t kk = static_cast<size_t>(rr) * w + cc;
+            if (owner[kk] >= 0 && zbuf[kk] > zbuf[k] * 1.25f + 0.5f) edge = true;
+          }
+        if (edge) edges_.push_back(cloud.col(owner[k]));
+      }
+  }
+
+  // Adds the edge residuals' normal equations for the left perturbation [w, v] of T (first 6 of 7 unknowns).
+  int accumulate(const geometry::Pose& T, Eigen::Matrix<double, kParams, kParams>& H, Eigen::Matrix<double, kParams, 1>& g) const {
+    int used = 0;
+    const double huber = s_.edge_huber_px, inv_var = s_.edge_weight / (s_.edge_sigma_px * s_.edge_sigma_px);
+    for (const auto& y : edges_) {
+      const Eigen::Vector3d p = T * y.cast<double>();
+      if (p.z() < 1.0) continue;
+      const double u = cam_.fx * p.x() / p.z() + cam_.cx, v = cam_.fy * p.y() / p.z() + cam_.cy;
+      if (u < 1 || v < 1 || u > cam_.width - 2 || v > cam_.height - 2) continue;
+      const double r = bilinear(dt_, u, v);
+      if (r >= s_.edge_truncate_px - 0.5) continue;  // no edge nearby: not informative
+      const Eigen::RowVector2d grad(bilinear(dtx_, u, v), bilinear(dty_, u, v));
+      Eigen::Matrix<double, 2, 3> du_dp;
+      du_dp << cam_.fx / p.z(), 0, -cam_.fx * p.x() / (p.z() * p.z()), 0, cam_.fy / p.z(), -cam_.fy * p.y() / (p.z() * p.z());
+      Eigen::Matrix<double, 3, 6> dp_dxi;
+      dp_dxi << 0, p.z(), -p.y(), 1, 0, 0, -p.z(), 0, p.x(), 0, 1, 0, p.y(), -p.x(), 0, 0, 0, 1;  // [-[p]x | I]
+      Eigen::Matrix<double, kParams, 1> J = Eigen::Matrix<double, kParams, 1>::Zero();
+      J.head<6>() = (grad * du_dp * dp_dxi).transpose();
+      const double w = inv_var * (std::abs(r) < huber ? 1.0 : huber / std::abs(r));
+      H += w * J * J.transpose();
+      g += w * J * r;
+      ++used;
+    }
+    return used;
+  }
+  size_t size() const { return edges_.size(); }
+
+ private:
+  static double bilinear(const cv::Mat& m, double u, double v) {
+    const int c = static_cast<int>(u), r = static_cast<int>(v);
+    const double a = u - c, b = v - r;
+    return (1 - a) * (1 - b) * m.at<float>(r, c) + a * (1 - b) * m.at<float>(r, c + 1) + (1 - a) * b * m.at<float>(r + 1, c) +
+           a * b * m.at<float>(r + 1, c + 1);
+  }
+  geometry::PinholeCamera cam_;
+  const GeometricSettings& s_;
+  cv::Mat dt_, dtx_, dty_;
+  std::vector<Eigen::Vector3f> edges_;
+};
+
+// Refinement by Gauss-Newton on point-to-plane residuals with the prior's error model. A surface point
+// x = D(u) d~ (camera frame) is metric up to the prior's global scale k: a = x / k. Its nearest LiDAR point y
+// (normal n, both in the cloud frame) predicts p = R y + t in the camera frame, and
+//   r = n_cam . (a - p),   var(r) = (sigma_rel |a| (n_cam . d))^2 + sigma_0^2,
+// i.e. the prior errs along its ray d (monocular depth error grows with depth), little across it.
+// Unknowns: T_cam_cloud (left perturbation [w, v]) and s = log k; Jacobians J_w = n x a, J_v = -n, J_s = -n . a.
+// Residuals are Huber-weighted in units of their sigma and gated at gate_sigma (and at a shrinking metric gate).
+IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, const solvers::PointIndex& cloud,
+                 NormalCache& normals, const geometry::Pose& T0, const ScaleField& log_scale0, int iterations,
+                 const GeometricSettings& s, EdgeTerm* edges = nullptr) {
+  IcpResult res{T0, log_scale0, 0, 0};
+  constexpr double kSigmaRel = 0.06, kSigma0 = 0.05, kHuber = 1.5, kGateSigma = 4.0;
+  const int scale_terms = s.estimate_scale ? (s.smooth_scale ? kScaleTerms : 1) : 0;
+  for (int it = 0; it < iterations; ++it) {
+    const double frac = iterations > 1 ? static_cast<double>(it) / (iterations - 1) : 1.0;
+    const double gate = s.icp_gate_start_m * std::pow(s.icp_gate_end_m / s.icp_gate_start_m, frac);
+    const geometry::Pose Tinv = res.T_cam_cloud.inverse();
+    const Eigen::Matrix3d R = res.T_cam_cloud.rotation();
+    Eigen::Matrix<double, kParams, kParams> H = Eigen::Matrix<double, kParams, kParams>::Zero();
+    Eigen::Matrix<double, kParams, 1> g = Eigen::Matrix<double, kParams, 1>::Zero();
+    int used = 0;
+    for (Eigen::Index k : subset) {
+      const Eigen::Vector3d x = surf.points.col(k).cast<double>();
+      const ScaleField phi = scale_basis(x);
+      const Eigen::Vector3d a = x / std::exp(res.log_scale.dot(phi));
+      const Eigen::Vector3d q = Tinv * a;
+      const auto [j, d2] = cloud.nearest(q.cast<float>());
+      if (j < 0) continue;
+      const double dist = std::sqrt(static_cast<double>(d2));
+      if (dist > gate * std::max(1.0, a.norm() / 10.0)) continue;
+      const Eigen::Vector3d n = R * normals.normal(j).cast<double>();
+      const Eigen::Vector3d p = res.T_cam_cloud * cloud.points().col(j).cast<double>();
+      const double r = n.dot(a - p);
+      const double along = kSigmaRel * a.norm() * n.dot(a.normalized());
+      const double sigma = std::sqrt(along * along + kSigma0 * kSigma0);
+      const double z = std::abs(r) / sigma;
+      if (z > kGateSigma) continue;
+      const double w = surf.weights[k] / (sigma * sigma) * (z < kHuber ? 1.0 : kHuber / z);
+      Eigen::Matrix<double, kParams, 1> J;
+      J << n.cross(a), -n, -n.dot(a) * phi;
+      H += w * J * J.transpose();
+      g += w * J * r;
+      ++used;
+    }
+    if (edges) {
+      if (it % 3 == 0) edges->select_edges(cloud.points(), res.T_cam_cloud);
+      edges->accumulate(res.T_cam_cloud, H, g);
+    }
+    res.iterations = it + 1;
+    if (used < 20) break;
+    // Unused scale terms are fixed; the smooth ones are kept small by a Gaussian prior (sigma 0.05 in log k).
+    for (int m = 0; m < kScaleTerms; ++m) {
+      const int i = 6 + m;
+      if (m >= scale_terms) {
+        H.row(i).setZero();
+        H.col(i).setZero();
+        H(i, i) = 1;
+        g[i] = 0;
+      } else if (m > 0) {
+        H(i, i) += 1.0 / (0.05 * 0.05);
+        g[i] += res.log_scale[m] / (0.05 * 0.05);
+      }
+    }
+    H.diagonal() += 1e-6 * Eigen::Matrix<double, kParams, 1>::Ones() + 1e-3 * H.diagonal();  // Levenberg damping
+    const Eigen::Matrix<double, kParams, 1> dx = -H.ldlt().solve(g);
+    if (!dx.allFinite()) break;
+    const geometry::Pose dT = geometry::Pose::from_axis_angle(dx.head<3>(), dx.segment<3>(3));
+    res.T_cam_cloud = dT * res.T_cam_cloud;
+    res.log_scale += dx.tail<kScaleTerms>();
+    res.log_scale[0] = std::clamp(res.log_scale[0], std::log(s.min_scale), std::log(s.max_scale));
+    if (dx.head<6>().norm() < 1e-6) break;
+  }
+  // Fitness: share of the subset's structure points (the ground fits anywhere) within inlier_m of the cloud
+  // (the tolerance grows with depth beyond 10 m, as the prior's error does).
+  const geometry::Pose Tinv = res.T_cam_cloud.inverse();
+  int inliers = 0, counted = 0;
+  for (Eigen::Index k : subset) {
+    if (!surf.structure[static_cast<size_t>(k)]) continue;
+    const Eigen::Vector3d x = surf.points.col(k).cast<double>();
+    const Eigen::Vector3d a = x / res.scale_at(x);
+    const double tol = s.inlier_m * std::max(1.0, a.norm() / 10.0);
+    ++counted;
+    if (cloud.nearest((Tinv * a).cast<float>()).second < tol * tol) ++inliers;
+  }
+  res.fitness = counted == 0 ? 0.0 : static_cast<double>(inliers) / counted;
+  return res;
+}
+
+std::vector<Eigen::Index> even_subset(Eigen::Index n, int count) {
+  std::vector<Eigen::Index> idx;
+  if (n <= 0) return idx;
+  const double step = std::max(1.0, static_cast<double>(n) / count);
+  for (double i = 0; i < static_cast<double>(n); i += step) idx.push_back(static_cast<Eigen::Index>(i));
+  return idx;
+}
+
+class GeometricEngine final : public Engine {
+ public:
+  explicit GeometricEngine(GeometricSettings s) : s_(s) {}
+  std::string name() const override { return "geometric"; }
+
+  std::vector<RegistrationResult> register_batch(std::span<const data::RegistrationInput* const> batch) const override {
+    std::vector<RegistrationResult> out;
+    out.reserve(batch.size());
+    for (const auto* in : batch) {
+      try {
+        out.push_back(register_one(*in));
+      } catch (const std::exception& e) {
+        RegistrationResult r;
+        r.status = Error{ErrorCode::kInternal, std::string("geometric: ") + e.what()};
+        out.push_back(r);
+      }
+    }
+    return out;
+  }
+
+ private:
+  RegistrationResult register_one(const data::RegistrationInput& in) const {
+    RegistrationResult res;
+    res.T_cam_cloud = in.T_cam_cloud_init.value_or(geometry::Pose{});
+    if (in.prior.empty() || in.prior.width() != in.image.width || in.prior.height() != in.image.height) {
+      res.status = invalid_argument("geometric: the engine needs a depth prior of the image's size");
+      return res;
+    }
+    if (in.cloud.size() < 100) return res;  // too little to register: not confident
+    auto t0 = Clock::now();
+    Surface surf = lift(in, s_);
+    res.stages.push_back({"lift", us_since(t0)});
+    if (surf.points.cols() < 100) return res;
+
+    // Global search over heading and ground-plane translation (bird's-eye-view correlation by FFT).
+    t0 = Clock::now();
+    const double gy_surface = ground_y(surf.points), gy_cloud = ground_y(in.cloud.xyz_m);
+    surf.structure.resize(static_cast<size_t>(surf.points.cols()));
+    for (Eigen::Index i = 0; i < surf.points.cols(); ++i)
+      surf.structure[static_cast<size_t>(i)] = gy_surface - surf.points(1, i) >= s_.band_low_m;
+    const BevGrid grid(s_.bev_size, s_.bev_cell_m);
+    std::vector<Eigen::Vector2f> cloud_xz, surf_xz;
+    std::vector<float> cloud_w, surf_w;
+    for (Eigen::Index i = 0; i < in.cloud.size(); ++i) {
+      const double h = gy_cloud - in.cloud.xyz_m(1, i);
+      if (h >= s_.band_low_m && h <= s_.band_high_m) {
+        cloud_xz.emplace_back(in.cloud.xyz_m(0, i), in.cloud.xyz_m(2, i));
+        cloud_w.push_back(1.0f);
+      }
+    }
+    // Heights above each one's own ground; the prior's few per cent of scale error barely moves the band.
+    for (Eigen::Index i = 0; i < surf.points.cols(); ++i) {
+      const double h = gy_surface - surf.points(1, i);
+      if (h >= s_.band_low_m && h <= s_.band_high_m) {
+        surf_xz.emplace_back(surf.points(0, i), surf.points(2, i));
+        surf_w.push_back(surf.weights[i]);
+      }
+    }
+    std::vector<Hypothesis> hyps;
+    if (s_.global_search && surf_xz.size() >= 20 && cloud_xz.size() >= 20)
+      hyps = global_search(grid, cloud_xz, cloud_w, surf_xz, surf_w);
+    res.stages.push_back({"global_search", us_since(t0)});
+    if (hyps.empty() && !in.T_cam_cloud_init) return res;
+
+    // Refinement of each hypothesis, then of the best one.
+    t0 = Clock::now();
+    const solvers::PointIndex index(in.cloud.xyz_m);
+    NormalCache normals(index);
+    const auto coarse = even_subset(surf.points.cols(), s_.candidate_points);
+    // Initial height: the two grounds coincide (X = R Y + t with R about y, so t_y = ground_cam - ground_cloud).
+    const double ty0 = gy_surface - gy_cloud;
+    std::vector<geometry::Pose> starts;
+    if (in.T_cam_cloud_init) starts.push_back(*in.T_cam_cloud_init);
+    for (const auto& h : hyps) starts.push_back(hypothesis_pose(h, ty0));
+    std::vector<IcpResult> refined;
+    for (const auto& T : starts) refined.push_back(refine(surf, coarse, index, normals, T, ScaleField::Zero(), s_.candidate_iterations, s_));
+    size_t best = 0;
+    for (size_t i = 1; i < refined.size(); ++i)
+      if (refined[i].fitness > refined[best].fitness) best = i;
+    const auto fine = even_subset(surf.points.cols(), s_.icp_points);
+    IcpResult final_fit =
+        refine(surf, fine, index, normals, refined[best].T_cam_cloud, refined[best].log_scale, s_.icp_iterations, s_);
+    if (s_.edge_iterations > 0) {
+      EdgeTerm edges(in, s_);
+      final_fit = refine(surf, fine, index, normals, final_fit.T_cam_cloud, final_fit.log_scale, s_.edge_iterations, s_, &edges);
+    }
+    res.stages.push_back({"refine", us_since(t0)});
+
+    // Ambiguity: the best other hypothesis that ended somewhere else.
+    double rival = 0;
+    for (size_t i = 0; i < refined.size(); ++i) {
+      if (i == best) continue;
+      const auto e = geometry::pose_error(refined[i].T_cam_cloud, final_fit.T_cam_cloud);
+      if (e.rte_m > 2.0 || e.rre_geodesic_deg > 5.0) rival = std::max(rival, refined[i].fitness);
+    }
+    res.T_cam_cloud = final_fit.T_cam_cloud;
+    res.fitness = final_fit.fitness;
+    res.iterations = final_fit.iterations;
+    res.confident = final_fit.fitness >= s_.min_fitness && rival < s_.ambiguity_ratio * refined[best].fitness;
+    return res;
+  }
+
+  std::vector<Hypothesis> global_search(const BevGrid& grid, const std::vector<Eigen::Vector2f>& cloud_xz,
+                                        const std::vector<float>& cloud_w, const std::vector<Eigen::Vector2f>& surf_xz,
+                                        const std::vector<float>& surf_w) const {
+    const cv::Mat map = grid.raster(cloud_xz, cloud_w, s_.bev_blur_cells);
+    cv::Mat map_f;
+    cv::dft(map, map_f, 0);
+    const int n = grid.size();
+    const int window = static_cast<int>(std::ceil(s_.search_radius_m / grid.cell()));
+    const int bins = static_cast<int>(std::lround(360.0 / s_.yaw_step_deg));
+    std::vector<Hypothesis> per_bin, per_bin_second;
+    std::vector<Eigen::Vector2f> rotated(surf_xz.size());
+    cv::Mat tmpl_f, prod, corr;
+    for (int b = 0; b < bins; ++b) {
+      const double yaw = -M_PI + (b + 0.5) * 2 * M_PI / bins;
+      const float c = static_cast<float>(std::cos(yaw)), sn = static_cast<float>(std::sin(yaw));
+      // R^T X for R = R_y(yaw): x' = c x - s z, z' = s x + c z.
+      for (size_t i = 0; i < surf_xz.size(); ++i)
+        rotated[i] = {c * surf_xz[i].x() - sn * surf_xz[i].y(), sn * surf_xz[i].x() + c * surf_xz[i].y()};
+      const cv::Mat tmpl = grid.raster(rotated, surf_w, s_.bev_blur_cells);
+      cv::dft(tmpl, tmpl_f, 0);
+      cv::mulSpectrums(map_f, tmpl_f, prod, 0, true);
+      cv::idft(prod, corr, cv::DFT_REAL_OUTPUT | cv::DFT_SCALE);
+      // corr(u) = sum_c map(c + u) tmpl(c): u is the camera's cell offset in the cloud frame (wrapped).
+      // The two strongest translations (at least 4 m apart: repetitive streets have several).
+      Hypothesis first, second;
+      first.score = second.score = -1;
+      first.yaw = second.yaw = yaw;
+      for (int dr = -window; dr <= window; ++dr)
+        for (int dc = -window; dc <= window; ++dc) {
+          if (dr * dr + dc * dc > window * window) continue;
+          const float v = corr.at<float>((dr + n) % n, (dc + n) % n);
+          const Eigen::Vector2d u(dc * grid.cell(), dr * grid.cell());
+          if (v > first.score) {
+            if ((u - first.u).norm() >= 4.0) second = first;
+            first.score = v;
+            first.u = u;
+          } else if (v > second.score && (u - first.u).norm() >= 4.0) {
+            second.score = v;
+            second.u = u;
+          }
+        }
+      per_bin.push_back(first);
+      per_bin_second.push_back(second);
+    }
+    // Non-maximum suppression over heading, then the strongest hypotheses.
+    std::vector<Hypothesis> peaks;
+    for (int b = 0; b < bins; ++b) {
+      bool is_max = true;
+      for (int k = -2; k <= 2 && is_max; ++k)
+        if (k != 0 && per_bin[static_cast<size_t>((b + k + bins) % bins)].score > per_bin[static_cast<size_t>(b)].score) is_max = false;
+      if (is_max) {
+        peaks.push_back(per_bin[static_cast<size_t>(b)]);
+        if (per_bin_second[static_cast<size_t>(b)].score > 0) peaks.push_back(per_bin_second[static_cast<size_t>(b)]);
+      }
+    }
+    std::sort(peaks.begin(), peaks.end(), [](const auto& a, const auto& b) { return a.score > b.score; });
+    if (static_cast<int>(peaks.size()) > s_.candidates) peaks.resize(static_cast<size_t>(s_.candidates));
+    return peaks;
+  }
+
+  GeometricSettings s_;
+};
+
+}  // namespace
+
+std::unique_ptr<Engine> make_geometric_engine(const GeometricSettings& settings) {
+  return std::make_unique<GeometricEngine>(settings);
+}
+
+}  // namespace i2p::engines

@@ -1,0 +1,29 @@
+// Nearest-neighbour index over a 3 x N float point set (nanoflann k-d tree). The points must outlive the index.
+#pragma once
+
+#include <Eigen/Core>
+#include <memory>
+#include <vector>
+
+namespace i2p::solvers {
+
+class PointIndex {
+ public:
+  explicit PointIndex(const Eigen::Matrix3Xf& points);
+  ~PointIndex();
+  PointIndex(const PointIndex&) = delete;
+  PointIndex& operator=(const PointIndex&) = delete;
+
+  // Index of the nearest point and its squared distance (m^2); index -1 when the set is empty.
+  std::pair<int, float> nearest(const Eigen::Vector3f& query) const;
+  // Indices of the k nearest points (fewer when the set is smaller), nearest first.
+  std::vector<int> nearest_k(const Eigen::Vector3f& query, int k) const;
+  const Eigen::Matrix3Xf& points() const { return points_; }
+
+ private:
+  struct Impl;
+  const Eigen::Matrix3Xf& points_;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace i2p::solvers

@@ -1,0 +1,45 @@
+#include "i2p/solvers/point_index.hpp"
+
+#include <nanoflann.hpp>
+
+namespace i2p::solvers {
+
+namespace {
+struct CloudAdaptor {
+  const Eigen::Matrix3Xf& pts;
+  size_t kdtree_get_point_count() const { return static_cast<size_t>(pts.cols()); }
+  float kdtree_get_pt(size_t i, size_t dim) const { return pts(static_cast<Eigen::Index>(dim), static_cast<Eigen::Index>(i)); }
+  template <class BBox>
+  bool kdtree_get_bbox(BBox&) const { return false; }
+};
+using Tree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, CloudAdaptor>, CloudAdaptor, 3, int>;
+}  // namespace
+
+struct PointIndex::Impl {
+  explicit Impl(const Eigen::Matrix3Xf& p) : adaptor{p}, tree(3, adaptor, nanoflann::KDTreeSingleIndexAdaptorParams(12)) {
+    tree.buildIndex();
+  }
+  CloudAdaptor adaptor;
+  Tree tree;
+};
+
+PointIndex::PointIndex(const Eigen::Matrix3Xf& points) : points_(points), impl_(std::make_unique<Impl>(points)) {}
+PointIndex::~PointIndex() = default;
+
+std::pair<int, float> PointIndex::nearest(const Eigen::Vector3f& q) const {
+  if (points_.cols() == 0) return {-1, 0.0f};
+  int idx = -1;
+  float d2 = 0;
+  impl_->tree.knnSearch(q.data(), 1, &idx, &d2);
+  return {idx, d2};
+}
+
+std::vector<int> PointIndex::nearest_k(const Eigen::Vector3f& q, int k) const {
+  std::vector<int> idx(static_cast<size_t>(k));
+  std::vector<float> d2(static_cast<size_t>(k));
+  const size_t found = impl_->tree.knnSearch(q.data(), static_cast<size_t>(k), idx.data(), d2.data());
+  idx.resize(found);
+  return idx;
+}
+
+}  // namespace i2p::solvers
