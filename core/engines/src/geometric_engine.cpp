@@ -78,7 +78,7 @@ double ground_y(const Eigen::Matrix3Xf& pts) {
 class BevGrid {
  public:
   BevGrid(int size, double cell) : size_(size), cell_(cell) {}
-  cv::Mat raster(const std::vector<Eigen::Vector2f>& xz, const std::vector<float>& w, double blur) const {
+  cv::Mat raster(const std::vector<Eigen::Vector2f>& xz, const std::vector<float>& w, double blur, double highpass) const {
     cv::Mat m = cv::Mat::zeros(size_, size_, CV_32F);
     for (size_t i = 0; i < xz.size(); ++i) {
       const int c = static_cast<int>(std::floor(xz[i].x() / cell_)) + size_ / 2;
@@ -89,6 +89,11 @@ class BevGrid {
     cv::exp(m * (-1.0 / 3.0), occ);
     occ = 1.0 - occ;
     if (blur > 0) cv::GaussianBlur(occ, occ, cv::Size(0, 0), blur);
+    if (highpass > 0) {  // band-pass: where structure is, relative to its surroundings (dense vegetation saturates)
+      cv::Mat low;
+      cv::GaussianBlur(occ, low, cv::Size(0, 0), highpass);
+      occ -= low;
+    }
     return occ;
   }
   int size() const { return size_; }
@@ -288,7 +293,7 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, c
       const double sigma = std::sqrt(along * along + kSigma0 * kSigma0);
       const double z = std::abs(r) / sigma;
       if (z > kGateSigma) continue;
-      const double w = surf.weights[k] / (sigma * sigma) * (z < kHuber ? 1.0 : kHuber / z);
+      const double w = s.surface_weight * surf.weights[k] / (sigma * sigma) * (z < kHuber ? 1.0 : kHuber / z);
       Eigen::Matrix<double, kParams, 1> J;
       J << n.cross(a), -n, -n.dot(a) * phi;
       H += w * J * J.transpose();
@@ -301,6 +306,9 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, c
     }
     res.iterations = it + 1;
     if (used < 20) break;
+    if (!(s.surface_weight > 0)) {  // edges alone cannot see the prior's scale
+      H(6, 6) += 1;
+    }
     // Unused scale terms are fixed; the smooth ones are kept small by a Gaussian prior (sigma 0.05 in log k).
     for (int m = 0; m < kScaleTerms; ++m) {
       const int i = 6 + m;
@@ -415,6 +423,8 @@ class GeometricEngine final : public Engine {
     t0 = Clock::now();
     const solvers::PointIndex index(in.cloud.xyz_m);
     NormalCache normals(index);
+    res.stages.push_back({"index", us_since(t0)});
+    t0 = Clock::now();
     const auto coarse = even_subset(surf.points.cols(), s_.candidate_points);
     // Initial height: the two grounds coincide (X = R Y + t with R about y, so t_y = ground_cam - ground_cloud).
     const double ty0 = gy_surface - gy_cloud;
@@ -427,13 +437,17 @@ class GeometricEngine final : public Engine {
     for (size_t i = 1; i < refined.size(); ++i)
       if (refined[i].fitness > refined[best].fitness) best = i;
     const auto fine = even_subset(surf.points.cols(), s_.icp_points);
+    res.stages.push_back({"candidates", us_since(t0)});
+    t0 = Clock::now();
     IcpResult final_fit =
         refine(surf, fine, index, normals, refined[best].T_cam_cloud, refined[best].log_scale, s_.icp_iterations, s_);
+    res.stages.push_back({"refine", us_since(t0)});
     if (s_.edge_iterations > 0) {
+      t0 = Clock::now();
       EdgeTerm edges(in, s_);
       final_fit = refine(surf, fine, index, normals, final_fit.T_cam_cloud, final_fit.log_scale, s_.edge_iterations, s_, &edges);
+      res.stages.push_back({"edge_refine", us_since(t0)});
     }
-    res.stages.push_back({"refine", us_since(t0)});
 
     // Ambiguity: the best other hypothesis that ended somewhere else.
     double rival = 0;
@@ -452,7 +466,7 @@ class GeometricEngine final : public Engine {
   std::vector<Hypothesis> global_search(const BevGrid& grid, const std::vector<Eigen::Vector2f>& cloud_xz,
                                         const std::vector<float>& cloud_w, const std::vector<Eigen::Vector2f>& surf_xz,
                                         const std::vector<float>& surf_w) const {
-    const cv::Mat map = grid.raster(cloud_xz, cloud_w, s_.bev_blur_cells);
+    const cv::Mat map = grid.raster(cloud_xz, cloud_w, s_.bev_blur_cells, s_.bev_highpass_cells);
     cv::Mat map_f;
     cv::dft(map, map_f, 0);
     const int n = grid.size();
@@ -467,7 +481,7 @@ class GeometricEngine final : public Engine {
       // R^T X for R = R_y(yaw): x' = c x - s z, z' = s x + c z.
       for (size_t i = 0; i < surf_xz.size(); ++i)
         rotated[i] = {c * surf_xz[i].x() - sn * surf_xz[i].y(), sn * surf_xz[i].x() + c * surf_xz[i].y()};
-      const cv::Mat tmpl = grid.raster(rotated, surf_w, s_.bev_blur_cells);
+      const cv::Mat tmpl = grid.raster(rotated, surf_w, s_.bev_blur_cells, 0.0);
       cv::dft(tmpl, tmpl_f, 0);
       cv::mulSpectrums(map_f, tmpl_f, prod, 0, true);
       cv::idft(prod, corr, cv::DFT_REAL_OUTPUT | cv::DFT_SCALE);

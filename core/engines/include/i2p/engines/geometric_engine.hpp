@@ -27,11 +27,12 @@ struct GeometricSettings {
   double search_radius_m = 15.0;  // |translation| on the ground plane; the KITTI protocol's +-10 m needs 14.1
   double band_low_m = 0.3, band_high_m = 3.0;
   double bev_blur_cells = 1.0;
+  double bev_highpass_cells = 2.5;  // the map minus its blur at this scale (0: off)
   int candidates = 8;             // hypotheses refined after the global search
   bool global_search = true;      // false: refine only the input's initial guess (T_cam_cloud_init)
   // Refinement: similarity ICP (Umeyama steps) from surface points to their nearest LiDAR points, Huber-weighted
   // and confidence-weighted, with the correspondence gate shrinking from icp_gate_start_m to icp_gate_end_m.
-  int candidate_iterations = 6, candidate_points = 800;
+  int candidate_iterations = 4, candidate_points = 500;
   int icp_iterations = 15, icp_points = 2500;
   double icp_gate_start_m = 2.0, icp_gate_end_m = 0.4, huber_m = 0.2;
   bool estimate_scale = true;
@@ -44,11 +45,12 @@ struct GeometricSettings {
   double edge_log_gradient = 0.05;
   float edge_truncate_px = 12.0f;
   double edge_sigma_px = 1.5, edge_huber_px = 3.0, edge_weight = 1.0;
+  double surface_weight = 1.0;  // weight of the point-to-plane term against the edge term
   double min_scale = 0.8, max_scale = 1.25;
   // Diagnostics: fitness = share of surface points within inlier_m of the cloud after refinement. A result is
   // confident when fitness >= min_fitness and no distinct hypothesis comes within ambiguity_ratio of it.
   double inlier_m = 0.4;
-  double min_fitness = 0.35;
+  double min_fitness = 0.42;
   double ambiguity_ratio = 0.9;
 };
 
