@@ -1,0 +1,146 @@
+// The geometric engine on synthetic scenes: recovered poses from chosen perturbations (headings near +-180 deg,
+// translations at the protocol's limits), degenerate inputs, determinism.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <map>
+
+#include "i2p/data/random.hpp"
+#include "i2p/engines/geometric_engine.hpp"
+#include "i2p/geometry/metrics.hpp"
+#include "i2p/synth/generator.hpp"
+
+using namespace i2p;
+using geometry::Pose;
+
+namespace {
+
+struct Fixture {
+  data::ProtocolFrame frame;
+  data::Sample base;  // one protocol sample of the frame; its cloud is re-perturbed below
+};
+
+const Fixture& scene(std::uint64_t index) {
+  static std::map<std::uint64_t, Fixture> cache;
+  auto it = cache.find(index);
+  if (it != cache.end()) return it->second;
+  auto f = synth::make_synthetic_frame(data::derive_seed(3, {index}));
+  const data::PointCloud cam{f.T_cam_velo.apply(f.cloud_velo.xyz_m), f.cloud_velo.intensity};
+  Fixture fx;
+  fx.frame = data::make_protocol_frame("s", f.image, f.camera, f.prior.prior, cam, data::ProtocolSettings::kitti());
+  auto s = data::make_sample(fx.frame, data::ProtocolSettings::kitti(), data::CropMode::kCentre, index);
+  EXPECT_TRUE(s.ok());
+  fx.base = std::move(*s);
+  return cache.emplace(index, std::move(fx)).first->second;
+}
+
+// The sample's input with its cloud perturbed by P (yaw about y, then a ground-plane translation).
+data::Sample perturbed(const Fixture& fx, double yaw_deg, double tx, double tz) {
+  data::Sample s = fx.base;
+  const Pose P = Pose::from_yaw_y(yaw_deg * M_PI / 180.0, {tx, 0, tz});
+  const Eigen::Matrix3Xf cloud_cam = fx.base.T_cam_cloud_gt.apply(fx.base.input.cloud.xyz_m);
+  s.input.cloud.xyz_m = P.apply(cloud_cam);
+  s.T_cam_cloud_gt = P.inverse();
+  return s;
+}
+
+engines::RegistrationResult run(const engines::Engine& e, const data::RegistrationInput& in) {
+  const data::RegistrationInput* p = &in;
+  auto r = e.register_batch({&p, 1});
+  EXPECT_EQ(r.size(), 1u);
+  return r[0];
+}
+
+}  // namespace
+
+// A global method cannot be trapped by the perturbation: the same scene under different perturbations (any
+// heading, translations at the protocol's limits) must give the same camera pose. D = T_pred * T_gt^-1 is the
+// error expressed in the camera frame, independent of the cloud's frame.
+TEST(GeometricEngine, ResultDoesNotDependOnThePerturbation) {
+  const auto engine = engines::make_geometric_engine();
+  const double cases[][3] = {{179.5, 10, 10}, {-179.5, -10, 10}, {90, 10, -10}, {-45, -7, -7}, {0.5, 0, 0}, {135, 3, -9}};
+  int ok = 0, n = 0;
+  double rte_sum = 0;
+  for (std::uint64_t sc = 0; sc < 3; ++sc) {
+    std::vector<Pose> errors_cam;
+    std::vector<bool> succeeded;
+    for (const auto& c : cases) {
+      const auto s = perturbed(scene(sc), c[0], c[1], c[2]);
+      const auto r = run(*engine, s.input);
+      ASSERT_TRUE(r.status.ok()) << r.status.error().message;
+      EXPECT_FALSE(r.stages.empty());
+      EXPECT_GT(r.iterations, 0);
+      const auto e = geometry::pose_error(r.T_cam_cloud, s.T_cam_cloud_gt);
+      errors_cam.push_back(r.T_cam_cloud * s.T_cam_cloud_gt.inverse());
+      succeeded.push_back(e.success);
+      ++n;
+      if (e.success) {
+        ++ok;
+        rte_sum += e.rte_m;
+      }
+    }
+    // Where it succeeds, it lands in the same place whatever the perturbation (failures may land anywhere).
+    const auto first = std::find(succeeded.begin(), succeeded.end(), true) - succeeded.begin();
+    for (size_t k = static_cast<size_t>(first) + 1; k < errors_cam.size(); ++k) {
+      if (!succeeded[k]) continue;
+      const auto d = geometry::pose_error(errors_cam[k], errors_cam[static_cast<size_t>(first)]);
+      EXPECT_LT(d.rte_m, 0.5) << "scene " << sc << ", case " << k << " vs case " << first;
+      EXPECT_LT(d.rre_geodesic_deg, 1.0) << "scene " << sc << ", case " << k << " vs case " << first;
+    }
+  }
+  // Scene 0 is a hard one (every perturbation ends about 3.5 m off, with a low fitness); the other two succeed.
+  EXPECT_GE(ok, 12) << ok << " of " << n;
+  EXPECT_LT(rte_sum / std::max(ok, 1), 1.0);
+}
+
+TEST(GeometricEngine, DegenerateInputIsNotConfidentAndNeverThrows) {
+  const auto engine = engines::make_geometric_engine();
+  const auto& fx = scene(0);
+  data::RegistrationInput empty = fx.base.input;
+  empty.cloud.xyz_m.resize(3, 0);
+  empty.cloud.intensity.resize(0);
+  data::RegistrationInput tiny = fx.base.input;
+  tiny.cloud.xyz_m = fx.base.input.cloud.xyz_m.leftCols(10);
+  tiny.cloud.intensity.resize(0);
+  data::RegistrationInput no_valid_prior = fx.base.input;
+  std::fill(no_valid_prior.prior.confidence.values.begin(), no_valid_prior.prior.confidence.values.end(), 0.0f);
+  data::RegistrationInput behind = fx.base.input;  // every point 5 m behind the camera, nothing in view
+  behind.cloud.xyz_m = Eigen::Matrix3Xf::Random(3, 5000);
+  behind.cloud.xyz_m.row(2).array() = behind.cloud.xyz_m.row(2).array() * 0.5f - 5.0f;
+  behind.cloud.intensity.resize(0);
+  data::RegistrationInput no_prior = fx.base.input;
+  no_prior.prior = {};
+  for (const auto* in : {&empty, &tiny, &no_valid_prior, &behind, &no_prior}) {
+    engines::RegistrationResult r;
+    EXPECT_NO_THROW(r = run(*engine, *in));
+    EXPECT_FALSE(r.confident);
+    EXPECT_TRUE(r.T_cam_cloud.matrix().allFinite());
+  }
+  EXPECT_FALSE(run(*engine, no_prior).status.ok());  // the engine needs a prior: said, not guessed
+}
+
+TEST(GeometricEngine, DeterministicAndBatchOrderIndependent) {
+  const auto engine = engines::make_geometric_engine();
+  const auto a = perturbed(scene(1), 60, 4, -3), b = perturbed(scene(2), -120, -6, 2);
+  const auto ra = run(*engine, a.input), ra2 = run(*engine, a.input);
+  EXPECT_TRUE(ra.T_cam_cloud.is_approx(ra2.T_cam_cloud, 0.0));
+  const data::RegistrationInput* batch[] = {&b.input, &a.input};
+  const auto rb = engine->register_batch(batch);
+  ASSERT_EQ(rb.size(), 2u);
+  EXPECT_TRUE(rb[1].T_cam_cloud.is_approx(ra.T_cam_cloud, 0.0));
+}
+
+TEST(GeometricEngine, InitialGuessAloneIsRefined) {
+  engines::GeometricSettings s;
+  s.global_search = false;
+  const auto engine = engines::make_geometric_engine(s);
+  auto smp = perturbed(scene(1), 30, 2, 2);
+  // Start 0.8 m and 2 deg off the truth.
+  smp.input.T_cam_cloud_init = Pose::from_yaw_y(2.0 * M_PI / 180, {0.5, 0, 0.6}) * smp.T_cam_cloud_gt;
+  const auto r = run(*engine, smp.input);
+  const auto e = geometry::pose_error(r.T_cam_cloud, smp.T_cam_cloud_gt);
+  EXPECT_LT(e.rte_m, 0.8);
+  EXPECT_LT(e.rre_geodesic_deg, 1.5);
+}
