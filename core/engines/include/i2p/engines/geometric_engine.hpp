@@ -33,7 +33,7 @@ struct GeometricSettings {
   // Refinement: similarity ICP (Umeyama steps) from surface points to their nearest LiDAR points, Huber-weighted
   // and confidence-weighted, with the correspondence gate shrinking from icp_gate_start_m to icp_gate_end_m.
   int candidate_iterations = 4, candidate_points = 500;
-  int icp_iterations = 15, icp_points = 2500;
+  int icp_iterations = 15, icp_points = 2000;
   double icp_gate_start_m = 2.0, icp_gate_end_m = 0.4, huber_m = 0.2;
   bool estimate_scale = true;
   // A smooth scale field over the image (quadratic in the ray) instead of one number. Off: measured worse
@@ -41,7 +41,7 @@ struct GeometricSettings {
   bool smooth_scale = false;
   // Projective edge refinement: after the ICP, edge_iterations joint steps that add the distance (px) from the
   // cloud's projected occluding edges to the prior's depth edges (|grad log D| >= edge_log_gradient per px).
-  int edge_iterations = 8;
+  int edge_iterations = 6;
   double edge_log_gradient = 0.05;
   float edge_truncate_px = 12.0f;
   double edge_sigma_px = 1.5, edge_huber_px = 3.0, edge_weight = 1.0;
