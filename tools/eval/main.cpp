@@ -29,7 +29,7 @@ int fail(const i2p::Error& e) {
 
 int main(int argc, char** argv) {
   CLI::App app{"Evaluate a registration engine on the image-to-point-cloud protocol (paper's table row)"};
-  std::string engine_name = "identity", checkpoint, data = "kitti", root, frames, sequences, prior = "simulated";
+  std::string engine_name = "geometric", checkpoint, data = "kitti", root, frames, sequences, prior = "simulated";
   std::string prior_level = "default", confidence_kind = "uncertainty", json_path, csv_path, crop = "centre";
   std::uint64_t seed = 0;
   int count = 0, perturbations = 1, threads = 1, batch = 1;
