@@ -32,6 +32,9 @@ find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs)
 find_package(CLI11 CONFIG REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(spdlog REQUIRED)
+# PCL's config pulls in VTK, whose VTK::mpi target needs MPI::MPI_C: find MPI (C) first.
+find_package(MPI COMPONENTS C)
+find_package(PCL 1.13 REQUIRED COMPONENTS common kdtree search filters features registration)
 
 # Where the tests and the demo look for the shared KITTI frames (overridable; tests skip when absent).
 set(I2P_KITTI_ROOT "${CMAKE_SOURCE_DIR}/../shared/data/kitti" CACHE PATH "Folder holding KITTI's training/")

@@ -4,7 +4,7 @@
 #   data      KITTI, depth priors, simulated priors, protocol         -> geometry (+ OpenCV inside .cpp files)
 #   synth     procedural street scenes, camera renderer, LiDAR simulator -> data (no OpenCV)
 #   solvers   nearest neighbours (nanoflann), similarity alignment     -> geometry
-#   engines   the registration engine interface and implementations  -> data, solvers (+ OpenCV inside)
+#   engines   the registration engine interface and implementations  -> data, solvers (+ OpenCV, PCL inside)
 #   eval      the evaluation harness behind i2p-eval                  -> engines, synth
 # The model layer arrives with the DPA-I2P network.
 
@@ -44,10 +44,14 @@ i2p_target_warnings(i2p_solvers)
 
 add_library(i2p_engines
   engines/src/reference_engines.cpp
-  engines/src/geometric_engine.cpp)
+  engines/src/surface_lifting.cpp
+  engines/src/geometric_engine.cpp
+  engines/src/pcl_fpfh_engine.cpp)
 add_library(i2p::engines ALIAS i2p_engines)
 target_include_directories(i2p_engines PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/engines/include)
-target_link_libraries(i2p_engines PUBLIC i2p::data PRIVATE i2p::solvers ${OpenCV_LIBS})
+target_link_libraries(i2p_engines PUBLIC i2p::data PRIVATE i2p::solvers ${OpenCV_LIBS} ${PCL_LIBRARIES})
+target_include_directories(i2p_engines SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
+target_compile_definitions(i2p_engines PRIVATE ${PCL_DEFINITIONS})
 i2p_target_warnings(i2p_engines)
 
 # Synthetic driving scenes (no OpenCV): scene, camera renderer, LiDAR simulator, KITTI-like frames.
@@ -69,3 +73,5 @@ add_library(i2p::eval ALIAS i2p_eval)
 target_include_directories(i2p_eval PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/eval/include)
 target_link_libraries(i2p_eval PUBLIC i2p::engines PRIVATE i2p::synth nlohmann_json::nlohmann_json Threads::Threads)
 i2p_target_warnings(i2p_eval)
+# GCC 12 reports false -Warray-bounds positives inside Eigen's SSE loads as PCL instantiates them.
+set_source_files_properties(engines/src/pcl_fpfh_engine.cpp PROPERTIES COMPILE_OPTIONS "-Wno-array-bounds")

@@ -144,3 +144,30 @@ TEST(GeometricEngine, InitialGuessAloneIsRefined) {
   EXPECT_LT(e.rte_m, 0.8);
   EXPECT_LT(e.rre_geodesic_deg, 1.5);
 }
+
+// The PCL baseline works when the lifted surface is exact (scene and sample as `i = 0` of the same recipe:
+// measured RTE 0.05 m), which shows its frames and transform direction are right; on the simulated prior it
+// mostly fails (see README).
+TEST(PclFpfhEngine, RecoversThePoseFromExactDepth) {
+  auto engine = engines::make_engine("pcl-fpfh", {});
+  ASSERT_TRUE(engine.ok());
+  auto f = synth::make_synthetic_frame(data::derive_seed(7, {0}));
+  data::DepthPrior exact;
+  exact.depth_m = f.depth_gt_m;
+  exact.confidence = data::GridF(f.depth_gt_m.width, f.depth_gt_m.height, 1.0f);
+  for (size_t k = 0; k < exact.depth_m.size(); ++k)
+    if (exact.depth_m.values[k] <= 0) exact.confidence.values[k] = 0;
+  const data::PointCloud cam{f.T_cam_velo.apply(f.cloud_velo.xyz_m), f.cloud_velo.intensity};
+  const auto frame = data::make_protocol_frame("x", f.image, f.camera, exact, cam, data::ProtocolSettings::kitti());
+  auto s = data::make_sample(frame, data::ProtocolSettings::kitti(), data::CropMode::kCentre, 0);
+  ASSERT_TRUE(s.ok());
+  const auto r = run(**engine, s->input);
+  ASSERT_TRUE(r.status.ok()) << r.status.error().message;
+  const auto e = geometry::pose_error(r.T_cam_cloud, s->T_cam_cloud_gt);
+  EXPECT_LT(e.rte_m, 0.5);
+  EXPECT_LT(e.rre_deg, 1.5);
+  EXPECT_GE(r.stages.size(), 3u);
+  data::RegistrationInput no_prior = s->input;
+  no_prior.prior = {};
+  EXPECT_FALSE(run(**engine, no_prior).status.ok());
+}

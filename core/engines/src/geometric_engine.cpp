@@ -1,4 +1,5 @@
 #include "i2p/engines/geometric_engine.hpp"
+#include "i2p/engines/surface_lifting.hpp"
 
 #include <algorithm>
 #include <chrono>
@@ -32,46 +33,16 @@ inline ScaleField scale_basis(const Eigen::Vector3d& x) {
   return phi;
 }
 
-// Surface points in the camera frame with their weights (the prior's confidence C-bar).
+// Lifted surface points with their weights and a structure mask.
 struct Surface {
   Eigen::Matrix3Xf points;
   Eigen::VectorXf weights;
   std::vector<char> structure;  // above the ground by band_low_m or more (set after the ground is known)
 };
 
-// RMDE's surface points (Sec. III-B): p = D(u, v) * [r_x, r_y, 1] for reliable pixels.
 Surface lift(const data::RegistrationInput& in, const GeometricSettings& s) {
-  Surface out;
-  const auto& prior = in.prior;
-  std::vector<Eigen::Vector3f> pts;
-  std::vector<float> w;
-  for (int r = s.lift_stride_px / 2; r < prior.height(); r += s.lift_stride_px)
-    for (int c = s.lift_stride_px / 2; c < prior.width(); c += s.lift_stride_px) {
-      const float d = prior.depth_m.at(c, r), conf = prior.confidence.at(c, r);
-      if (!(d >= s.min_depth_m && d <= s.max_depth_m) || conf < s.min_confidence) continue;
-      pts.push_back((in.camera.ray_unnormalised({c, r}) * d).cast<float>());
-      w.push_back(conf);
-    }
-  out.points.resize(3, static_cast<Eigen::Index>(pts.size()));
-  out.weights.resize(static_cast<Eigen::Index>(pts.size()));
-  for (size_t i = 0; i < pts.size(); ++i) {
-    out.points.col(static_cast<Eigen::Index>(i)) = pts[i];
-    out.weights[static_cast<Eigen::Index>(i)] = w[i];
-  }
-  return out;
-}
-
-// The ground's camera-frame y (the camera's y axis points down): the mode of y over points below the camera.
-double ground_y(const Eigen::Matrix3Xf& pts) {
-  constexpr double kBin = 0.05, kMax = 4.0;
-  std::vector<int> hist(static_cast<size_t>(kMax / kBin), 0);
-  for (Eigen::Index i = 0; i < pts.cols(); ++i) {
-    const double y = pts(1, i);
-    if (y > 0.5 && y < kMax) ++hist[static_cast<size_t>(y / kBin)];
-  }
-  const auto best = std::max_element(hist.begin(), hist.end());
-  if (*best == 0) return 1.65;  // KITTI's camera height as a fallback
-  return (static_cast<double>(best - hist.begin()) + 0.5) * kBin;
+  LiftedSurface l = lift_surface(in, {s.lift_stride_px, s.min_confidence, s.min_depth_m, s.max_depth_m});
+  return {std::move(l.points), std::move(l.weights), {}};
 }
 
 // Bird's-eye-view raster of the (x, z) positions of structure points: occupancy 1 - exp(-count / 3), blurred.
@@ -391,7 +362,7 @@ class GeometricEngine final : public Engine {
 
     // Global search over heading and ground-plane translation (bird's-eye-view correlation by FFT).
     t0 = Clock::now();
-    const double gy_surface = ground_y(surf.points), gy_cloud = ground_y(in.cloud.xyz_m);
+    const double gy_surface = ground_height_y(surf.points), gy_cloud = ground_height_y(in.cloud.xyz_m);
     surf.structure.resize(static_cast<size_t>(surf.points.cols()));
     for (Eigen::Index i = 0; i < surf.points.cols(); ++i)
       surf.structure[static_cast<size_t>(i)] = gy_surface - surf.points(1, i) >= s_.band_low_m;

@@ -3,6 +3,7 @@
 
 #include "i2p/engines/engine.hpp"
 #include "i2p/engines/geometric_engine.hpp"
+#include "i2p/engines/pcl_fpfh_engine.hpp"
 
 namespace i2p::engines {
 
@@ -42,10 +43,11 @@ class OracleEngine final : public Engine {
 
 }  // namespace
 
-std::vector<std::string> engine_names() { return {"geometric", "identity", "oracle"}; }
+std::vector<std::string> engine_names() { return {"geometric", "pcl-fpfh", "identity", "oracle"}; }
 
 Result<std::unique_ptr<Engine>> make_engine(const std::string& name, const EngineOptions& options) {
   if (name == "geometric") return make_geometric_engine();
+  if (name == "pcl-fpfh") return make_pcl_fpfh_engine();
   if (name == "identity") return std::unique_ptr<Engine>(std::make_unique<IdentityEngine>());
   if (name == "oracle") {
     if (!options.ground_truth)
