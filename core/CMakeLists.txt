@@ -3,7 +3,7 @@
 #   geometry  poses, pinhole camera, projection, rays, metrics        -> Eigen only
 #   data      KITTI, depth priors, simulated priors, protocol         -> geometry (+ OpenCV inside .cpp files)
 #   synth     procedural street scenes, camera renderer, LiDAR simulator -> data (no OpenCV)
-#   solvers   nearest neighbours (nanoflann), similarity alignment     -> geometry
+#   solvers   nearest neighbours (nanoflann k-d tree)                 -> geometry
 #   engines   the registration engine interface and implementations  -> data, solvers (+ OpenCV, PCL inside)
 #   eval      the evaluation harness behind i2p-eval                  -> engines, synth
 # The model layer arrives with the DPA-I2P network.
@@ -35,8 +35,7 @@ target_link_libraries(i2p_data PUBLIC i2p::geometry PRIVATE ${OpenCV_LIBS})
 i2p_target_warnings(i2p_data)
 
 add_library(i2p_solvers
-  solvers/src/point_index.cpp
-  solvers/src/similarity.cpp)
+  solvers/src/point_index.cpp)
 add_library(i2p::solvers ALIAS i2p_solvers)
 target_include_directories(i2p_solvers PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/solvers/include)
 target_link_libraries(i2p_solvers PUBLIC i2p::geometry)

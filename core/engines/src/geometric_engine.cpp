@@ -10,7 +10,6 @@
 
 #include "i2p/geometry/metrics.hpp"
 #include "i2p/solvers/point_index.hpp"
-#include "i2p/solvers/similarity.hpp"
 
 namespace i2p::engines {
 
@@ -238,7 +237,6 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, c
                  NormalCache& normals, const geometry::Pose& T0, const ScaleField& log_scale0, int iterations,
                  const GeometricSettings& s, EdgeTerm* edges = nullptr) {
   IcpResult res{T0, log_scale0, 0, 0};
-  constexpr double kSigmaRel = 0.06, kSigma0 = 0.05, kHuber = 1.5, kGateSigma = 4.0;
   const int scale_terms = s.estimate_scale ? (s.smooth_scale ? kScaleTerms : 1) : 0;
   for (int it = 0; it < iterations; ++it) {
     const double frac = iterations > 1 ? static_cast<double>(it) / (iterations - 1) : 1.0;
@@ -260,11 +258,11 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, c
       const Eigen::Vector3d n = R * normals.normal(j).cast<double>();
       const Eigen::Vector3d p = res.T_cam_cloud * cloud.points().col(j).cast<double>();
       const double r = n.dot(a - p);
-      const double along = kSigmaRel * a.norm() * n.dot(a.normalized());
-      const double sigma = std::sqrt(along * along + kSigma0 * kSigma0);
+      const double along = s.prior_sigma_rel * a.norm() * n.dot(a.normalized());
+      const double sigma = std::sqrt(along * along + s.prior_sigma0_m * s.prior_sigma0_m);
       const double z = std::abs(r) / sigma;
-      if (z > kGateSigma) continue;
-      const double w = s.surface_weight * surf.weights[k] / (sigma * sigma) * (z < kHuber ? 1.0 : kHuber / z);
+      if (z > s.gate_sigma) continue;
+      const double w = s.surface_weight * surf.weights[k] / (sigma * sigma) * (z < s.huber_sigma ? 1.0 : s.huber_sigma / z);
       Eigen::Matrix<double, kParams, 1> J;
       J << n.cross(a), -n, -n.dot(a) * phi;
       H += w * J * J.transpose();

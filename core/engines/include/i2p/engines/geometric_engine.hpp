@@ -1,7 +1,7 @@
 // The weights-free, depth-guided engine ("geometric"): the depth prior lifts the image to a surface in the
 // camera frame (the paper's RMDE surface points, Sec. III-B: p = D(u,v) [r_x, r_y, 1]), which is aligned to the
 // LiDAR cloud by a global bird's-eye-view search over heading and ground-plane translation, then a robust
-// similarity ICP that absorbs the prior's global scale error.
+// Gauss-Newton refinement that absorbs the prior's global scale error, then a projective edge term.
 //
 // Precondition (gravity alignment): the cloud's y axis is the camera's y axis (down), up to a small tilt, as in
 // the KITTI protocol and for any cloud levelled by an IMU; the heading and the ground-plane offset are free.
@@ -30,11 +30,14 @@ struct GeometricSettings {
   double bev_highpass_cells = 2.5;  // the map minus its blur at this scale (0: off)
   int candidates = 8;             // hypotheses refined after the global search
   bool global_search = true;      // false: refine only the input's initial guess (T_cam_cloud_init)
-  // Refinement: similarity ICP (Umeyama steps) from surface points to their nearest LiDAR points, Huber-weighted
-  // and confidence-weighted, with the correspondence gate shrinking from icp_gate_start_m to icp_gate_end_m.
+  // Refinement: Gauss-Newton on point-to-plane residuals from surface points to their nearest LiDAR points,
+  // confidence-weighted, with the prior's error model (sigma = prior_sigma_rel * depth along the pixel's ray, plus
+  // prior_sigma0_m), Huber at huber_sigma, residuals beyond gate_sigma dropped, and a metric correspondence gate
+  // shrinking from icp_gate_start_m to icp_gate_end_m (both scaled by depth / 10 m beyond 10 m).
   int candidate_iterations = 4, candidate_points = 500;
   int icp_iterations = 15, icp_points = 2000;
-  double icp_gate_start_m = 2.0, icp_gate_end_m = 0.4, huber_m = 0.2;
+  double icp_gate_start_m = 2.0, icp_gate_end_m = 0.4;
+  double prior_sigma_rel = 0.06, prior_sigma0_m = 0.05, huber_sigma = 1.5, gate_sigma = 4.0;
   bool estimate_scale = true;
   // A smooth scale field over the image (quadratic in the ray) instead of one number. Off: measured worse
   // (RTE 1.01 m against 0.76 m from the true pose, 20 synthetic samples), the field trades off against the pose.
