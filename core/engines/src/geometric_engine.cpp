@@ -324,34 +324,16 @@ std::vector<Eigen::Index> even_subset(Eigen::Index n, int count) {
   return idx;
 }
 
-class GeometricEngine final : public Engine {
+class GeometricEngine final : public SequentialEngine {
  public:
   explicit GeometricEngine(GeometricSettings s) : s_(s) {}
   std::string name() const override { return "geometric"; }
 
-  std::vector<RegistrationResult> register_batch(std::span<const data::RegistrationInput* const> batch) const override {
-    std::vector<RegistrationResult> out;
-    out.reserve(batch.size());
-    for (const auto* in : batch) {
-      try {
-        out.push_back(register_one(*in));
-      } catch (const std::exception& e) {
-        RegistrationResult r;
-        r.status = Error{ErrorCode::kInternal, std::string("geometric: ") + e.what()};
-        out.push_back(r);
-      }
-    }
-    return out;
-  }
-
  private:
-  RegistrationResult register_one(const data::RegistrationInput& in) const {
+  RegistrationResult register_one(const data::RegistrationInput& in) const override {
     RegistrationResult res;
     res.T_cam_cloud = in.T_cam_cloud_init.value_or(geometry::Pose{});
-    if (in.prior.empty() || in.prior.width() != in.image.width || in.prior.height() != in.image.height) {
-      res.status = invalid_argument("geometric: the engine needs a depth prior of the image's size");
-      return res;
-    }
+    if (res.status = require_prior(in, name()); !res.status.ok()) return res;
     if (in.cloud.size() < 100) return res;  // too little to register: not confident
     auto t0 = Clock::now();
     Surface surf = lift(in, s_);

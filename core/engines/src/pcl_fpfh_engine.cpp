@@ -58,32 +58,15 @@ pcl::PointCloud<pcl::FPFHSignature33>::Ptr features(const Cloud::Ptr& c, const P
   return f;
 }
 
-class PclFpfhEngine final : public Engine {
+class PclFpfhEngine final : public SequentialEngine {
  public:
   explicit PclFpfhEngine(PclFpfhSettings s) : s_(s) {}
   std::string name() const override { return "pcl-fpfh"; }
 
-  std::vector<RegistrationResult> register_batch(std::span<const data::RegistrationInput* const> batch) const override {
-    std::vector<RegistrationResult> out;
-    for (const auto* in : batch) {
-      try {
-        out.push_back(register_one(*in));
-      } catch (const std::exception& e) {
-        RegistrationResult r;
-        r.status = Error{ErrorCode::kInternal, std::string("pcl-fpfh: ") + e.what()};
-        out.push_back(r);
-      }
-    }
-    return out;
-  }
-
  private:
-  RegistrationResult register_one(const data::RegistrationInput& in) const {
+  RegistrationResult register_one(const data::RegistrationInput& in) const override {
     RegistrationResult res;
-    if (in.prior.empty() || in.prior.width() != in.image.width || in.prior.height() != in.image.height) {
-      res.status = invalid_argument("pcl-fpfh: the engine needs a depth prior of the image's size");
-      return res;
-    }
+    if (res.status = require_prior(in, name()); !res.status.ok()) return res;
     auto t0 = Clock::now();
     const LiftedSurface surf = lift_surface(in, s_.lift);
     const Cloud::Ptr src = voxelise(to_pcl(surf.points, 1e9, s_.min_height_m), s_.voxel_m);  // camera frame

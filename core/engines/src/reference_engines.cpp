@@ -43,6 +43,30 @@ class OracleEngine final : public Engine {
 
 }  // namespace
 
+std::vector<RegistrationResult> SequentialEngine::register_batch(std::span<const data::RegistrationInput* const> batch) const {
+  std::vector<RegistrationResult> out;
+  out.reserve(batch.size());
+  for (const auto* in : batch) {
+    try {
+      out.push_back(register_one(*in));
+    } catch (const std::exception& e) {
+      RegistrationResult r;
+      r.status = Error{ErrorCode::kInternal, name() + ": " + e.what()};
+      out.push_back(r);
+    }
+  }
+  return out;
+}
+
+Status require_prior(const data::RegistrationInput& in, const std::string& engine) {
+  if (in.prior.empty()) return invalid_argument(engine + ": the engine needs a depth prior (depth_prior is empty)");
+  if (in.prior.width() != in.image.width || in.prior.height() != in.image.height)
+    return invalid_argument(engine + ": the depth prior is " + std::to_string(in.prior.width()) + "x" +
+                            std::to_string(in.prior.height()) + ", the image " + std::to_string(in.image.width) + "x" +
+                            std::to_string(in.image.height));
+  return {};
+}
+
 std::vector<std::string> engine_names() { return {"geometric", "pcl-fpfh", "identity", "oracle"}; }
 
 Result<std::unique_ptr<Engine>> make_engine(const std::string& name, const EngineOptions& options) {

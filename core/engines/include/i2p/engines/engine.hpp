@@ -38,6 +38,19 @@ class Engine {
   virtual std::vector<RegistrationResult> register_batch(std::span<const data::RegistrationInput* const> batch) const = 0;
 };
 
+// An engine that registers the inputs of a batch one after the other. An exception thrown for one input becomes
+// that input's INTERNAL error (never an escape); the others are unaffected.
+class SequentialEngine : public Engine {
+ public:
+  std::vector<RegistrationResult> register_batch(std::span<const data::RegistrationInput* const> batch) const final;
+
+ protected:
+  virtual RegistrationResult register_one(const data::RegistrationInput& input) const = 0;
+};
+
+// INVALID_ARGUMENT unless the input carries a depth prior of its image's size (for engines that lift the prior).
+Status require_prior(const data::RegistrationInput& input, const std::string& engine);
+
 // Ground truth by input id, known only to an evaluation harness; only the oracle engine uses it.
 using GroundTruthLookup = std::function<std::optional<geometry::Pose>(const std::string& input_id)>;
 
