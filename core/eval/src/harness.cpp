@@ -160,7 +160,16 @@ std::string format_table(const EvalReport& r) {
     << " +- " << r.summary.rre_deg.std << " | " << r.summary.rre_geodesic_deg.mean << " +- " << r.summary.rre_geodesic_deg.std
     << " | " << r.summary.acc_percent << " | " << std::setprecision(3) << r.latency_ms_median << " / " << r.latency_ms_p95
     << " |\n";
-  if (r.engine_errors > 0) o << "engine errors: " << r.engine_errors << " inputs (counted as failures)\n";
+  if (r.engine_errors > 0) {
+    o << "engine errors: " << r.engine_errors << " inputs (counted as failures)";
+    for (const auto& rec : r.records)
+      if (!rec.result.status.ok()) {
+        o << "; first, " << rec.id << ": " << to_string(rec.result.status.error().code) << ": "
+          << rec.result.status.error().message;
+        break;
+      }
+    o << "\n";
+  }
   return o.str();
 }
 
