@@ -3,15 +3,14 @@
 # issue's benchmark sets, one thread each (latency is per pair on one core), side by side:
 #   synthetic --seed 7 --count 200 at the default and the poor simulated prior, and the shared KITTI frames
 #   x 50 perturbations with the simulated prior from the LiDAR (when ../shared/data/kitti exists).
-# Prints the table rows, the confident flag's rates and, when a comparison engine exists, the latency ratio.
+# Prints the table rows, the confident flag's rates and the pcl-fpfh / geometric latency ratio.
 set -euo pipefail
 build="${1:-build}"
 kitti="${2:-../shared/data/kitti}"
 eval_bin="$build/tools/i2p-eval"
 out="$build/bench"
 mkdir -p "$out"
-engines=(geometric)
-if "$eval_bin" --help | grep -q "pcl-fpfh"; then engines+=(pcl-fpfh); fi
+engines=(geometric pcl-fpfh)
 
 flag_rates() {  # CSV -> "failures flagged X %, successes flagged Y %"
   awk -F, 'NR > 1 { if ($6 == 0) { f++; if ($9 == 0) ff++ } else { s++; if ($9 == 0) sf++ } }
@@ -27,12 +26,10 @@ run() {  # name, then i2p-eval arguments
       --json "$out/${name}_$engine.json" --csv "$out/${name}_$engine.csv" | tail -n 1
     flag_rates "$out/${name}_$engine.csv"
   done
-  if [[ ${#engines[@]} -gt 1 ]]; then
-    awk -v a="$out/${name}_geometric.json" -v b="$out/${name}_pcl-fpfh.json" 'BEGIN {
+  awk -v a="$out/${name}_geometric.json" -v b="$out/${name}_pcl-fpfh.json" 'BEGIN {
       while ((getline l < a) > 0) if (l ~ /latency_ms_median/) { gsub(/[^0-9.]/, "", l); ga = l }
       while ((getline l < b) > 0) if (l ~ /latency_ms_median/) { gsub(/[^0-9.]/, "", l); gb = l }
       printf "latency ratio pcl-fpfh / geometric (median): %.1fx\n", gb / ga }'
-  fi
 }
 
 run synthetic_default --data synthetic --seed 7 --count 200
@@ -42,5 +39,4 @@ if [[ -d "$kitti/training/velodyne" ]]; then
 else
   echo "bench: no KITTI frames at $kitti; the KITTI row is skipped"
 fi
-[[ ${#engines[@]} -gt 1 ]] || echo "pcl-fpfh is not in this build yet: no latency ratio"
 echo "per-sample CSV and JSON summaries in $out"

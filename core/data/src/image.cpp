@@ -70,11 +70,4 @@ ImageRgb8 crop_image(const ImageRgb8& image, int x0, int y0, int width, int heig
   return out;
 }
 
-std::vector<float> to_grey(const ImageRgb8& image) {
-  std::vector<float> grey(static_cast<size_t>(image.width) * image.height);
-  for (size_t i = 0; i < grey.size(); ++i)
-    grey[i] = 0.299f * image.rgb[3 * i] + 0.587f * image.rgb[3 * i + 1] + 0.114f * image.rgb[3 * i + 2];
-  return grey;
-}
-
 }  // namespace i2p::data

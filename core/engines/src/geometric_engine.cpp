@@ -262,7 +262,7 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, c
       const double sigma = std::sqrt(along * along + s.prior_sigma0_m * s.prior_sigma0_m);
       const double z = std::abs(r) / sigma;
       if (z > s.gate_sigma) continue;
-      const double w = s.surface_weight * surf.weights[k] / (sigma * sigma) * (z < s.huber_sigma ? 1.0 : s.huber_sigma / z);
+      const double w = surf.weights[k] / (sigma * sigma) * (z < s.huber_sigma ? 1.0 : s.huber_sigma / z);
       Eigen::Matrix<double, kParams, 1> J;
       J << n.cross(a), -n, -n.dot(a) * phi;
       H += w * J * J.transpose();
@@ -275,9 +275,6 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, c
     }
     res.iterations = it + 1;
     if (used < 20) break;
-    if (!(s.surface_weight > 0)) {  // edges alone cannot see the prior's scale
-      H(6, 6) += 1;
-    }
     // Unused scale terms are fixed; the smooth ones are kept small by a Gaussian prior (sigma 0.05 in log k).
     for (int m = 0; m < kScaleTerms; ++m) {
       const int i = 6 + m;

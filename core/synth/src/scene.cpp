@@ -163,7 +163,6 @@ bool Scene::trace(const Ray& r, float t_max, Hit* hit) const {
       found = true;
       hit->t = t;
       hit->normal = Eigen::Vector3f::UnitZ();
-      hit->ground = true;
       const Eigen::Vector3f p = r.origin + t * r.dir;
       hit->face_uv = p.head<2>();
       hit->material = ground_material(ground, p.x(), p.y());
@@ -198,7 +197,6 @@ bool Scene::trace(const Ray& r, float t_max, Hit* hit) const {
         best = h.t;
         found = true;
         *hit = h;
-        hit->ground = false;
       }
     }
     const float t_exit = std::min(tx, ty);

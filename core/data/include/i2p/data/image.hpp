@@ -29,7 +29,5 @@ Status write_png(const std::filesystem::path& path, const ImageRgb8& image);
 ImageRgb8 resize_image(const ImageRgb8& image, int width, int height);
 // Precondition: the window lies inside the image.
 ImageRgb8 crop_image(const ImageRgb8& image, int x0, int y0, int width, int height);
-// Grey levels in [0, 255] as floats, row-major.
-std::vector<float> to_grey(const ImageRgb8& image);
 
 }  // namespace i2p::data

@@ -48,7 +48,6 @@ struct GeometricSettings {
   double edge_log_gradient = 0.05;
   float edge_truncate_px = 12.0f;
   double edge_sigma_px = 1.5, edge_huber_px = 3.0, edge_weight = 1.0;
-  double surface_weight = 1.0;  // weight of the point-to-plane term against the edge term
   double min_scale = 0.8, max_scale = 1.25;
   // Diagnostics: fitness = share of surface points within inlier_m of the cloud after refinement. A result is
   // confident when fitness >= min_fitness and no distinct hypothesis comes within ambiguity_ratio of it.

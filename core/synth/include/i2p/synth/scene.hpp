@@ -41,7 +41,6 @@ struct Hit {
   Eigen::Vector3f point, normal;  // world
   Eigen::Vector2f face_uv;        // along-face horizontal coordinate and height (for facade patterns)
   int material = 0;
-  bool ground = false;
 };
 
 // The ground: z = 0 everywhere; its material is `road` inside the street (|y - c| < road_half_width_m) and the
