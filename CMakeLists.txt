@@ -34,12 +34,31 @@ find_package(nlohmann_json 3 REQUIRED)
 find_package(spdlog REQUIRED)
 # PCL's config pulls in VTK, whose VTK::mpi target needs MPI::MPI_C: find MPI (C) first.
 find_package(MPI COMPONENTS C)
-find_package(PCL 1.13 REQUIRED COMPONENTS common kdtree search filters features registration)
+find_package(PCL 1.13 REQUIRED COMPONENTS common io kdtree search filters features registration)
+# The service: gRPC (callback API, health, reflection), Protobuf, prometheus-cpp.
+find_package(Protobuf REQUIRED)
+find_package(gRPC CONFIG REQUIRED)
+find_package(prometheus-cpp CONFIG REQUIRED)
+
+# Version reported by the server (GetServerInfo, start-up log): project version + git description.
+set(I2P_VERSION_STRING "${PROJECT_VERSION}")
+find_package(Git QUIET)
+if(GIT_FOUND AND EXISTS "${CMAKE_SOURCE_DIR}/.git")
+  execute_process(COMMAND ${GIT_EXECUTABLE} describe --always --dirty
+                  WORKING_DIRECTORY ${CMAKE_SOURCE_DIR} OUTPUT_VARIABLE I2P_GIT_DESCRIBE
+                  OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+  if(I2P_GIT_DESCRIBE)
+    set(I2P_VERSION_STRING "${PROJECT_VERSION}+${I2P_GIT_DESCRIBE}")
+  endif()
+endif()
 
 # Where the tests and the demo look for the shared KITTI frames (overridable; tests skip when absent).
 set(I2P_KITTI_ROOT "${CMAKE_SOURCE_DIR}/../shared/data/kitti" CACHE PATH "Folder holding KITTI's training/")
 
 add_subdirectory(core)
+add_subdirectory(proto)
+add_subdirectory(server)
+add_subdirectory(client)
 add_subdirectory(tools)
 
 include(CTest)

@@ -38,3 +38,6 @@ target_link_libraries(test_geometric_engine PRIVATE i2p::engines i2p::synth)
 
 i2p_test(test_solvers solvers_test.cpp)
 target_link_libraries(test_solvers PRIVATE i2p::solvers)
+
+i2p_test(test_service service_test.cpp)
+target_link_libraries(test_service PRIVATE i2p::service i2p::client i2p::eval i2p::synth)

@@ -56,6 +56,14 @@ Status write_png(const std::filesystem::path& path, const ImageRgb8& image) {
   return {};
 }
 
+std::vector<std::uint8_t> encode_png(const ImageRgb8& image) {
+  cv::Mat bgr;
+  cv::cvtColor(view(image), bgr, cv::COLOR_RGB2BGR);
+  std::vector<std::uint8_t> bytes;
+  cv::imencode(".png", bgr, bytes);
+  return bytes;
+}
+
 ImageRgb8 resize_image(const ImageRgb8& image, int width, int height) {
   ImageRgb8 out{width, height, std::vector<std::uint8_t>(static_cast<size_t>(width) * height * 3)};
   cv::Mat dst(height, width, CV_8UC3, out.rgb.data());

@@ -22,26 +22,36 @@ ProtocolFrame make_protocol_frame(std::string id, ImageRgb8 image, const geometr
   return f;
 }
 
+Result<ViewWindow> view_window(int width, int height, const ProtocolSettings& s, CropMode mode, Rng& rng) {
+  // Rounded like cv2.resize(img, (round(W * 0.5), round(H * 0.5))): 1242x375 -> 621x188.
+  ViewWindow v;
+  v.resized_width = static_cast<int>(std::lround(width * s.image_scale));
+  v.resized_height = static_cast<int>(std::lround(height * s.image_scale));
+  if (v.resized_width < s.crop_width || v.resized_height < s.crop_height)
+    return invalid_argument("image " + std::to_string(width) + "x" + std::to_string(height) + " scaled by " +
+                            std::to_string(s.image_scale) + " is smaller than the " + std::to_string(s.crop_width) + "x" +
+                            std::to_string(s.crop_height) + " crop");
+  if (mode == CropMode::kCentre) {
+    v.x0 = (v.resized_width - s.crop_width) / 2;
+    v.y0 = (v.resized_height - s.crop_height) / 2;
+  } else {
+    v.x0 = static_cast<int>(rng.index(static_cast<std::uint64_t>(v.resized_width - s.crop_width + 1)));
+    v.y0 = static_cast<int>(rng.index(static_cast<std::uint64_t>(v.resized_height - s.crop_height + 1)));
+  }
+  return v;
+}
+
 Result<PreparedView> prepare_view(const ImageRgb8& image, const geometry::PinholeCamera& camera, const DepthPrior& prior,
                                   const ProtocolSettings& s, CropMode mode, Rng& rng) {
   if (!prior.empty() && (prior.width() != image.width || prior.height() != image.height))
     return invalid_argument("depth prior is " + std::to_string(prior.width()) + "x" + std::to_string(prior.height()) +
                             " but the image is " + std::to_string(image.width) + "x" + std::to_string(image.height));
-  // Rounded like cv2.resize(img, (round(W * 0.5), round(H * 0.5))): 1242x375 -> 621x188.
-  const int w = static_cast<int>(std::lround(image.width * s.image_scale));
-  const int h = static_cast<int>(std::lround(image.height * s.image_scale));
-  if (w < s.crop_width || h < s.crop_height)
-    return invalid_argument("image " + std::to_string(image.width) + "x" + std::to_string(image.height) + " scaled by " +
-                            std::to_string(s.image_scale) + " is smaller than the " + std::to_string(s.crop_width) + "x" +
-                            std::to_string(s.crop_height) + " crop");
+  auto win = view_window(image.width, image.height, s, mode, rng);
+  if (!win) return win.error();
+  const int w = win->resized_width, h = win->resized_height;
   PreparedView v;
-  if (mode == CropMode::kCentre) {
-    v.crop_x0 = (w - s.crop_width) / 2;
-    v.crop_y0 = (h - s.crop_height) / 2;
-  } else {
-    v.crop_x0 = static_cast<int>(rng.index(static_cast<std::uint64_t>(w - s.crop_width + 1)));
-    v.crop_y0 = static_cast<int>(rng.index(static_cast<std::uint64_t>(h - s.crop_height + 1)));
-  }
+  v.crop_x0 = win->x0;
+  v.crop_y0 = win->y0;
   const bool same = w == image.width && h == image.height;
   v.image = crop_image(same ? image : resize_image(image, w, h), v.crop_x0, v.crop_y0, s.crop_width, s.crop_height);
   v.camera = camera.scaled_to(w, h).cropped(v.crop_x0, v.crop_y0, s.crop_width, s.crop_height);

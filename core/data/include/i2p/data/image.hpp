@@ -24,6 +24,7 @@ Result<ImageRgb8> read_image(const std::filesystem::path& path);
 // PNG or JPEG bytes.
 Result<ImageRgb8> decode_image(std::span<const std::uint8_t> bytes);
 Status write_png(const std::filesystem::path& path, const ImageRgb8& image);
+std::vector<std::uint8_t> encode_png(const ImageRgb8& image);  // a PNG file's bytes
 
 // Bilinear resampling to width x height (pixel-centre aligned, as cv::resize with INTER_LINEAR).
 ImageRgb8 resize_image(const ImageRgb8& image, int width, int height);

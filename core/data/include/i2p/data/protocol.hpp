@@ -69,6 +69,15 @@ struct ProtocolFrame {
 ProtocolFrame make_protocol_frame(std::string id, ImageRgb8 image, const geometry::PinholeCamera& camera,
                                   DepthPrior prior, const PointCloud& cloud_cam, const ProtocolSettings& settings);
 
+// Where the protocol's crop window lies for an image of width x height: the image is resized to
+// resized_width x resized_height (image_scale, rounded like cv2.resize) and cropped at (x0, y0) to
+// crop_width x crop_height. INVALID_ARGUMENT when the resized image is smaller than the crop.
+struct ViewWindow {
+  int resized_width = 0, resized_height = 0;
+  int x0 = 0, y0 = 0;
+};
+Result<ViewWindow> view_window(int width, int height, const ProtocolSettings& settings, CropMode mode, Rng& rng);
+
 // The image-side preparation: resize by image_scale and crop (the prior exactly like the image).
 struct PreparedView {
   ImageRgb8 image;

@@ -1,0 +1,90 @@
+// The client side of i2p.v1: channels with raised message limits, the load generator behind
+// `i2p-client bench`, and the overlay picture of `i2p-client register --overlay`.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <grpcpp/grpcpp.h>
+
+#include "i2p/common/result.hpp"
+#include "i2p/data/image.hpp"
+#include "i2p/data/point_cloud.hpp"
+#include "i2p/geometry/camera.hpp"
+#include "i2p/geometry/pose.hpp"
+#include "i2p/v1/registration.grpc.pb.h"
+
+namespace i2p::client {
+
+namespace v1 = ::i2p::v1;
+
+// An insecure channel to host:port with send/receive limits of max_message_bytes. Channels with different
+// `connection` numbers never share a TCP connection (a local subchannel pool each).
+std::shared_ptr<grpc::Channel> make_channel(const std::string& address, size_t max_message_bytes, int connection = 0);
+
+enum class Arrival { kConstant, kPoisson };
+
+struct BenchOptions {
+  std::vector<std::string> servers;  // host:port, calls spread round-robin over connections
+  int concurrency = 1;               // callers, each with at most one call in flight
+  int connections = 1;               // channels (TCP connections)
+  double rps = 0;                    // 0 = closed loop (each caller sends as soon as its last call returned)
+  Arrival arrival = Arrival::kConstant;
+  double duration_s = 0;             // stop after this long (0 = use requests)
+  long requests = 0;                 // stop after this many measured calls (0 = use duration)
+  long warmup = 0;                   // calls made first and left out of every figure
+  int timeout_ms = 10000;            // deadline of every call
+  size_t max_message_bytes = 64ull << 20;
+  std::uint64_t seed = 1;            // Poisson arrivals
+};
+
+struct CallRecord {
+  long index = 0;
+  std::string request_id;
+  double start_s = 0;     // since the measured phase began
+  double latency_ms = 0;  // client-side, send to answer
+  int code = 0;           // grpc::StatusCode
+  std::string message;
+  std::uint32_t batch_size = 0;
+  bool depth_from_cache = false;
+  v1::ServerTimings timings;
+};
+
+struct BenchReport {
+  long requests = 0, ok = 0;
+  std::map<std::string, long> errors;  // status code name -> count
+  double duration_s = 0, throughput_rps = 0;
+  // Over successful calls, milliseconds.
+  double p50_ms = 0, p90_ms = 0, p95_ms = 0, p99_ms = 0, max_ms = 0, mean_ms = 0;
+  // Means of the server-side timings of successful calls, milliseconds.
+  double server_queue_ms = 0, server_decode_ms = 0, server_prepare_ms = 0, server_compute_ms = 0,
+         server_postprocess_ms = 0, server_total_ms = 0;
+  double mean_batch_size = 0, cache_hit_ratio = 0;
+  std::string first_error;  // code and message of the first failure, if any
+  BenchOptions options;
+  std::vector<CallRecord> records;  // measured calls, in completion order
+};
+
+// Sends `requests` (cycled; each call gets a unique request_id "<id>#<n>") as options say. `progress` (may be
+// empty) is called about twice a second with the calls finished so far.
+Result<BenchReport> run_bench(const std::vector<v1::RegisterRequest>& requests, const BenchOptions& options,
+                              const std::function<void(const BenchReport& so_far)>& progress);
+
+std::string format_summary(const BenchReport& report);
+std::string progress_line(const BenchReport& so_far);
+std::string report_json(const BenchReport& report);
+Status write_csv(const std::filesystem::path& path, const BenchReport& report);
+
+// The cloud projected into the image with T_cam_cloud, points coloured by depth (near red .. far blue) over
+// the dimmed image; with a ground truth, the estimate's panel above the ground truth's.
+data::ImageRgb8 overlay(const data::ImageRgb8& image, const geometry::PinholeCamera& camera,
+                        const data::PointCloud& cloud, const geometry::Pose& T_cam_cloud,
+                        const std::optional<geometry::Pose>& T_cam_cloud_gt);
+
+}  // namespace i2p::client

@@ -1,0 +1,396 @@
+// i2p-client: health checks, single registrations (with overlay pictures) and load tests against i2p-server.
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+#include <google/protobuf/text_format.h>
+#include <google/protobuf/util/json_util.h>
+#include <pcl/io/pcd_io.h>
+#include <pcl/point_types.h>
+
+#include <unistd.h>
+
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+
+#include "i2p/api/convert.hpp"
+#include "i2p/client/client.hpp"
+#include "i2p/data/kitti.hpp"
+#include "i2p/eval/harness.hpp"
+#include "i2p/geometry/metrics.hpp"
+#include "grpc/health/v1/health.grpc.pb.h"
+
+namespace {
+
+using namespace i2p;
+namespace v1 = ::i2p::v1;
+
+int fail(const std::string& message, int code = 1) {
+  std::cerr << "i2p-client: " << message << "\n";
+  return code;
+}
+
+std::string read_file(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  std::ostringstream s;
+  s << f.rdbuf();
+  return s.str();
+}
+
+Result<data::PointCloud> read_cloud(const std::string& path) {
+  if (path.size() > 4 && path.substr(path.size() - 4) == ".pcd") {
+    pcl::PointCloud<pcl::PointXYZI> pc;
+    if (pcl::io::loadPCDFile(path, pc) != 0) return io_error(path + ": not a readable PCD file");
+    data::PointCloud c;
+    c.xyz_m.resize(3, static_cast<Eigen::Index>(pc.size()));
+    c.intensity.resize(static_cast<Eigen::Index>(pc.size()));
+    for (size_t i = 0; i < pc.size(); ++i) {
+      c.xyz_m.col(static_cast<Eigen::Index>(i)) << pc[i].x, pc[i].y, pc[i].z;
+      c.intensity[static_cast<Eigen::Index>(i)] = pc[i].intensity;
+    }
+    return c;
+  }
+  return data::read_kitti_bin(path);
+}
+
+struct Common {
+  std::vector<std::string> servers = {"localhost:50051"};
+  int timeout_ms = 10000;
+  double max_message_mb = 64;
+  size_t max_bytes() const { return static_cast<size_t>(max_message_mb * 1024 * 1024); }
+};
+
+// Where a sample comes from: the shared KITTI frames, a synthetic scene, or files.
+struct SampleArgs {
+  std::string kitti_root, frame;
+  std::uint64_t perturb_seed = 0;
+  long synthetic = -1;  // index of a synthetic scene
+  std::uint64_t seed = 0;
+  std::string prior_level = "default";
+};
+
+Result<std::unique_ptr<eval::SampleSource>> open_source(const SampleArgs& a, int count) {
+  auto level = data::parse_prior_level(a.prior_level);
+  if (!level) return level.error();
+  if (!a.kitti_root.empty()) {
+    eval::KittiSourceOptions k;
+    k.root = a.kitti_root;
+    if (!a.frame.empty()) k.frames = {a.frame};
+    k.seed = a.perturb_seed;
+    k.prior_level = *level;
+    return eval::make_kitti_source(k);
+  }
+  eval::SyntheticSourceOptions s;
+  s.count = count;
+  s.seed = a.seed;
+  s.prior_level = *level;
+  return eval::make_synthetic_source(s);
+}
+
+double ms_of(std::int64_t us) { return static_cast<double>(us) / 1e3; }
+
+void print_pose(const geometry::Pose& T) {
+  const auto& q = T.quaternion();
+  const auto& t = T.translation_m();
+  std::printf("T_cam_cloud  q (w x y z) = %.6f %.6f %.6f %.6f   t = %.3f %.3f %.3f m\n", q.w(), q.x(), q.y(), q.z(), t.x(),
+              t.y(), t.z());
+  const Eigen::Matrix4d M = T.matrix();
+  for (int r = 0; r < 4; ++r) std::printf("  [% .6f % .6f % .6f % .4f]\n", M(r, 0), M(r, 1), M(r, 2), M(r, 3));
+}
+
+int cmd_health(const Common& c) {
+  int worst = 0;
+  for (const auto& server : c.servers) {
+    auto stub = grpc::health::v1::Health::NewStub(client::make_channel(server, c.max_bytes()));
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(c.timeout_ms));
+    grpc::health::v1::HealthCheckRequest req;
+    grpc::health::v1::HealthCheckResponse resp;
+    const auto st = stub->Check(&ctx, req, &resp);
+    if (!st.ok()) {
+      std::printf("%s: unreachable (%s)\n", server.c_str(), st.error_message().c_str());
+      worst = std::max(worst, 2);
+      continue;
+    }
+    const bool serving = resp.status() == grpc::health::v1::HealthCheckResponse::SERVING;
+    std::printf("%s: %s\n", server.c_str(), grpc::health::v1::HealthCheckResponse::ServingStatus_Name(resp.status()).c_str());
+    if (!serving) worst = std::max(worst, 1);
+  }
+  return worst;  // 0 = all serving, 1 = some not serving, 2 = some unreachable
+}
+
+int cmd_info(const Common& c) {
+  auto stub = v1::Registration::NewStub(client::make_channel(c.servers.front(), c.max_bytes()));
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(c.timeout_ms));
+  v1::ServerInfo info;
+  const auto st = stub->GetServerInfo(&ctx, {}, &info);
+  if (!st.ok()) return fail("GetServerInfo: " + st.error_message());
+  std::string text;
+  google::protobuf::TextFormat::PrintToString(info, &text);
+  std::cout << text;
+  return 0;
+}
+
+struct RegisterArgs {
+  SampleArgs sample;
+  std::string image, cloud, calib, intrinsics, depth, confidence, confidence_kind = "uncertainty", depth_key;
+  std::string engine, overlay, image_format = "raw";
+  bool json = false;
+};
+
+int cmd_register(const Common& c, const RegisterArgs& a) {
+  v1::RegisterRequest req;
+  std::optional<geometry::Pose> gt;
+  data::ImageRgb8 image;
+  geometry::PinholeCamera camera;
+  data::PointCloud cloud;
+  const auto encoding = a.image_format == "png" ? api::ImageEncoding::kPng : api::ImageEncoding::kRaw;
+  if (!a.image.empty()) {
+    // Files: the image and cloud as given; intrinsics from a KITTI calib file or fx,fy,cx,cy.
+    auto img = data::read_image(a.image);
+    if (!img) return fail(img.error().message);
+    image = std::move(*img);
+    if (a.cloud.empty()) return fail("--cloud is required with --image");
+    auto pc = read_cloud(a.cloud);
+    if (!pc) return fail(pc.error().message);
+    cloud = std::move(*pc);
+    if (!a.calib.empty()) {
+      const std::string text = read_file(a.calib);
+      auto cal = data::parse_object_calibration(text, a.calib);
+      if (!cal) cal = data::parse_odometry_calibration(text, a.calib);
+      if (!cal) return fail(cal.error().message);
+      camera = {cal->K(0, 0), cal->K(1, 1), cal->K(0, 2), cal->K(1, 2), image.width, image.height};
+    } else if (!a.intrinsics.empty()) {
+      double k[4];
+      if (std::sscanf(a.intrinsics.c_str(), "%lf,%lf,%lf,%lf", &k[0], &k[1], &k[2], &k[3]) != 4)
+        return fail("--intrinsics: expected fx,fy,cx,cy");
+      camera = {k[0], k[1], k[2], k[3], image.width, image.height};
+    } else {
+      return fail("give --calib or --intrinsics with --image");
+    }
+    data::RegistrationInput in;
+    in.id = "cli";
+    in.image = image;
+    in.camera = camera;
+    in.cloud = cloud;
+    req = api::make_request(in, encoding, false);
+    if (!a.depth.empty()) {
+      if (a.confidence.empty()) return fail("--confidence is required with --depth");
+      auto* p = req.mutable_depth_prior();
+      p->mutable_depth_m()->set_npy(read_file(a.depth));
+      p->mutable_confidence()->set_npy(read_file(a.confidence));
+      p->set_confidence_kind(a.confidence_kind == "confidence" ? v1::CONFIDENCE_KIND_NORMALIZED_CONFIDENCE
+                                                               : v1::CONFIDENCE_KIND_UNIDEPTH_UNCERTAINTY);
+    }
+  } else {
+    // A protocol sample: a shared KITTI frame or a synthetic scene, perturbed; the ground truth is known.
+    const long index = a.sample.kitti_root.empty() ? std::max(0L, a.sample.synthetic) : 0;
+    auto src = open_source(a.sample, static_cast<int>(index + 1));
+    if (!src) return fail(src.error().message);
+    auto s = (*src)->sample(static_cast<size_t>(index));
+    if (!s) return fail(s.error().message);
+    req = api::make_request(s->input, encoding, a.depth_key.empty());
+    image = s->input.image;
+    camera = s->input.camera;
+    cloud = s->input.cloud;
+    gt = s->T_cam_cloud_gt;
+    req.set_request_id(s->input.id.empty() ? s->frame_id : s->input.id);
+  }
+  if (!a.depth_key.empty()) req.set_depth_key(a.depth_key);
+  if (!a.engine.empty()) req.set_engine(a.engine);
+  if (req.request_id().empty() || req.request_id() == "cli") req.set_request_id("cli-" + std::to_string(getpid()));
+
+  auto stub = v1::Registration::NewStub(client::make_channel(c.servers.front(), c.max_bytes()));
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(c.timeout_ms));
+  v1::RegisterResponse resp;
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto st = stub->Register(&ctx, req, &resp);
+  const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  if (!st.ok()) {
+    std::cerr << "i2p-client: Register failed: " << api::status_code_name(static_cast<int>(st.error_code())) << ": "
+              << st.error_message() << "\n";
+    return 3;
+  }
+  auto T = api::from_proto(resp.t_cam_cloud(), "T_cam_cloud");
+  if (!T) return fail(T.error().message);
+  std::optional<geometry::PoseError> err;
+  if (gt) err = geometry::pose_error(*T, *gt);
+
+  if (a.json) {
+    nlohmann::json j;
+    j["request_id"] = resp.request_id();
+    std::string pose_json;
+    google::protobuf::util::MessageToJsonString(resp, &pose_json);
+    j["response"] = nlohmann::json::parse(pose_json);
+    j["client_latency_ms"] = ms;
+    if (err) j["error"] = {{"rte_m", err->rte_m}, {"rre_deg", err->rre_deg}};
+    std::cout << j.dump(2) << "\n";
+  } else {
+    std::printf("request %s: engine %s, batch %u, depth prior %s, %.1f ms (server %.1f ms: queue %.1f, decode %.1f, "
+                "prepare %.1f, compute %.1f)\n",
+                resp.request_id().c_str(), resp.engine().c_str(), resp.batch_size(),
+                resp.depth_from_cache() ? "from cache" : "decoded", ms, ms_of(resp.timings().total_us()),
+                ms_of(resp.timings().queue_us()), ms_of(resp.timings().decode_us()), ms_of(resp.timings().prepare_us()),
+                ms_of(resp.timings().compute_us()));
+    print_pose(*T);
+    std::printf("fitness %.3f, confident %s, iterations %d\n", resp.fitness(), resp.confident() ? "yes" : "no",
+                resp.iterations());
+    if (err) std::printf("error against the ground truth: RTE %.3f m, RRE %.3f deg\n", err->rte_m, err->rre_deg);
+  }
+  if (!a.overlay.empty()) {
+    const auto pic = client::overlay(image, camera, cloud, *T, gt);
+    if (auto w = data::write_png(a.overlay, pic); !w) return fail(w.error().message);
+    if (!a.json) std::printf("overlay written to %s\n", a.overlay.c_str());
+  }
+  return 0;
+}
+
+struct BenchArgs {
+  SampleArgs sample;
+  std::string data = "synthetic";
+  int count = 8;
+  std::string arrival = "constant";
+  std::string json_out, csv_out, image_format = "raw";
+  bool depth_by_key = false;
+  std::string engine;
+};
+
+int cmd_bench(const Common& c, const BenchArgs& a, client::BenchOptions o) {
+  o.servers = c.servers;
+  o.timeout_ms = c.timeout_ms;
+  o.max_message_bytes = c.max_bytes();
+  o.arrival = a.arrival == "poisson" ? client::Arrival::kPoisson : client::Arrival::kConstant;
+  SampleArgs sa = a.sample;
+  if (a.data == "kitti" && sa.kitti_root.empty()) return fail("--data kitti needs --kitti-root");
+  if (a.data == "synthetic") sa.kitti_root.clear();
+  auto src = open_source(sa, a.count);
+  if (!src) return fail(src.error().message);
+  const size_t n = std::min<size_t>((*src)->size(), static_cast<size_t>(std::max(1, a.count)));
+  std::vector<v1::RegisterRequest> requests;
+  const auto encoding = a.image_format == "png" ? api::ImageEncoding::kPng : api::ImageEncoding::kRaw;
+  auto stub = v1::Registration::NewStub(client::make_channel(c.servers.front(), c.max_bytes()));
+  for (size_t i = 0; i < n; ++i) {
+    auto s = (*src)->sample(i);
+    if (!s) return fail(s.error().message);
+    auto req = api::make_request(s->input, encoding, !a.depth_by_key);
+    req.set_request_id(s->input.id.empty() ? s->frame_id : s->input.id);
+    if (!a.engine.empty()) req.set_engine(a.engine);
+    if (a.depth_by_key && !s->input.prior.empty()) {
+      // Upload the map once to every server; the requests then name it.
+      v1::PutDepthPriorRequest put;
+      put.set_key("bench-" + (*src)->data_name() + "-" + std::to_string(a.sample.seed) + "-" + std::to_string(i));
+      api::encode_depth_prior(s->input.prior, put.mutable_prior());
+      for (const auto& server : c.servers) {
+        auto s2 = v1::Registration::NewStub(client::make_channel(server, c.max_bytes()));
+        grpc::ClientContext ctx;
+        ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(c.timeout_ms));
+        v1::PutDepthPriorResponse resp;
+        const auto st = s2->PutDepthPrior(&ctx, put, &resp);
+        if (!st.ok()) return fail("PutDepthPrior to " + server + ": " + st.error_message());
+      }
+      req.set_depth_key(put.key());
+    }
+    requests.push_back(std::move(req));
+  }
+  const size_t bytes = requests.front().ByteSizeLong();
+  std::fprintf(stderr, "bench: %zu distinct %s requests of %.2f MiB, concurrency %d, connections %d, %s\n",
+               requests.size(), a.data.c_str(), static_cast<double>(bytes) / (1 << 20), o.concurrency, o.connections,
+               o.duration_s > 0 ? ("for " + std::to_string(o.duration_s) + " s").c_str()
+                                : (std::to_string(o.requests) + " calls").c_str());
+  const bool tty = isatty(STDERR_FILENO);
+  auto report = client::run_bench(requests, o, [&](const client::BenchReport& r) {
+    if (tty) std::fprintf(stderr, "\r%s   ", client::progress_line(r).c_str());
+  });
+  if (tty) std::fprintf(stderr, "\n");
+  if (!report) return fail(report.error().message);
+  std::cout << client::format_summary(*report);
+  if (!a.json_out.empty()) {
+    std::ofstream f(a.json_out);
+    f << client::report_json(*report) << "\n";
+    if (!f) return fail("could not write " + a.json_out);
+  }
+  if (!a.csv_out.empty())
+    if (auto st = client::write_csv(a.csv_out, *report); !st) return fail(st.error().message);
+  return report->ok == report->requests ? 0 : 4;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"i2p-client: query and load-test an i2p-server"};
+  app.require_subcommand(1);
+  Common common;
+  auto add_common = [&](CLI::App* sub) {
+    sub->add_option("--server", common.servers, "host:port (repeat for several servers)")->capture_default_str();
+    sub->add_option("--timeout-ms", common.timeout_ms, "Deadline of every call")->capture_default_str();
+    sub->add_option("--max-message-mb", common.max_message_mb, "Message size limit (MiB)")->capture_default_str();
+  };
+  auto add_sample = [](CLI::App* sub, SampleArgs& s) {
+    sub->add_option("--kitti-root", s.kitti_root, "KITTI root (training/ or sequences/)");
+    sub->add_option("--frame", s.frame, "KITTI frame id (e.g. 000010)");
+    sub->add_option("--perturb-seed", s.perturb_seed, "Seed of the protocol's perturbation (KITTI)");
+    sub->add_option("--seed", s.seed, "Synthetic scene seed (as i2p-synth --seed)");
+    sub->add_option("--prior-level", s.prior_level, "Simulated prior: default or poor")->capture_default_str();
+  };
+
+  auto* health = app.add_subcommand("health", "grpc.health.v1 Check of every --server (exit 0 when all SERVING)");
+  add_common(health);
+  auto* info = app.add_subcommand("info", "GetServerInfo: engines, batching, limits");
+  add_common(info);
+
+  RegisterArgs ra;
+  auto* reg = app.add_subcommand("register", "Register one image / point-cloud pair and print the pose");
+  add_common(reg);
+  add_sample(reg, ra.sample);
+  reg->add_option("--synthetic", ra.sample.synthetic, "Index of a synthetic scene (with --seed)");
+  reg->add_option("--image", ra.image, "Image file (PNG/JPEG)");
+  reg->add_option("--cloud", ra.cloud, "Point cloud (.bin KITTI float32 xyzi, or .pcd)");
+  reg->add_option("--calib", ra.calib, "KITTI calibration file (intrinsics from P2)");
+  reg->add_option("--intrinsics", ra.intrinsics, "fx,fy,cx,cy at the image's size");
+  reg->add_option("--depth", ra.depth, "Depth prior .npy (metres)");
+  reg->add_option("--confidence", ra.confidence, "Confidence .npy of --confidence-kind");
+  reg->add_option("--confidence-kind", ra.confidence_kind, "uncertainty (UniDepthV2) or confidence ([0, 1])")
+      ->check(CLI::IsMember({"uncertainty", "confidence"}))
+      ->capture_default_str();
+  reg->add_option("--depth-key", ra.depth_key, "Name a depth prior stored on the server instead");
+  reg->add_option("--engine", ra.engine, "Engine (default: the server's)");
+  reg->add_option("--image-format", ra.image_format, "raw or png")->check(CLI::IsMember({"raw", "png"}));
+  reg->add_flag("--json", ra.json, "Print the response as JSON");
+  reg->add_option("--overlay", ra.overlay, "Write the cloud projected with the estimated pose (and the truth) as PNG");
+
+  BenchArgs ba;
+  client::BenchOptions bo;
+  auto* bench = app.add_subcommand("bench", "Load test: many Register calls, latency and throughput");
+  add_common(bench);
+  add_sample(bench, ba.sample);
+  bench->add_option("--data", ba.data, "synthetic or kitti")->check(CLI::IsMember({"synthetic", "kitti"}))->capture_default_str();
+  bench->add_option("--count", ba.count, "Distinct samples (cycled)")->capture_default_str();
+  bench->add_option("--concurrency,-c", bo.concurrency, "Callers, one call in flight each")->capture_default_str();
+  bench->add_option("--connections", bo.connections, "gRPC channels (TCP connections)")->capture_default_str();
+  bench->add_option("--rps", bo.rps, "Open-loop request rate (0 = closed loop)")->capture_default_str();
+  bench->add_option("--arrival", ba.arrival, "constant or poisson (with --rps)")
+      ->check(CLI::IsMember({"constant", "poisson"}))
+      ->capture_default_str();
+  auto* dur = bench->add_option("--duration", bo.duration_s, "Seconds to run");
+  auto* nreq = bench->add_option("--requests", bo.requests, "Calls to measure");
+  dur->excludes(nreq);
+  bench->add_option("--warmup", bo.warmup, "Calls made first and not measured")->capture_default_str();
+  bench->add_flag("--depth-by-key", ba.depth_by_key, "Upload the depth priors once, then name them by key");
+  bench->add_option("--engine", ba.engine, "Engine (default: the server's)");
+  bench->add_option("--image-format", ba.image_format, "raw or png")->check(CLI::IsMember({"raw", "png"}));
+  bench->add_option("--json", ba.json_out, "Write the summary as JSON");
+  bench->add_option("--csv", ba.csv_out, "Write one row per call");
+
+  CLI11_PARSE(app, argc, argv);
+  if (common.servers.empty()) return fail("--server: at least one address", 2);
+  if (*health) return cmd_health(common);
+  if (*info) return cmd_info(common);
+  if (*reg) return cmd_register(common, ra);
+  if (*bench) {
+    if (bo.duration_s <= 0 && bo.requests <= 0) bo.requests = 100;
+    return cmd_bench(common, ba, bo);
+  }
+  return 0;
+}

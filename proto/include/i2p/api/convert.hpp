@@ -1,0 +1,54 @@
+// Conversions between the i2p.v1 messages and the core types. Decoding checks everything a client can get
+// wrong and names the field in the error (INVALID_ARGUMENT); encoding is what the client tool and the tests send.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include "i2p/common/result.hpp"
+#include "i2p/data/depth_prior.hpp"
+#include "i2p/data/image.hpp"
+#include "i2p/data/point_cloud.hpp"
+#include "i2p/data/protocol.hpp"
+#include "i2p/geometry/camera.hpp"
+#include "i2p/geometry/pose.hpp"
+#include "i2p/v1/registration.pb.h"
+
+namespace i2p::api {
+
+namespace v1 = ::i2p::v1;
+
+// "INVALID_ARGUMENT" etc. for a grpc::StatusCode value.
+std::string status_code_name(int code);
+
+// ------------------------------------------------------------------------------------------- decoding
+
+// Fills quaternion (w, x, y, z), translation in metres and the row-major 4x4 matrix.
+void to_proto(const geometry::Pose& T, v1::Pose* out);
+// Reads quaternion + translation (the matrix is ignored); `field` names the message in errors.
+Result<geometry::Pose> from_proto(const v1::Pose& pose, const std::string& field);
+
+// PNG/JPEG bytes or raw RGB8 with its size.
+Result<data::ImageRgb8> decode_image(const v1::Image& image);
+// Positive finite focal lengths and a principal point inside the width x height image.
+Result<geometry::PinholeCamera> decode_intrinsics(const v1::Intrinsics& k, int width, int height);
+Result<data::PointCloud> decode_cloud(const v1::PointCloud& cloud);
+// A raw float32 or .npy map; `field` (e.g. "depth_prior.depth_m") names it in errors.
+Result<data::GridF> decode_map(const v1::FloatMap& map, const std::string& field);
+// Depth + confidence of the stated kind, checked (sizes agree, finite, ranges) and normalised to C-bar.
+Result<data::DepthPrior> decode_depth_prior(const v1::DepthPrior& prior, const std::string& field);
+
+// A 64-bit content hash of an inline depth prior (maps and kind), stable across processes and machines: the
+// cache key of an inline prior ("h:" + 16 hex digits).
+std::string content_key(const v1::DepthPrior& prior);
+
+// ------------------------------------------------------------------------------------------- encoding
+
+enum class ImageEncoding { kRaw, kPng };
+
+// The image (raw RGB8 or PNG), intrinsics, the cloud as packed xyz(i) float32 and, when `with_prior` and the
+// input has one, its prior inline as raw float32 with a normalised confidence.
+v1::RegisterRequest make_request(const data::RegistrationInput& input, ImageEncoding encoding, bool with_prior);
+void encode_depth_prior(const data::DepthPrior& prior, v1::DepthPrior* out);
+
+}  // namespace i2p::api

@@ -1,0 +1,263 @@
+#include "i2p/api/convert.hpp"
+
+#include <cmath>
+#include <cstring>
+#include <span>
+
+namespace i2p::api {
+
+namespace {
+
+std::string size_str(int w, int h) { return std::to_string(w) + "x" + std::to_string(h); }
+
+// FNV-1a over 64-bit words (then the tail bytes): fast enough for megabyte maps, stable everywhere.
+struct Hasher {
+  std::uint64_t h = 0xcbf29ce484222325ull;
+  void bytes(const std::string& s) {
+    const size_t words = s.size() / 8;
+    for (size_t i = 0; i < words; ++i) {
+      std::uint64_t w;
+      std::memcpy(&w, s.data() + i * 8, 8);
+      h = (h ^ w) * 0x100000001b3ull;
+      h ^= h >> 29;
+    }
+    for (size_t i = words * 8; i < s.size(); ++i) h = (h ^ static_cast<unsigned char>(s[i])) * 0x100000001b3ull;
+    value(s.size());
+  }
+  void value(std::uint64_t v) { h = (h ^ v) * 0x100000001b3ull; }
+  void map(const v1::FloatMap& m) {
+    value(static_cast<std::uint64_t>(m.data_case()));
+    if (m.has_raw()) {
+      value(m.raw().width());
+      value(m.raw().height());
+      bytes(m.raw().data());
+    } else if (m.has_npy()) {
+      bytes(m.npy());
+    }
+  }
+};
+
+}  // namespace
+
+std::string status_code_name(int code) {
+  static const char* names[] = {"OK",
+                                "CANCELLED",
+                                "UNKNOWN",
+                                "INVALID_ARGUMENT",
+                                "DEADLINE_EXCEEDED",
+                                "NOT_FOUND",
+                                "ALREADY_EXISTS",
+                                "PERMISSION_DENIED",
+                                "RESOURCE_EXHAUSTED",
+                                "FAILED_PRECONDITION",
+                                "ABORTED",
+                                "OUT_OF_RANGE",
+                                "UNIMPLEMENTED",
+                                "INTERNAL",
+                                "UNAVAILABLE",
+                                "DATA_LOSS",
+                                "UNAUTHENTICATED"};
+  return code >= 0 && code <= 16 ? names[code] : "CODE_" + std::to_string(code);
+}
+
+void to_proto(const geometry::Pose& T, v1::Pose* out) {
+  const Eigen::Quaterniond& q = T.quaternion();
+  out->mutable_rotation()->set_w(q.w());
+  out->mutable_rotation()->set_x(q.x());
+  out->mutable_rotation()->set_y(q.y());
+  out->mutable_rotation()->set_z(q.z());
+  out->mutable_translation_m()->set_x(T.translation_m().x());
+  out->mutable_translation_m()->set_y(T.translation_m().y());
+  out->mutable_translation_m()->set_z(T.translation_m().z());
+  out->clear_matrix();
+  const Eigen::Matrix4d M = T.matrix();
+  for (int r = 0; r < 4; ++r)
+    for (int c = 0; c < 4; ++c) out->add_matrix(M(r, c));
+}
+
+Result<geometry::Pose> from_proto(const v1::Pose& p, const std::string& field) {
+  const auto& q = p.rotation();
+  const auto& t = p.translation_m();
+  const double values[] = {q.w(), q.x(), q.y(), q.z(), t.x(), t.y(), t.z()};
+  for (double v : values)
+    if (!std::isfinite(v)) return invalid_argument(field + ": the quaternion and translation must be finite");
+  Eigen::Quaterniond quat(q.w(), q.x(), q.y(), q.z());
+  if (!(quat.norm() > 1e-9)) return invalid_argument(field + ".rotation: the quaternion is zero (identity is w = 1)");
+  quat.normalize();
+  return geometry::Pose(quat, Eigen::Vector3d(t.x(), t.y(), t.z()));
+}
+
+Result<data::ImageRgb8> decode_image(const v1::Image& image) {
+  switch (image.data_case()) {
+    case v1::Image::kEncoded: {
+      const std::string& b = image.encoded();
+      if (b.empty()) return invalid_argument("image.encoded: empty (expected the bytes of a PNG or JPEG file)");
+      auto img = data::decode_image(std::span(reinterpret_cast<const std::uint8_t*>(b.data()), b.size()));
+      if (!img) return invalid_argument("image.encoded: " + std::to_string(b.size()) + " bytes could not be decoded as PNG or JPEG");
+      return img;
+    }
+    case v1::Image::kRaw: {
+      const auto& r = image.raw();
+      if (r.width() == 0 || r.height() == 0)
+        return invalid_argument("image.raw: width and height must be positive (got " +
+                                size_str(static_cast<int>(r.width()), static_cast<int>(r.height())) + ")");
+      if (r.width() > 16384 || r.height() > 16384)
+        return invalid_argument("image.raw: " + std::to_string(r.width()) + "x" + std::to_string(r.height()) +
+                                " exceeds 16384 px on a side");
+      const size_t expected = static_cast<size_t>(r.width()) * r.height() * 3;
+      if (r.rgb().size() != expected)
+        return invalid_argument("image.raw.rgb: " + std::to_string(r.rgb().size()) + " bytes, expected width * height * 3 = " +
+                                std::to_string(expected));
+      data::ImageRgb8 img;
+      img.width = static_cast<int>(r.width());
+      img.height = static_cast<int>(r.height());
+      img.rgb.assign(r.rgb().begin(), r.rgb().end());
+      return img;
+    }
+    case v1::Image::DATA_NOT_SET: break;
+  }
+  return invalid_argument("image: missing (set image.encoded or image.raw)");
+}
+
+Result<geometry::PinholeCamera> decode_intrinsics(const v1::Intrinsics& k, int width, int height) {
+  if (!(std::isfinite(k.fx()) && k.fx() > 0) || !(std::isfinite(k.fy()) && k.fy() > 0))
+    return invalid_argument("intrinsics: fx and fy must be positive and finite (got fx " + std::to_string(k.fx()) +
+                            ", fy " + std::to_string(k.fy()) + ")");
+  if (!(std::isfinite(k.cx()) && k.cx() >= 0 && k.cx() <= width))
+    return invalid_argument("intrinsics.cx: " + std::to_string(k.cx()) + " lies outside the image's width " +
+                            std::to_string(width) + " px (intrinsics are given at the image's own size)");
+  if (!(std::isfinite(k.cy()) && k.cy() >= 0 && k.cy() <= height))
+    return invalid_argument("intrinsics.cy: " + std::to_string(k.cy()) + " lies outside the image's height " +
+                            std::to_string(height) + " px (intrinsics are given at the image's own size)");
+  geometry::PinholeCamera cam;
+  cam.fx = k.fx();
+  cam.fy = k.fy();
+  cam.cx = k.cx();
+  cam.cy = k.cy();
+  cam.width = width;
+  cam.height = height;
+  return cam;
+}
+
+Result<data::PointCloud> decode_cloud(const v1::PointCloud& cloud) {
+  int floats = 0;
+  switch (cloud.layout()) {
+    case v1::POINT_LAYOUT_XYZ: floats = 3; break;
+    case v1::POINT_LAYOUT_XYZI: floats = 4; break;
+    default:
+      return invalid_argument("cloud.layout: must be POINT_LAYOUT_XYZ or POINT_LAYOUT_XYZI (got " +
+                              std::to_string(static_cast<int>(cloud.layout())) + ")");
+  }
+  if (cloud.data().empty()) return invalid_argument("cloud.data: empty (the point cloud has no points)");
+  auto pc = data::parse_packed_float32(cloud.data().data(), cloud.data().size(), floats);
+  if (!pc) {
+    std::string m = pc.error().message;
+    if (m.rfind("points: ", 0) == 0) m = m.substr(8);
+    return invalid_argument("cloud.data: " + m);
+  }
+  return pc;
+}
+
+Result<data::GridF> decode_map(const v1::FloatMap& map, const std::string& field) {
+  switch (map.data_case()) {
+    case v1::FloatMap::kRaw: {
+      const auto& r = map.raw();
+      if (r.width() == 0 || r.height() == 0 || r.width() > 16384 || r.height() > 16384)
+        return invalid_argument(field + ".raw: width and height must be in 1..16384 (got " +
+                                std::to_string(r.width()) + "x" + std::to_string(r.height()) + ")");
+      const size_t expected = static_cast<size_t>(r.width()) * r.height() * sizeof(float);
+      if (r.data().size() != expected)
+        return invalid_argument(field + ".raw.data: " + std::to_string(r.data().size()) +
+                                " bytes, expected width * height * 4 = " + std::to_string(expected));
+      data::GridF g(static_cast<int>(r.width()), static_cast<int>(r.height()));
+      std::memcpy(g.values.data(), r.data().data(), expected);  // little-endian hosts only
+      return g;
+    }
+    case v1::FloatMap::kNpy: {
+      const std::string& b = map.npy();
+      auto arr = data::parse_npy(std::span(reinterpret_cast<const std::uint8_t*>(b.data()), b.size()), field + ".npy");
+      if (!arr) return invalid_argument(arr.error().message);
+      return data::grid_from_npy(*arr, field + ".npy");
+    }
+    case v1::FloatMap::DATA_NOT_SET: break;
+  }
+  return invalid_argument(field + ": missing (set raw or npy)");
+}
+
+Result<data::DepthPrior> decode_depth_prior(const v1::DepthPrior& prior, const std::string& field) {
+  data::ConfidenceKind kind;
+  switch (prior.confidence_kind()) {
+    case v1::CONFIDENCE_KIND_UNIDEPTH_UNCERTAINTY: kind = data::ConfidenceKind::kUniDepthUncertainty; break;
+    case v1::CONFIDENCE_KIND_NORMALIZED_CONFIDENCE: kind = data::ConfidenceKind::kNormalizedConfidence; break;
+    default:
+      return invalid_argument(field +
+                              ".confidence_kind: must be CONFIDENCE_KIND_UNIDEPTH_UNCERTAINTY or "
+                              "CONFIDENCE_KIND_NORMALIZED_CONFIDENCE (it is never guessed from the values)");
+  }
+  if (!prior.has_depth_m()) return invalid_argument(field + ".depth_m: missing");
+  if (!prior.has_confidence()) return invalid_argument(field + ".confidence: missing (a confidence map is required)");
+  auto depth = decode_map(prior.depth_m(), field + ".depth_m");
+  if (!depth) return depth.error();
+  auto conf = decode_map(prior.confidence(), field + ".confidence");
+  if (!conf) return conf.error();
+  if (!depth->same_size(*conf))
+    return invalid_argument(field + ".confidence: " + size_str(conf->width, conf->height) + " but depth_m is " +
+                            size_str(depth->width, depth->height));
+  return data::make_depth_prior(std::move(*depth), std::move(*conf), kind, field);
+}
+
+std::string content_key(const v1::DepthPrior& prior) {
+  Hasher h;
+  h.value(static_cast<std::uint64_t>(prior.confidence_kind()));
+  h.map(prior.depth_m());
+  h.map(prior.confidence());
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "h:%016llx", static_cast<unsigned long long>(h.h));
+  return buf;
+}
+
+void encode_depth_prior(const data::DepthPrior& prior, v1::DepthPrior* out) {
+  auto put = [](const data::GridF& g, v1::FloatMap* m) {
+    auto* raw = m->mutable_raw();
+    raw->set_width(static_cast<std::uint32_t>(g.width));
+    raw->set_height(static_cast<std::uint32_t>(g.height));
+    raw->set_data(reinterpret_cast<const char*>(g.values.data()), g.values.size() * sizeof(float));
+  };
+  put(prior.depth_m, out->mutable_depth_m());
+  put(prior.confidence, out->mutable_confidence());
+  out->set_confidence_kind(v1::CONFIDENCE_KIND_NORMALIZED_CONFIDENCE);
+}
+
+v1::RegisterRequest make_request(const data::RegistrationInput& in, ImageEncoding encoding, bool with_prior) {
+  v1::RegisterRequest req;
+  req.set_request_id(in.id);
+  if (encoding == ImageEncoding::kPng) {
+    const auto png = data::encode_png(in.image);
+    req.mutable_image()->set_encoded(reinterpret_cast<const char*>(png.data()), png.size());
+  } else {
+    auto* raw = req.mutable_image()->mutable_raw();
+    raw->set_width(static_cast<std::uint32_t>(in.image.width));
+    raw->set_height(static_cast<std::uint32_t>(in.image.height));
+    raw->set_rgb(reinterpret_cast<const char*>(in.image.rgb.data()), in.image.rgb.size());
+  }
+  auto* k = req.mutable_intrinsics();
+  k->set_fx(in.camera.fx);
+  k->set_fy(in.camera.fy);
+  k->set_cx(in.camera.cx);
+  k->set_cy(in.camera.cy);
+  const bool xyzi = in.cloud.has_intensity();
+  const int per = xyzi ? 4 : 3;
+  std::string packed(static_cast<size_t>(in.cloud.size()) * per * sizeof(float), '\0');
+  auto* dst = reinterpret_cast<float*>(packed.data());
+  for (Eigen::Index i = 0; i < in.cloud.size(); ++i) {
+    for (int r = 0; r < 3; ++r) dst[i * per + r] = in.cloud.xyz_m(r, i);
+    if (xyzi) dst[i * per + 3] = in.cloud.intensity[i];
+  }
+  req.mutable_cloud()->set_data(std::move(packed));
+  req.mutable_cloud()->set_layout(xyzi ? v1::POINT_LAYOUT_XYZI : v1::POINT_LAYOUT_XYZ);
+  if (with_prior && !in.prior.empty()) encode_depth_prior(in.prior, req.mutable_depth_prior());
+  if (in.T_cam_cloud_init) to_proto(*in.T_cam_cloud_init, req.mutable_initial_guess());
+  return req;
+}
+
+}  // namespace i2p::api

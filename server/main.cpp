@@ -1,0 +1,140 @@
+// i2p-server: the registration service. Flags, or the same keys in a config file (--config, INI/TOML as
+// CLI11 reads them: `max-batch = 8`). SIGTERM / SIGINT drain: health NOT_SERVING, no new calls, queued and
+// running requests finished (cancelled after --drain-timeout-s), exit 0.
+#include <CLI/CLI.hpp>
+#include <prometheus/exposer.h>
+#include <spdlog/spdlog.h>
+
+#include <csignal>
+#include <iostream>
+
+#include "i2p/engines/engine.hpp"
+#include "i2p/service/server.hpp"
+
+int main(int argc, char** argv) {
+  using namespace i2p;
+  service::ServerOptions o;
+  std::string metrics_listen = "0.0.0.0:9090";
+  std::string log_level = "info";
+  std::vector<std::string> engine_list;
+  double depth_cache_mb = static_cast<double>(o.depth_cache_bytes >> 20);
+  double max_message_mb = static_cast<double>(o.max_message_bytes >> 20);
+  std::string depth_dir, depth_dir_kind = "uncertainty";
+  double drain_timeout_s = 30;
+
+  CLI::App app{"i2p-server: image-to-point-cloud registration over gRPC (i2p.v1.Registration)"};
+  app.set_config("--config", "", "Read options from this file (key = value, the long flag names)");
+  app.add_option("--listen", o.listen, "gRPC address (host:port; port 0 picks a free one)")->capture_default_str();
+  app.add_option("--metrics-listen", metrics_listen, "Prometheus /metrics address (empty = off)")->capture_default_str();
+  app.add_option("--engine", o.default_engine, "Default engine")
+      ->capture_default_str();
+  app.add_option("--engines", engine_list,
+                 "Engines requests may name, comma-separated (default: the default engine and identity; oracle "
+                 "needs ground truth and cannot be served)")
+      ->delimiter(',');
+  app.add_option("--checkpoint", o.checkpoint, "Weights for engines that have them");
+  app.add_option("--max-batch", o.max_batch, "Most requests per engine call")->capture_default_str();
+  app.add_option("--max-queue-delay-us", o.max_queue_delay_us, "Longest a request waits for its batch to fill")
+      ->capture_default_str();
+  app.add_option("--max-queue", o.max_queue, "Requests admitted and not yet batched; beyond -> UNAVAILABLE")
+      ->capture_default_str();
+  app.add_option("--lanes", o.lanes, "Execution lanes (CPU workers), one batch each at a time")->capture_default_str();
+  app.add_option("--prepare-workers", o.prepare_workers, "Threads decoding and preparing requests")->capture_default_str();
+  app.add_option("--device", o.device, "cpu (CUDA lanes need a CUDA LibTorch build)")->capture_default_str();
+  app.add_option("--depth-cache-mb", depth_cache_mb, "Byte budget of the depth-prior cache (MiB)")->capture_default_str();
+  app.add_option("--depth-dir", depth_dir, "Folder of <key>.npy + <key>.confidence.npy read on a cache miss");
+  app.add_option("--depth-dir-confidence-kind", depth_dir_kind, "What the folder's confidence maps hold")
+      ->check(CLI::IsMember({"uncertainty", "confidence"}))
+      ->capture_default_str();
+  app.add_option("--max-message-mb", max_message_mb, "gRPC message size limit, both ways (MiB)")->capture_default_str();
+  app.add_option("--drain-timeout-s", drain_timeout_s, "On SIGTERM: how long queued work may still finish")
+      ->capture_default_str();
+  app.add_option("--log-level", log_level, "trace, debug (every request), info, warn, error")
+      ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error"}))
+      ->capture_default_str();
+  bool no_warm_up = false;
+  app.add_flag("--no-warm-up", no_warm_up, "Report SERVING without running the engines first");
+  CLI11_PARSE(app, argc, argv);
+
+  spdlog::set_level(spdlog::level::from_str(log_level));
+  o.depth_cache_bytes = static_cast<size_t>(depth_cache_mb * 1024 * 1024);
+  o.max_message_bytes = static_cast<size_t>(max_message_mb * 1024 * 1024);
+  o.depth_dir = depth_dir;
+  o.depth_dir_kind = *data::parse_confidence_kind(depth_dir_kind);
+  o.warm_up = !no_warm_up;
+  if (auto st = o.validate(); !st) {
+    spdlog::error("configuration: {}", st.error().message);
+    return 2;
+  }
+
+  // Block the shutdown signals in every thread; the main thread waits for them with sigwait.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGTERM);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  if (engine_list.empty()) {
+    engine_list.push_back(o.default_engine);
+    if (o.default_engine != "identity") engine_list.push_back("identity");
+  } else if (std::find(engine_list.begin(), engine_list.end(), o.default_engine) == engine_list.end()) {
+    engine_list.push_back(o.default_engine);
+  }
+  service::EngineMap engines;
+  engines::EngineOptions eo;
+  eo.checkpoint = o.checkpoint;
+  for (const auto& name : engine_list) {
+    if (name == "oracle") {
+      spdlog::error("engine oracle: needs ground truth, which only an evaluation harness has");
+      return 2;
+    }
+    auto e = engines::make_engine(name, eo);
+    if (!e) {
+      spdlog::error("engine {}: {}", name, e.error().message);
+      return 2;
+    }
+    engines[name] = std::shared_ptr<const engines::Engine>(std::move(*e));
+  }
+
+  std::string loaded;
+  for (const auto& [name, e] : engines) loaded += (loaded.empty() ? "" : ",") + name;
+  spdlog::info(
+      "i2p-server {} configuration: listen={} metrics-listen={} engine={} engines={} checkpoint='{}' device={} "
+      "max-batch={} max-queue-delay-us={} max-queue={} lanes={} prepare-workers={} depth-cache-mb={} depth-dir='{}' "
+      "depth-dir-confidence-kind={} max-message-mb={} drain-timeout-s={} input={}x{} image-scale={} points={} "
+      "voxel-m={}",
+      service::build_version(), o.listen, metrics_listen, o.default_engine, loaded, o.checkpoint, o.device, o.max_batch,
+      o.max_queue_delay_us, o.max_queue, o.lanes, o.prepare_workers, depth_cache_mb, depth_dir, depth_dir_kind,
+      max_message_mb, drain_timeout_s, o.protocol.crop_width, o.protocol.crop_height, o.protocol.image_scale,
+      o.protocol.num_points, o.protocol.voxel_m);
+
+  auto metrics = std::make_shared<service::Metrics>();
+  std::unique_ptr<prometheus::Exposer> exposer;
+  if (!metrics_listen.empty()) {
+    try {
+      exposer = std::make_unique<prometheus::Exposer>(metrics_listen, 2);
+    } catch (const std::exception& e) {
+      spdlog::error("--metrics-listen {}: {}", metrics_listen, e.what());
+      return 2;
+    }
+    exposer->RegisterCollectable(metrics->registry());
+    exposer->RegisterCollectable(metrics->state_collectable());
+    spdlog::info("metrics on {} (port {}), path /metrics", metrics_listen, exposer->GetListeningPorts().at(0));
+  }
+
+  auto server = service::Server::start(o, std::move(engines), metrics);
+  if (!server) {
+    spdlog::error("start-up failed: {}", server.error().message);
+    return 1;
+  }
+  spdlog::info("serving i2p.v1.Registration on port {} (health SERVING)", (*server)->port());
+
+  int sig = 0;
+  sigwait(&signals, &sig);
+  spdlog::info("{} received: draining (up to {} s)", sig == SIGTERM ? "SIGTERM" : "SIGINT", drain_timeout_s);
+  const auto state = (*server)->state();
+  spdlog::info("draining {} in-flight requests ({} queued)", state.inflight_requests, state.queue_depth);
+  (*server)->shutdown(std::chrono::milliseconds(static_cast<long>(drain_timeout_s * 1000)));
+  spdlog::info("drained; exiting");
+  return 0;
+}

@@ -1,0 +1,145 @@
+#include "i2p/service/metrics.hpp"
+
+#include <unistd.h>
+
+#include <fstream>
+#include <sstream>
+
+#include <prometheus/text_serializer.h>
+
+namespace i2p::service {
+
+namespace {
+
+prometheus::MetricFamily gauge_family(const std::string& name, const std::string& help, double value,
+                                      prometheus::MetricType type = prometheus::MetricType::Gauge) {
+  prometheus::MetricFamily f;
+  f.name = name;
+  f.help = help;
+  f.type = type;
+  prometheus::ClientMetric m;
+  if (type == prometheus::MetricType::Counter)
+    m.counter.value = value;
+  else
+    m.gauge.value = value;
+  f.metric.push_back(m);
+  return f;
+}
+
+}  // namespace
+
+double resident_memory_bytes() {
+  std::ifstream statm("/proc/self/statm");
+  double total_pages = 0, resident_pages = 0;
+  if (!(statm >> total_pages >> resident_pages)) return 0;
+  return resident_pages * static_cast<double>(sysconf(_SC_PAGESIZE));
+}
+
+class Metrics::StateCollectable : public prometheus::Collectable {
+ public:
+  std::vector<prometheus::MetricFamily> Collect() const override {
+    StateSnapshot s;
+    {
+      std::lock_guard lock(mutex_);
+      if (source_) s = source_();
+    }
+    std::vector<prometheus::MetricFamily> out;
+    out.push_back(gauge_family("i2p_queue_depth", "Requests admitted and not yet in a batch", s.queue_depth));
+    out.push_back(gauge_family("i2p_inflight_requests", "Requests received and not yet answered", s.inflight_requests));
+    prometheus::MetricFamily lookups;
+    lookups.name = "i2p_depth_cache_lookups_total";
+    lookups.help = "Depth-prior cache lookups by result (hits + misses = lookups)";
+    lookups.type = prometheus::MetricType::Counter;
+    for (const auto& [label, value] : {std::pair{"hit", s.cache.hits}, std::pair{"miss", s.cache.misses}}) {
+      prometheus::ClientMetric m;
+      m.label.push_back({"result", label});
+      m.counter.value = static_cast<double>(value);
+      lookups.metric.push_back(m);
+    }
+    out.push_back(lookups);
+    out.push_back(gauge_family("i2p_depth_cache_evictions_total", "Depth priors evicted to stay within the byte budget",
+                               static_cast<double>(s.cache.evictions), prometheus::MetricType::Counter));
+    out.push_back(gauge_family("i2p_depth_cache_bytes", "Bytes held by the depth-prior cache",
+                               static_cast<double>(s.cache.bytes)));
+    out.push_back(gauge_family("i2p_depth_cache_capacity_bytes", "Byte budget of the depth-prior cache",
+                               static_cast<double>(s.cache.capacity_bytes)));
+    out.push_back(gauge_family("process_resident_memory_bytes", "Resident memory size in bytes", resident_memory_bytes()));
+    return out;
+  }
+  void set(std::function<StateSnapshot()> source) {
+    std::lock_guard lock(mutex_);
+    source_ = std::move(source);
+  }
+
+ private:
+  mutable std::mutex mutex_;
+  std::function<StateSnapshot()> source_;
+};
+
+const std::vector<double>& Metrics::latency_buckets() {
+  static const std::vector<double> b = {0.0005, 0.001, 0.002, 0.003, 0.005, 0.0075, 0.01, 0.015, 0.02, 0.03, 0.04,
+                                        0.05,   0.075, 0.1,   0.125, 0.15,  0.2,    0.25, 0.3,   0.4,  0.5,  0.75,
+                                        1.0,    1.5,   2.0,   3.0,   5.0,   10.0};
+  return b;
+}
+
+Metrics::Metrics() : registry_(std::make_shared<prometheus::Registry>()), state_(std::make_shared<StateCollectable>()) {
+  requests_ = &prometheus::BuildCounter()
+                   .Name("i2p_requests_total")
+                   .Help("Requests answered, by gRPC method and status code")
+                   .Register(*registry_);
+  request_duration_ = &prometheus::BuildHistogram()
+                           .Name("i2p_request_duration_seconds")
+                           .Help("Server-side time from arrival to answer")
+                           .Register(*registry_);
+  queue_ = &prometheus::BuildHistogram()
+                .Name("i2p_queue_duration_seconds")
+                .Help("Time a request waited for a preparation worker and for a batch")
+                .Register(*registry_)
+                .Add({}, latency_buckets());
+  auto& stages = prometheus::BuildHistogram()
+                     .Name("i2p_stage_duration_seconds")
+                     .Help("Time per request in each stage (compute: the whole batch the request ran in)")
+                     .Register(*registry_);
+  const char* names[] = {"decode", "prepare", "compute", "postprocess"};
+  for (size_t i = 0; i < 4; ++i) stages_[i] = &stages.Add({{"stage", names[i]}}, latency_buckets());
+  batch_ = &prometheus::BuildHistogram()
+                .Name("i2p_batch_size")
+                .Help("Requests per executed batch")
+                .Register(*registry_)
+                .Add({}, prometheus::Histogram::BucketBoundaries{1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64});
+}
+
+void Metrics::request_done(const std::string& method, const std::string& code, double seconds) {
+  prometheus::Counter* counter;
+  prometheus::Histogram* histogram;
+  {
+    std::lock_guard lock(mutex_);
+    auto key = std::pair{method, code};
+    auto it = request_counters_.find(key);
+    if (it == request_counters_.end())
+      it = request_counters_.emplace(key, &requests_->Add({{"method", method}, {"code", code}})).first;
+    counter = it->second;
+    auto hit = request_histograms_.find(method);
+    if (hit == request_histograms_.end())
+      hit = request_histograms_.emplace(method, &request_duration_->Add({{"method", method}}, latency_buckets())).first;
+    histogram = hit->second;
+  }
+  counter->Increment();
+  histogram->Observe(seconds);
+}
+
+std::shared_ptr<prometheus::Collectable> Metrics::state_collectable() const { return state_; }
+
+void Metrics::set_state_source(std::function<StateSnapshot()> source) { state_->set(std::move(source)); }
+
+std::string Metrics::text() const {
+  auto families = registry_->Collect();
+  auto more = state_->Collect();
+  families.insert(families.end(), more.begin(), more.end());
+  std::ostringstream out;
+  prometheus::TextSerializer().Serialize(out, families);
+  return out.str();
+}
+
+}  // namespace i2p::service

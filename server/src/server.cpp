@@ -1,0 +1,862 @@
+#include "i2p/service/server.hpp"
+
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/grpcpp.h>
+#include <grpcpp/health_check_service_interface.h>
+#include <spdlog/spdlog.h>
+
+#include <atomic>
+#include <cctype>
+#include <optional>
+#include <condition_variable>
+#include <deque>
+#include <functional>
+#include <mutex>
+#include <thread>
+
+#include "i2p/api/convert.hpp"
+#include "i2p/data/point_cloud.hpp"
+#include "i2p/data/random.hpp"
+#include "i2p/v1/registration.grpc.pb.h"
+
+#ifndef I2P_VERSION
+#define I2P_VERSION "0.0.0"
+#endif
+
+namespace i2p::service {
+
+namespace v1 = ::i2p::v1;
+using Clock = std::chrono::steady_clock;
+
+std::string build_version() { return I2P_VERSION; }
+
+std::string status_code_name(int code) { return api::status_code_name(code); }
+
+Status ServerOptions::validate() const {
+  if (max_batch < 1) return invalid_argument("max_batch must be >= 1");
+  if (max_queue_delay_us < 0) return invalid_argument("max_queue_delay_us must be >= 0");
+  if (max_queue < 1) return invalid_argument("max_queue must be >= 1");
+  if (lanes < 1 || lanes > 256) return invalid_argument("lanes must be in 1..256");
+  if (prepare_workers < 1 || prepare_workers > 256) return invalid_argument("prepare_workers must be in 1..256");
+  if (max_message_bytes < (1u << 20) || max_message_bytes > (2047ull << 20))
+    return invalid_argument("max_message_bytes must be in 1 MiB..2047 MiB");
+  if (device != "cpu") {
+    if (device.rfind("cuda", 0) == 0)
+      return Error{ErrorCode::kUnimplemented, "device '" + device +
+                                                  "': this build has no CUDA lanes (Debian's LibTorch is CPU-only); "
+                                                  "use --device cpu"};
+    return invalid_argument("device '" + device + "': expected cpu or cuda:N");
+  }
+  if (!depth_dir.empty() && !std::filesystem::is_directory(depth_dir))
+    return not_found("depth_dir '" + depth_dir.string() + "' is not a directory");
+  return protocol.validate();
+}
+
+namespace {
+
+grpc::StatusCode to_grpc(ErrorCode c) {
+  switch (c) {
+    case ErrorCode::kInvalidArgument: return grpc::StatusCode::INVALID_ARGUMENT;
+    case ErrorCode::kNotFound: return grpc::StatusCode::NOT_FOUND;
+    case ErrorCode::kUnimplemented: return grpc::StatusCode::UNIMPLEMENTED;
+    case ErrorCode::kIoError:
+    case ErrorCode::kInternal: return grpc::StatusCode::INTERNAL;
+  }
+  return grpc::StatusCode::INTERNAL;
+}
+grpc::Status to_grpc(const Error& e) { return {to_grpc(e.code), e.message}; }
+
+std::int64_t us_between(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration_cast<std::chrono::microseconds>(b - a).count();
+}
+double seconds(std::int64_t us) { return static_cast<double>(us) * 1e-6; }
+
+// Keys name files in --depth-dir: letters, digits and . _ - : only, not starting with '.'.
+Status check_key(const std::string& key, const std::string& field) {
+  if (key.empty()) return invalid_argument(field + ": empty");
+  if (key.size() > 200) return invalid_argument(field + ": longer than 200 characters");
+  if (key[0] == '.') return invalid_argument(field + " '" + key + "': must not start with '.'");
+  for (char c : key)
+    if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '_' || c == '-' || c == ':'))
+      return invalid_argument(field + " '" + key + "': only letters, digits and . _ - : are allowed");
+  return {};
+}
+
+// The protocol's image-side preparation for the server: an image already at the input size is taken as is;
+// any other is resized by image_scale and centre-cropped (data::prepare_view).
+bool at_input_size(int w, int h, const data::ProtocolSettings& s) { return w == s.crop_width && h == s.crop_height; }
+
+Result<data::DepthPrior> prepare_prior(data::DepthPrior prior, const data::ProtocolSettings& s) {
+  if (at_input_size(prior.width(), prior.height(), s)) return prior;
+  data::Rng unused(0);
+  auto win = data::view_window(prior.width(), prior.height(), s, data::CropMode::kCentre, unused);
+  if (!win) return win.error();
+  const bool same = win->resized_width == prior.width() && win->resized_height == prior.height();
+  return data::crop_prior(same ? prior : data::resize_prior(prior, win->resized_width, win->resized_height), win->x0,
+                          win->y0, s.crop_width, s.crop_height);
+}
+
+std::uint64_t id_seed(const std::string& id) {
+  std::uint64_t h = 0xcbf29ce484222325ull;
+  for (unsigned char c : id) h = (h ^ c) * 0x100000001b3ull;
+  return h;
+}
+
+// One request's trip through the pipeline.
+struct Job {
+  std::string method;
+  const v1::RegisterRequest* request = nullptr;  // owned by the call; valid until done() runs
+  v1::RegisterResponse* response = nullptr;      // owned by the call
+  std::function<void(const grpc::Status&)> done; // answers the call; runs exactly once
+  grpc::CallbackServerContext* context = nullptr;
+  Clock::time_point t_arrive, t_prepare_start, t_decoded, t_prepared, t_batch_start, t_computed;
+  std::string id;
+  std::shared_ptr<const engines::Engine> engine;
+  std::string engine_name;
+  data::RegistrationInput input;
+  bool depth_from_cache = false;
+  bool admitted = false;  // counted in the queue depth
+};
+using JobPtr = std::shared_ptr<Job>;
+
+class WorkerPool {
+ public:
+  WorkerPool(int threads, const std::string& name) {
+    for (int i = 0; i < threads; ++i)
+      threads_.emplace_back([this, name, i] {
+        (void)name;
+        (void)i;
+        run();
+      });
+  }
+  ~WorkerPool() { stop(); }
+  void post(std::function<void()> task) {
+    {
+      std::lock_guard lock(mutex_);
+      tasks_.push_back(std::move(task));
+    }
+    cv_.notify_one();
+  }
+  // Runs what is queued, then joins.
+  void stop() {
+    {
+      std::lock_guard lock(mutex_);
+      stopping_ = true;
+    }
+    cv_.notify_all();
+    for (auto& t : threads_)
+      if (t.joinable()) t.join();
+    threads_.clear();
+  }
+
+ private:
+  void run() {
+    for (;;) {
+      std::function<void()> task;
+      {
+        std::unique_lock lock(mutex_);
+        cv_.wait(lock, [&] { return stopping_ || !tasks_.empty(); });
+        if (tasks_.empty()) return;
+        task = std::move(tasks_.front());
+        tasks_.pop_front();
+      }
+      task();
+    }
+  }
+  std::mutex mutex_;
+  std::condition_variable cv_;
+  std::deque<std::function<void()>> tasks_;
+  std::vector<std::thread> threads_;
+  bool stopping_ = false;
+};
+
+}  // namespace
+
+// ================================================================================================ Impl
+
+class Server::Impl {
+ public:
+  Impl(const ServerOptions& o, EngineMap engines, std::shared_ptr<Metrics> metrics)
+      : options_(o), engines_(std::move(engines)), metrics_(std::move(metrics)), cache_(o.depth_cache_bytes) {
+    metrics_->set_state_source([this] { return state(); });
+  }
+  ~Impl() { shutdown(std::chrono::milliseconds(0)); }
+
+  Status start();
+  void shutdown(std::chrono::milliseconds drain_timeout);
+  void wait() {
+    std::unique_lock lock(shutdown_mutex_);
+    shutdown_cv_.wait(lock, [&] { return shut_down_; });
+  }
+
+  StateSnapshot state() const {
+    StateSnapshot s;
+    s.queue_depth = static_cast<double>(queued_.load());
+    s.inflight_requests = static_cast<double>(inflight_.load());
+    {
+      std::lock_guard lock(batch_mutex_);
+      s.ready_requests = static_cast<double>(batch_queue_.size());
+    }
+    s.cache = cache_.stats();
+    return s;
+  }
+
+  // --------------------------------------------------------------------------------------- pipeline
+  // Entry point of every Register / RegisterStream request; never blocks.
+  void submit(JobPtr job) {
+    job->t_arrive = Clock::now();
+    ++inflight_;
+    job->id = job->request->request_id().empty() ? "req-" + std::to_string(++anonymous_ids_) : job->request->request_id();
+    if (draining_.load()) return finish(job, {grpc::StatusCode::UNAVAILABLE, "the server is shutting down"});
+    // Admission: a full queue is answered at once (Triton: "Exceeds maximum queue size").
+    if (queued_.fetch_add(1) >= options_.max_queue) {
+      --queued_;
+      return finish(job, {grpc::StatusCode::UNAVAILABLE, "queue full: " + std::to_string(options_.max_queue) +
+                                                             " requests are waiting (server --max-queue)"});
+    }
+    job->admitted = true;
+    prepare_pool_->post([this, job] { prepare(job); });
+  }
+
+  Status put_depth_prior(const v1::PutDepthPriorRequest& req, v1::PutDepthPriorResponse* resp);
+  void fill_info(v1::ServerInfo* info) const;
+  Metrics& metrics() { return *metrics_; }
+  WorkerPool& prepare_pool() { return *prepare_pool_; }
+  int port() const { return port_; }
+  const ServerOptions& options() const { return options_; }
+  DepthCacheStats cache_stats() const { return cache_.stats(); }
+
+ private:
+  // Deadline or cancellation, checked before work starts on a request.
+  std::optional<grpc::Status> expired(const Job& job) const {
+    if (job.context == nullptr) return std::nullopt;
+    // The deadline first: gRPC also marks a call whose deadline passed as cancelled.
+    if (std::chrono::system_clock::now() >= job.context->deadline())
+      return grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED, "the deadline expired before the request was computed");
+    if (job.context->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "the call was cancelled");
+    return std::nullopt;
+  }
+
+  void leave_queue(Job& job) {
+    if (job.admitted) {
+      job.admitted = false;
+      --queued_;
+    }
+  }
+
+  void finish(const JobPtr& job, const grpc::Status& status) {
+    leave_queue(*job);
+    const auto now = Clock::now();
+    const double total_s = seconds(us_between(job->t_arrive, now));
+    metrics_->request_done(job->method, status_code_name(status.error_code()), total_s);
+    if (status.ok()) {
+      spdlog::debug("request {}: OK in {:.1f} ms (batch {})", job->id, total_s * 1e3, job->response->batch_size());
+    } else {
+      spdlog::debug("request {}: {} {}", job->id, status_code_name(status.error_code()), status.error_message());
+    }
+    --inflight_;
+    job->done(status);
+  }
+
+  Status decode(Job& job);
+  void prepare(const JobPtr& job);
+  void enqueue_batch(const JobPtr& job);
+  void lane_loop();
+  void run_batch(std::vector<JobPtr>& batch);
+  Result<CachedPriorPtr> load_from_dir(const std::string& key) const;
+  Status warm_up();
+
+  ServerOptions options_;
+  EngineMap engines_;
+  std::shared_ptr<Metrics> metrics_;
+  mutable DepthCache cache_;
+  std::unique_ptr<WorkerPool> prepare_pool_;
+  std::vector<std::thread> lanes_;
+
+  // The batch queue (prepared jobs waiting for a lane).
+  mutable std::mutex batch_mutex_;
+  std::condition_variable batch_cv_;
+  std::deque<JobPtr> batch_queue_;
+  bool lanes_stop_ = false;
+
+  std::atomic<int> queued_{0};
+  std::atomic<int> inflight_{0};
+  std::atomic<std::uint64_t> anonymous_ids_{0};
+  std::atomic<bool> draining_{false};
+
+  std::unique_ptr<grpc::Service> service_;
+  std::unique_ptr<grpc::Server> grpc_server_;
+  int port_ = 0;
+
+  std::mutex shutdown_mutex_;
+  std::condition_variable shutdown_cv_;
+  bool shut_down_ = false, shutting_down_ = false;
+};
+
+// ----------------------------------------------------------------------------------------------- decode
+
+Result<CachedPriorPtr> Server::Impl::load_from_dir(const std::string& key) const {
+  if (options_.depth_dir.empty())
+    return not_found("depth_key '" + key + "': not in the depth cache (upload it with PutDepthPrior; this server has no --depth-dir)");
+  const auto depth = options_.depth_dir / (key + ".npy");
+  const auto conf = options_.depth_dir / (key + ".confidence.npy");
+  if (!std::filesystem::exists(depth))
+    return not_found("depth_key '" + key + "': not in the depth cache and no " + depth.string());
+  if (!std::filesystem::exists(conf))
+    return not_found("depth_key '" + key + "': " + depth.string() + " exists but its confidence " + conf.string() +
+                     " does not");
+  auto prior = data::load_depth_prior_npy(depth, conf, options_.depth_dir_kind);
+  if (!prior) return Error{prior.error().code, "depth_key '" + key + "': " + prior.error().message};
+  auto e = std::make_shared<CachedPrior>();
+  e->source_width = prior->width();
+  e->source_height = prior->height();
+  auto prepared = prepare_prior(std::move(*prior), options_.protocol);
+  if (!prepared) return Error{prepared.error().code, "depth_key '" + key + "': " + prepared.error().message};
+  e->prior = std::move(*prepared);
+  return CachedPriorPtr(e);
+}
+
+Status Server::Impl::decode(Job& job) {
+  const v1::RegisterRequest& r = *job.request;
+  job.engine_name = r.engine().empty() ? options_.default_engine : r.engine();
+  auto eng = engines_.find(job.engine_name);
+  if (eng == engines_.end()) {
+    std::string known;
+    for (const auto& [name, e] : engines_) known += (known.empty() ? "" : ", ") + name;
+    return not_found("engine '" + job.engine_name + "': unknown; this server runs " + known);
+  }
+  job.engine = eng->second;
+
+  auto image = api::decode_image(r.image());
+  if (!image) return image.error();
+  if (!r.has_intrinsics()) return invalid_argument("intrinsics: missing (fx, fy, cx, cy at the image's size)");
+  auto camera = api::decode_intrinsics(r.intrinsics(), image->width, image->height);
+  if (!camera) return camera.error();
+  if (!r.has_cloud()) return invalid_argument("cloud: missing");
+  auto cloud = api::decode_cloud(r.cloud());
+  if (!cloud) return cloud.error();
+  if (r.has_initial_guess()) {
+    auto init = api::from_proto(r.initial_guess(), "initial_guess");
+    if (!init) return init.error();
+    job.input.T_cam_cloud_init = *init;
+  }
+
+  // Depth prior: inline (cached under its content hash) or by key (cache, then --depth-dir).
+  std::optional<DepthCache::Lookup> prior;
+  std::string field;
+  if (r.depth_case() == v1::RegisterRequest::kDepthPrior) {
+    field = "depth_prior";
+    const std::string key = api::content_key(r.depth_prior());
+    auto got = cache_.get_or_load(key, [&]() -> Result<CachedPriorPtr> {
+      auto p = api::decode_depth_prior(r.depth_prior(), "depth_prior");
+      if (!p) return p.error();
+      if (p->width() != image->width || p->height() != image->height)
+        return invalid_argument("depth_prior: the map is " + std::to_string(p->width()) + "x" +
+                                std::to_string(p->height()) + " but the image is " + std::to_string(image->width) +
+                                "x" + std::to_string(image->height) + " (they must be the same size)");
+      auto e = std::make_shared<CachedPrior>();
+      e->source_width = p->width();
+      e->source_height = p->height();
+      auto prepared = prepare_prior(std::move(*p), options_.protocol);
+      if (!prepared) return Error{prepared.error().code, "depth_prior: " + prepared.error().message};
+      e->prior = std::move(*prepared);
+      return CachedPriorPtr(e);
+    });
+    if (!got) return got.error();
+    prior = *got;
+  } else if (r.depth_case() == v1::RegisterRequest::kDepthKey) {
+    field = "depth_key '" + r.depth_key() + "'";
+    if (auto st = check_key(r.depth_key(), "depth_key"); !st) return st;
+    auto got = cache_.get_or_load(r.depth_key(), [&] { return load_from_dir(r.depth_key()); });
+    if (!got) return got.error();
+    prior = *got;
+  }
+  if (prior) {
+    const CachedPrior& e = *prior->entry;
+    if (e.source_width != image->width || e.source_height != image->height)
+      return invalid_argument(field + ": the map is " + std::to_string(e.source_width) + "x" +
+                              std::to_string(e.source_height) + " but the image is " + std::to_string(image->width) +
+                              "x" + std::to_string(image->height) + " (they must be the same size)");
+    job.depth_from_cache = prior->hit;
+  }
+  job.t_decoded = Clock::now();
+
+  // Prepare: the protocol's resize + centre crop (K follows), points voxelised and sampled.
+  const auto& s = options_.protocol;
+  job.input.id = job.id;
+  if (at_input_size(image->width, image->height, s)) {
+    job.input.image = std::move(*image);
+    job.input.camera = *camera;
+  } else {
+    data::Rng rng(0);
+    auto view = data::prepare_view(*image, *camera, data::DepthPrior{}, s, data::CropMode::kCentre, rng);
+    if (!view) return invalid_argument("image: " + view.error().message);
+    job.input.image = std::move(view->image);
+    job.input.camera = view->camera;
+  }
+  if (prior) job.input.prior = prior->entry->prior;
+  if (cloud->size() == s.num_points) {
+    job.input.cloud = std::move(*cloud);
+  } else {
+    data::Rng rng(id_seed(job.id));
+    const data::PointCloud vox = s.voxel_m > 0 ? data::voxel_downsample(*cloud, s.voxel_m) : *cloud;
+    job.input.cloud = data::sample_points(vox, s.num_points, rng);
+  }
+  job.t_prepared = Clock::now();
+  return {};
+}
+
+void Server::Impl::prepare(const JobPtr& job) {
+  job->t_prepare_start = Clock::now();
+  if (auto st = expired(*job)) return finish(job, *st);
+  Status st;
+  try {
+    st = decode(*job);
+  } catch (const std::exception& e) {
+    st = Error{ErrorCode::kInternal, std::string("preparing the request failed: ") + e.what()};
+  }
+  if (!st) return finish(job, to_grpc(st.error()));
+  metrics_->stage_time(Stage::kDecode, seconds(us_between(job->t_prepare_start, job->t_decoded)));
+  metrics_->stage_time(Stage::kPrepare, seconds(us_between(job->t_decoded, job->t_prepared)));
+  enqueue_batch(job);
+}
+
+// ----------------------------------------------------------------------------------------------- batcher
+
+void Server::Impl::enqueue_batch(const JobPtr& job) {
+  {
+    std::lock_guard lock(batch_mutex_);
+    batch_queue_.push_back(job);
+  }
+  batch_cv_.notify_one();
+}
+
+// Dynamic batching: a free lane takes the oldest prepared request and waits until max_batch requests for the
+// same engine are queued or the oldest has waited max_queue_delay_us, whichever is first. While every lane is
+// busy the queue simply grows, so the next free lane takes a full batch at once (the Triton #3624 lesson).
+void Server::Impl::lane_loop() {
+  const auto max_delay = std::chrono::microseconds(options_.max_queue_delay_us);
+  const size_t max_batch = static_cast<size_t>(options_.max_batch);
+  for (;;) {
+    std::vector<JobPtr> batch, dropped;
+    std::vector<grpc::Status> dropped_status;
+    bool leftovers = false;
+    {
+      std::unique_lock lock(batch_mutex_);
+      batch_cv_.wait(lock, [&] { return lanes_stop_ || !batch_queue_.empty(); });
+      if (batch_queue_.empty()) return;  // stopping and nothing left
+      auto same_engine = [&] {
+        size_t n = 0;
+        for (const auto& j : batch_queue_) n += j->engine == batch_queue_.front()->engine;
+        return n;
+      };
+      const auto flush_at = batch_queue_.front()->t_prepared + max_delay;
+      while (!lanes_stop_ && !batch_queue_.empty() && same_engine() < max_batch && Clock::now() < flush_at)
+        batch_cv_.wait_until(lock, flush_at);
+      if (batch_queue_.empty()) continue;  // another lane took them
+      const auto engine = batch_queue_.front()->engine;
+      for (auto it = batch_queue_.begin(); it != batch_queue_.end() && batch.size() < max_batch;) {
+        if ((*it)->engine != engine) {
+          ++it;
+          continue;
+        }
+        if (auto st = expired(**it)) {
+          dropped.push_back(*it);
+          dropped_status.push_back(*st);
+        } else {
+          batch.push_back(*it);
+        }
+        it = batch_queue_.erase(it);
+      }
+      leftovers = !batch_queue_.empty();
+    }
+    if (leftovers) batch_cv_.notify_one();  // requests for another engine, or beyond max_batch: another lane
+    for (size_t i = 0; i < dropped.size(); ++i) finish(dropped[i], dropped_status[i]);
+    if (!batch.empty()) run_batch(batch);
+  }
+}
+
+void Server::Impl::run_batch(std::vector<JobPtr>& batch) {
+  const auto t0 = Clock::now();
+  for (auto& j : batch) {
+    j->t_batch_start = t0;
+    leave_queue(*j);
+    metrics_->queue_time(seconds(us_between(j->t_arrive, j->t_prepare_start) + us_between(j->t_prepared, t0)));
+  }
+  metrics_->batch(batch.size());
+  std::vector<const data::RegistrationInput*> inputs;
+  for (auto& j : batch) inputs.push_back(&j->input);
+  std::vector<engines::RegistrationResult> results;
+  try {
+    results = batch.front()->engine->register_batch(inputs);
+  } catch (const std::exception& e) {
+    results.assign(batch.size(), {});
+    for (auto& r : results) r.status = Error{ErrorCode::kInternal, std::string("the engine failed: ") + e.what()};
+  }
+  if (results.size() != batch.size()) {
+    results.assign(batch.size(), {});
+    for (auto& r : results) r.status = Error{ErrorCode::kInternal, "the engine returned the wrong number of results"};
+  }
+  const auto t1 = Clock::now();
+  const std::int64_t compute_us = us_between(t0, t1);
+  for (size_t i = 0; i < batch.size(); ++i) {
+    Job& j = *batch[i];
+    j.t_computed = t1;
+    metrics_->stage_time(Stage::kCompute, seconds(compute_us));
+    const auto& r = results[i];
+    if (!r.status) {
+      finish(batch[i], to_grpc(r.status.error()));
+      continue;
+    }
+    auto* out = j.response;
+    out->set_request_id(j.id);
+    api::to_proto(r.T_cam_cloud, out->mutable_t_cam_cloud());
+    out->set_fitness(r.fitness);
+    out->set_confident(r.confident);
+    out->set_iterations(r.iterations);
+    out->set_engine(j.engine_name);
+    out->set_batch_size(static_cast<std::uint32_t>(batch.size()));
+    out->set_depth_from_cache(j.depth_from_cache);
+    const auto t2 = Clock::now();
+    auto* t = out->mutable_timings();
+    t->set_queue_us(us_between(j.t_arrive, j.t_prepare_start) + us_between(j.t_prepared, j.t_batch_start));
+    t->set_decode_us(us_between(j.t_prepare_start, j.t_decoded));
+    t->set_prepare_us(us_between(j.t_decoded, j.t_prepared));
+    t->set_compute_us(compute_us);
+    t->set_postprocess_us(us_between(t1, t2));
+    t->set_total_us(us_between(j.t_arrive, t2));
+    metrics_->stage_time(Stage::kPostprocess, seconds(us_between(t1, t2)));
+    finish(batch[i], grpc::Status::OK);
+  }
+}
+
+// ----------------------------------------------------------------------------------------------- other calls
+
+Status Server::Impl::put_depth_prior(const v1::PutDepthPriorRequest& req, v1::PutDepthPriorResponse* resp) {
+  if (!req.has_prior()) return invalid_argument("prior: missing");
+  std::string key = req.key();
+  if (key.empty()) {
+    key = api::content_key(req.prior());
+  } else if (auto st = check_key(key, "key"); !st) {
+    return st;
+  }
+  auto p = api::decode_depth_prior(req.prior(), "prior");
+  if (!p) return p.error();
+  auto e = std::make_shared<CachedPrior>();
+  e->source_width = p->width();
+  e->source_height = p->height();
+  auto prepared = prepare_prior(std::move(*p), options_.protocol);
+  if (!prepared) return invalid_argument("prior: " + prepared.error().message);
+  e->prior = std::move(*prepared);
+  const size_t bytes = e->bytes();
+  if (!cache_.put(key, e))
+    return Error{ErrorCode::kInvalidArgument, "prior: " + std::to_string(bytes) + " bytes exceed the whole depth cache (" +
+                                                  std::to_string(cache_.capacity_bytes()) + " bytes, --depth-cache-mb)"};
+  resp->set_key(key);
+  resp->set_width(static_cast<std::uint32_t>(e->source_width));
+  resp->set_height(static_cast<std::uint32_t>(e->source_height));
+  resp->set_cached_bytes(bytes);
+  spdlog::debug("depth prior '{}' stored ({}x{}, {} bytes)", key, e->source_width, e->source_height, bytes);
+  return {};
+}
+
+void Server::Impl::fill_info(v1::ServerInfo* info) const {
+  info->set_default_engine(options_.default_engine);
+  for (const auto& [name, e] : engines_) info->add_engines(name);
+  info->set_checkpoint(options_.checkpoint);
+  info->set_version(build_version());
+  info->set_device(options_.device);
+  info->set_max_batch(static_cast<std::uint32_t>(options_.max_batch));
+  info->set_max_queue_delay_us(static_cast<std::uint64_t>(options_.max_queue_delay_us));
+  info->set_max_queue(static_cast<std::uint32_t>(options_.max_queue));
+  info->set_lanes(static_cast<std::uint32_t>(options_.lanes));
+  info->set_prepare_workers(static_cast<std::uint32_t>(options_.prepare_workers));
+  info->set_max_message_bytes(options_.max_message_bytes);
+  info->set_depth_cache_capacity_bytes(options_.depth_cache_bytes);
+  info->set_depth_dir(options_.depth_dir.string());
+  info->set_input_width(static_cast<std::uint32_t>(options_.protocol.crop_width));
+  info->set_input_height(static_cast<std::uint32_t>(options_.protocol.crop_height));
+  info->set_image_scale(options_.protocol.image_scale);
+  info->set_num_points(static_cast<std::uint32_t>(options_.protocol.num_points));
+  info->set_voxel_m(options_.protocol.voxel_m);
+}
+
+// ================================================================================================ gRPC
+
+namespace {
+
+// Bidirectional stream: each request read is submitted at once (several may be in flight); responses are
+// written one at a time in completion order. The stream finishes when the client has half-closed and every
+// request has been answered (or when the client goes away).
+class StreamReactor final : public grpc::ServerBidiReactor<v1::RegisterRequest, v1::RegisterResponse> {
+ public:
+  StreamReactor(Server::Impl& impl, grpc::CallbackServerContext* ctx, std::function<void(JobPtr)> submit)
+      : impl_(impl), ctx_(ctx), submit_(std::move(submit)) {
+    (void)impl_;
+    StartRead(&incoming_);
+  }
+
+  void OnReadDone(bool ok) override {
+    if (!ok) {
+      std::unique_lock lock(mutex_);
+      reads_done_ = true;
+      maybe_finish(lock);
+      return;
+    }
+    auto request = std::make_shared<v1::RegisterRequest>(std::move(incoming_));
+    incoming_.Clear();
+    auto response = std::make_shared<v1::RegisterResponse>();
+    {
+      std::lock_guard lock(mutex_);
+      ++outstanding_;
+    }
+    auto job = std::make_shared<Job>();
+    job->method = "RegisterStream";
+    job->request = request.get();
+    job->response = response.get();
+    job->context = ctx_;
+    job->done = [this, request, response](const grpc::Status& st) {
+      if (!st.ok()) {
+        response->Clear();
+        response->set_request_id(request->request_id());
+        response->mutable_error()->set_code(static_cast<int>(st.error_code()));
+        response->mutable_error()->set_message(st.error_message());
+      }
+      write(response);
+    };
+    submit_(job);
+    StartRead(&incoming_);
+  }
+
+  void OnWriteDone(bool ok) override {
+    std::unique_lock lock(mutex_);
+    writes_.pop_front();
+    if (!ok) broken_ = true;  // the client is gone: drop what is left, still finish cleanly
+    if (broken_) writes_.clear();
+    if (!writes_.empty()) {
+      auto next = writes_.front();
+      lock.unlock();
+      StartWrite(next.get());
+      return;
+    }
+    writing_ = false;
+    maybe_finish(lock);
+  }
+
+  void OnDone() override { delete this; }
+  void OnCancel() override {}
+
+ private:
+  void write(std::shared_ptr<v1::RegisterResponse> response) {
+    std::unique_lock lock(mutex_);
+    --outstanding_;
+    if (broken_) {
+      maybe_finish(lock);
+      return;
+    }
+    writes_.push_back(std::move(response));
+    if (writing_) return;
+    writing_ = true;
+    auto next = writes_.front();
+    lock.unlock();
+    StartWrite(next.get());
+  }
+
+  // Precondition: lock held. Finishes once reads are done and nothing is outstanding or being written.
+  void maybe_finish(std::unique_lock<std::mutex>& lock) {
+    if (!reads_done_ || outstanding_ > 0 || writing_ || finished_) return;
+    finished_ = true;
+    lock.unlock();
+    Finish(grpc::Status::OK);
+  }
+
+  Server::Impl& impl_;
+  grpc::CallbackServerContext* ctx_;
+  std::function<void(JobPtr)> submit_;
+  v1::RegisterRequest incoming_;
+  std::mutex mutex_;
+  std::deque<std::shared_ptr<v1::RegisterResponse>> writes_;
+  int outstanding_ = 0;
+  bool reads_done_ = false, writing_ = false, finished_ = false, broken_ = false;
+};
+
+class RegistrationService final : public v1::Registration::CallbackService {
+ public:
+  explicit RegistrationService(Server::Impl& impl, std::function<void(JobPtr)> submit)
+      : impl_(impl), submit_(std::move(submit)) {}
+
+  grpc::ServerUnaryReactor* Register(grpc::CallbackServerContext* ctx, const v1::RegisterRequest* request,
+                                     v1::RegisterResponse* response) override {
+    auto* reactor = ctx->DefaultReactor();
+    auto job = std::make_shared<Job>();
+    job->method = "Register";
+    job->request = request;
+    job->response = response;
+    job->context = ctx;
+    job->done = [reactor](const grpc::Status& st) { reactor->Finish(st); };
+    submit_(job);
+    return reactor;
+  }
+
+  grpc::ServerBidiReactor<v1::RegisterRequest, v1::RegisterResponse>* RegisterStream(
+      grpc::CallbackServerContext* ctx) override {
+    return new StreamReactor(impl_, ctx, submit_);
+  }
+
+  grpc::ServerUnaryReactor* PutDepthPrior(grpc::CallbackServerContext* ctx, const v1::PutDepthPriorRequest* request,
+                                          v1::PutDepthPriorResponse* response) override {
+    auto* reactor = ctx->DefaultReactor();
+    const auto t0 = Clock::now();
+    // Decoding and resizing take milliseconds: off the gRPC thread.
+    impl_.prepare_pool().post([this, reactor, request, response, t0] {
+      Status st;
+      try {
+        st = impl_.put_depth_prior(*request, response);
+      } catch (const std::exception& e) {
+        st = Error{ErrorCode::kInternal, e.what()};
+      }
+      const grpc::Status g = st ? grpc::Status::OK : to_grpc(st.error());
+      impl_.metrics().request_done("PutDepthPrior", status_code_name(g.error_code()),
+                                   seconds(us_between(t0, Clock::now())));
+      reactor->Finish(g);
+    });
+    return reactor;
+  }
+
+  grpc::ServerUnaryReactor* GetServerInfo(grpc::CallbackServerContext* ctx, const v1::GetServerInfoRequest*,
+                                          v1::ServerInfo* info) override {
+    const auto t0 = Clock::now();
+    impl_.fill_info(info);
+    impl_.metrics().request_done("GetServerInfo", "OK", seconds(us_between(t0, Clock::now())));
+    auto* reactor = ctx->DefaultReactor();
+    reactor->Finish(grpc::Status::OK);
+    return reactor;
+  }
+
+ private:
+  Server::Impl& impl_;
+  std::function<void(JobPtr)> submit_;
+};
+
+}  // namespace
+
+Status Server::Impl::warm_up() {
+  // One input of the protocol's size: a textured image, a plane 10 m ahead as prior, a cloud on that plane.
+  const auto& s = options_.protocol;
+  data::RegistrationInput in;
+  in.id = "warm-up";
+  in.image.width = s.crop_width;
+  in.image.height = s.crop_height;
+  in.image.rgb.resize(static_cast<size_t>(s.crop_width) * s.crop_height * 3);
+  for (size_t i = 0; i < in.image.rgb.size(); ++i) in.image.rgb[i] = static_cast<std::uint8_t>((i * 37) % 251);
+  in.camera = {360.0, 360.0, s.crop_width / 2.0, s.crop_height / 2.0, s.crop_width, s.crop_height};
+  in.prior.depth_m = data::GridF(s.crop_width, s.crop_height, 10.0f);
+  in.prior.confidence = data::GridF(s.crop_width, s.crop_height, 1.0f);
+  data::Rng rng(1);
+  in.cloud.xyz_m.resize(3, s.num_points);
+  for (int i = 0; i < s.num_points; ++i)
+    in.cloud.xyz_m.col(i) << static_cast<float>(rng.uniform(-20, 20)), static_cast<float>(rng.uniform(-2, 2)),
+        static_cast<float>(rng.uniform(1, 40));
+  for (const auto& [name, engine] : engines_) {
+    // Every batch size the default engine will see matters for engines that specialise per size; CPU engines
+    // need one run per size at most.
+    const std::vector<int> sizes = name == options_.default_engine && options_.max_batch > 1
+                                       ? std::vector<int>{1, options_.max_batch}
+                                       : std::vector<int>{1};
+    for (int n : sizes) {
+      const auto t0 = Clock::now();
+      std::vector<const data::RegistrationInput*> batch(static_cast<size_t>(n), &in);
+      try {
+        (void)engine->register_batch(batch);
+      } catch (const std::exception& e) {
+        return Error{ErrorCode::kInternal, "warm-up of engine '" + name + "' failed: " + e.what()};
+      }
+      spdlog::info("warm-up: engine {} batch {} in {:.1f} ms", name, n, static_cast<double>(us_between(t0, Clock::now())) / 1e3);
+    }
+  }
+  return {};
+}
+
+Status Server::Impl::start() {
+  if (auto st = options_.validate(); !st) return st;
+  if (!engines_.count(options_.default_engine)) return not_found("engine '" + options_.default_engine + "': not loaded");
+  prepare_pool_ = std::make_unique<WorkerPool>(options_.prepare_workers, "prepare");
+  for (int i = 0; i < options_.lanes; ++i) lanes_.emplace_back([this] { lane_loop(); });
+
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  service_ = std::make_unique<RegistrationService>(*this, [this](JobPtr j) { submit(std::move(j)); });
+  grpc::ServerBuilder builder;
+  builder.AddListeningPort(options_.listen, grpc::InsecureServerCredentials(), &port_);
+  builder.SetMaxReceiveMessageSize(static_cast<int>(options_.max_message_bytes));
+  builder.SetMaxSendMessageSize(static_cast<int>(options_.max_message_bytes));
+  builder.RegisterService(service_.get());
+  grpc_server_ = builder.BuildAndStart();
+  if (!grpc_server_ || port_ == 0) {
+    prepare_pool_->stop();
+    {
+      std::lock_guard lock(batch_mutex_);
+      lanes_stop_ = true;
+    }
+    batch_cv_.notify_all();
+    for (auto& t : lanes_) t.join();
+    lanes_.clear();
+    return Error{ErrorCode::kIoError, "could not listen on " + options_.listen};
+  }
+  auto* health = grpc_server_->GetHealthCheckService();
+  health->SetServingStatus(false);
+  if (options_.warm_up)
+    if (auto st = warm_up(); !st) return st;
+  health->SetServingStatus(true);
+  return {};
+}
+
+void Server::Impl::shutdown(std::chrono::milliseconds drain_timeout) {
+  {
+    std::lock_guard lock(shutdown_mutex_);
+    if (shutting_down_) return;
+    shutting_down_ = true;
+  }
+  draining_ = true;  // frames arriving on open streams from now on are answered UNAVAILABLE
+  if (grpc_server_) {
+    grpc_server_->GetHealthCheckService()->SetServingStatus(false);
+    // Stops accepting calls, waits for the pending ones until the deadline, then cancels the rest (queued
+    // requests see the cancellation at the batcher and are answered CANCELLED). Returns when all are answered.
+    grpc_server_->Shutdown(std::chrono::system_clock::now() + drain_timeout);
+  }
+  if (prepare_pool_) prepare_pool_->stop();
+  {
+    std::lock_guard lock(batch_mutex_);
+    lanes_stop_ = true;
+  }
+  batch_cv_.notify_all();
+  for (auto& t : lanes_) t.join();
+  lanes_.clear();
+  if (grpc_server_) grpc_server_->Wait();
+  {
+    std::lock_guard lock(shutdown_mutex_);
+    shut_down_ = true;
+  }
+  shutdown_cv_.notify_all();
+}
+
+// ================================================================================================ Server
+
+Server::Server(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+Server::~Server() = default;
+
+Result<std::unique_ptr<Server>> Server::start(const ServerOptions& options, EngineMap engines,
+                                              std::shared_ptr<Metrics> metrics) {
+  auto impl = std::make_unique<Impl>(options, std::move(engines), metrics ? metrics : std::make_shared<Metrics>());
+  if (auto st = impl->start(); !st) return st.error();
+  return std::unique_ptr<Server>(new Server(std::move(impl)));
+}
+
+int Server::port() const { return impl_->port(); }
+const ServerOptions& Server::options() const { return impl_->options(); }
+DepthCacheStats Server::cache_stats() const { return impl_->cache_stats(); }
+StateSnapshot Server::state() const { return impl_->state(); }
+void Server::shutdown(std::chrono::milliseconds drain_timeout) { impl_->shutdown(drain_timeout); }
+void Server::wait() { impl_->wait(); }
+
+}  // namespace i2p::service

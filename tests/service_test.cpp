@@ -1,0 +1,539 @@
+// The service through a real gRPC channel on loopback: round trips, batching, admission, deadlines, the
+// depth-prior cache, validation messages, streams, metrics and draining.
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+#include <grpcpp/grpcpp.h>
+
+#include <atomic>
+#include <condition_variable>
+#include <filesystem>
+#include <mutex>
+#include <regex>
+#include <set>
+#include <thread>
+
+#include "i2p/api/convert.hpp"
+#include "i2p/client/client.hpp"
+#include "i2p/data/npy.hpp"
+#include "i2p/eval/harness.hpp"
+#include "i2p/service/server.hpp"
+#include "i2p/synth/generator.hpp"
+
+namespace {
+
+using namespace i2p;
+namespace v1 = ::i2p::v1;
+using ::testing::HasSubstr;
+
+// An engine under the test's control: records what it computed, can hold a batch until released, returns
+// the initial guess (or identity).
+class ControlledEngine final : public engines::Engine {
+ public:
+  std::string name() const override { return "controlled"; }
+  std::vector<engines::RegistrationResult> register_batch(
+      std::span<const data::RegistrationInput* const> batch) const override {
+    std::unique_lock lock(mutex_);
+    for (const auto* in : batch) {
+      computed_.insert(in->id);
+      last_image_ = {in->image.width, in->image.height};
+      last_points_ = in->cloud.size();
+      last_camera_ = in->camera;
+      last_prior_ = {in->prior.width(), in->prior.height()};
+    }
+    ++batches_;
+    entered_.notify_all();
+    released_cv_.wait(lock, [&] { return !hold_; });
+    lock.unlock();
+    if (delay_ms_ > 0) std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms_));
+    std::vector<engines::RegistrationResult> out(batch.size());
+    for (size_t i = 0; i < batch.size(); ++i) {
+      out[i].T_cam_cloud = batch[i]->T_cam_cloud_init.value_or(geometry::Pose{});
+      out[i].fitness = 0.5;
+      out[i].confident = true;
+    }
+    return out;
+  }
+  void hold() {
+    std::lock_guard lock(mutex_);
+    hold_ = true;
+  }
+  void release() {
+    {
+      std::lock_guard lock(mutex_);
+      hold_ = false;
+    }
+    released_cv_.notify_all();
+  }
+  bool wait_batches(int n, std::chrono::milliseconds timeout = std::chrono::seconds(10)) {
+    std::unique_lock lock(mutex_);
+    return entered_.wait_for(lock, timeout, [&] { return batches_ >= n; });
+  }
+  bool computed(const std::string& id) const {
+    std::lock_guard lock(mutex_);
+    return computed_.count(id) > 0;
+  }
+  int delay_ms_ = 0;
+  mutable std::mutex mutex_;
+  mutable std::condition_variable entered_, released_cv_;
+  mutable std::set<std::string> computed_;
+  mutable int batches_ = 0;
+  mutable std::pair<int, int> last_image_{0, 0}, last_prior_{0, 0};
+  mutable Eigen::Index last_points_ = 0;
+  mutable geometry::PinholeCamera last_camera_;
+  bool hold_ = false;
+};
+
+// One synthetic protocol sample, made once.
+const data::Sample& sample() {
+  static const data::Sample s = [] {
+    eval::SyntheticSourceOptions o;
+    o.count = 1;
+    o.seed = 7;
+    auto src = eval::make_synthetic_source(o);
+    return *(*src)->sample(0);
+  }();
+  return s;
+}
+
+v1::RegisterRequest request(const std::string& id, bool with_prior = true) {
+  auto r = api::make_request(sample().input, api::ImageEncoding::kRaw, with_prior);
+  r.set_request_id(id);
+  return r;
+}
+
+struct Harness {
+  std::shared_ptr<ControlledEngine> engine = std::make_shared<ControlledEngine>();
+  eval::GroundTruthTable truth;
+  std::shared_ptr<service::Metrics> metrics = std::make_shared<service::Metrics>();
+  std::unique_ptr<service::Server> server;
+  std::unique_ptr<v1::Registration::Stub> stub;
+
+  explicit Harness(service::ServerOptions o = {}) {
+    o.listen = "127.0.0.1:0";
+    o.warm_up = false;
+    o.default_engine = "controlled";
+    engines::EngineOptions eo;
+    eo.ground_truth = truth.lookup();
+    service::EngineMap engines{{"controlled", engine}};
+    engines["oracle"] = std::shared_ptr<const engines::Engine>(engines::make_engine("oracle", eo).value());
+    engines["geometric"] = std::shared_ptr<const engines::Engine>(engines::make_engine("geometric", {}).value());
+    auto s = service::Server::start(o, engines, metrics);
+    if (!s) throw std::runtime_error(s.error().message);
+    server = std::move(*s);
+    stub = v1::Registration::NewStub(channel());
+  }
+  std::shared_ptr<grpc::Channel> channel(int connection = 0) const {
+    return client::make_channel("127.0.0.1:" + std::to_string(server->port()), 64 << 20, connection);
+  }
+  grpc::Status call(const v1::RegisterRequest& req, v1::RegisterResponse* resp,
+                    std::chrono::milliseconds timeout = std::chrono::seconds(30)) const {
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + timeout);
+    return stub->Register(&ctx, req, resp);
+  }
+};
+
+// Sum of a counter in Prometheus text, e.g. value("i2p_depth_cache_lookups_total{result=\"hit\"}").
+double metric_value(const std::string& text, const std::string& series) {
+  const auto pos = text.find("\n" + series + " ");
+  if (pos == std::string::npos) return -1;
+  return std::stod(text.substr(pos + series.size() + 2));
+}
+
+TEST(Service, OracleRoundTripsTheProtocolPose) {
+  Harness h;
+  h.truth.put("s0", sample().T_cam_cloud_gt);
+  auto req = request("s0");
+  req.set_engine("oracle");
+  v1::RegisterResponse resp;
+  const auto st = h.call(req, &resp);
+  ASSERT_TRUE(st.ok()) << st.error_message();
+  auto T = api::from_proto(resp.t_cam_cloud(), "pose");
+  ASSERT_TRUE(T.ok());
+  EXPECT_TRUE(T->is_approx(sample().T_cam_cloud_gt, 1e-6));
+  // The 4x4 agrees with the quaternion + translation.
+  ASSERT_EQ(resp.t_cam_cloud().matrix_size(), 16);
+  const Eigen::Matrix4d M = sample().T_cam_cloud_gt.matrix();
+  for (int i = 0; i < 16; ++i) EXPECT_NEAR(resp.t_cam_cloud().matrix(i), M(i / 4, i % 4), 1e-6);
+  EXPECT_EQ(resp.request_id(), "s0");
+  EXPECT_EQ(resp.engine(), "oracle");
+  EXPECT_EQ(resp.batch_size(), 1u);
+  EXPECT_TRUE(resp.confident());
+  EXPECT_FALSE(resp.depth_from_cache());
+  EXPECT_GT(resp.timings().total_us(), 0);
+  EXPECT_GE(resp.timings().total_us(), resp.timings().decode_us() + resp.timings().compute_us());
+}
+
+TEST(Service, FullSizeInputsArePreparedLikeTheProtocol) {
+  // A whole frame (1242x375 image and prior, the full scan in camera axes) becomes a 512x160 input with K
+  // scaled and shifted, and a 40,960-point cloud.
+  auto frame = synth::make_synthetic_frame(3);
+  data::RegistrationInput in;
+  in.id = "full";
+  in.image = frame.image;
+  in.camera = frame.camera;
+  in.prior = frame.prior.prior;
+  in.cloud = {frame.T_cam_velo.apply(frame.cloud_velo.xyz_m), frame.cloud_velo.intensity};
+  Harness h;
+  v1::RegisterResponse resp;
+  const auto st = h.call(api::make_request(in, api::ImageEncoding::kPng, true), &resp);
+  ASSERT_TRUE(st.ok()) << st.error_message();
+  EXPECT_EQ(h.engine->last_image_, std::make_pair(512, 160));
+  EXPECT_EQ(h.engine->last_prior_, std::make_pair(512, 160));
+  EXPECT_EQ(h.engine->last_points_, 40960);
+  const auto expected = frame.camera.scaled_to(621, 188).cropped((621 - 512) / 2, (188 - 160) / 2, 512, 160);
+  EXPECT_NEAR(h.engine->last_camera_.fx, expected.fx, 1e-9);
+  EXPECT_NEAR(h.engine->last_camera_.cx, expected.cx, 1e-9);
+  EXPECT_NEAR(h.engine->last_camera_.cy, expected.cy, 1e-9);
+}
+
+TEST(Service, ConcurrentRequestsAreBatched) {
+  service::ServerOptions o;
+  o.max_batch = 8;
+  o.lanes = 1;
+  Harness h(o);
+  h.engine->hold();
+  v1::RegisterResponse first_resp;
+  std::thread first([&] { (void)h.call(request("b-first", false), &first_resp); });
+  ASSERT_TRUE(h.engine->wait_batches(1));
+  // While the lane is busy the others queue up; released, they run as one batch.
+  std::vector<std::thread> callers;
+  std::vector<v1::RegisterResponse> resp(5);
+  std::vector<grpc::Status> st(5);
+  for (int i = 0; i < 5; ++i)
+    callers.emplace_back([&, i] { st[i] = h.call(request("b" + std::to_string(i), false), &resp[i]); });
+  for (int k = 0; k < 200 && h.server->state().ready_requests < 5; ++k)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  h.engine->release();
+  first.join();
+  for (auto& t : callers) t.join();
+  EXPECT_EQ(first_resp.batch_size(), 1u);
+  for (int i = 0; i < 5; ++i) {
+    ASSERT_TRUE(st[i].ok()) << st[i].error_message();
+    EXPECT_EQ(resp[i].batch_size(), 5u);
+  }
+  const std::string text = h.metrics->text();
+  EXPECT_EQ(metric_value(text, "i2p_batch_size_count"), 2);
+  EXPECT_EQ(metric_value(text, "i2p_batch_size_sum"), 6);
+}
+
+TEST(Service, MaxQueueDelayGathersABatch) {
+  service::ServerOptions o;
+  o.max_batch = 4;
+  o.max_queue_delay_us = 2'000'000;  // the batch fills long before this
+  Harness h(o);
+  std::vector<std::thread> callers;
+  std::vector<v1::RegisterResponse> resp(4);
+  for (int i = 0; i < 4; ++i) callers.emplace_back([&, i] { (void)h.call(request("d" + std::to_string(i), false), &resp[i]); });
+  for (auto& t : callers) t.join();
+  for (const auto& r : resp) EXPECT_EQ(r.batch_size(), 4u);
+}
+
+TEST(Service, FullQueueAnswersUnavailableAtOnce) {
+  service::ServerOptions o;
+  o.max_batch = 1;
+  o.max_queue = 2;
+  Harness h(o);
+  h.engine->hold();
+  std::vector<std::thread> callers;
+  std::vector<grpc::Status> st(3);
+  v1::RegisterResponse r0, r1, r2;
+  callers.emplace_back([&] { st[0] = h.call(request("q0", false), &r0); });
+  ASSERT_TRUE(h.engine->wait_batches(1));  // q0 computing, out of the queue
+  callers.emplace_back([&] { st[1] = h.call(request("q1", false), &r1); });
+  callers.emplace_back([&] { st[2] = h.call(request("q2", false), &r2); });
+  for (int k = 0; k < 200 && h.server->state().queue_depth < 2; ++k) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  ASSERT_EQ(h.server->state().queue_depth, 2);
+  v1::RegisterResponse r3;
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto full = h.call(request("q3", false), &r3);
+  const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_EQ(full.error_code(), grpc::StatusCode::UNAVAILABLE);
+  EXPECT_THAT(full.error_message(), HasSubstr("queue full"));
+  EXPECT_LT(ms, 2000);
+  h.engine->release();
+  for (auto& t : callers) t.join();
+  for (const auto& s : st) EXPECT_TRUE(s.ok()) << s.error_message();
+  EXPECT_FALSE(h.engine->computed("q3"));
+}
+
+TEST(Service, ExpiredDeadlineIsNeverComputed) {
+  service::ServerOptions o;
+  o.max_batch = 1;
+  Harness h(o);
+  h.engine->hold();
+  v1::RegisterResponse r0, r1;
+  grpc::Status s0;
+  std::thread first([&] { s0 = h.call(request("busy", false), &r0); });
+  ASSERT_TRUE(h.engine->wait_batches(1));
+  const auto late = h.call(request("late", false), &r1, std::chrono::milliseconds(200));
+  EXPECT_EQ(late.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED);
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  h.engine->release();
+  first.join();
+  EXPECT_TRUE(s0.ok());
+  // The lane saw "late" only after its deadline: dropped, not computed, counted as DEADLINE_EXCEEDED.
+  for (int k = 0; k < 100 && h.server->state().inflight_requests > 0; ++k)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  EXPECT_FALSE(h.engine->computed("late"));
+  EXPECT_EQ(metric_value(h.metrics->text(), "i2p_requests_total{code=\"DEADLINE_EXCEEDED\",method=\"Register\"}"), 1);
+}
+
+TEST(Service, DepthCacheCountsHitsAndMissesThatAddUpToLookups) {
+  const auto dir = std::filesystem::temp_directory_path() / ("i2p_depth_dir_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  const auto& prior = sample().input.prior;
+  const std::vector<long> shape = {prior.height(), prior.width()};
+  ASSERT_TRUE(data::write_npy(dir / "disk1.npy", shape, prior.depth_m.values).ok());
+  ASSERT_TRUE(data::write_npy(dir / "disk1.confidence.npy", shape, prior.confidence.values).ok());
+  service::ServerOptions o;
+  o.depth_dir = dir;
+  o.depth_dir_kind = data::ConfidenceKind::kNormalizedConfidence;
+  Harness h(o);
+  v1::RegisterResponse resp;
+  // Inline: the first is decoded (miss), the repeat is a hit on its content hash.
+  ASSERT_TRUE(h.call(request("c0"), &resp).ok());
+  EXPECT_FALSE(resp.depth_from_cache());
+  ASSERT_TRUE(h.call(request("c1"), &resp).ok());
+  EXPECT_TRUE(resp.depth_from_cache());
+  // Uploaded under a key: hits.
+  v1::PutDepthPriorRequest put;
+  put.set_key("frame-7");
+  api::encode_depth_prior(prior, put.mutable_prior());
+  v1::PutDepthPriorResponse put_resp;
+  {
+    grpc::ClientContext ctx;
+    ASSERT_TRUE(h.stub->PutDepthPrior(&ctx, put, &put_resp).ok());
+  }
+  EXPECT_EQ(put_resp.key(), "frame-7");
+  EXPECT_EQ(put_resp.width(), 512u);
+  auto by_key = request("c2", false);
+  by_key.set_depth_key("frame-7");
+  ASSERT_TRUE(h.call(by_key, &resp).ok());
+  EXPECT_TRUE(resp.depth_from_cache());
+  // From --depth-dir: a miss that loads the files, then a hit.
+  by_key.set_depth_key("disk1");
+  ASSERT_TRUE(h.call(by_key, &resp).ok());
+  EXPECT_FALSE(resp.depth_from_cache());
+  ASSERT_TRUE(h.call(by_key, &resp).ok());
+  EXPECT_TRUE(resp.depth_from_cache());
+  // Unknown key: NOT_FOUND (a miss as well).
+  by_key.set_depth_key("nowhere");
+  const auto nf = h.call(by_key, &resp);
+  EXPECT_EQ(nf.error_code(), grpc::StatusCode::NOT_FOUND);
+  EXPECT_THAT(nf.error_message(), HasSubstr("depth_key 'nowhere'"));
+
+  const auto stats = h.server->cache_stats();
+  EXPECT_EQ(stats.hits, 3u);
+  EXPECT_EQ(stats.misses, 3u);
+  const std::string text = h.metrics->text();
+  EXPECT_EQ(metric_value(text, "i2p_depth_cache_lookups_total{result=\"hit\"}"), 3);
+  EXPECT_EQ(metric_value(text, "i2p_depth_cache_lookups_total{result=\"miss\"}"), 3);
+  EXPECT_GT(metric_value(text, "i2p_depth_cache_bytes"), 0);
+  std::filesystem::remove_all(dir);
+}
+
+TEST(Service, DepthCacheEvictsLeastRecentlyUsedWithinItsBudget) {
+  service::DepthCache cache(3000);
+  auto entry = [](int n) {
+    auto e = std::make_shared<service::CachedPrior>();
+    e->prior.depth_m = data::GridF(n, 1, 1.f);
+    e->prior.confidence = data::GridF(n, 1, 1.f);
+    return service::CachedPriorPtr(e);
+  };
+  ASSERT_TRUE(cache.put("a", entry(100)));  // 928 bytes each
+  ASSERT_TRUE(cache.put("b", entry(100)));
+  ASSERT_TRUE(cache.put("c", entry(100)));
+  auto touch = cache.get_or_load("a", [] { return Result<service::CachedPriorPtr>(not_found("x")); });
+  ASSERT_TRUE(touch.ok() && touch->hit);
+  ASSERT_TRUE(cache.put("d", entry(100)));  // evicts b, the least recently used
+  EXPECT_TRUE(cache.contains("a"));
+  EXPECT_FALSE(cache.contains("b"));
+  EXPECT_EQ(cache.stats().evictions, 1u);
+  EXPECT_LE(cache.stats().bytes, 3000u);
+  EXPECT_FALSE(cache.put("huge", entry(1000)));  // larger than the whole budget: not kept
+}
+
+TEST(Service, ConcurrentMissesOfOneKeyLoadOnce) {
+  service::DepthCache cache(1 << 20);
+  std::atomic<int> loads{0};
+  std::vector<std::thread> threads;
+  for (int i = 0; i < 4; ++i)
+    threads.emplace_back([&] {
+      auto r = cache.get_or_load("k", [&] {
+        ++loads;
+        std::this_thread::sleep_for(std::chrono::milliseconds(100));
+        auto e = std::make_shared<service::CachedPrior>();
+        e->prior.depth_m = data::GridF(4, 4, 1.f);
+        return Result<service::CachedPriorPtr>(service::CachedPriorPtr(e));
+      });
+      EXPECT_TRUE(r.ok());
+    });
+  for (auto& t : threads) t.join();
+  EXPECT_EQ(loads.load(), 1);
+  EXPECT_EQ(cache.stats().misses, 1u);
+  EXPECT_EQ(cache.stats().hits, 3u);
+}
+
+struct BadCase {
+  std::string name;
+  std::function<void(v1::RegisterRequest&)> mutate;
+  grpc::StatusCode code;
+  std::string message;
+};
+
+TEST(Service, BadInputsGetTheirStatusAndAPreciseMessage) {
+  Harness h;
+  const std::vector<BadCase> cases = {
+      {"empty cloud", [](auto& r) { r.mutable_cloud()->clear_data(); }, grpc::StatusCode::INVALID_ARGUMENT, "cloud.data: empty"},
+      {"non-finite point",
+       [](auto& r) {
+         std::string d = r.cloud().data();
+         const float nan = std::numeric_limits<float>::quiet_NaN();
+         std::memcpy(d.data() + 16 * 5 + 4, &nan, 4);  // xyzi: 16 bytes per point
+         r.mutable_cloud()->set_data(d);
+       },
+       grpc::StatusCode::INVALID_ARGUMENT, "point 5 has a non-finite value"},
+      {"byte count",
+       [](auto& r) { r.mutable_cloud()->mutable_data()->append("abcd"); },
+       grpc::StatusCode::INVALID_ARGUMENT, "not a multiple of 16 (4 float32 per point)"},
+      {"layout", [](auto& r) { r.mutable_cloud()->set_layout(v1::POINT_LAYOUT_UNSPECIFIED); },
+       grpc::StatusCode::INVALID_ARGUMENT, "cloud.layout"},
+      {"missing image", [](auto& r) { r.clear_image(); }, grpc::StatusCode::INVALID_ARGUMENT, "image: missing"},
+      {"undecodable image", [](auto& r) { r.mutable_image()->set_encoded("not a png"); },
+       grpc::StatusCode::INVALID_ARGUMENT, "image.encoded: 9 bytes could not be decoded"},
+      {"raw size", [](auto& r) { r.mutable_image()->mutable_raw()->mutable_rgb()->resize(100); },
+       grpc::StatusCode::INVALID_ARGUMENT, "image.raw.rgb: 100 bytes, expected"},
+      {"missing intrinsics", [](auto& r) { r.clear_intrinsics(); }, grpc::StatusCode::INVALID_ARGUMENT, "intrinsics: missing"},
+      {"principal point", [](auto& r) { r.mutable_intrinsics()->set_cx(1300); }, grpc::StatusCode::INVALID_ARGUMENT,
+       "intrinsics.cx: 1300"},
+      {"focal length", [](auto& r) { r.mutable_intrinsics()->set_fy(0); }, grpc::StatusCode::INVALID_ARGUMENT,
+       "fx and fy must be positive"},
+      {"prior size",
+       [](auto& r) {
+         auto* raw = r.mutable_depth_prior()->mutable_depth_m()->mutable_raw();
+         raw->set_width(256);
+         raw->mutable_data()->resize(raw->data().size() / 2);
+         auto* c = r.mutable_depth_prior()->mutable_confidence()->mutable_raw();
+         c->set_width(256);
+         c->mutable_data()->resize(c->data().size() / 2);
+       },
+       grpc::StatusCode::INVALID_ARGUMENT, "depth_prior: the map is 256x160 but the image is 512x160"},
+      {"prior bytes", [](auto& r) { r.mutable_depth_prior()->mutable_depth_m()->mutable_raw()->mutable_data()->resize(8); },
+       grpc::StatusCode::INVALID_ARGUMENT, "depth_prior.depth_m.raw.data: 8 bytes"},
+      {"confidence kind", [](auto& r) { r.mutable_depth_prior()->set_confidence_kind(v1::CONFIDENCE_KIND_UNSPECIFIED); },
+       grpc::StatusCode::INVALID_ARGUMENT, "depth_prior.confidence_kind"},
+      {"negative depth",
+       [](auto& r) {
+         const float neg = -3.f;
+         std::memcpy(r.mutable_depth_prior()->mutable_depth_m()->mutable_raw()->mutable_data()->data(), &neg, 4);
+       },
+       grpc::StatusCode::INVALID_ARGUMENT, "pixel (0, 0) is negative"},
+      {"unknown engine", [](auto& r) { r.set_engine("nope"); }, grpc::StatusCode::NOT_FOUND, "engine 'nope': unknown"},
+      {"unknown key", [](auto& r) { r.set_depth_key("missing-map"); }, grpc::StatusCode::NOT_FOUND,
+       "depth_key 'missing-map': not in the depth cache"},
+      {"bad key", [](auto& r) { r.set_depth_key("../etc/passwd"); }, grpc::StatusCode::INVALID_ARGUMENT,
+       "depth_key '../etc/passwd'"},
+      {"initial guess", [](auto& r) { r.mutable_initial_guess()->mutable_rotation()->set_w(0); },
+       grpc::StatusCode::INVALID_ARGUMENT, "initial_guess.rotation: the quaternion is zero"},
+      {"engine needs a prior",
+       [](auto& r) {
+         r.clear_depth_prior();
+         r.set_engine("geometric");
+       },
+       grpc::StatusCode::INVALID_ARGUMENT, "needs a depth prior"},
+  };
+  for (const auto& c : cases) {
+    auto req = request("bad-" + c.name);
+    c.mutate(req);
+    v1::RegisterResponse resp;
+    const auto st = h.call(req, &resp);
+    EXPECT_EQ(st.error_code(), c.code) << c.name << ": " << st.error_message();
+    EXPECT_THAT(st.error_message(), HasSubstr(c.message)) << c.name;
+  }
+  EXPECT_FALSE(h.engine->computed("bad-empty cloud"));
+}
+
+TEST(Service, StreamAnswersEveryFrameAndReportsBadOnesInline) {
+  Harness h;
+  grpc::ClientContext ctx;
+  auto stream = h.stub->RegisterStream(&ctx);
+  auto bad = request("s-bad", false);
+  bad.mutable_cloud()->clear_data();
+  ASSERT_TRUE(stream->Write(request("s-1", false)));
+  ASSERT_TRUE(stream->Write(bad));
+  ASSERT_TRUE(stream->Write(request("s-2", false)));
+  ASSERT_TRUE(stream->WritesDone());
+  std::map<std::string, v1::RegisterResponse> got;
+  v1::RegisterResponse r;
+  while (stream->Read(&r)) got[r.request_id()] = r;
+  EXPECT_TRUE(stream->Finish().ok());
+  ASSERT_EQ(got.size(), 3u);
+  EXPECT_FALSE(got["s-1"].has_error());
+  EXPECT_FALSE(got["s-2"].has_error());
+  EXPECT_EQ(got["s-bad"].error().code(), static_cast<int>(grpc::StatusCode::INVALID_ARGUMENT));
+  EXPECT_THAT(got["s-bad"].error().message(), HasSubstr("cloud.data"));
+}
+
+TEST(Service, InfoReportsTheEffectiveSettings) {
+  service::ServerOptions o;
+  o.max_batch = 6;
+  o.max_queue = 17;
+  Harness h(o);
+  grpc::ClientContext ctx;
+  v1::ServerInfo info;
+  ASSERT_TRUE(h.stub->GetServerInfo(&ctx, {}, &info).ok());
+  EXPECT_EQ(info.default_engine(), "controlled");
+  EXPECT_EQ(info.max_batch(), 6u);
+  EXPECT_EQ(info.max_queue(), 17u);
+  EXPECT_EQ(info.input_width(), 512u);
+  EXPECT_EQ(info.num_points(), 40960u);
+  EXPECT_THAT(std::vector<std::string>(info.engines().begin(), info.engines().end()),
+              ::testing::Contains("geometric"));
+}
+
+TEST(Service, ExportsEveryMetricTheDashboardsUse) {
+  Harness h;
+  v1::RegisterResponse resp;
+  ASSERT_TRUE(h.call(request("m0"), &resp).ok());
+  const std::string text = h.metrics->text();
+  for (const char* name :
+       {"i2p_requests_total{", "i2p_request_duration_seconds_bucket{", "i2p_queue_duration_seconds_bucket{",
+        "i2p_stage_duration_seconds_bucket{", "stage=\"decode\"", "stage=\"prepare\"", "stage=\"compute\"",
+        "stage=\"postprocess\"", "i2p_batch_size_bucket{", "i2p_queue_depth ", "i2p_inflight_requests ",
+        "i2p_depth_cache_lookups_total{result=\"hit\"}", "i2p_depth_cache_lookups_total{result=\"miss\"}",
+        "i2p_depth_cache_evictions_total ", "i2p_depth_cache_bytes ", "i2p_depth_cache_capacity_bytes ",
+        "process_resident_memory_bytes ", "le=\"0.1\""})
+    EXPECT_NE(text.find(name), std::string::npos) << name;
+  EXPECT_EQ(metric_value(text, "i2p_requests_total{code=\"OK\",method=\"Register\"}"), 1);
+}
+
+TEST(Service, ShutdownDrainsQueuedAndRunningWork) {
+  service::ServerOptions o;
+  o.max_batch = 1;
+  Harness h(o);
+  h.engine->delay_ms_ = 150;
+  std::vector<std::thread> callers;
+  std::vector<grpc::Status> st(3);
+  std::vector<v1::RegisterResponse> resp(3);
+  for (int i = 0; i < 3; ++i) callers.emplace_back([&, i] { st[i] = h.call(request("z" + std::to_string(i), false), &resp[i]); });
+  ASSERT_TRUE(h.engine->wait_batches(1));
+  for (int k = 0; k < 100 && h.server->state().inflight_requests < 3; ++k) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  h.server->shutdown(std::chrono::seconds(10));
+  for (auto& t : callers) t.join();
+  for (int i = 0; i < 3; ++i) EXPECT_TRUE(st[i].ok()) << i << ": " << st[i].error_message();
+  EXPECT_EQ(h.server->state().inflight_requests, 0);
+  // After the drain the port is closed.
+  v1::RegisterResponse late;
+  EXPECT_FALSE(h.call(request("after", false), &late, std::chrono::milliseconds(500)).ok());
+}
+
+TEST(Service, RejectsCudaOnACpuBuild) {
+  service::ServerOptions o;
+  o.device = "cuda:0";
+  const auto st = o.validate();
+  ASSERT_FALSE(st.ok());
+  EXPECT_THAT(st.error().message, HasSubstr("no CUDA"));
+}
+
+}  // namespace
