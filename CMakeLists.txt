@@ -39,6 +39,9 @@ find_package(PCL 1.13 REQUIRED COMPONENTS common io kdtree search filters featur
 find_package(Protobuf REQUIRED)
 find_package(gRPC CONFIG REQUIRED)
 find_package(prometheus-cpp CONFIG REQUIRED)
+# xxHash: content keys of inline depth priors (no CMake config in Debian; pkg-config has it).
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(xxhash REQUIRED IMPORTED_TARGET libxxhash)
 
 # Version reported by the server (GetServerInfo, start-up log): project version + git description.
 set(I2P_VERSION_STRING "${PROJECT_VERSION}")
@@ -59,6 +62,7 @@ add_subdirectory(core)
 add_subdirectory(proto)
 add_subdirectory(server)
 add_subdirectory(client)
+add_subdirectory(bench)
 add_subdirectory(tools)
 
 include(CTest)

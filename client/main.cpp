@@ -13,6 +13,7 @@
 #include <iostream>
 #include <sstream>
 
+#include "i2p/api/allocator.hpp"
 #include "i2p/api/convert.hpp"
 #include "i2p/client/client.hpp"
 #include "i2p/data/kitti.hpp"
@@ -384,6 +385,7 @@ int main(int argc, char** argv) {
   bench->add_option("--csv", ba.csv_out, "Write one row per call");
 
   CLI11_PARSE(app, argc, argv);
+  i2p::api::tune_allocator_for_large_messages();
   if (common.servers.empty()) return fail("--server: at least one address", 2);
   if (*health) return cmd_health(common);
   if (*info) return cmd_info(common);

@@ -13,7 +13,7 @@ protobuf_generate(TARGET i2p_api LANGUAGE grpc
   IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR} PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR})
 target_include_directories(i2p_api SYSTEM PUBLIC ${CMAKE_CURRENT_BINARY_DIR})
 target_include_directories(i2p_api PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(i2p_api PUBLIC protobuf::libprotobuf gRPC::grpc++ i2p::data)
+target_link_libraries(i2p_api PUBLIC protobuf::libprotobuf gRPC::grpc++ i2p::data PRIVATE PkgConfig::xxhash)
 # Generated sources are not held to the project's warnings; convert.cpp is.
 set_source_files_properties(src/convert.cpp PROPERTIES COMPILE_OPTIONS
   "-Wall;-Wextra;-Wpedantic;-Wshadow;-Wconversion;-Wno-sign-conversion;$<$<BOOL:${I2P_WERROR}>:-Werror>")

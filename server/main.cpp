@@ -8,6 +8,7 @@
 #include <csignal>
 #include <iostream>
 
+#include "i2p/api/allocator.hpp"
 #include "i2p/engines/engine.hpp"
 #include "i2p/service/server.hpp"
 
@@ -55,6 +56,7 @@ int main(int argc, char** argv) {
   bool no_warm_up = false;
   app.add_flag("--no-warm-up", no_warm_up, "Report SERVING without running the engines first");
   CLI11_PARSE(app, argc, argv);
+  i2p::api::tune_allocator_for_large_messages();
 
   spdlog::set_level(spdlog::level::from_str(log_level));
   o.depth_cache_bytes = static_cast<size_t>(depth_cache_mb * 1024 * 1024);

@@ -390,13 +390,13 @@ TEST(Service, BadInputsGetTheirStatusAndAPreciseMessage) {
        [](auto& r) {
          std::string d = r.cloud().data();
          const float nan = std::numeric_limits<float>::quiet_NaN();
-         std::memcpy(d.data() + 16 * 5 + 4, &nan, 4);  // xyzi: 16 bytes per point
+         std::memcpy(d.data() + 12 * 5 + 4, &nan, 4);  // xyz: 12 bytes per point
          r.mutable_cloud()->set_data(d);
        },
        grpc::StatusCode::INVALID_ARGUMENT, "point 5 has a non-finite value"},
       {"byte count",
        [](auto& r) { r.mutable_cloud()->mutable_data()->append("abcd"); },
-       grpc::StatusCode::INVALID_ARGUMENT, "not a multiple of 16 (4 float32 per point)"},
+       grpc::StatusCode::INVALID_ARGUMENT, "not a multiple of 12 (3 float32 per point)"},
       {"layout", [](auto& r) { r.mutable_cloud()->set_layout(v1::POINT_LAYOUT_UNSPECIFIED); },
        grpc::StatusCode::INVALID_ARGUMENT, "cloud.layout"},
       {"missing image", [](auto& r) { r.clear_image(); }, grpc::StatusCode::INVALID_ARGUMENT, "image: missing"},

@@ -4,27 +4,26 @@
 #include <cstring>
 #include <span>
 
+#include <xxhash.h>
+
 namespace i2p::api {
 
 namespace {
 
 std::string size_str(int w, int h) { return std::to_string(w) + "x" + std::to_string(h); }
 
-// FNV-1a over 64-bit words (then the tail bytes): fast enough for megabyte maps, stable everywhere.
+// XXH3 (xxHash) over the maps' sizes and bytes: ~10 GB/s, stable across processes and machines.
 struct Hasher {
-  std::uint64_t h = 0xcbf29ce484222325ull;
+  XXH3_state_t* state = XXH3_createState();
+  Hasher() { XXH3_64bits_reset(state); }
+  ~Hasher() { XXH3_freeState(state); }
+  Hasher(const Hasher&) = delete;
+  Hasher& operator=(const Hasher&) = delete;
   void bytes(const std::string& s) {
-    const size_t words = s.size() / 8;
-    for (size_t i = 0; i < words; ++i) {
-      std::uint64_t w;
-      std::memcpy(&w, s.data() + i * 8, 8);
-      h = (h ^ w) * 0x100000001b3ull;
-      h ^= h >> 29;
-    }
-    for (size_t i = words * 8; i < s.size(); ++i) h = (h ^ static_cast<unsigned char>(s[i])) * 0x100000001b3ull;
     value(s.size());
+    XXH3_64bits_update(state, s.data(), s.size());
   }
-  void value(std::uint64_t v) { h = (h ^ v) * 0x100000001b3ull; }
+  void value(std::uint64_t v) { XXH3_64bits_update(state, &v, sizeof v); }
   void map(const v1::FloatMap& m) {
     value(static_cast<std::uint64_t>(m.data_case()));
     if (m.has_raw()) {
@@ -35,6 +34,7 @@ struct Hasher {
       bytes(m.npy());
     }
   }
+  std::uint64_t digest() const { return XXH3_64bits_digest(state); }
 };
 
 }  // namespace
@@ -212,7 +212,7 @@ std::string content_key(const v1::DepthPrior& prior) {
   h.map(prior.depth_m());
   h.map(prior.confidence());
   char buf[32];
-  std::snprintf(buf, sizeof buf, "h:%016llx", static_cast<unsigned long long>(h.h));
+  std::snprintf(buf, sizeof buf, "h:%016llx", static_cast<unsigned long long>(h.digest()));
   return buf;
 }
 
@@ -228,7 +228,8 @@ void encode_depth_prior(const data::DepthPrior& prior, v1::DepthPrior* out) {
   out->set_confidence_kind(v1::CONFIDENCE_KIND_NORMALIZED_CONFIDENCE);
 }
 
-v1::RegisterRequest make_request(const data::RegistrationInput& in, ImageEncoding encoding, bool with_prior) {
+v1::RegisterRequest make_request(const data::RegistrationInput& in, ImageEncoding encoding, bool with_prior,
+                                 bool with_intensity) {
   v1::RegisterRequest req;
   req.set_request_id(in.id);
   if (encoding == ImageEncoding::kPng) {
@@ -245,7 +246,7 @@ v1::RegisterRequest make_request(const data::RegistrationInput& in, ImageEncodin
   k->set_fy(in.camera.fy);
   k->set_cx(in.camera.cx);
   k->set_cy(in.camera.cy);
-  const bool xyzi = in.cloud.has_intensity();
+  const bool xyzi = with_intensity && in.cloud.has_intensity();
   const int per = xyzi ? 4 : 3;
   std::string packed(static_cast<size_t>(in.cloud.size()) * per * sizeof(float), '\0');
   auto* dst = reinterpret_cast<float*>(packed.data());

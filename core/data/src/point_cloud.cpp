@@ -19,18 +19,25 @@ Result<PointCloud> parse_packed_float32(const void* data, size_t bytes, int floa
     return invalid_argument("points: " + std::to_string(bytes) + " bytes is not a multiple of " +
                             std::to_string(stride) + " (" + std::to_string(floats_per_point) + " float32 per point)");
   const Eigen::Index n = static_cast<Eigen::Index>(bytes / stride);
-  std::vector<float> raw(bytes / sizeof(float));
-  std::memcpy(raw.data(), data, bytes);  // little-endian hosts only (x86_64, aarch64)
   PointCloud cloud;
   cloud.xyz_m.resize(3, n);
-  if (floats_per_point == 4) cloud.intensity.resize(n);
-  for (Eigen::Index i = 0; i < n; ++i) {
-    const float* p = &raw[static_cast<size_t>(i) * floats_per_point];
-    for (int k = 0; k < floats_per_point; ++k)
-      if (!std::isfinite(p[k]))
+  if (floats_per_point == 3) {
+    // xyz is exactly Matrix3Xf's column-major layout: one copy (little-endian hosts: x86_64, aarch64).
+    std::memcpy(cloud.xyz_m.data(), data, bytes);
+  } else {
+    cloud.intensity.resize(n);
+    const auto* p = static_cast<const unsigned char*>(data);
+    for (Eigen::Index i = 0; i < n; ++i) {
+      float v[4];
+      std::memcpy(v, p + static_cast<size_t>(i) * stride, sizeof v);
+      cloud.xyz_m.col(i) << v[0], v[1], v[2];
+      cloud.intensity[i] = v[3];
+    }
+  }
+  if (!cloud.xyz_m.allFinite() || (floats_per_point == 4 && !cloud.intensity.allFinite())) {
+    for (Eigen::Index i = 0; i < n; ++i)
+      if (!cloud.xyz_m.col(i).allFinite() || (floats_per_point == 4 && !std::isfinite(cloud.intensity[i])))
         return invalid_argument("points: point " + std::to_string(i) + " has a non-finite value");
-    cloud.xyz_m.col(i) << p[0], p[1], p[2];
-    if (floats_per_point == 4) cloud.intensity[i] = p[3];
   }
   return cloud;
 }

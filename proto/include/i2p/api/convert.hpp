@@ -46,9 +46,11 @@ std::string content_key(const v1::DepthPrior& prior);
 
 enum class ImageEncoding { kRaw, kPng };
 
-// The image (raw RGB8 or PNG), intrinsics, the cloud as packed xyz(i) float32 and, when `with_prior` and the
-// input has one, its prior inline as raw float32 with a normalised confidence.
-v1::RegisterRequest make_request(const data::RegistrationInput& input, ImageEncoding encoding, bool with_prior);
+// The image (raw RGB8 or PNG), intrinsics, the cloud as packed float32 (xyz, or xyzi when `with_intensity`
+// and the cloud has intensities; no engine uses them yet) and, when `with_prior` and the input has one, its
+// prior inline as raw float32 with a normalised confidence.
+v1::RegisterRequest make_request(const data::RegistrationInput& input, ImageEncoding encoding, bool with_prior,
+                                 bool with_intensity = false);
 void encode_depth_prior(const data::DepthPrior& prior, v1::DepthPrior* out);
 
 }  // namespace i2p::api
