@@ -5,7 +5,7 @@ JOBS ?= $(shell nproc 2>/dev/null || echo 2)
 KITTI_ROOT ?= $(abspath ../shared/data/kitti)
 GENERATOR := $(shell command -v ninja >/dev/null 2>&1 && echo "-G Ninja")
 
-.PHONY: all deps configure build test demo bench format clean
+.PHONY: all deps configure build test demo bench bench-serving format clean
 
 all: build
 
@@ -26,10 +26,14 @@ demo: build
 	@tools/demo.sh $(BUILD_DIR) "$(KITTI_ROOT)"
 
 bench: build
-	@tools/bench.sh $(BUILD_DIR) "$(KITTI_ROOT)"
+	@tools/bench.sh $(BUILD_DIR) "$(KITTI_ROOT)" all
+
+# Only the serving-overhead figure of `make bench` (about 1 minute).
+bench-serving: build
+	@tools/bench.sh $(BUILD_DIR) "$(KITTI_ROOT)" serving
 
 format:
-	find core tools tests -name '*.cpp' -o -name '*.hpp' | xargs clang-format -i
+	find core proto server client bench tools tests -name '*.cpp' -o -name '*.hpp' | xargs clang-format -i
 
 clean:
 	rm -rf $(BUILD_DIR)

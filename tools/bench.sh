@@ -4,9 +4,13 @@
 #   synthetic --seed 7 --count 200 at the default and the poor simulated prior, and the shared KITTI frames
 #   x 50 perturbations with the simulated prior from the LiDAR (when ../shared/data/kitti exists).
 # Prints the table rows, the confident flag's rates and the pcl-fpfh / geometric latency ratio.
+# Then the serving overhead: i2p-server --engine identity against i2p-null-server (same API, answers at once)
+# under the same i2p-client bench load at KITTI-protocol payloads, concurrency 16; prints the throughput ratio.
+# The third argument picks a part: all (default), engines or serving (`make bench-serving`).
 set -euo pipefail
 build="${1:-build}"
 kitti="${2:-../shared/data/kitti}"
+part="${3:-all}"
 eval_bin="$build/tools/i2p-eval"
 out="$build/bench"
 mkdir -p "$out"
@@ -32,11 +36,63 @@ run() {  # name, then i2p-eval arguments
       printf "latency ratio pcl-fpfh / geometric (median): %.1fx\n", gb / ga }'
 }
 
-run synthetic_default --data synthetic --seed 7 --count 200
-run synthetic_poor --data synthetic --seed 7 --count 200 --prior-level poor
-if [[ -d "$kitti/training/velodyne" ]]; then
-  run kitti --data kitti --root "$kitti" --perturbations 50 --seed 7
-else
-  echo "bench: no KITTI frames at $kitti; the KITTI row is skipped"
+start_and_port() {  # log file, then the command; prints the gRPC port once it listens
+  local log="$1"; shift
+  "$@" >"$log" 2>&1 &
+  echo $! >"$log.pid"
+  for _ in $(seq 600); do
+    local p
+    p=$(sed -n 's/.*serving i2p.v1.Registration on port \([0-9]*\).*/\1/p; s/.*i2p-null-server listening on port \([0-9]*\).*/\1/p' "$log")
+    if [[ -n "$p" ]]; then echo "$p"; return; fi
+    sleep 0.1
+  done
+  echo "bench: $1 did not start; see $log" >&2
+  exit 1
+}
+
+json_number() { sed -n "s/.*\"$2\": \([0-9.e+-]*\).*/\1/p" "$1" | head -n 1; }
+
+serving() {
+  local client="$build/client/i2p-client"
+  local p_server p_null
+  p_server=$(start_and_port "$out/serving_server.log" "$build/server/i2p-server" --listen 127.0.0.1:0 \
+    --metrics-listen 127.0.0.1:0 --engine identity --lanes 2 --prepare-workers 2)
+  p_null=$(start_and_port "$out/serving_null.log" "$build/bench/i2p-null-server" --listen 127.0.0.1:0)
+  local load=(--data synthetic --seed 7 --count 8 --concurrency 16 --duration 10 --warmup 100)
+  # Alternate the two servers, twice each, so drift on this shared machine hits both alike.
+  local sum_server=0 sum_null=0
+  for round in 1 2; do
+    for who in null server; do
+      local port=$p_server
+      [[ $who == null ]] && port=$p_null
+      "$client" bench --server "127.0.0.1:$port" "${load[@]}" --json "$out/serving_${who}_$round.json" \
+        >"$out/serving_${who}_$round.txt" 2>/dev/null
+      local rps
+      rps=$(json_number "$out/serving_${who}_$round.json" throughput_rps)
+      awk -v w="$who" -v r="$round" -v x="$rps" -v p="$(json_number "$out/serving_${who}_$round.json" p50)" \
+        'BEGIN { printf "== serving overhead, round %s, %s: %.1f calls/s (p50 %.2f ms)\n", r, w, x, p }'
+      if [[ $who == null ]]; then sum_null=$(awk -v a="$sum_null" -v b="$rps" 'BEGIN { print a + b }')
+      else sum_server=$(awk -v a="$sum_server" -v b="$rps" 'BEGIN { print a + b }'); fi
+    done
+  done
+  cat "$out/serving_server_2.txt"
+  kill -TERM "$(cat "$out/serving_server.log.pid")" "$(cat "$out/serving_null.log.pid")"
+  wait 2>/dev/null || true
+  awk -v s="$sum_server" -v n="$sum_null" 'BEGIN {
+    printf "serving overhead: i2p-server --engine identity %.1f calls/s vs i2p-null-server %.1f calls/s: throughput ratio %.2f (target >= 0.8)\n",
+           s / 2, n / 2, s / n }'
+}
+
+if [[ $part == all || $part == engines ]]; then
+  run synthetic_default --data synthetic --seed 7 --count 200
+  run synthetic_poor --data synthetic --seed 7 --count 200 --prior-level poor
+  if [[ -d "$kitti/training/velodyne" ]]; then
+    run kitti --data kitti --root "$kitti" --perturbations 50 --seed 7
+  else
+    echo "bench: no KITTI frames at $kitti; the KITTI row is skipped"
+  fi
+fi
+if [[ $part == all || $part == serving ]]; then
+  serving
 fi
 echo "per-sample CSV and JSON summaries in $out"
