@@ -1,6 +1,7 @@
 # Multi-stage image on Debian 12. The build stage uses the project's own `make deps` and build; the runtime
-# stage carries the programs (i2p-eval, i2p-synth) and the runtime libraries only. The service entrypoint, health check and CUDA
-# variant arrive with the deployment issue. Not built on the development machines (no Docker engine there).
+# stage carries the programs and their runtime libraries only, runs i2p-server as a non-root user, and checks
+# its health with `i2p-client health`. Not built on the development machines (no Docker engine there); the
+# CUDA variant, compose and Kubernetes files arrive with the deployment issue.
 FROM debian:bookworm AS build
 RUN apt-get update -qq && apt-get install -y -qq --no-install-recommends make sudo ca-certificates && rm -rf /var/lib/apt/lists/*
 WORKDIR /src
@@ -8,15 +9,22 @@ COPY . .
 RUN make deps && make build BUILD_DIR=/build
 
 FROM debian:bookworm-slim AS runtime
-# The packages of the libraries the programs link directly (`ldd` + `dpkg -S` on the built binaries, 2026-12-14);
-# apt brings their own dependencies.
+# The packages of the libraries the programs link directly (readelf NEEDED + dpkg -S on the built binaries,
+# 2026-12-14); apt brings their own dependencies. libpcl-io (i2p-client's .pcd reader) pulls in VTK.
 RUN apt-get update -qq && apt-get install -y -qq --no-install-recommends \
       libopencv-core406 libopencv-imgproc406 libopencv-imgcodecs406 libspdlog1.10 libfmt9 \
-      libpcl-common1.13 libpcl-features1.13 libpcl-filters1.13 libpcl-kdtree1.13 libpcl-octree1.13 \
+      libpcl-common1.13 libpcl-features1.13 libpcl-filters1.13 libpcl-io1.13 libpcl-kdtree1.13 libpcl-octree1.13 \
       libpcl-sample-consensus1.13 libpcl-search1.13 \
+      libgrpc++1.51 libgrpc29 libabsl20220623 libprotobuf32 libprometheus-cpp-core1.0 libprometheus-cpp-pull1.0 \
+      libxxhash0 \
     && rm -rf /var/lib/apt/lists/*
 RUN useradd --system --uid 10001 i2p
-COPY --from=build /build/tools/i2p-eval /build/tools/i2p-synth /usr/local/bin/
+COPY --from=build /build/server/i2p-server /build/client/i2p-client /build/bench/i2p-null-server \
+                  /build/tools/i2p-eval /build/tools/i2p-synth /usr/local/bin/
 USER i2p
-ENTRYPOINT ["/usr/local/bin/i2p-eval"]
-CMD ["--help"]
+# gRPC and Prometheus /metrics.
+EXPOSE 50051 9090
+HEALTHCHECK --interval=10s --timeout=3s --start-period=30s \
+  CMD ["/usr/local/bin/i2p-client", "health", "--server", "127.0.0.1:50051", "--timeout-ms", "2000"]
+ENTRYPOINT ["/usr/local/bin/i2p-server"]
+CMD ["--listen", "0.0.0.0:50051", "--metrics-listen", "0.0.0.0:9090"]

@@ -12,6 +12,9 @@
 #include <set>
 #include <thread>
 
+#include <grpcpp/generic/generic_stub.h>
+
+#include "grpc/health/v1/health.grpc.pb.h"
 #include "i2p/api/convert.hpp"
 #include "i2p/client/client.hpp"
 #include "i2p/data/npy.hpp"
@@ -526,6 +529,53 @@ TEST(Service, ShutdownDrainsQueuedAndRunningWork) {
   // After the drain the port is closed.
   v1::RegisterResponse late;
   EXPECT_FALSE(h.call(request("after", false), &late, std::chrono::milliseconds(500)).ok());
+}
+
+TEST(Service, ReflectionListsTheService) {
+  // What grpcurl does first: ServerReflectionInfo with list_services (field 7, an empty string).
+  Harness h;
+  grpc::GenericStub generic(h.channel());
+  grpc::CompletionQueue cq;
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+  auto call = generic.PrepareCall(&ctx, "/grpc.reflection.v1alpha.ServerReflection/ServerReflectionInfo", &cq);
+  auto step = [&](auto&& op) {
+    void* tag;
+    bool ok = false;
+    op();
+    return cq.Next(&tag, &ok) && ok;
+  };
+  ASSERT_TRUE(step([&] { call->StartCall(reinterpret_cast<void*>(1)); }));
+  const char list_services[] = {0x3a, 0x00};
+  grpc::Slice slice(list_services, sizeof list_services);
+  grpc::ByteBuffer request(&slice, 1);
+  ASSERT_TRUE(step([&] { call->Write(request, reinterpret_cast<void*>(2)); }));
+  ASSERT_TRUE(step([&] { call->WritesDone(reinterpret_cast<void*>(3)); }));
+  grpc::ByteBuffer response;
+  ASSERT_TRUE(step([&] { call->Read(&response, reinterpret_cast<void*>(4)); }));
+  std::vector<grpc::Slice> slices;
+  ASSERT_TRUE(response.Dump(&slices).ok());
+  std::string bytes;
+  for (const auto& sl : slices) bytes.append(reinterpret_cast<const char*>(sl.begin()), sl.size());
+  EXPECT_NE(bytes.find("i2p.v1.Registration"), std::string::npos);
+  EXPECT_NE(bytes.find("grpc.health.v1.Health"), std::string::npos);
+  grpc::Status final_status;
+  step([&] { call->Finish(&final_status, reinterpret_cast<void*>(5)); });
+  cq.Shutdown();
+  void* tag;
+  bool ok;
+  while (cq.Next(&tag, &ok)) {
+  }
+}
+
+TEST(Service, HealthIsServingOnceStarted) {
+  Harness h;
+  auto stub = grpc::health::v1::Health::NewStub(h.channel());
+  grpc::ClientContext ctx;
+  grpc::health::v1::HealthCheckRequest req;
+  grpc::health::v1::HealthCheckResponse resp;
+  ASSERT_TRUE(stub->Check(&ctx, req, &resp).ok());
+  EXPECT_EQ(resp.status(), grpc::health::v1::HealthCheckResponse::SERVING);
 }
 
 TEST(Service, RejectsCudaOnACpuBuild) {
