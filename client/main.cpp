@@ -88,6 +88,12 @@ Result<std::unique_ptr<eval::SampleSource>> open_source(const SampleArgs& a, int
   return eval::make_synthetic_source(s);
 }
 
+std::string fmt_number(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%g", v);
+  return buf;
+}
+
 double ms_of(std::int64_t us) { return static_cast<double>(us) / 1e3; }
 
 void print_pose(const geometry::Pose& T) {
@@ -137,10 +143,14 @@ struct RegisterArgs {
   SampleArgs sample;
   std::string image, cloud, calib, intrinsics, depth, confidence, confidence_kind = "uncertainty", depth_key;
   std::string engine, overlay, image_format = "raw";
+  std::string cloud_axes = "camera";
   bool json = false;
 };
 
 int cmd_register(const Common& c, const RegisterArgs& a) {
+  Eigen::Matrix3d R_axes;
+  R_axes << 0, -1, 0, 0, 0, -1, 1, 0, 0;  // camera x = -lidar y, camera y = -lidar z, camera z = lidar x
+  const geometry::Pose T_axes(R_axes, Eigen::Vector3d::Zero());  // T_camaxes_lidar
   v1::RegisterRequest req;
   std::optional<geometry::Pose> gt;
   data::ImageRgb8 image;
@@ -175,6 +185,11 @@ int cmd_register(const Common& c, const RegisterArgs& a) {
     in.image = image;
     in.camera = camera;
     in.cloud = cloud;
+    if (a.cloud_axes == "lidar") {
+      // A LiDAR-style frame (x forward, y left, z up) is turned into camera axes (x right, y down, z forward)
+      // before sending, and the pose composed back, so T_cam_cloud still refers to the file's frame.
+      in.cloud.xyz_m = T_axes.apply(cloud.xyz_m);
+    }
     req = api::make_request(in, encoding, false);
     if (!a.depth.empty()) {
       if (a.confidence.empty()) return fail("--confidence is required with --depth");
@@ -216,6 +231,10 @@ int cmd_register(const Common& c, const RegisterArgs& a) {
   }
   auto T = api::from_proto(resp.t_cam_cloud(), "T_cam_cloud");
   if (!T) return fail(T.error().message);
+  if (!a.image.empty() && a.cloud_axes == "lidar") {
+    T = *T * T_axes;
+    api::to_proto(*T, resp.mutable_t_cam_cloud());
+  }
   std::optional<geometry::PoseError> err;
   if (gt) err = geometry::pose_error(*T, *gt);
 
@@ -298,7 +317,7 @@ int cmd_bench(const Common& c, const BenchArgs& a, client::BenchOptions o) {
   const size_t bytes = requests.front().ByteSizeLong();
   std::fprintf(stderr, "bench: %zu distinct %s requests of %.2f MiB, concurrency %d, connections %d, %s\n",
                requests.size(), a.data.c_str(), static_cast<double>(bytes) / (1 << 20), o.concurrency, o.connections,
-               o.duration_s > 0 ? ("for " + std::to_string(o.duration_s) + " s").c_str()
+               o.duration_s > 0 ? ("for " + fmt_number(o.duration_s) + " s").c_str()
                                 : (std::to_string(o.requests) + " calls").c_str());
   const bool tty = isatty(STDERR_FILENO);
   auto report = client::run_bench(requests, o, [&](const client::BenchReport& r) {
@@ -349,6 +368,11 @@ int main(int argc, char** argv) {
   reg->add_option("--image", ra.image, "Image file (PNG/JPEG)");
   reg->add_option("--cloud", ra.cloud, "Point cloud (.bin KITTI float32 xyzi, or .pcd)");
   reg->add_option("--calib", ra.calib, "KITTI calibration file (intrinsics from P2)");
+  reg->add_option("--cloud-axes", ra.cloud_axes,
+                  "Axes of the --cloud file: camera (x right, y down; sent as is) or lidar (x forward, y left, "
+                  "z up; turned into camera axes for the engines, the pose composed back)")
+      ->check(CLI::IsMember({"camera", "lidar"}))
+      ->capture_default_str();
   reg->add_option("--intrinsics", ra.intrinsics, "fx,fy,cx,cy at the image's size");
   reg->add_option("--depth", ra.depth, "Depth prior .npy (metres)");
   reg->add_option("--confidence", ra.confidence, "Confidence .npy of --confidence-kind");

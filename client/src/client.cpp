@@ -215,11 +215,16 @@ std::string format_summary(const BenchReport& r) {
   std::snprintf(buf, sizeof buf, "  calls         %ld (ok %ld, errors %ld) in %.2f s\n", r.requests, r.ok, r.requests - r.ok,
                 r.duration_s);
   s << buf;
+  std::string rate = "closed loop";
+  if (r.options.rps > 0) {
+    char rb[64];
+    std::snprintf(rb, sizeof rb, "%s arrivals at %g calls/s",
+                  r.options.arrival == Arrival::kPoisson ? "poisson" : "constant", r.options.rps);
+    rate = rb;
+  }
   std::snprintf(buf, sizeof buf, "  throughput    %.1f calls/s   concurrency %d, connections %d, %s\n", r.throughput_rps,
                 r.options.concurrency, r.options.connections,
-                r.options.rps > 0 ? ((r.options.arrival == Arrival::kPoisson ? "poisson " : "constant ") +
-                                     std::to_string(r.options.rps) + " rps").c_str()
-                                  : "closed loop");
+                rate.c_str());
   s << buf;
   std::snprintf(buf, sizeof buf, "  latency (ms)  p50 %.2f  p90 %.2f  p95 %.2f  p99 %.2f  max %.2f  mean %.2f\n", r.p50_ms,
                 r.p90_ms, r.p95_ms, r.p99_ms, r.max_ms, r.mean_ms);
