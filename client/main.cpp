@@ -58,7 +58,7 @@ struct Common {
   std::vector<std::string> servers = {"localhost:50051"};
   int timeout_ms = 10000;
   double max_message_mb = 64;
-  size_t max_bytes() const { return static_cast<size_t>(max_message_mb * 1024 * 1024); }
+  size_t max_bytes() const { return static_cast<size_t>(std::clamp(max_message_mb, 1.0, 2047.0) * 1024 * 1024); }
 };
 
 // Where a sample comes from: the shared KITTI frames, a synthetic scene, or files.
@@ -314,6 +314,7 @@ int cmd_bench(const Common& c, const BenchArgs& a, client::BenchOptions o) {
     }
     requests.push_back(std::move(req));
   }
+  if (requests.empty()) return fail("bench: the data source has no samples");
   const size_t bytes = requests.front().ByteSizeLong();
   std::fprintf(stderr, "bench: %zu distinct %s requests of %.2f MiB, concurrency %d, connections %d, %s\n",
                requests.size(), a.data.c_str(), static_cast<double>(bytes) / (1 << 20), o.concurrency, o.connections,

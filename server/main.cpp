@@ -59,6 +59,10 @@ int main(int argc, char** argv) {
   i2p::api::tune_allocator_for_large_messages();
 
   spdlog::set_level(spdlog::level::from_str(log_level));
+  if (!(depth_cache_mb >= 0) || !(max_message_mb >= 1 && max_message_mb <= 2047) || !(drain_timeout_s >= 0)) {
+    spdlog::error("configuration: --depth-cache-mb must be >= 0, --max-message-mb in 1..2047, --drain-timeout-s >= 0");
+    return 2;
+  }
   o.depth_cache_bytes = static_cast<size_t>(depth_cache_mb * 1024 * 1024);
   o.max_message_bytes = static_cast<size_t>(max_message_mb * 1024 * 1024);
   o.depth_dir = depth_dir;

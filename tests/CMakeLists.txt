@@ -41,6 +41,8 @@ target_link_libraries(test_solvers PRIVATE i2p::solvers)
 
 i2p_test(test_service service_test.cpp)
 target_link_libraries(test_service PRIVATE i2p::service i2p::client i2p::eval i2p::synth)
+# GCC 12 reports a false -Wrestrict inside std::string's operator+ at -O3 (GCC bug 105329).
+target_compile_options(test_service PRIVATE -Wno-restrict)
 
 # i2p-server as a process, driven by i2p-client.
 add_test(NAME e2e_server COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/e2e_server.sh $<TARGET_FILE:i2p-server>

@@ -4,6 +4,11 @@
 #include <gtest/gtest.h>
 #include <grpcpp/grpcpp.h>
 
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
 #include <atomic>
 #include <condition_variable>
 #include <filesystem>
@@ -439,6 +444,20 @@ TEST(Service, BadInputsGetTheirStatusAndAPreciseMessage) {
        "depth_key '../etc/passwd'"},
       {"initial guess", [](auto& r) { r.mutable_initial_guess()->mutable_rotation()->set_w(0); },
        grpc::StatusCode::INVALID_ARGUMENT, "initial_guess.rotation: the quaternion is zero"},
+      {"image bomb",
+       [](auto& r) {
+         // A PNG header claiming 100000 x 100000 pixels: refused before any decoding.
+         const unsigned char png[] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n', 0, 0, 0, 13, 'I', 'H', 'D',
+                                      'R', 0, 1, 0x86, 0xa0, 0, 1, 0x86, 0xa0, 8, 2, 0, 0, 0};
+         r.mutable_image()->set_encoded(png, sizeof png);
+       },
+       grpc::StatusCode::INVALID_ARGUMENT, "image.encoded: the header claims 100000x100000 pixels"},
+      {"far point",
+       [](auto& r) {
+         const float far = 3e6f;
+         std::memcpy(r.mutable_cloud()->mutable_data()->data() + 12 * 7, &far, 4);
+       },
+       grpc::StatusCode::INVALID_ARGUMENT, "cloud.data: point 7 lies beyond 100 km"},
       {"engine needs a prior",
        [](auto& r) {
          r.clear_depth_prior();
@@ -476,6 +495,53 @@ TEST(Service, StreamAnswersEveryFrameAndReportsBadOnesInline) {
   EXPECT_FALSE(got["s-2"].has_error());
   EXPECT_EQ(got["s-bad"].error().code(), static_cast<int>(grpc::StatusCode::INVALID_ARGUMENT));
   EXPECT_THAT(got["s-bad"].error().message(), HasSubstr("cloud.data"));
+}
+
+TEST(Service, StreamReadsNoFurtherThanItsBackpressureLimit) {
+  service::ServerOptions o;
+  o.max_batch = 1;  // a stream may then have max(4, 2 * 1) = 4 frames unanswered or unwritten
+  Harness h(o);
+  h.engine->hold();
+  grpc::ClientContext ctx;
+  auto stream = h.stub->RegisterStream(&ctx);
+  std::thread writer([&] {
+    for (int i = 0; i < 12; ++i)
+      if (!stream->Write(request("p" + std::to_string(i), false))) break;
+    stream->WritesDone();
+  });
+  ASSERT_TRUE(h.engine->wait_batches(1));
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  EXPECT_LE(h.server->state().inflight_requests, 4);
+  h.engine->release();
+  int answered = 0;
+  v1::RegisterResponse r;
+  while (stream->Read(&r)) answered += !r.has_error();
+  writer.join();
+  EXPECT_TRUE(stream->Finish().ok());
+  EXPECT_EQ(answered, 12);
+}
+
+TEST(Service, ContentKeysAreReservedForTheServer) {
+  Harness h;
+  v1::PutDepthPriorRequest put;
+  put.set_key("h:0123");
+  api::encode_depth_prior(sample().input.prior, put.mutable_prior());
+  v1::PutDepthPriorResponse resp;
+  grpc::ClientContext ctx;
+  const auto st = h.stub->PutDepthPrior(&ctx, put, &resp);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(st.error_message(), HasSubstr("content hashes"));
+  // Without a key the server names it by its content, and a request naming that key finds it.
+  put.clear_key();
+  grpc::ClientContext ctx2;
+  ASSERT_TRUE(h.stub->PutDepthPrior(&ctx2, put, &resp).ok());
+  EXPECT_THAT(resp.key(), ::testing::StartsWith("h:"));
+  EXPECT_EQ(resp.key().size(), 34u);
+  auto req = request("by-content-key", false);
+  req.set_depth_key(resp.key());
+  v1::RegisterResponse out;
+  ASSERT_TRUE(h.call(req, &out).ok());
+  EXPECT_TRUE(out.depth_from_cache());
 }
 
 TEST(Service, InfoReportsTheEffectiveSettings) {
@@ -576,6 +642,48 @@ TEST(Service, HealthIsServingOnceStarted) {
   grpc::health::v1::HealthCheckResponse resp;
   ASSERT_TRUE(stub->Check(&ctx, req, &resp).ok());
   EXPECT_EQ(resp.status(), grpc::health::v1::HealthCheckResponse::SERVING);
+}
+
+int free_port() {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  addr.sin_port = 0;
+  ::bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr);
+  socklen_t len = sizeof addr;
+  ::getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len);
+  ::close(fd);
+  return ntohs(addr.sin_port);
+}
+
+TEST(Service, HealthIsNotServingUntilWarmedUp) {
+  auto engine = std::make_shared<ControlledEngine>();
+  engine->hold();  // the warm-up batch waits here
+  service::ServerOptions o;
+  const int port = free_port();
+  o.listen = "127.0.0.1:" + std::to_string(port);
+  o.default_engine = "controlled";
+  o.max_batch = 1;
+  std::unique_ptr<service::Server> server;
+  std::thread starter([&] {
+    auto s = service::Server::start(o, {{"controlled", engine}}, nullptr);
+    if (s) server = std::move(*s);
+  });
+  ASSERT_TRUE(engine->wait_batches(1));  // warming up
+  auto stub = grpc::health::v1::Health::NewStub(client::make_channel(o.listen, 4 << 20));
+  auto check = [&] {
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+    grpc::health::v1::HealthCheckResponse resp;
+    const auto st = stub->Check(&ctx, {}, &resp);
+    return st.ok() ? resp.status() : grpc::health::v1::HealthCheckResponse::UNKNOWN;
+  };
+  EXPECT_EQ(check(), grpc::health::v1::HealthCheckResponse::NOT_SERVING);
+  engine->release();
+  starter.join();
+  ASSERT_TRUE(server);
+  EXPECT_EQ(check(), grpc::health::v1::HealthCheckResponse::SERVING);
 }
 
 TEST(Service, RejectsCudaOnACpuBuild) {

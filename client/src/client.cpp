@@ -10,6 +10,7 @@
 #include <chrono>
 #include <cmath>
 #include <fstream>
+#include <condition_variable>
 #include <mutex>
 #include <random>
 #include <sstream>
@@ -92,6 +93,8 @@ std::shared_ptr<grpc::Channel> make_channel(const std::string& address, size_t m
 Result<BenchReport> run_bench(const std::vector<v1::RegisterRequest>& requests, const BenchOptions& o,
                               const std::function<void(const BenchReport&)>& progress) {
   if (requests.empty()) return invalid_argument("bench: no requests to send");
+  if (o.max_message_bytes < 1024 || o.max_message_bytes > (2047ull << 20))
+    return invalid_argument("--max-message-mb must be in 1..2047");
   if (o.servers.empty()) return invalid_argument("bench: no --server");
   if (o.concurrency < 1) return invalid_argument("--concurrency must be >= 1");
   if (o.connections < 1) return invalid_argument("--connections must be >= 1");
@@ -118,22 +121,23 @@ Result<BenchReport> run_bench(const std::vector<v1::RegisterRequest>& requests, 
   std::exponential_distribution<double> gap(o.rps > 0 ? o.rps : 1.0);
   Clock::time_point next_send = Clock::now();
   std::mutex schedule_mutex;
+  std::condition_variable stop_cv;  // wakes open-loop callers waiting for their send time when the run ends
 
   auto worker = [&](int w) {
     auto& stub = *stubs[static_cast<size_t>(w) % stubs.size()];
     for (;;) {
       if (stop.load()) return;
       const long i = next_index.fetch_add(1);
+      Clock::time_point when;
       if (o.rps > 0) {
-        Clock::time_point when;
         {
           std::lock_guard lock(schedule_mutex);
           when = next_send;
           const double g = o.arrival == Arrival::kPoisson ? gap(rng) : 1.0 / o.rps;
           next_send += std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(g));
         }
-        std::this_thread::sleep_until(when);
-        if (stop.load()) return;
+        std::unique_lock lock(schedule_mutex);
+        if (stop_cv.wait_until(lock, when, [&] { return stop.load(); })) return;
       }
       v1::RegisterRequest req = requests[static_cast<size_t>(i) % requests.size()];
       const std::string id = req.request_id() + "#" + std::to_string(i);
@@ -141,9 +145,12 @@ Result<BenchReport> run_bench(const std::vector<v1::RegisterRequest>& requests, 
       grpc::ClientContext ctx;
       ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(o.timeout_ms));
       v1::RegisterResponse resp;
-      const auto t0 = Clock::now();
+      const auto sent = Clock::now();
       const grpc::Status st = stub.Register(&ctx, req, &resp);
       const auto t1 = Clock::now();
+      // Open loop: latency counts from the scheduled send time, so a client or server that falls behind the
+      // rate shows up in the figures instead of silently lowering the rate (no coordinated omission).
+      const auto t0 = o.rps > 0 ? std::min(when, sent) : sent;
       std::lock_guard lock(mutex);
       if (!measuring) {
         if (++warm_done >= warmup) {
@@ -153,6 +160,8 @@ Result<BenchReport> run_bench(const std::vector<v1::RegisterRequest>& requests, 
         continue;
       }
       if (t0 < measure_start) continue;  // started during warm-up
+      if (o.duration_s > 0 && std::chrono::duration<double>(t0 - measure_start).count() >= o.duration_s)
+        continue;  // started after the measured window closed
       if (o.requests > 0 && static_cast<long>(report.records.size()) >= o.requests) continue;  // beyond the count
       CallRecord c;
       c.index = i;
@@ -167,7 +176,7 @@ Result<BenchReport> run_bench(const std::vector<v1::RegisterRequest>& requests, 
         c.timings = resp.timings();
       }
       report.records.push_back(std::move(c));
-      if (o.requests > 0 && static_cast<long>(report.records.size()) >= o.requests) stop = true;
+      if (o.requests > 0 && static_cast<long>(report.records.size()) >= o.requests) stop = true;  // the supervisor wakes the rest
     }
   };
 
@@ -192,8 +201,13 @@ Result<BenchReport> run_bench(const std::vector<v1::RegisterRequest>& requests, 
     }
     if (done) break;
   }
-  stop = true;
-  const double elapsed = std::chrono::duration<double>(Clock::now() - measure_start).count();
+  {
+    std::lock_guard lock(schedule_mutex);
+    stop = true;
+  }
+  stop_cv.notify_all();
+  double elapsed = std::chrono::duration<double>(Clock::now() - measure_start).count();
+  if (o.duration_s > 0) elapsed = std::min(elapsed, o.duration_s);  // calls counted are those started in the window
   for (auto& t : threads) t.join();
   std::lock_guard lock(mutex);
   // Calls in flight when a --duration run ended are recorded too; the rate uses the measured window.

@@ -12,18 +12,18 @@ namespace {
 
 std::string size_str(int w, int h) { return std::to_string(w) + "x" + std::to_string(h); }
 
-// XXH3 (xxHash) over the maps' sizes and bytes: ~10 GB/s, stable across processes and machines.
+// XXH3-128 (xxHash) over the maps' sizes and bytes: ~10 GB/s, stable across processes and machines.
 struct Hasher {
   XXH3_state_t* state = XXH3_createState();
-  Hasher() { XXH3_64bits_reset(state); }
+  Hasher() { XXH3_128bits_reset(state); }
   ~Hasher() { XXH3_freeState(state); }
   Hasher(const Hasher&) = delete;
   Hasher& operator=(const Hasher&) = delete;
   void bytes(const std::string& s) {
     value(s.size());
-    XXH3_64bits_update(state, s.data(), s.size());
+    XXH3_128bits_update(state, s.data(), s.size());
   }
-  void value(std::uint64_t v) { XXH3_64bits_update(state, &v, sizeof v); }
+  void value(std::uint64_t v) { XXH3_128bits_update(state, &v, sizeof v); }
   void map(const v1::FloatMap& m) {
     value(static_cast<std::uint64_t>(m.data_case()));
     if (m.has_raw()) {
@@ -34,7 +34,7 @@ struct Hasher {
       bytes(m.npy());
     }
   }
-  std::uint64_t digest() const { return XXH3_64bits_digest(state); }
+  XXH128_hash_t digest() const { return XXH3_128bits_digest(state); }
 };
 
 }  // namespace
@@ -93,7 +93,11 @@ Result<data::ImageRgb8> decode_image(const v1::Image& image) {
       const std::string& b = image.encoded();
       if (b.empty()) return invalid_argument("image.encoded: empty (expected the bytes of a PNG or JPEG file)");
       auto img = data::decode_image(std::span(reinterpret_cast<const std::uint8_t*>(b.data()), b.size()));
-      if (!img) return invalid_argument("image.encoded: " + std::to_string(b.size()) + " bytes could not be decoded as PNG or JPEG");
+      if (!img) {
+        if (img.error().message.rfind("image: the header claims", 0) == 0)
+          return invalid_argument("image.encoded: " + img.error().message.substr(7));
+        return invalid_argument("image.encoded: " + std::to_string(b.size()) + " bytes could not be decoded as PNG or JPEG");
+      }
       return img;
     }
     case v1::Image::kRaw: {
@@ -155,6 +159,11 @@ Result<data::PointCloud> decode_cloud(const v1::PointCloud& cloud) {
     if (m.rfind("points: ", 0) == 0) m = m.substr(8);
     return invalid_argument("cloud.data: " + m);
   }
+  // Beyond 100 km a coordinate is garbage for a LiDAR scan (and would overflow the voxel grid's keys).
+  const float limit = 1e5f;
+  for (Eigen::Index i = 0; i < pc->size(); ++i)
+    if (pc->xyz_m.col(i).cwiseAbs().maxCoeff() > limit)
+      return invalid_argument("cloud.data: point " + std::to_string(i) + " lies beyond 100 km of the origin");
   return pc;
 }
 
@@ -211,8 +220,10 @@ std::string content_key(const v1::DepthPrior& prior) {
   h.value(static_cast<std::uint64_t>(prior.confidence_kind()));
   h.map(prior.depth_m());
   h.map(prior.confidence());
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "h:%016llx", static_cast<unsigned long long>(h.digest()));
+  const XXH128_hash_t d = h.digest();
+  char buf[40];
+  std::snprintf(buf, sizeof buf, "h:%016llx%016llx", static_cast<unsigned long long>(d.high64),
+                static_cast<unsigned long long>(d.low64));
   return buf;
 }
 

@@ -5,13 +5,13 @@ namespace i2p::service {
 DepthCache::DepthCache(size_t capacity_bytes) : capacity_(capacity_bytes) {}
 
 bool DepthCache::insert_locked(const std::string& key, CachedPriorPtr entry) {
+  const size_t b = entry->bytes();
+  if (b > capacity_) return false;  // never kept; an existing entry under the key stays
   if (auto it = slots_.find(key); it != slots_.end()) {
     bytes_ -= it->second.entry->bytes();
     lru_.erase(it->second.lru);
     slots_.erase(it);
   }
-  const size_t b = entry->bytes();
-  if (b > capacity_) return false;
   while (bytes_ + b > capacity_ && !lru_.empty()) {
     const std::string victim = lru_.back();
     lru_.pop_back();
@@ -68,7 +68,10 @@ Result<DepthCache::Lookup> DepthCache::get_or_load(const std::string& key, const
   state->done = true;
   if (loaded) {
     state->entry = *loaded;
-    insert_locked(key, *loaded);
+    try {
+      insert_locked(key, *loaded);
+    } catch (...) {  // out of memory while inserting: the waiters still get the entry
+    }
   } else {
     state->error = loaded.error();
   }

@@ -116,6 +116,7 @@ struct Job {
   data::RegistrationInput input;
   bool depth_from_cache = false;
   bool admitted = false;  // counted in the queue depth
+  bool answered = false;  // done() has run
 };
 using JobPtr = std::shared_ptr<Job>;
 
@@ -180,7 +181,10 @@ class Server::Impl {
       : options_(o), engines_(std::move(engines)), metrics_(std::move(metrics)), cache_(o.depth_cache_bytes) {
     metrics_->set_state_source([this] { return state(); });
   }
-  ~Impl() { shutdown(std::chrono::milliseconds(0)); }
+  ~Impl() {
+    metrics_->set_state_source({});  // a scrape after this must not reach a dead server
+    shutdown(std::chrono::milliseconds(0));
+  }
 
   Status start();
   void shutdown(std::chrono::milliseconds drain_timeout);
@@ -219,6 +223,17 @@ class Server::Impl {
   }
 
   Status put_depth_prior(const v1::PutDepthPriorRequest& req, v1::PutDepthPriorResponse* resp);
+  // Uploads share the admission bound and the drain with Register.
+  std::optional<grpc::Status> admit_upload() {
+    if (draining_.load()) return grpc::Status(grpc::StatusCode::UNAVAILABLE, "the server is shutting down");
+    if (queued_.fetch_add(1) >= options_.max_queue) {
+      --queued_;
+      return grpc::Status(grpc::StatusCode::UNAVAILABLE, "queue full: " + std::to_string(options_.max_queue) +
+                                                             " requests are waiting (server --max-queue)");
+    }
+    return std::nullopt;
+  }
+  void upload_started() { --queued_; }
   void fill_info(v1::ServerInfo* info) const;
   Metrics& metrics() { return *metrics_; }
   WorkerPool& prepare_pool() { return *prepare_pool_; }
@@ -255,11 +270,13 @@ class Server::Impl {
       spdlog::debug("request {}: {} {}", job->id, status_code_name(status.error_code()), status.error_message());
     }
     --inflight_;
+    job->answered = true;
     job->done(status);
   }
 
   Status decode(Job& job);
   void prepare(const JobPtr& job);
+  void prepare_unguarded(const JobPtr& job);
   void enqueue_batch(const JobPtr& job);
   void lane_loop();
   void run_batch(std::vector<JobPtr>& batch);
@@ -345,15 +362,17 @@ Status Server::Impl::decode(Job& job) {
   std::optional<DepthCache::Lookup> prior;
   std::string field;
   if (r.depth_case() == v1::RegisterRequest::kDepthPrior) {
-    field = "depth_prior";
+    field = "depth_prior";  // the size check against this request's image follows the lookup
+    if (const auto& d = r.depth_prior().depth_m(); d.has_raw() &&
+        (static_cast<int>(d.raw().width()) != image->width || static_cast<int>(d.raw().height()) != image->height))
+      return invalid_argument("depth_prior: the map is " + std::to_string(d.raw().width()) + "x" +
+                              std::to_string(d.raw().height()) + " but the image is " + std::to_string(image->width) +
+                              "x" + std::to_string(image->height) + " (they must be the same size)");
     const std::string key = api::content_key(r.depth_prior());
     auto got = cache_.get_or_load(key, [&]() -> Result<CachedPriorPtr> {
+      // Nothing request-specific here: concurrent requests with the same map share this load (and its error).
       auto p = api::decode_depth_prior(r.depth_prior(), "depth_prior");
       if (!p) return p.error();
-      if (p->width() != image->width || p->height() != image->height)
-        return invalid_argument("depth_prior: the map is " + std::to_string(p->width()) + "x" +
-                                std::to_string(p->height()) + " but the image is " + std::to_string(image->width) +
-                                "x" + std::to_string(image->height) + " (they must be the same size)");
       auto e = std::make_shared<CachedPrior>();
       e->source_width = p->width();
       e->source_height = p->height();
@@ -407,6 +426,16 @@ Status Server::Impl::decode(Job& job) {
 }
 
 void Server::Impl::prepare(const JobPtr& job) {
+  try {
+    prepare_unguarded(job);
+  } catch (const std::exception& e) {
+    // Only reachable before the job was handed on (enqueue_batch is the last step and does not throw
+    // after the push): answer it here.
+    finish(job, grpc::Status(grpc::StatusCode::INTERNAL, std::string("preparing the request failed: ") + e.what()));
+  }
+}
+
+void Server::Impl::prepare_unguarded(const JobPtr& job) {
   job->t_prepare_start = Clock::now();
   if (auto st = expired(*job)) return finish(job, *st);
   Status st;
@@ -472,7 +501,14 @@ void Server::Impl::lane_loop() {
     }
     if (leftovers) batch_cv_.notify_one();  // requests for another engine, or beyond max_batch: another lane
     for (size_t i = 0; i < dropped.size(); ++i) finish(dropped[i], dropped_status[i]);
-    if (!batch.empty()) run_batch(batch);
+    if (batch.empty()) continue;
+    try {
+      run_batch(batch);
+    } catch (const std::exception& e) {
+      // run_batch answers each job as it goes; answer whichever it had not reached.
+      for (auto& j : batch)
+        if (!j->answered) finish(j, grpc::Status(grpc::StatusCode::INTERNAL, std::string("the batch failed: ") + e.what()));
+    }
   }
 }
 
@@ -539,6 +575,9 @@ Status Server::Impl::put_depth_prior(const v1::PutDepthPriorRequest& req, v1::Pu
     key = api::content_key(req.prior());
   } else if (auto st = check_key(key, "key"); !st) {
     return st;
+  } else if (key.rfind("h:", 0) == 0) {
+    return invalid_argument("key '" + key + "': keys starting with 'h:' are the server's content hashes (leave key "
+                            "empty to get one)");
   }
   auto p = api::decode_depth_prior(req.prior(), "prior");
   if (!p) return p.error();
@@ -586,13 +625,13 @@ void Server::Impl::fill_info(v1::ServerInfo* info) const {
 namespace {
 
 // Bidirectional stream: each request read is submitted at once (several may be in flight); responses are
-// written one at a time in completion order. The stream finishes when the client has half-closed and every
-// request has been answered (or when the client goes away).
+// written one at a time in completion order. At most `limit` requests of one stream are unanswered or unwritten;
+// beyond that the next read waits (backpressure on a client that sends faster than it reads). The stream
+// finishes when the client has half-closed and every request has been answered (or when the client goes away).
 class StreamReactor final : public grpc::ServerBidiReactor<v1::RegisterRequest, v1::RegisterResponse> {
  public:
-  StreamReactor(Server::Impl& impl, grpc::CallbackServerContext* ctx, std::function<void(JobPtr)> submit)
-      : impl_(impl), ctx_(ctx), submit_(std::move(submit)) {
-    (void)impl_;
+  StreamReactor(grpc::CallbackServerContext* ctx, std::function<void(JobPtr)> submit, size_t limit)
+      : ctx_(ctx), submit_(std::move(submit)), limit_(limit) {
     StartRead(&incoming_);
   }
 
@@ -615,16 +654,24 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::RegisterRequest, 
     job->request = request.get();
     job->response = response.get();
     job->context = ctx_;
-    job->done = [this, request, response](const grpc::Status& st) {
+    job->done = [this, job_id = std::weak_ptr<Job>(job), request, response](const grpc::Status& st) {
       if (!st.ok()) {
+        const auto j = job_id.lock();
         response->Clear();
-        response->set_request_id(request->request_id());
+        response->set_request_id(j ? j->id : request->request_id());
         response->mutable_error()->set_code(static_cast<int>(st.error_code()));
         response->mutable_error()->set_message(st.error_message());
       }
       write(response);
     };
     submit_(job);
+    {
+      std::lock_guard lock(mutex_);
+      if (outstanding_ + writes_.size() >= limit_) {
+        read_paused_ = true;  // resumed by OnWriteDone
+        return;
+      }
+    }
     StartRead(&incoming_);
   }
 
@@ -633,13 +680,19 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::RegisterRequest, 
     writes_.pop_front();
     if (!ok) broken_ = true;  // the client is gone: drop what is left, still finish cleanly
     if (broken_) writes_.clear();
-    if (!writes_.empty()) {
-      auto next = writes_.front();
-      lock.unlock();
+    std::shared_ptr<v1::RegisterResponse> next;
+    if (!writes_.empty())
+      next = writes_.front();
+    else
+      writing_ = false;
+    const bool resume = take_resume_locked();
+    lock.unlock();
+    if (resume) StartRead(&incoming_);
+    if (next) {
       StartWrite(next.get());
       return;
     }
-    writing_ = false;
+    lock.lock();
     maybe_finish(lock);
   }
 
@@ -651,6 +704,11 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::RegisterRequest, 
     std::unique_lock lock(mutex_);
     --outstanding_;
     if (broken_) {
+      if (take_resume_locked()) {
+        lock.unlock();
+        StartRead(&incoming_);
+        lock.lock();
+      }
       maybe_finish(lock);
       return;
     }
@@ -662,6 +720,13 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::RegisterRequest, 
     StartWrite(next.get());
   }
 
+  // Precondition: lock held. True (and no longer paused) when a paused read may start again.
+  bool take_resume_locked() {
+    if (!read_paused_ || reads_done_ || outstanding_ + writes_.size() >= limit_) return false;
+    read_paused_ = false;
+    return true;
+  }
+
   // Precondition: lock held. Finishes once reads are done and nothing is outstanding or being written.
   void maybe_finish(std::unique_lock<std::mutex>& lock) {
     if (!reads_done_ || outstanding_ > 0 || writing_ || finished_) return;
@@ -670,14 +735,14 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::RegisterRequest, 
     Finish(grpc::Status::OK);
   }
 
-  Server::Impl& impl_;
   grpc::CallbackServerContext* ctx_;
   std::function<void(JobPtr)> submit_;
+  const size_t limit_;
   v1::RegisterRequest incoming_;
   std::mutex mutex_;
   std::deque<std::shared_ptr<v1::RegisterResponse>> writes_;
-  int outstanding_ = 0;
-  bool reads_done_ = false, writing_ = false, finished_ = false, broken_ = false;
+  size_t outstanding_ = 0;
+  bool reads_done_ = false, writing_ = false, finished_ = false, broken_ = false, read_paused_ = false;
 };
 
 class RegistrationService final : public v1::Registration::CallbackService {
@@ -700,15 +765,21 @@ class RegistrationService final : public v1::Registration::CallbackService {
 
   grpc::ServerBidiReactor<v1::RegisterRequest, v1::RegisterResponse>* RegisterStream(
       grpc::CallbackServerContext* ctx) override {
-    return new StreamReactor(impl_, ctx, submit_);
+    return new StreamReactor(ctx, submit_, std::max<size_t>(4, 2 * static_cast<size_t>(impl_.options().max_batch)));
   }
 
   grpc::ServerUnaryReactor* PutDepthPrior(grpc::CallbackServerContext* ctx, const v1::PutDepthPriorRequest* request,
                                           v1::PutDepthPriorResponse* response) override {
     auto* reactor = ctx->DefaultReactor();
     const auto t0 = Clock::now();
-    // Decoding and resizing take milliseconds: off the gRPC thread.
+    if (auto refused = impl_.admit_upload()) {
+      impl_.metrics().request_done("PutDepthPrior", status_code_name(refused->error_code()), 0);
+      reactor->Finish(*refused);
+      return reactor;
+    }
+    // Decoding and resizing take milliseconds: off the gRPC thread (and counted in the queue until started).
     impl_.prepare_pool().post([this, reactor, request, response, t0] {
+      impl_.upload_started();
       Status st;
       try {
         st = impl_.put_depth_prior(*request, response);
@@ -813,8 +884,11 @@ Status Server::Impl::start() {
 
 void Server::Impl::shutdown(std::chrono::milliseconds drain_timeout) {
   {
-    std::lock_guard lock(shutdown_mutex_);
-    if (shutting_down_) return;
+    std::unique_lock lock(shutdown_mutex_);
+    if (shutting_down_) {  // another caller is draining: wait for it to finish
+      shutdown_cv_.wait(lock, [&] { return shut_down_; });
+      return;
+    }
     shutting_down_ = true;
   }
   draining_ = true;  // frames arriving on open streams from now on are answered UNAVAILABLE

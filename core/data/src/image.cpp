@@ -1,6 +1,9 @@
 #include "i2p/data/image.hpp"
 
+#include <algorithm>
 #include <cstring>
+#include <optional>
+
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -43,8 +46,41 @@ Result<ImageRgb8> read_image(const std::filesystem::path& path) {
   return from_decoded(cv::imread(path.string(), cv::IMREAD_UNCHANGED), "image file " + path.string());
 }
 
-Result<ImageRgb8> decode_image(std::span<const std::uint8_t> bytes) {
+std::optional<std::pair<long, long>> peek_image_size(std::span<const std::uint8_t> b) {
+  auto be16 = [&](size_t i) { return static_cast<long>(b[i]) << 8 | b[i + 1]; };
+  auto be32 = [&](size_t i) { return be16(i) << 16 | be16(i + 2); };
+  static const std::uint8_t png[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+  if (b.size() >= 24 && std::equal(png, png + 8, b.begin()) && std::equal(b.begin() + 12, b.begin() + 16, "IHDR"))
+    return std::pair{be32(16), be32(20)};  // IHDR: width, height
+  if (b.size() >= 4 && b[0] == 0xff && b[1] == 0xd8) {
+    // JPEG: walk the marker segments to the first start-of-frame (SOF0..SOF15 except DHT, JPG, DAC).
+    size_t i = 2;
+    while (i + 9 < b.size()) {
+      if (b[i] != 0xff) return std::nullopt;
+      const std::uint8_t m = b[i + 1];
+      if (m == 0xff) {
+        ++i;
+        continue;
+      }
+      if (m >= 0xc0 && m <= 0xcf && m != 0xc4 && m != 0xc8 && m != 0xcc) return std::pair{be16(i + 7), be16(i + 5)};
+      if (m == 0xd8 || (m >= 0xd0 && m <= 0xd7) || m == 0x01) {
+        i += 2;
+        continue;
+      }
+      i += 2 + static_cast<size_t>(be16(i + 2));
+    }
+  }
+  return std::nullopt;
+}
+
+Result<ImageRgb8> decode_image(std::span<const std::uint8_t> bytes, long max_pixels) {
   if (bytes.empty()) return invalid_argument("image bytes are empty");
+  // Check the size the header claims before decoding, so a small file cannot make the decoder allocate gigabytes.
+  const auto size = peek_image_size(bytes);
+  if (!size) return invalid_argument("image bytes are not a PNG or JPEG file (no PNG header or JPEG frame found)");
+  if (size->first <= 0 || size->second <= 0 || size->first * size->second > max_pixels)
+    return invalid_argument("image: the header claims " + std::to_string(size->first) + "x" + std::to_string(size->second) +
+                            " pixels, more than the limit of " + std::to_string(max_pixels));
   const cv::Mat buf(1, static_cast<int>(bytes.size()), CV_8UC1, const_cast<std::uint8_t*>(bytes.data()));
   return from_decoded(cv::imdecode(buf, cv::IMREAD_UNCHANGED), "image bytes");
 }

@@ -59,8 +59,12 @@ Result<NpyArray> parse_npy(std::span<const std::uint8_t> bytes, const std::strin
   {
     const std::regex num("\\d+");
     for (auto it = std::sregex_iterator(shape.begin(), shape.end(), num); it != std::sregex_iterator(); ++it) {
+      // Each dimension at most 2^20 and at most 2^28 values in all: no overflow below, no absurd allocation.
+      if (it->str().size() > 7 || std::stol(it->str()) > (1L << 20))
+        return invalid_argument(what + ": shape " + shape + " has a dimension above 1048576");
       out.shape.push_back(std::stol(it->str()));
       count *= static_cast<size_t>(out.shape.back());
+      if (count > (size_t{1} << 28)) return invalid_argument(what + ": shape " + shape + " holds more than 2^28 values");
     }
   }
   const size_t data_offset = offset + header_len;

@@ -38,8 +38,8 @@ Result<data::GridF> decode_map(const v1::FloatMap& map, const std::string& field
 // Depth + confidence of the stated kind, checked (sizes agree, finite, ranges) and normalised to C-bar.
 Result<data::DepthPrior> decode_depth_prior(const v1::DepthPrior& prior, const std::string& field);
 
-// A 64-bit content hash of an inline depth prior (maps and kind), stable across processes and machines: the
-// cache key of an inline prior ("h:" + 16 hex digits).
+// A 128-bit content hash (XXH3) of an inline depth prior (maps and kind), stable across processes and
+// machines: the cache key of an inline prior ("h:" + 32 hex digits). Client-chosen keys may not start with "h:".
 std::string content_key(const v1::DepthPrior& prior);
 
 // ------------------------------------------------------------------------------------------- encoding

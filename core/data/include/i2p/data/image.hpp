@@ -4,7 +4,9 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <optional>
 #include <span>
+#include <utility>
 #include <vector>
 
 #include "i2p/common/result.hpp"
@@ -21,8 +23,10 @@ struct ImageRgb8 {
 };
 
 Result<ImageRgb8> read_image(const std::filesystem::path& path);
-// PNG or JPEG bytes.
-Result<ImageRgb8> decode_image(std::span<const std::uint8_t> bytes);
+// PNG or JPEG bytes, at most max_pixels (width * height, checked on the header before decoding).
+Result<ImageRgb8> decode_image(std::span<const std::uint8_t> bytes, long max_pixels = 64L << 20);
+// Width and height from a PNG's IHDR or a JPEG's start-of-frame, without decoding; nullopt for anything else.
+std::optional<std::pair<long, long>> peek_image_size(std::span<const std::uint8_t> bytes);
 Status write_png(const std::filesystem::path& path, const ImageRgb8& image);
 std::vector<std::uint8_t> encode_png(const ImageRgb8& image);  // a PNG file's bytes
 
