@@ -161,9 +161,10 @@ Result<data::PointCloud> decode_cloud(const v1::PointCloud& cloud) {
   }
   // Beyond 100 km a coordinate is garbage for a LiDAR scan (and would overflow the voxel grid's keys).
   const float limit = 1e5f;
-  for (Eigen::Index i = 0; i < pc->size(); ++i)
-    if (pc->xyz_m.col(i).cwiseAbs().maxCoeff() > limit)
-      return invalid_argument("cloud.data: point " + std::to_string(i) + " lies beyond 100 km of the origin");
+  if ((pc->xyz_m.array().abs() > limit).any())
+    for (Eigen::Index i = 0; i < pc->size(); ++i)
+      if (pc->xyz_m.col(i).cwiseAbs().maxCoeff() > limit)
+        return invalid_argument("cloud.data: point " + std::to_string(i) + " lies beyond 100 km of the origin");
   return pc;
 }
 

@@ -219,7 +219,29 @@ class Server::Impl {
                                                              " requests are waiting (server --max-queue)"});
     }
     job->admitted = true;
-    prepare_pool_->post([this, job] { prepare(job); });
+    // Requests already at the protocol's sizes (raw image at the input size, exactly num_points points, a raw
+    // or keyed prior) need only copying and checks, a fraction of a millisecond: done here, saving two thread
+    // hand-offs. Anything that decodes a PNG/JPEG, resizes or voxelises goes to the preparation workers.
+    if (is_light(*job->request))
+      prepare(job);
+    else
+      prepare_pool_->post([this, job] { prepare(job); });
+  }
+
+  bool is_light(const v1::RegisterRequest& r) const {
+    const auto& s = options_.protocol;
+    if (!r.image().has_raw() || static_cast<int>(r.image().raw().width()) != s.crop_width ||
+        static_cast<int>(r.image().raw().height()) != s.crop_height)
+      return false;
+    const size_t per_point = r.cloud().layout() == v1::POINT_LAYOUT_XYZI ? 16 : 12;
+    if (r.cloud().data().size() != static_cast<size_t>(s.num_points) * per_point) return false;
+    if (r.depth_case() == v1::RegisterRequest::kDepthPrior) {
+      const auto& d = r.depth_prior().depth_m();
+      if (!d.has_raw() || static_cast<int>(d.raw().width()) != s.crop_width ||
+          static_cast<int>(d.raw().height()) != s.crop_height || !r.depth_prior().confidence().has_raw())
+        return false;
+    }
+    return r.depth_case() != v1::RegisterRequest::kDepthKey || cache_.contains(r.depth_key());
   }
 
   Status put_depth_prior(const v1::PutDepthPriorRequest& req, v1::PutDepthPriorResponse* resp);
