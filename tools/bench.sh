@@ -56,7 +56,7 @@ serving() {
   local client="$build/client/i2p-client"
   local p_server p_null
   p_server=$(start_and_port "$out/serving_server.log" "$build/server/i2p-server" --listen 127.0.0.1:0 \
-    --metrics-listen 127.0.0.1:0 --engine identity --lanes 2 --prepare-workers 2)
+    --metrics-listen 127.0.0.1:0 --engine identity --lanes 1 --prepare-workers 2)
   p_null=$(start_and_port "$out/serving_null.log" "$build/bench/i2p-null-server" --listen 127.0.0.1:0)
   local load=(--data synthetic --seed 7 --count 8 --concurrency 16 --duration 10 --warmup 100)
   # Alternate the two servers, twice each, so drift on this shared machine hits both alike.

@@ -117,6 +117,7 @@ struct Job {
   bool depth_from_cache = false;
   bool admitted = false;  // counted in the queue depth
   bool answered = false;  // done() has run
+  std::string prior_key;  // content key of an inline prior, once computed
 };
 using JobPtr = std::shared_ptr<Job>;
 
@@ -219,16 +220,19 @@ class Server::Impl {
                                                              " requests are waiting (server --max-queue)"});
     }
     job->admitted = true;
-    // Requests already at the protocol's sizes (raw image at the input size, exactly num_points points, a raw
-    // or keyed prior) need only copying and checks, a fraction of a millisecond: done here, saving two thread
-    // hand-offs. Anything that decodes a PNG/JPEG, resizes or voxelises goes to the preparation workers.
-    if (is_light(*job->request))
+    // Requests already at the protocol's sizes (raw image at the input size, exactly num_points points, a
+    // cached prior) need only copying and checks, a fraction of a millisecond: done here, saving two thread
+    // hand-offs. Anything that decodes a PNG/JPEG or a prior, resizes or voxelises goes to the workers.
+    if (is_light(*job))
       prepare(job);
     else
       prepare_pool_->post([this, job] { prepare(job); });
   }
 
-  bool is_light(const v1::RegisterRequest& r) const {
+  // Light = nothing to decode or resize and the prior (if any) already in the cache, so nothing can wait on a
+  // load either. Computes the inline prior's content key once (kept in the job).
+  bool is_light(Job& job) const {
+    const v1::RegisterRequest& r = *job.request;
     const auto& s = options_.protocol;
     if (!r.image().has_raw() || static_cast<int>(r.image().raw().width()) != s.crop_width ||
         static_cast<int>(r.image().raw().height()) != s.crop_height)
@@ -240,6 +244,8 @@ class Server::Impl {
       if (!d.has_raw() || static_cast<int>(d.raw().width()) != s.crop_width ||
           static_cast<int>(d.raw().height()) != s.crop_height || !r.depth_prior().confidence().has_raw())
         return false;
+      job.prior_key = api::content_key(r.depth_prior());
+      return cache_.contains(job.prior_key);
     }
     return r.depth_case() != v1::RegisterRequest::kDepthKey || cache_.contains(r.depth_key());
   }
@@ -390,7 +396,7 @@ Status Server::Impl::decode(Job& job) {
       return invalid_argument("depth_prior: the map is " + std::to_string(d.raw().width()) + "x" +
                               std::to_string(d.raw().height()) + " but the image is " + std::to_string(image->width) +
                               "x" + std::to_string(image->height) + " (they must be the same size)");
-    const std::string key = api::content_key(r.depth_prior());
+    const std::string key = job.prior_key.empty() ? api::content_key(r.depth_prior()) : job.prior_key;
     auto got = cache_.get_or_load(key, [&]() -> Result<CachedPriorPtr> {
       // Nothing request-specific here: concurrent requests with the same map share this load (and its error).
       auto p = api::decode_depth_prior(r.depth_prior(), "depth_prior");
