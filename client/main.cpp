@@ -242,7 +242,10 @@ int cmd_register(const Common& c, const RegisterArgs& a) {
     nlohmann::json j;
     j["request_id"] = resp.request_id();
     std::string pose_json;
-    google::protobuf::util::MessageToJsonString(resp, &pose_json);
+    google::protobuf::util::JsonPrintOptions json_options;
+    json_options.preserve_proto_field_names = true;  // the .proto's names: T_cam_cloud, translation_m, ...
+    json_options.always_print_primitive_fields = true;
+    (void)google::protobuf::util::MessageToJsonString(resp, &pose_json, json_options);
     j["response"] = nlohmann::json::parse(pose_json);
     j["client_latency_ms"] = ms;
     if (err) j["error"] = {{"rte_m", err->rte_m}, {"rre_deg", err->rre_deg}};
