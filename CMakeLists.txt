@@ -42,6 +42,8 @@ find_package(prometheus-cpp CONFIG REQUIRED)
 # xxHash: content keys of inline depth priors (no CMake config in Debian; pkg-config has it).
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(xxhash REQUIRED IMPORTED_TARGET libxxhash)
+# hiredis: the shared (Redis) tier of the depth-prior cache.
+pkg_check_modules(hiredis REQUIRED IMPORTED_TARGET hiredis)
 
 # Version reported by the server (GetServerInfo, start-up log): project version + git description.
 set(I2P_VERSION_STRING "${PROJECT_VERSION}")

@@ -270,6 +270,50 @@ int cmd_register(const Common& c, const RegisterArgs& a) {
   return 0;
 }
 
+struct PutArgs {
+  SampleArgs sample;
+  std::string key, depth, confidence, confidence_kind = "uncertainty";
+};
+
+// Uploads a depth prior under a key: from .npy files, or the prior of a protocol sample (as register sends it).
+int cmd_put_depth(const Common& c, const PutArgs& a) {
+  v1::PutDepthPriorRequest put;
+  put.set_key(a.key);
+  if (!a.depth.empty()) {
+    if (a.confidence.empty()) return fail("--confidence is required with --depth");
+    auto* p = put.mutable_prior();
+    p->mutable_depth_m()->set_npy(read_file(a.depth));
+    p->mutable_confidence()->set_npy(read_file(a.confidence));
+    p->set_confidence_kind(a.confidence_kind == "confidence" ? v1::CONFIDENCE_KIND_NORMALIZED_CONFIDENCE
+                                                             : v1::CONFIDENCE_KIND_UNIDEPTH_UNCERTAINTY);
+  } else {
+    const long index = a.sample.kitti_root.empty() ? std::max(0L, a.sample.synthetic) : 0;
+    auto src = open_source(a.sample, static_cast<int>(index + 1));
+    if (!src) return fail(src.error().message);
+    auto s = (*src)->sample(static_cast<size_t>(index));
+    if (!s) return fail(s.error().message);
+    if (s->input.prior.empty()) return fail("the sample has no depth prior");
+    api::encode_depth_prior(s->input.prior, put.mutable_prior());
+  }
+  int worst = 0;
+  for (const auto& server : c.servers) {
+    auto stub = v1::Registration::NewStub(client::make_channel(server, c.max_bytes()));
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(c.timeout_ms));
+    v1::PutDepthPriorResponse resp;
+    const auto st = stub->PutDepthPrior(&ctx, put, &resp);
+    if (!st.ok()) {
+      std::fprintf(stderr, "i2p-client: PutDepthPrior to %s failed: %s: %s\n", server.c_str(),
+                   api::status_code_name(static_cast<int>(st.error_code())).c_str(), st.error_message().c_str());
+      worst = 3;
+      continue;
+    }
+    std::printf("%s: stored '%s' (%ux%u, %llu bytes in the cache)\n", server.c_str(), resp.key().c_str(), resp.width(),
+                resp.height(), static_cast<unsigned long long>(resp.cached_bytes()));
+  }
+  return worst;
+}
+
 struct BenchArgs {
   SampleArgs sample;
   std::string data = "synthetic";
@@ -389,6 +433,18 @@ int main(int argc, char** argv) {
   reg->add_flag("--json", ra.json, "Print the response as JSON");
   reg->add_option("--overlay", ra.overlay, "Write the cloud projected with the estimated pose (and the truth) as PNG");
 
+  PutArgs pa;
+  auto* put = app.add_subcommand("put-depth", "Upload a depth prior under a key (PutDepthPrior) to every --server");
+  add_common(put);
+  add_sample(put, pa.sample);
+  put->add_option("--key", pa.key, "Key (empty: the server names it by content and prints the key)");
+  put->add_option("--synthetic", pa.sample.synthetic, "Upload the prior of this synthetic scene (with --seed)");
+  put->add_option("--depth", pa.depth, "Depth prior .npy (metres)");
+  put->add_option("--confidence", pa.confidence, "Confidence .npy of --confidence-kind");
+  put->add_option("--confidence-kind", pa.confidence_kind, "uncertainty (UniDepthV2) or confidence ([0, 1])")
+      ->check(CLI::IsMember({"uncertainty", "confidence"}))
+      ->capture_default_str();
+
   BenchArgs ba;
   client::BenchOptions bo;
   auto* bench = app.add_subcommand("bench", "Load test: many Register calls, latency and throughput");
@@ -418,6 +474,7 @@ int main(int argc, char** argv) {
   if (*health) return cmd_health(common);
   if (*info) return cmd_info(common);
   if (*reg) return cmd_register(common, ra);
+  if (*put) return cmd_put_depth(common, pa);
   if (*bench) {
     if (bo.duration_s <= 0 && bo.requests <= 0) bo.requests = 100;
     return cmd_bench(common, ba, bo);

@@ -43,6 +43,11 @@ int main(int argc, char** argv) {
   app.add_option("--prepare-workers", o.prepare_workers, "Threads decoding and preparing requests")->capture_default_str();
   app.add_option("--device", o.device, "cpu (CUDA lanes need a CUDA LibTorch build)")->capture_default_str();
   app.add_option("--depth-cache-mb", depth_cache_mb, "Byte budget of the depth-prior cache (MiB)")->capture_default_str();
+  app.add_option("--depth-cache", o.depth_cache_remote,
+                 "Shared second tier behind the in-process cache: redis://HOST:PORT[/DB] (empty = in-process only)");
+  double remote_ttl_s = static_cast<double>(o.remote_ttl.count());
+  app.add_option("--depth-cache-ttl-s", remote_ttl_s, "Expiry of entries in the shared tier (0 = never)")
+      ->capture_default_str();
   app.add_option("--depth-dir", depth_dir, "Folder of <key>.npy + <key>.confidence.npy read on a cache miss");
   app.add_option("--depth-dir-confidence-kind", depth_dir_kind, "What the folder's confidence maps hold")
       ->check(CLI::IsMember({"uncertainty", "confidence"}))
@@ -64,6 +69,7 @@ int main(int argc, char** argv) {
     return 2;
   }
   o.depth_cache_bytes = static_cast<size_t>(depth_cache_mb * 1024 * 1024);
+  o.remote_ttl = std::chrono::seconds(static_cast<long>(std::max(0.0, remote_ttl_s)));
   o.max_message_bytes = static_cast<size_t>(max_message_mb * 1024 * 1024);
   o.depth_dir = depth_dir;
   o.depth_dir_kind = *data::parse_confidence_kind(depth_dir_kind);
@@ -106,11 +112,11 @@ int main(int argc, char** argv) {
   for (const auto& [name, e] : engines) loaded += (loaded.empty() ? "" : ",") + name;
   spdlog::info(
       "i2p-server {} configuration: listen={} metrics-listen={} engine={} engines={} checkpoint='{}' device={} "
-      "max-batch={} max-queue-delay-us={} max-queue={} lanes={} prepare-workers={} depth-cache-mb={} depth-dir='{}' "
+      "max-batch={} max-queue-delay-us={} max-queue={} lanes={} prepare-workers={} depth-cache-mb={} depth-cache='{}' depth-dir='{}' "
       "depth-dir-confidence-kind={} max-message-mb={} drain-timeout-s={} input={}x{} image-scale={} points={} "
       "voxel-m={}",
       service::build_version(), o.listen, metrics_listen, o.default_engine, loaded, o.checkpoint, o.device, o.max_batch,
-      o.max_queue_delay_us, o.max_queue, o.lanes, o.prepare_workers, depth_cache_mb, depth_dir, depth_dir_kind,
+      o.max_queue_delay_us, o.max_queue, o.lanes, o.prepare_workers, depth_cache_mb, o.depth_cache_remote, depth_dir, depth_dir_kind,
       max_message_mb, drain_timeout_s, o.protocol.crop_width, o.protocol.crop_height, o.protocol.image_scale,
       o.protocol.num_points, o.protocol.voxel_m);
 

@@ -48,3 +48,8 @@ target_compile_options(test_service PRIVATE -Wno-restrict)
 add_test(NAME e2e_server COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/e2e_server.sh $<TARGET_FILE:i2p-server>
                                  $<TARGET_FILE:i2p-client>)
 set_tests_properties(e2e_server PROPERTIES TIMEOUT 300)
+
+# Two i2p-server processes sharing depth priors through Debian's redis-server, then Redis killed mid-run.
+add_test(NAME shared_depth_cache COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/shared_cache.sh
+                                         $<TARGET_FILE:i2p-server> $<TARGET_FILE:i2p-client>)
+set_tests_properties(shared_depth_cache PROPERTIES TIMEOUT 300)

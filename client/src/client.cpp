@@ -86,6 +86,9 @@ std::shared_ptr<grpc::Channel> make_channel(const std::string& address, size_t m
   args.SetMaxReceiveMessageSize(static_cast<int>(max_message_bytes));
   args.SetMaxSendMessageSize(static_cast<int>(max_message_bytes));
   args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
+  // A name resolving to several addresses (a Kubernetes headless Service: dns:///i2p-server:50051) gets one
+  // subchannel per address and calls spread round-robin over them, as fleet clients do.
+  args.SetLoadBalancingPolicyName("round_robin");
   args.SetInt("i2p.connection", connection);  // distinct arguments: distinct channels, never shared
   return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
 }

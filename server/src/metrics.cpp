@@ -64,6 +64,24 @@ class Metrics::StateCollectable : public prometheus::Collectable {
     out.push_back(gauge_family("i2p_depth_cache_capacity_bytes", "Byte budget of the depth-prior cache",
                                static_cast<double>(s.cache.capacity_bytes)));
     out.push_back(gauge_family("process_resident_memory_bytes", "Resident memory size in bytes", resident_memory_bytes()));
+    if (s.remote_configured) {
+      prometheus::MetricFamily remote;
+      remote.name = "i2p_depth_cache_remote_lookups_total";
+      remote.help = "Lookups in the shared (Redis) tier after a local miss, by result";
+      remote.type = prometheus::MetricType::Counter;
+      for (const auto& [label, value] : {std::pair{"hit", s.remote_hits}, std::pair{"miss", s.remote_misses}}) {
+        prometheus::ClientMetric m;
+        m.label.push_back({"result", label});
+        m.counter.value = static_cast<double>(value);
+        remote.metric.push_back(m);
+      }
+      out.push_back(remote);
+      out.push_back(gauge_family("i2p_depth_cache_remote_errors_total",
+                                 "Operations on the shared tier that failed (the local cache served instead)",
+                                 static_cast<double>(s.remote_errors), prometheus::MetricType::Counter));
+      out.push_back(gauge_family("i2p_depth_cache_remote_up", "1 when the last operation reached the shared tier",
+                                 s.remote_up ? 1.0 : 0.0));
+    }
     return out;
   }
   void set(std::function<StateSnapshot()> source) {

@@ -1,5 +1,7 @@
 #include "i2p/service/server.hpp"
 
+#include "i2p/service/remote_store.hpp"
+
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
@@ -203,6 +205,14 @@ class Server::Impl {
       s.ready_requests = static_cast<double>(batch_queue_.size());
     }
     s.cache = cache_.stats();
+    if (remote_) {
+      const auto r = remote_->stats();
+      s.remote_configured = true;
+      s.remote_hits = r.hits;
+      s.remote_misses = r.misses;
+      s.remote_errors = r.errors;
+      s.remote_up = r.up;
+    }
     return s;
   }
 
@@ -315,6 +325,7 @@ class Server::Impl {
   EngineMap engines_;
   std::shared_ptr<Metrics> metrics_;
   mutable DepthCache cache_;
+  std::unique_ptr<RemoteStore> remote_;  // optional shared tier
   std::unique_ptr<WorkerPool> prepare_pool_;
   std::vector<std::thread> lanes_;
 
@@ -414,9 +425,21 @@ Status Server::Impl::decode(Job& job) {
   } else if (r.depth_case() == v1::RegisterRequest::kDepthKey) {
     field = "depth_key '" + r.depth_key() + "'";
     if (auto st = check_key(r.depth_key(), "depth_key"); !st) return st;
-    auto got = cache_.get_or_load(r.depth_key(), [&] { return load_from_dir(r.depth_key()); });
+    bool shared_hit = false;
+    auto got = cache_.get_or_load(r.depth_key(), [&]() -> Result<CachedPriorPtr> {
+      // Local miss: the shared tier (another replica may have received the map), then the depth folder.
+      if (remote_)
+        if (auto shared = remote_->get(r.depth_key())) {
+          shared_hit = true;
+          return *shared;
+        }
+      auto loaded = load_from_dir(r.depth_key());
+      if (loaded && remote_) remote_->put(r.depth_key(), **loaded);
+      return loaded;
+    });
     if (!got) return got.error();
     prior = *got;
+    prior->hit = prior->hit || shared_hit;  // found decoded in the cache's shared tier: a cache hit as well
   }
   if (prior) {
     const CachedPrior& e = *prior->entry;
@@ -619,6 +642,7 @@ Status Server::Impl::put_depth_prior(const v1::PutDepthPriorRequest& req, v1::Pu
   if (!cache_.put(key, e))
     return Error{ErrorCode::kInvalidArgument, "prior: " + std::to_string(bytes) + " bytes exceed the whole depth cache (" +
                                                   std::to_string(cache_.capacity_bytes()) + " bytes, --depth-cache-mb)"};
+  if (remote_) remote_->put(key, *e);  // write-through: other replicas find it (a failure only logs)
   resp->set_key(key);
   resp->set_width(static_cast<std::uint32_t>(e->source_width));
   resp->set_height(static_cast<std::uint32_t>(e->source_height));
@@ -879,6 +903,12 @@ Status Server::Impl::warm_up() {
 Status Server::Impl::start() {
   if (auto st = options_.validate(); !st) return st;
   if (!engines_.count(options_.default_engine)) return not_found("engine '" + options_.default_engine + "': not loaded");
+  if (!options_.depth_cache_remote.empty()) {
+    auto r = make_redis_store(options_.depth_cache_remote, options_.remote_timeout, options_.remote_backoff,
+                              options_.remote_ttl);
+    if (!r) return r.error();
+    remote_ = std::move(*r);
+  }
   prepare_pool_ = std::make_unique<WorkerPool>(options_.prepare_workers, "prepare");
   for (int i = 0; i < options_.lanes; ++i) lanes_.emplace_back([this] { lane_loop(); });
 

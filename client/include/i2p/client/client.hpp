@@ -24,8 +24,9 @@ namespace i2p::client {
 
 namespace v1 = ::i2p::v1;
 
-// An insecure channel to host:port with send/receive limits of max_message_bytes. Channels with different
-// `connection` numbers never share a TCP connection (a local subchannel pool each).
+// An insecure channel to host:port (or any gRPC target, e.g. dns:///name:port) with send/receive limits of
+// max_message_bytes and round-robin load balancing over every address the name resolves to. Channels with
+// different `connection` numbers never share a TCP connection (a local subchannel pool each).
 std::shared_ptr<grpc::Channel> make_channel(const std::string& address, size_t max_message_bytes, int connection = 0);
 
 enum class Arrival { kConstant, kPoisson };

@@ -2,7 +2,9 @@
 // change: i2p_requests_total{method,code}, i2p_request_duration_seconds{method}, i2p_queue_duration_seconds,
 // i2p_stage_duration_seconds{stage}, i2p_batch_size, i2p_queue_depth, i2p_inflight_requests,
 // i2p_depth_cache_lookups_total{result}, i2p_depth_cache_evictions_total, i2p_depth_cache_bytes,
-// i2p_depth_cache_capacity_bytes, process_resident_memory_bytes. Durations in seconds (base units).
+// i2p_depth_cache_capacity_bytes, process_resident_memory_bytes; with a shared (Redis) tier also
+// i2p_depth_cache_remote_lookups_total{result}, i2p_depth_cache_remote_errors_total, i2p_depth_cache_remote_up.
+// Durations in seconds (base units).
 #pragma once
 
 #include <array>
@@ -30,6 +32,9 @@ struct StateSnapshot {
   double inflight_requests = 0; // received, not yet answered
   double ready_requests = 0;    // prepared and waiting for a lane (part of queue_depth)
   DepthCacheStats cache;
+  bool remote_configured = false;
+  std::uint64_t remote_hits = 0, remote_misses = 0, remote_errors = 0;
+  bool remote_up = false;
 };
 
 class Metrics {

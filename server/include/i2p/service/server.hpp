@@ -34,6 +34,12 @@ struct ServerOptions {
   int lanes = 1;                             // execution lanes (CPU workers), each runs one batch at a time
   int prepare_workers = 2;                   // threads that decode and prepare requests
   size_t depth_cache_bytes = 256ull << 20;   // byte budget of the depth-prior cache
+  // Second tier shared by replicas ("redis://HOST:PORT[/DB]"; empty = in-process cache only): uploads are
+  // written through, local misses of a key are looked up there before the depth folder.
+  std::string depth_cache_remote;
+  std::chrono::milliseconds remote_timeout{250};   // per Redis operation
+  std::chrono::milliseconds remote_backoff{1000};  // after a failure, the store is skipped this long
+  std::chrono::seconds remote_ttl{86400};          // entries expire (0 = never)
   std::filesystem::path depth_dir;           // <key>.npy + <key>.confidence.npy looked up on a cache miss
   data::ConfidenceKind depth_dir_kind = data::ConfidenceKind::kUniDepthUncertainty;
   size_t max_message_bytes = 64ull << 20;    // gRPC receive and send limit
