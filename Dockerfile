@@ -16,15 +16,15 @@ RUN apt-get update -qq && apt-get install -y -qq --no-install-recommends \
       libpcl-common1.13 libpcl-features1.13 libpcl-filters1.13 libpcl-io1.13 libpcl-kdtree1.13 libpcl-octree1.13 \
       libpcl-sample-consensus1.13 libpcl-search1.13 \
       libgrpc++1.51 libgrpc29 libabsl20220623 libprotobuf32 libprometheus-cpp-core1.0 libprometheus-cpp-pull1.0 \
-      libxxhash0 \
+      libxxhash0 libhiredis0.14 \
     && rm -rf /var/lib/apt/lists/*
 RUN useradd --system --uid 10001 i2p
 COPY --from=build /build/server/i2p-server /build/client/i2p-client /build/bench/i2p-null-server \
                   /build/tools/i2p-eval /build/tools/i2p-synth /usr/local/bin/
 USER i2p
 # gRPC and Prometheus /metrics.
-EXPOSE 50051 9090
+EXPOSE 50051 8002
 HEALTHCHECK --interval=10s --timeout=3s --start-period=30s \
   CMD ["/usr/local/bin/i2p-client", "health", "--server", "127.0.0.1:50051", "--timeout-ms", "2000"]
 ENTRYPOINT ["/usr/local/bin/i2p-server"]
-CMD ["--listen", "0.0.0.0:50051", "--metrics-listen", "0.0.0.0:9090"]
+CMD ["--listen", "0.0.0.0:50051", "--metrics-listen", "0.0.0.0:8002"]

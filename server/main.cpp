@@ -15,7 +15,7 @@
 int main(int argc, char** argv) {
   using namespace i2p;
   service::ServerOptions o;
-  std::string metrics_listen = "0.0.0.0:9090";
+  std::string metrics_listen = "0.0.0.0:8002";  // Triton's metrics port; Prometheus itself uses 9090
   std::string log_level = "info";
   std::vector<std::string> engine_list;
   double depth_cache_mb = static_cast<double>(o.depth_cache_bytes >> 20);

@@ -53,3 +53,17 @@ set_tests_properties(e2e_server PROPERTIES TIMEOUT 300)
 add_test(NAME shared_depth_cache COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/shared_cache.sh
                                          $<TARGET_FILE:i2p-server> $<TARGET_FILE:i2p-client>)
 set_tests_properties(shared_depth_cache PROPERTIES TIMEOUT 300)
+
+# The deployment files against the server: dashboard JSON, compose, Kubernetes, Dockerfile, and a real
+# Prometheus (Debian's) evaluating every dashboard expression while it scrapes a loaded server.
+find_package(yaml-cpp REQUIRED)
+i2p_test(test_deploy deploy_test.cpp)
+target_link_libraries(test_deploy PRIVATE i2p::service nlohmann_json::nlohmann_json yaml-cpp)
+target_compile_definitions(test_deploy PRIVATE
+  I2P_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
+  I2P_SERVER_BINARY="$<TARGET_FILE:i2p-server>"
+  I2P_CLIENT_BINARY="$<TARGET_FILE:i2p-client>"
+  I2P_NULL_SERVER_BINARY="$<TARGET_FILE:i2p-null-server>"
+  I2P_SYNTH_BINARY="$<TARGET_FILE:i2p-synth>")
+target_compile_options(test_deploy PRIVATE -Wno-restrict)
+add_dependencies(test_deploy i2p-server i2p-client i2p-null-server i2p-synth i2p-eval)
