@@ -5,7 +5,7 @@ JOBS ?= $(shell nproc 2>/dev/null || echo 2)
 KITTI_ROOT ?= $(abspath ../shared/data/kitti)
 GENERATOR := $(shell command -v ninja >/dev/null 2>&1 && echo "-G Ninja")
 
-.PHONY: all deps configure build test demo bench bench-serving format clean
+.PHONY: all deps configure build test demo bench bench-serving dashboard-snapshot format clean
 
 all: build
 
@@ -31,6 +31,10 @@ bench: build
 # Only the serving-overhead figure of `make bench` (about 1 minute).
 bench-serving: build
 	@tools/bench.sh $(BUILD_DIR) "$(KITTI_ROOT)" serving
+
+# Prometheus + two replicas + Redis under two minutes of load; the dashboard's panels into docs/figures.
+dashboard-snapshot: build
+	@tools/dashboard-snapshot.sh $(BUILD_DIR) docs/figures/dashboard.png
 
 format:
 	find core proto server client bench tools tests -name '*.cpp' -o -name '*.hpp' | xargs clang-format -i

@@ -5,3 +5,8 @@ i2p_target_warnings(i2p-eval)
 add_executable(i2p-synth synth/main.cpp)
 target_link_libraries(i2p-synth PRIVATE i2p::synth CLI11::CLI11 Threads::Threads)
 i2p_target_warnings(i2p-synth)
+
+# The dashboard's panels drawn from a real Prometheus (the README's picture; no Grafana needed).
+add_executable(i2p-promplot promplot/main.cpp)
+target_link_libraries(i2p-promplot PRIVATE CLI11::CLI11 nlohmann_json::nlohmann_json ${OpenCV_LIBS})
+i2p_target_warnings(i2p-promplot)
