@@ -8,6 +8,7 @@
 
 #include <unistd.h>
 
+#include <csignal>
 #include <cstdio>
 #include <fstream>
 #include <iostream>
@@ -469,6 +470,7 @@ int main(int argc, char** argv) {
   bench->add_option("--csv", ba.csv_out, "Write one row per call");
 
   CLI11_PARSE(app, argc, argv);
+  std::signal(SIGPIPE, SIG_IGN);  // a peer (Redis, a client) going away must be an error, not the end
   i2p::api::tune_allocator_for_large_messages();
   if (common.servers.empty()) return fail("--server: at least one address", 2);
   if (*health) return cmd_health(common);

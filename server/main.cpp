@@ -61,6 +61,7 @@ int main(int argc, char** argv) {
   bool no_warm_up = false;
   app.add_flag("--no-warm-up", no_warm_up, "Report SERVING without running the engines first");
   CLI11_PARSE(app, argc, argv);
+  std::signal(SIGPIPE, SIG_IGN);  // a peer (Redis, a client) going away must be an error, not the end
   i2p::api::tune_allocator_for_large_messages();
 
   spdlog::set_level(spdlog::level::from_str(log_level));

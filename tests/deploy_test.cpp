@@ -419,10 +419,10 @@ TEST(Prometheus, EvaluatesEveryDashboardExpressionAgainstALoadedServer) {
   const fs::path work = fs::temp_directory_path() / ("i2p_prom_" + std::to_string(getpid()));
   fs::create_directories(work);
   std::unique_ptr<Child> redis;
-  std::vector<std::string> server_args = {I2P_SERVER_BINARY,  "--config", (kDeploy / "config/server.ini").string(),
-                                          "--listen",         "127.0.0.1:0", "--metrics-listen",
-                                          "127.0.0.1:" + std::to_string(free_port()), "--engine", "identity",
-                                          "--no-warm-up",     "--depth-cache-mb", "2"};  // small: evictions happen
+  std::vector<std::string> server_args = {I2P_SERVER_BINARY, "--config", (kDeploy / "config/server.ini").string(),
+                                          "--listen",        "127.0.0.1:0", "--metrics-listen", "127.0.0.1:0",
+                                          "--engine",        "identity",    "--no-warm-up",
+                                          "--depth-cache-mb", "2"};  // small: evictions happen
   if (with_redis) {
     const int rport = free_port();
     redis = std::make_unique<Child>(std::vector<std::string>{"/usr/bin/redis-server", "--port", std::to_string(rport), "--bind",
@@ -437,8 +437,11 @@ TEST(Prometheus, EvaluatesEveryDashboardExpressionAgainstALoadedServer) {
   const std::string log = server.log();
   EXPECT_THAT(log, HasSubstr("max-batch=8"));  // the deployments' config file was read
   EXPECT_THAT(log, HasSubstr("lanes=2"));
-  const std::string grpc_port = std::regex_replace(log, std::regex(R"([\s\S]*on port (\d+) \(health SERVING\)[\s\S]*)"), "$1");
-  const std::string metrics_port = std::regex_replace(log, std::regex(R"([\s\S]*\(port (\d+)\), path /metrics[\s\S]*)"), "$1");
+  std::smatch m;
+  ASSERT_TRUE(std::regex_search(log, m, std::regex(R"(on port (\d+) \(health SERVING\))"))) << log;
+  const std::string grpc_port = m[1];
+  ASSERT_TRUE(std::regex_search(log, m, std::regex(R"(\(port (\d+)\), path /metrics)"))) << log;
+  const std::string metrics_port = m[1];
 
   const int prom_port = free_port();
   std::ofstream(work / "prometheus.yml") << "global:\n  scrape_interval: 1s\nscrape_configs:\n  - job_name: i2p-server\n"

@@ -11,7 +11,7 @@ if ! command -v redis-server >/dev/null; then
 fi
 WORK=$(mktemp -d)
 PIDS=()
-trap 'for p in "${PIDS[@]}"; do kill -9 "$p" 2>/dev/null || true; done; rm -rf "$WORK"' EXIT
+trap 'for p in "${PIDS[@]}"; do kill -9 "$p" 2>/dev/null || true; done; [ -n "${KEEP:-}" ] || rm -rf "$WORK"' EXIT
 fail() { echo "FAIL: $*"; for f in "$WORK"/*.log; do echo "--- $f"; tail -n 20 "$f"; done; exit 1; }
 
 free_port() {
@@ -55,7 +55,7 @@ grep -q "depth-cache='redis://127.0.0.1:$RPORT'" "$WORK/a.log" || fail "the shar
 "$CLIENT" register --server "$B" --synthetic 0 --seed 7 --depth-key shared-1 >"$WORK/b1.txt" || fail "register on B"
 grep -q "depth prior from cache" "$WORK/b1.txt" || fail "B did not find A's map in the shared tier: $(head -1 "$WORK/b1.txt")"
 metrics "$(mport_of b)" >"$WORK/b_metrics.txt"
-grep -q 'i2p_depth_cache_remote_lookups_total{result="hit"} 1' "$WORK/b_metrics.txt" || fail "B's shared-tier hit not counted"
+grep -q '^i2p_depth_cache_remote_lookups_total{result="hit"} 1$' "$WORK/b_metrics.txt" || fail "B's shared-tier hit not counted"
 grep -q '^i2p_depth_cache_remote_up 1' "$WORK/b_metrics.txt" || fail "B reports the shared tier down"
 
 # Redis goes away: everything keeps working locally, with a warning and a metric.
@@ -73,4 +73,32 @@ metrics "$(mport_of a)" >"$WORK/a_metrics.txt"
 grep -q '^i2p_depth_cache_remote_up 0' "$WORK/a_metrics.txt" || fail "A does not report the shared tier down"
 ERR=$(sed -n 's/^i2p_depth_cache_remote_errors_total \([0-9.e+]*\)/\1/p' "$WORK/a_metrics.txt")
 awk -v e="$ERR" 'BEGIN { exit !(e >= 1) }' || fail "A counted no shared-tier errors ($ERR)"
+# Unknown keys during the outage answer NOT_FOUND at once (local miss, store skipped or failing), still one warning.
+for i in 1 2 3; do
+  set +e
+  "$CLIENT" register --server "$A" --synthetic 0 --seed 7 --depth-key "absent-$i" --timeout-ms 3000 2>"$WORK/nf.txt" >/dev/null
+  RC=$?
+  set -e
+  [ $RC -eq 3 ] && grep -q NOT_FOUND "$WORK/nf.txt" || fail "unknown key during the outage: $(cat "$WORK/nf.txt")"
+  sleep 0.6
+done
+[ "$(grep -c 'failed on' "$WORK/a.log")" -eq 1 ] || fail "more than one warning for one outage"
+# Redis back on the same port: after the back-off A reconnects, says so, and writes through again.
+redis-server --port "$RPORT" --bind 127.0.0.1 --save '' --appendonly no >"$WORK/redis2.log" 2>&1 &
+PIDS+=($!)
+for _ in $(seq 100); do grep -q "Ready to accept connections" "$WORK/redis2.log" && break; sleep 0.1; done
+sleep 1.2
+"$CLIENT" put-depth --server "$A" --key shared-3 --synthetic 2 --seed 7 >/dev/null || fail "put-depth after Redis came back"
+grep -q "reachable again" "$WORK/a.log" || fail "A did not report the shared tier back"
+"$CLIENT" register --server "$B" --synthetic 2 --seed 7 --depth-key shared-3 >"$WORK/b3.txt" || fail "register on B after Redis came back"
+grep -q "depth prior from cache" "$WORK/b3.txt" || fail "B did not find shared-3 through the restarted Redis"
+# One channel over both replicas (what a headless Service's DNS name gives): calls spread round-robin.
+before_a=$(metrics "$(mport_of a)" | sed -n 's/^i2p_requests_total{code="OK",method="Register"} \([0-9]*\).*/\1/p')
+before_b=$(metrics "$(mport_of b)" | sed -n 's/^i2p_requests_total{code="OK",method="Register"} \([0-9]*\).*/\1/p')
+"$CLIENT" bench --server "ipv4:$A,$B" --engine identity --count 2 --concurrency 2 --warmup 10 --requests 40 >/dev/null \
+  || fail "bench over an ipv4: target with both replicas"
+after_a=$(metrics "$(mport_of a)" | sed -n 's/^i2p_requests_total{code="OK",method="Register"} \([0-9]*\).*/\1/p')
+after_b=$(metrics "$(mport_of b)" | sed -n 's/^i2p_requests_total{code="OK",method="Register"} \([0-9]*\).*/\1/p')
+[ $((after_a - before_a)) -ge 5 ] && [ $((after_b - before_b)) -ge 5 ] \
+  || fail "round robin: A got $((after_a - before_a)), B $((after_b - before_b)) of 50 calls"
 echo "shared cache: OK (hit on B through Redis; after Redis died: local service, 1 warning, $ERR errors counted)"

@@ -35,6 +35,7 @@ spec:
       containers:
         - name: i2p-server
           image: i2p-server:gpu
+          imagePullPolicy: IfNotPresent
           args: ["--config", "/etc/i2p/server.ini", "--listen", "0.0.0.0:50051", "--metrics-listen", "0.0.0.0:8002",
                  "--depth-cache", "redis://i2p-redis:6379", "--device", "cuda:0", "--engine", "dpa"]
           ports:

@@ -13,10 +13,12 @@ spec:
   selector:
     matchLabels:
       app.kubernetes.io/name: i2p-server
+      i2p/variant: cpu  # the HPA averages over these pods only, not the GPU Deployment's
   template:
     metadata:
       labels:
         app.kubernetes.io/name: i2p-server
+        i2p/variant: cpu
       annotations:
         prometheus.io/scrape: "true"
         prometheus.io/port: "8002"
@@ -29,6 +31,7 @@ spec:
       containers:
         - name: i2p-server
           image: i2p-server:latest
+          imagePullPolicy: IfNotPresent
           args: ["--config", "/etc/i2p/server.ini", "--listen", "0.0.0.0:50051", "--metrics-listen", "0.0.0.0:8002",
                  "--depth-cache", "redis://i2p-redis:6379"]
           ports:

@@ -35,7 +35,8 @@ class RedisStore final : public RemoteStore {
 
   std::optional<CachedPriorPtr> get(const std::string& key) override {
     std::lock_guard lock(mutex_);
-    redisReply* reply = command_locked("GET", key, nullptr);
+    // GETEX refreshes the expiry of maps in use (Redis >= 6.2); plain GET when entries never expire.
+    redisReply* reply = command_locked(ttl_.count() > 0 ? "GETEX" : "GET", key, nullptr);
     if (!reply) return std::nullopt;
     std::optional<CachedPriorPtr> out;
     if (reply->type == REDIS_REPLY_STRING) {
@@ -43,7 +44,7 @@ class RedisStore final : public RemoteStore {
         out = std::make_shared<const CachedPrior>(std::move(*e));
     }
     freeReplyObject(reply);
-    (out ? stats_.hits : stats_.misses)++;
+    (out ? hits_ : misses_)++;
     return out;
   }
 
@@ -52,14 +53,18 @@ class RedisStore final : public RemoteStore {
     std::lock_guard lock(mutex_);
     if (redisReply* reply = command_locked("SET", key, &bytes)) {
       freeReplyObject(reply);
-      ++stats_.puts;
+      ++puts_;
     }
   }
 
+  // Lock-free: a scrape never waits behind a slow Redis operation.
   RemoteStoreStats stats() const override {
-    std::lock_guard lock(mutex_);
-    RemoteStoreStats s = stats_;
-    s.up = ctx_ != nullptr;
+    RemoteStoreStats s;
+    s.hits = hits_;
+    s.misses = misses_;
+    s.errors = errors_;
+    s.puts = puts_;
+    s.up = last_ok_;
     return s;
   }
 
@@ -67,17 +72,23 @@ class RedisStore final : public RemoteStore {
 
  private:
   // A reply, or nullptr after an error (counted, logged once per outage, connection dropped, back-off started).
+  // A connection that had been working and fails (Redis restarted, an idle connection dropped) is replaced
+  // and the command tried once more before that counts as a failure.
   redisReply* command_locked(const char* verb, const std::string& key, const std::string* value) {
-    const auto now = std::chrono::steady_clock::now();
+    const bool had_connection = ctx_ != nullptr;
+    if (redisReply* r = attempt_locked(verb, key, value, /*report=*/!had_connection)) return r;
+    return had_connection ? attempt_locked(verb, key, value, /*report=*/true) : nullptr;
+  }
+
+  redisReply* attempt_locked(const char* verb, const std::string& key, const std::string* value, bool report) {
     if (!ctx_) {
-      if (now < retry_at_) {
-        ++stats_.errors;
-        return nullptr;
-      }
-      if (!connect_locked()) return fail_locked("connect");
+      if (std::chrono::steady_clock::now() < retry_at_) return nullptr;  // backing off: skipped, not a failure
+      if (!connect_locked()) return fail_locked("connect", report);
     }
     void* r = nullptr;
-    if (value == nullptr) {
+    if (value == nullptr && std::strcmp(verb, "GETEX") == 0) {
+      r = redisCommand(ctx_, "GETEX %b EX %lld", key.data(), key.size(), static_cast<long long>(ttl_.count()));
+    } else if (value == nullptr) {
       r = redisCommand(ctx_, "%s %b", verb, key.data(), key.size());
     } else if (ttl_.count() > 0) {
       r = redisCommand(ctx_, "%s %b %b EX %lld", verb, key.data(), key.size(), value->data(), value->size(),
@@ -86,12 +97,13 @@ class RedisStore final : public RemoteStore {
       r = redisCommand(ctx_, "%s %b %b", verb, key.data(), key.size(), value->data(), value->size());
     }
     auto* reply = static_cast<redisReply*>(r);
-    if (!reply) return fail_locked(verb);
+    if (!reply) return fail_locked(verb, report);
     if (reply->type == REDIS_REPLY_ERROR) {
       const std::string msg(reply->str, reply->len);
       freeReplyObject(reply);
-      return fail_locked(std::string(verb) + " (" + msg + ")");
+      return fail_locked(std::string(verb) + " (" + msg + ")", true);
     }
+    last_ok_ = true;
     return reply;
   }
 
@@ -112,11 +124,15 @@ class RedisStore final : public RemoteStore {
     return true;
   }
 
-  redisReply* fail_locked(const std::string& what) {
+  // Drops the connection. Reported failures count, start the back-off and warn once per outage; unreported
+  // ones (a stale connection about to be retried) only drop it.
+  redisReply* fail_locked(const std::string& what, bool report) {
     const std::string reason = ctx_ && ctx_->errstr[0] ? ctx_->errstr : "no connection";
     if (ctx_) redisFree(ctx_);
     ctx_ = nullptr;
-    ++stats_.errors;
+    if (!report) return nullptr;
+    ++errors_;
+    last_ok_ = false;
     retry_at_ = std::chrono::steady_clock::now() + backoff_;
     if (!was_down_) {
       spdlog::warn("depth cache: {} failed on {} ({}); serving from the local cache, retrying every {} ms", describe(),
@@ -134,7 +150,8 @@ class RedisStore final : public RemoteStore {
   redisContext* ctx_ = nullptr;
   std::chrono::steady_clock::time_point retry_at_{};
   bool was_down_ = false;
-  RemoteStoreStats stats_;
+  std::atomic<std::uint64_t> hits_{0}, misses_{0}, errors_{0}, puts_{0};
+  std::atomic<bool> last_ok_{false};
 };
 
 }  // namespace
@@ -177,7 +194,7 @@ std::optional<CachedPrior> deserialize_prior(const std::string& bytes) {
 
 Result<std::unique_ptr<RemoteStore>> make_redis_store(const std::string& url, std::chrono::milliseconds timeout,
                                                       std::chrono::milliseconds backoff, std::chrono::seconds ttl) {
-  static const std::regex re(R"(redis://([^:/]+)(?::(\d+))?(?:/(\d+))?/?)");
+  static const std::regex re(R"(redis://([^:/]+)(?::(\d{1,5}))?(?:/(\d{1,4}))?/?)");
   std::smatch m;
   if (!std::regex_match(url, m, re))
     return invalid_argument("depth cache '" + url + "': expected redis://HOST[:PORT][/DB]");

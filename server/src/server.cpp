@@ -319,6 +319,13 @@ class Server::Impl {
   void lane_loop();
   void run_batch(std::vector<JobPtr>& batch);
   Result<CachedPriorPtr> load_from_dir(const std::string& key) const;
+  // Keys in the shared tier carry the format and the input geometry the prior was prepared for, so replicas
+  // with other settings never take each other's entries.
+  std::string remote_key(const std::string& key) const {
+    const auto& s = options_.protocol;
+    return "i2p:v1:" + std::to_string(s.crop_width) + "x" + std::to_string(s.crop_height) + ":" +
+           std::to_string(s.image_scale) + ":" + key;
+  }
   Status warm_up();
 
   ServerOptions options_;
@@ -429,12 +436,14 @@ Status Server::Impl::decode(Job& job) {
     auto got = cache_.get_or_load(r.depth_key(), [&]() -> Result<CachedPriorPtr> {
       // Local miss: the shared tier (another replica may have received the map), then the depth folder.
       if (remote_)
-        if (auto shared = remote_->get(r.depth_key())) {
+        if (auto shared = remote_->get(remote_key(r.depth_key()));
+            shared && (*shared)->prior.width() == options_.protocol.crop_width &&
+            (*shared)->prior.height() == options_.protocol.crop_height) {
           shared_hit = true;
           return *shared;
         }
       auto loaded = load_from_dir(r.depth_key());
-      if (loaded && remote_) remote_->put(r.depth_key(), **loaded);
+      if (loaded && remote_) remote_->put(remote_key(r.depth_key()), **loaded);
       return loaded;
     });
     if (!got) return got.error();
@@ -642,7 +651,7 @@ Status Server::Impl::put_depth_prior(const v1::PutDepthPriorRequest& req, v1::Pu
   if (!cache_.put(key, e))
     return Error{ErrorCode::kInvalidArgument, "prior: " + std::to_string(bytes) + " bytes exceed the whole depth cache (" +
                                                   std::to_string(cache_.capacity_bytes()) + " bytes, --depth-cache-mb)"};
-  if (remote_) remote_->put(key, *e);  // write-through: other replicas find it (a failure only logs)
+  if (remote_) remote_->put(remote_key(key), *e);  // write-through: other replicas find it (a failure only logs)
   resp->set_key(key);
   resp->set_width(static_cast<std::uint32_t>(e->source_width));
   resp->set_height(static_cast<std::uint32_t>(e->source_height));

@@ -18,7 +18,7 @@ namespace i2p::service {
 
 struct RemoteStoreStats {
   std::uint64_t hits = 0, misses = 0, errors = 0, puts = 0;
-  bool up = false;  // the last operation reached the store
+  bool up = false;  // the last attempted operation reached the store
 };
 
 class RemoteStore {
