@@ -10,6 +10,7 @@
 
 #include <csignal>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <sstream>
@@ -96,6 +97,26 @@ std::string fmt_number(double v) {
 }
 
 double ms_of(std::int64_t us) { return static_cast<double>(us) / 1e3; }
+
+// The prior from .npy files as np.save wrote them (sent as they are; the server checks and normalises them).
+Status npy_prior(const std::string& depth, const std::string& confidence, const std::string& kind, v1::DepthPrior* p) {
+  if (confidence.empty()) return invalid_argument("--confidence is required with --depth");
+  for (const auto& f : {depth, confidence})
+    if (!std::filesystem::is_regular_file(f)) return not_found(f + ": no such file");
+  p->mutable_depth_m()->set_npy(read_file(depth));
+  p->mutable_confidence()->set_npy(read_file(confidence));
+  p->set_confidence_kind(kind == "confidence" ? v1::CONFIDENCE_KIND_NORMALIZED_CONFIDENCE
+                                              : v1::CONFIDENCE_KIND_UNIDEPTH_UNCERTAINTY);
+  return {};
+}
+
+// One protocol sample: the KITTI frame (--kitti-root, --frame) or synthetic scene --synthetic of --seed.
+Result<data::Sample> load_sample(const SampleArgs& a) {
+  const long index = a.kitti_root.empty() ? std::max(0L, a.synthetic) : 0;
+  auto src = open_source(a, static_cast<int>(index + 1));
+  if (!src) return src.error();
+  return (*src)->sample(static_cast<size_t>(index));
+}
 
 void print_pose(const geometry::Pose& T) {
   const auto& q = T.quaternion();
@@ -192,20 +213,12 @@ int cmd_register(const Common& c, const RegisterArgs& a) {
       in.cloud.xyz_m = T_axes.apply(cloud.xyz_m);
     }
     req = api::make_request(in, encoding, false);
-    if (!a.depth.empty()) {
-      if (a.confidence.empty()) return fail("--confidence is required with --depth");
-      auto* p = req.mutable_depth_prior();
-      p->mutable_depth_m()->set_npy(read_file(a.depth));
-      p->mutable_confidence()->set_npy(read_file(a.confidence));
-      p->set_confidence_kind(a.confidence_kind == "confidence" ? v1::CONFIDENCE_KIND_NORMALIZED_CONFIDENCE
-                                                               : v1::CONFIDENCE_KIND_UNIDEPTH_UNCERTAINTY);
-    }
+    if (!a.depth.empty())
+      if (auto st = npy_prior(a.depth, a.confidence, a.confidence_kind, req.mutable_depth_prior()); !st)
+        return fail(st.error().message);
   } else {
     // A protocol sample: a shared KITTI frame or a synthetic scene, perturbed; the ground truth is known.
-    const long index = a.sample.kitti_root.empty() ? std::max(0L, a.sample.synthetic) : 0;
-    auto src = open_source(a.sample, static_cast<int>(index + 1));
-    if (!src) return fail(src.error().message);
-    auto s = (*src)->sample(static_cast<size_t>(index));
+    auto s = load_sample(a.sample);
     if (!s) return fail(s.error().message);
     req = api::make_request(s->input, encoding, a.depth_key.empty());
     image = s->input.image;
@@ -281,17 +294,10 @@ int cmd_put_depth(const Common& c, const PutArgs& a) {
   v1::PutDepthPriorRequest put;
   put.set_key(a.key);
   if (!a.depth.empty()) {
-    if (a.confidence.empty()) return fail("--confidence is required with --depth");
-    auto* p = put.mutable_prior();
-    p->mutable_depth_m()->set_npy(read_file(a.depth));
-    p->mutable_confidence()->set_npy(read_file(a.confidence));
-    p->set_confidence_kind(a.confidence_kind == "confidence" ? v1::CONFIDENCE_KIND_NORMALIZED_CONFIDENCE
-                                                             : v1::CONFIDENCE_KIND_UNIDEPTH_UNCERTAINTY);
+    if (auto st = npy_prior(a.depth, a.confidence, a.confidence_kind, put.mutable_prior()); !st)
+      return fail(st.error().message);
   } else {
-    const long index = a.sample.kitti_root.empty() ? std::max(0L, a.sample.synthetic) : 0;
-    auto src = open_source(a.sample, static_cast<int>(index + 1));
-    if (!src) return fail(src.error().message);
-    auto s = (*src)->sample(static_cast<size_t>(index));
+    auto s = load_sample(a.sample);
     if (!s) return fail(s.error().message);
     if (s->input.prior.empty()) return fail("the sample has no depth prior");
     api::encode_depth_prior(s->input.prior, put.mutable_prior());

@@ -58,7 +58,7 @@ set_tests_properties(shared_depth_cache PROPERTIES TIMEOUT 300)
 # Prometheus (Debian's) evaluating every dashboard expression while it scrapes a loaded server.
 find_package(yaml-cpp REQUIRED)
 i2p_test(test_deploy deploy_test.cpp)
-target_link_libraries(test_deploy PRIVATE i2p::service nlohmann_json::nlohmann_json yaml-cpp)
+target_link_libraries(test_deploy PRIVATE i2p::service i2p_tools_http nlohmann_json::nlohmann_json yaml-cpp)
 target_compile_definitions(test_deploy PRIVATE
   I2P_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
   I2P_SERVER_BINARY="$<TARGET_FILE:i2p-server>"

@@ -24,6 +24,7 @@
 #include <thread>
 
 #include "i2p/engines/engine.hpp"
+#include "i2p/tools/http.hpp"
 #include "i2p/service/server.hpp"
 
 namespace {
@@ -378,40 +379,8 @@ class Child {
   fs::path log_;
 };
 
-// HTTP/1.0 GET on loopback; returns the body.
-std::string http_get(int port, const std::string& target) {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  addr.sin_port = htons(static_cast<uint16_t>(port));
-  if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {
-    ::close(fd);
-    return {};
-  }
-  const std::string req = "GET " + target + " HTTP/1.0\r\nHost: localhost\r\n\r\n";
-  (void)!::write(fd, req.data(), req.size());
-  std::string resp;
-  char buf[8192];
-  for (ssize_t n; (n = ::read(fd, buf, sizeof buf)) > 0;) resp.append(buf, static_cast<size_t>(n));
-  ::close(fd);
-  const auto body = resp.find("\r\n\r\n");
-  return body == std::string::npos ? std::string{} : resp.substr(body + 4);
-}
-
-std::string url_encode(const std::string& s) {
-  std::string out;
-  char buf[4];
-  for (unsigned char c : s) {
-    if (std::isalnum(c) || c == '-' || c == '_' || c == '.' || c == '~') {
-      out += static_cast<char>(c);
-    } else {
-      std::snprintf(buf, sizeof buf, "%%%02X", c);
-      out += buf;
-    }
-  }
-  return out;
-}
+std::string http_get(int port, const std::string& target) { return i2p::tools::http_get("127.0.0.1", port, target); }
+using i2p::tools::url_encode;
 
 TEST(Prometheus, EvaluatesEveryDashboardExpressionAgainstALoadedServer) {
   if (!fs::exists("/usr/bin/prometheus")) GTEST_SKIP() << "Debian's prometheus is not installed (make deps installs it)";

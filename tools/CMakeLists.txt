@@ -7,6 +7,8 @@ target_link_libraries(i2p-synth PRIVATE i2p::synth CLI11::CLI11 Threads::Threads
 i2p_target_warnings(i2p-synth)
 
 # The dashboard's panels drawn from a real Prometheus (the README's picture; no Grafana needed).
+add_library(i2p_tools_http INTERFACE)  # header-only HTTP GET for talking to Prometheus (tools and tests)
+target_include_directories(i2p_tools_http INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/common/include)
 add_executable(i2p-promplot promplot/main.cpp)
-target_link_libraries(i2p-promplot PRIVATE CLI11::CLI11 nlohmann_json::nlohmann_json ${OpenCV_LIBS})
+target_link_libraries(i2p-promplot PRIVATE i2p_tools_http CLI11::CLI11 nlohmann_json::nlohmann_json ${OpenCV_LIBS})
 i2p_target_warnings(i2p-promplot)

@@ -6,10 +6,6 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include <arpa/inet.h>
-#include <netinet/in.h>
-#include <sys/socket.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
@@ -19,44 +15,9 @@
 #include <limits>
 #include <sstream>
 
+#include "i2p/tools/http.hpp"
+
 namespace {
-
-std::string http_get(const std::string& host, int port, const std::string& target) {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_port = htons(static_cast<uint16_t>(port));
-  if (inet_pton(AF_INET, host.c_str(), &addr.sin_addr) != 1 ||
-      ::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {
-    ::close(fd);
-    return {};
-  }
-  const std::string req = "GET " + target + " HTTP/1.0\r\nHost: " + host + "\r\n\r\n";
-  if (::write(fd, req.data(), req.size()) != static_cast<ssize_t>(req.size())) {
-    ::close(fd);
-    return {};
-  }
-  std::string resp;
-  char buf[16384];
-  for (ssize_t n; (n = ::read(fd, buf, sizeof buf)) > 0;) resp.append(buf, static_cast<size_t>(n));
-  ::close(fd);
-  const auto body = resp.find("\r\n\r\n");
-  return body == std::string::npos ? std::string{} : resp.substr(body + 4);
-}
-
-std::string url_encode(const std::string& s) {
-  std::string out;
-  char buf[4];
-  for (unsigned char c : s) {
-    if (std::isalnum(c) || c == '-' || c == '_' || c == '.' || c == '~') {
-      out += static_cast<char>(c);
-    } else {
-      std::snprintf(buf, sizeof buf, "%%%02X", c);
-      out += buf;
-    }
-  }
-  return out;
-}
 
 // Grafana's "{{label}}" legend templates.
 std::string legend(std::string format, const nlohmann::json& labels) {
@@ -123,7 +84,7 @@ int main(int argc, char** argv) {
       char q[128];
       std::snprintf(q, sizeof q, "&start=%.0f&end=%.0f&step=%.0f", now - range_s, now, step_s);
       const std::string body =
-          http_get(host, port, "/api/v1/query_range?query=" + url_encode(t["expr"].get<std::string>()) + q);
+          i2p::tools::http_get(host, port, "/api/v1/query_range?query=" + i2p::tools::url_encode(t["expr"].get<std::string>()) + q);
       if (body.empty()) {
         std::cerr << "i2p-promplot: no answer from " << prometheus << "\n";
         return 1;
