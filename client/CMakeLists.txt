@@ -2,7 +2,7 @@
 add_library(i2p_client src/client.cpp)
 add_library(i2p::client ALIAS i2p_client)
 target_include_directories(i2p_client PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(i2p_client PUBLIC i2p::api PRIVATE ${OpenCV_LIBS} nlohmann_json::nlohmann_json Threads::Threads)
+target_link_libraries(i2p_client PUBLIC i2p::api PRIVATE i2p::eval ${OpenCV_LIBS} nlohmann_json::nlohmann_json Threads::Threads)
 i2p_target_warnings(i2p_client)
 
 add_executable(i2p-client main.cpp)

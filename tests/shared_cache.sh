@@ -38,11 +38,19 @@ start_server() {  # name
 port_of() { sed -n 's/.*serving i2p.v1.Registration on port \([0-9]*\).*/\1/p' "$WORK/$1.log"; }
 mport_of() { sed -n 's/.*metrics on .* (port \([0-9]*\)).*/\1/p' "$WORK/$1.log"; }
 
-RPORT=$(free_port)
-redis-server --port "$RPORT" --bind 127.0.0.1 --save '' --appendonly no >"$WORK/redis.log" 2>&1 &
-RPID=$!
-PIDS+=($RPID)
-for _ in $(seq 100); do grep -q "Ready to accept connections" "$WORK/redis.log" && break; sleep 0.1; done
+# A random free port can be taken between the check and Redis binding it: try a few.
+for attempt in 1 2 3; do
+  RPORT=$(free_port)
+  redis-server --port "$RPORT" --bind 127.0.0.1 --save '' --appendonly no >"$WORK/redis.log" 2>&1 &
+  RPID=$!
+  PIDS+=($RPID)
+  for _ in $(seq 100); do
+    grep -q "Ready to accept connections" "$WORK/redis.log" && break
+    kill -0 $RPID 2>/dev/null || break
+    sleep 0.1
+  done
+  grep -q "Ready to accept connections" "$WORK/redis.log" && break
+done
 grep -q "Ready to accept connections" "$WORK/redis.log" || fail "redis-server did not start"
 start_server a
 start_server b
@@ -87,6 +95,7 @@ done
 redis-server --port "$RPORT" --bind 127.0.0.1 --save '' --appendonly no >"$WORK/redis2.log" 2>&1 &
 PIDS+=($!)
 for _ in $(seq 100); do grep -q "Ready to accept connections" "$WORK/redis2.log" && break; sleep 0.1; done
+grep -q "Ready to accept connections" "$WORK/redis2.log" || fail "redis-server did not restart on port $RPORT"
 sleep 1.2
 "$CLIENT" put-depth --server "$A" --key shared-3 --synthetic 2 --seed 7 >/dev/null || fail "put-depth after Redis came back"
 grep -q "reachable again" "$WORK/a.log" || fail "A did not report the shared tier back"
@@ -95,10 +104,10 @@ grep -q "depth prior from cache" "$WORK/b3.txt" || fail "B did not find shared-3
 # One channel over both replicas (what a headless Service's DNS name gives): calls spread round-robin.
 before_a=$(metrics "$(mport_of a)" | sed -n 's/^i2p_requests_total{code="OK",method="Register"} \([0-9]*\).*/\1/p')
 before_b=$(metrics "$(mport_of b)" | sed -n 's/^i2p_requests_total{code="OK",method="Register"} \([0-9]*\).*/\1/p')
-"$CLIENT" bench --server "ipv4:$A,$B" --engine identity --count 2 --concurrency 2 --warmup 10 --requests 40 >/dev/null \
+"$CLIENT" bench --server "ipv4:$A,$B" --engine identity --count 2 --concurrency 2 --warmup 20 --requests 60 >/dev/null \
   || fail "bench over an ipv4: target with both replicas"
 after_a=$(metrics "$(mport_of a)" | sed -n 's/^i2p_requests_total{code="OK",method="Register"} \([0-9]*\).*/\1/p')
 after_b=$(metrics "$(mport_of b)" | sed -n 's/^i2p_requests_total{code="OK",method="Register"} \([0-9]*\).*/\1/p')
 [ $((after_a - before_a)) -ge 5 ] && [ $((after_b - before_b)) -ge 5 ] \
-  || fail "round robin: A got $((after_a - before_a)), B $((after_b - before_b)) of 50 calls"
+  || fail "round robin: A got $((after_a - before_a)), B $((after_b - before_b)) of 80 calls"
 echo "shared cache: OK (hit on B through Redis; after Redis died: local service, 1 warning, $ERR errors counted)"

@@ -1,6 +1,7 @@
 #include "i2p/client/client.hpp"
 
 #include "i2p/api/convert.hpp"
+#include "i2p/eval/harness.hpp"
 
 #include <nlohmann/json.hpp>
 #include <opencv2/imgproc.hpp>
@@ -12,6 +13,7 @@
 #include <fstream>
 #include <condition_variable>
 #include <mutex>
+#include <optional>
 #include <random>
 #include <sstream>
 #include <thread>
@@ -22,17 +24,6 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-std::string code_name(int code) { return api::status_code_name(code); }
-
-// numpy's default (linear) percentile of sorted values, q in [0, 100].
-double percentile_sorted(const std::vector<double>& v, double q) {
-  if (v.empty()) return 0;
-  const double pos = q / 100.0 * static_cast<double>(v.size() - 1);
-  const size_t lo = static_cast<size_t>(std::floor(pos));
-  const size_t hi = std::min(lo + 1, v.size() - 1);
-  return v[lo] + (v[hi] - v[lo]) * (pos - static_cast<double>(lo));
-}
-
 void summarise(BenchReport& r, double elapsed_s) {
   r.requests = static_cast<long>(r.records.size());
   r.ok = 0;
@@ -42,8 +33,8 @@ void summarise(BenchReport& r, double elapsed_s) {
   long hits = 0;
   for (const auto& c : r.records) {
     if (c.code != 0) {
-      ++r.errors[code_name(c.code)];
-      if (r.first_error.empty()) r.first_error = code_name(c.code) + ": " + c.message;
+      ++r.errors[api::status_code_name(c.code)];
+      if (r.first_error.empty()) r.first_error = api::status_code_name(c.code) + ": " + c.message;
       continue;
     }
     ++r.ok;
@@ -57,14 +48,13 @@ void summarise(BenchReport& r, double elapsed_s) {
     sb += c.batch_size;
     hits += c.depth_from_cache;
   }
-  std::sort(lat.begin(), lat.end());
   r.duration_s = elapsed_s;
   r.throughput_rps = elapsed_s > 0 ? static_cast<double>(r.requests) / elapsed_s : 0;
-  r.p50_ms = percentile_sorted(lat, 50);
-  r.p90_ms = percentile_sorted(lat, 90);
-  r.p95_ms = percentile_sorted(lat, 95);
-  r.p99_ms = percentile_sorted(lat, 99);
-  r.max_ms = lat.empty() ? 0 : lat.back();
+  r.p50_ms = eval::percentile(lat, 50);  // numpy's linear percentile, as i2p-eval reports
+  r.p90_ms = eval::percentile(lat, 90);
+  r.p95_ms = eval::percentile(lat, 95);
+  r.p99_ms = eval::percentile(lat, 99);
+  r.max_ms = lat.empty() ? 0 : *std::max_element(lat.begin(), lat.end());
   double sum = 0;
   for (double l : lat) sum += l;
   const double n = static_cast<double>(std::max<long>(r.ok, 1));
@@ -114,6 +104,7 @@ Result<BenchReport> run_bench(const std::vector<v1::RegisterRequest>& requests, 
   std::mutex mutex;
   BenchReport report;
   report.options = o;
+  std::vector<double> ok_latency_ms, progress_latency;  // OK calls' latencies, for the progress line
   const long warmup = std::max(0L, o.warmup);
   Clock::time_point measure_start = Clock::now();
   bool measuring = warmup == 0;
@@ -178,6 +169,7 @@ Result<BenchReport> run_bench(const std::vector<v1::RegisterRequest>& requests, 
         c.depth_from_cache = resp.depth_from_cache();
         c.timings = resp.timings();
       }
+      if (c.code == 0) ok_latency_ms.push_back(c.latency_ms);
       report.records.push_back(std::move(c));
       if (o.requests > 0 && static_cast<long>(report.records.size()) >= o.requests) stop = true;  // the supervisor wakes the rest
     }
@@ -190,17 +182,27 @@ Result<BenchReport> run_bench(const std::vector<v1::RegisterRequest>& requests, 
   for (;;) {
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
     bool done = stop.load();
+    // Progress from counters and a copy of the OK latencies only: the records themselves (ids, messages,
+    // timings) are not copied on every tick, and the callers wait on the lock only for that copy.
+    std::optional<BenchReport> snap;
     {
       std::lock_guard lock(mutex);
       const double elapsed = measuring ? std::chrono::duration<double>(Clock::now() - measure_start).count() : 0;
       if (measuring && o.duration_s > 0 && elapsed >= o.duration_s) done = true;
       if (progress && (++tick % 5 == 0 || done)) {
-        BenchReport snap;
-        snap.records = report.records;
-        snap.options = o;
-        summarise(snap, elapsed);
-        progress(snap);
+        snap.emplace();
+        snap->options = o;
+        snap->requests = static_cast<long>(report.records.size());
+        snap->ok = static_cast<long>(ok_latency_ms.size());
+        snap->duration_s = elapsed;
+        snap->throughput_rps = elapsed > 0 ? static_cast<double>(snap->requests) / elapsed : 0;
+        progress_latency = ok_latency_ms;
       }
+    }
+    if (snap) {
+      snap->p50_ms = eval::percentile(progress_latency, 50);
+      snap->p99_ms = eval::percentile(progress_latency, 99);
+      progress(*snap);
     }
     if (done) break;
   }
@@ -292,7 +294,7 @@ Status write_csv(const std::filesystem::path& path, const BenchReport& r) {
   f << "index,request_id,start_s,latency_ms,code,batch_size,depth_from_cache,queue_us,decode_us,prepare_us,compute_us,"
        "postprocess_us,total_us\n";
   for (const auto& c : r.records)
-    f << c.index << ',' << c.request_id << ',' << c.start_s << ',' << c.latency_ms << ',' << code_name(c.code) << ','
+    f << c.index << ',' << c.request_id << ',' << c.start_s << ',' << c.latency_ms << ',' << api::status_code_name(c.code) << ','
       << c.batch_size << ',' << c.depth_from_cache << ',' << c.timings.queue_us() << ',' << c.timings.decode_us() << ','
       << c.timings.prepare_us() << ',' << c.timings.compute_us() << ',' << c.timings.postprocess_us() << ','
       << c.timings.total_us() << '\n';

@@ -32,8 +32,6 @@ using Clock = std::chrono::steady_clock;
 
 std::string build_version() { return I2P_VERSION; }
 
-std::string status_code_name(int code) { return api::status_code_name(code); }
-
 Status ServerOptions::validate() const {
   if (max_batch < 1) return invalid_argument("max_batch must be >= 1");
   if (max_queue_delay_us < 0) return invalid_argument("max_queue_delay_us must be >= 0");
@@ -98,6 +96,18 @@ Result<data::DepthPrior> prepare_prior(data::DepthPrior prior, const data::Proto
                           win->y0, s.crop_width, s.crop_height);
 }
 
+// A decoded prior as the cache keeps it: its uploaded size, prepared for the engine's input. `field` prefixes
+// errors (e.g. "depth_prior", "depth_key 'k'").
+Result<CachedPriorPtr> cached_prior(data::DepthPrior prior, const data::ProtocolSettings& s, const std::string& field) {
+  auto e = std::make_shared<CachedPrior>();
+  e->source_width = prior.width();
+  e->source_height = prior.height();
+  auto prepared = prepare_prior(std::move(prior), s);
+  if (!prepared) return Error{prepared.error().code, field + ": " + prepared.error().message};
+  e->prior = std::move(*prepared);
+  return CachedPriorPtr(e);
+}
+
 std::uint64_t id_seed(const std::string& id) {
   std::uint64_t h = 0xcbf29ce484222325ull;
   for (unsigned char c : id) h = (h ^ c) * 0x100000001b3ull;
@@ -111,7 +121,7 @@ struct Job {
   v1::RegisterResponse* response = nullptr;      // owned by the call
   std::function<void(const grpc::Status&)> done; // answers the call; runs exactly once
   grpc::CallbackServerContext* context = nullptr;
-  Clock::time_point t_arrive, t_prepare_start, t_decoded, t_prepared, t_batch_start, t_computed;
+  Clock::time_point t_arrive, t_prepare_start, t_decoded, t_prepared, t_batch_start;
   std::string id;
   std::shared_ptr<const engines::Engine> engine;
   std::string engine_name;
@@ -125,13 +135,8 @@ using JobPtr = std::shared_ptr<Job>;
 
 class WorkerPool {
  public:
-  WorkerPool(int threads, const std::string& name) {
-    for (int i = 0; i < threads; ++i)
-      threads_.emplace_back([this, name, i] {
-        (void)name;
-        (void)i;
-        run();
-      });
+  explicit WorkerPool(int threads) {
+    for (int i = 0; i < threads; ++i) threads_.emplace_back([this] { run(); });
   }
   ~WorkerPool() { stop(); }
   void post(std::function<void()> task) {
@@ -301,11 +306,11 @@ class Server::Impl {
     leave_queue(*job);
     const auto now = Clock::now();
     const double total_s = seconds(us_between(job->t_arrive, now));
-    metrics_->request_done(job->method, status_code_name(status.error_code()), total_s);
+    metrics_->request_done(job->method, api::status_code_name(status.error_code()), total_s);
     if (status.ok()) {
       spdlog::debug("request {}: OK in {:.1f} ms (batch {})", job->id, total_s * 1e3, job->response->batch_size());
     } else {
-      spdlog::debug("request {}: {} {}", job->id, status_code_name(status.error_code()), status.error_message());
+      spdlog::debug("request {}: {} {}", job->id, api::status_code_name(status.error_code()), status.error_message());
     }
     --inflight_;
     job->answered = true;
@@ -370,13 +375,7 @@ Result<CachedPriorPtr> Server::Impl::load_from_dir(const std::string& key) const
                      " does not");
   auto prior = data::load_depth_prior_npy(depth, conf, options_.depth_dir_kind);
   if (!prior) return Error{prior.error().code, "depth_key '" + key + "': " + prior.error().message};
-  auto e = std::make_shared<CachedPrior>();
-  e->source_width = prior->width();
-  e->source_height = prior->height();
-  auto prepared = prepare_prior(std::move(*prior), options_.protocol);
-  if (!prepared) return Error{prepared.error().code, "depth_key '" + key + "': " + prepared.error().message};
-  e->prior = std::move(*prepared);
-  return CachedPriorPtr(e);
+  return cached_prior(std::move(*prior), options_.protocol, "depth_key '" + key + "'");
 }
 
 Status Server::Impl::decode(Job& job) {
@@ -419,13 +418,7 @@ Status Server::Impl::decode(Job& job) {
       // Nothing request-specific here: concurrent requests with the same map share this load (and its error).
       auto p = api::decode_depth_prior(r.depth_prior(), "depth_prior");
       if (!p) return p.error();
-      auto e = std::make_shared<CachedPrior>();
-      e->source_width = p->width();
-      e->source_height = p->height();
-      auto prepared = prepare_prior(std::move(*p), options_.protocol);
-      if (!prepared) return Error{prepared.error().code, "depth_prior: " + prepared.error().message};
-      e->prior = std::move(*prepared);
-      return CachedPriorPtr(e);
+      return cached_prior(std::move(*p), options_.protocol, "depth_prior");
     });
     if (!got) return got.error();
     prior = *got;
@@ -597,7 +590,6 @@ void Server::Impl::run_batch(std::vector<JobPtr>& batch) {
   const std::int64_t compute_us = us_between(t0, t1);
   for (size_t i = 0; i < batch.size(); ++i) {
     Job& j = *batch[i];
-    j.t_computed = t1;
     metrics_->stage_time(Stage::kCompute, seconds(compute_us));
     const auto& r = results[i];
     if (!r.status) {
@@ -641,12 +633,9 @@ Status Server::Impl::put_depth_prior(const v1::PutDepthPriorRequest& req, v1::Pu
   }
   auto p = api::decode_depth_prior(req.prior(), "prior");
   if (!p) return p.error();
-  auto e = std::make_shared<CachedPrior>();
-  e->source_width = p->width();
-  e->source_height = p->height();
-  auto prepared = prepare_prior(std::move(*p), options_.protocol);
-  if (!prepared) return invalid_argument("prior: " + prepared.error().message);
-  e->prior = std::move(*prepared);
+  auto cached = cached_prior(std::move(*p), options_.protocol, "prior");
+  if (!cached) return cached.error();
+  const CachedPriorPtr& e = *cached;
   const size_t bytes = e->bytes();
   if (!cache_.put(key, e))
     return Error{ErrorCode::kInvalidArgument, "prior: " + std::to_string(bytes) + " bytes exceed the whole depth cache (" +
@@ -834,7 +823,7 @@ class RegistrationService final : public v1::Registration::CallbackService {
     auto* reactor = ctx->DefaultReactor();
     const auto t0 = Clock::now();
     if (auto refused = impl_.admit_upload()) {
-      impl_.metrics().request_done("PutDepthPrior", status_code_name(refused->error_code()), 0);
+      impl_.metrics().request_done("PutDepthPrior", api::status_code_name(refused->error_code()), 0);
       reactor->Finish(*refused);
       return reactor;
     }
@@ -848,7 +837,7 @@ class RegistrationService final : public v1::Registration::CallbackService {
         st = Error{ErrorCode::kInternal, e.what()};
       }
       const grpc::Status g = st ? grpc::Status::OK : to_grpc(st.error());
-      impl_.metrics().request_done("PutDepthPrior", status_code_name(g.error_code()),
+      impl_.metrics().request_done("PutDepthPrior", api::status_code_name(g.error_code()),
                                    seconds(us_between(t0, Clock::now())));
       reactor->Finish(g);
     });
@@ -918,7 +907,7 @@ Status Server::Impl::start() {
     if (!r) return r.error();
     remote_ = std::move(*r);
   }
-  prepare_pool_ = std::make_unique<WorkerPool>(options_.prepare_workers, "prepare");
+  prepare_pool_ = std::make_unique<WorkerPool>(options_.prepare_workers);
   for (int i = 0; i < options_.lanes; ++i) lanes_.emplace_back([this] { lane_loop(); });
 
   grpc::EnableDefaultHealthCheckService(true);

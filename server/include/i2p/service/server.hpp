@@ -77,9 +77,6 @@ class Server {
   std::unique_ptr<Impl> impl_;
 };
 
-// "INVALID_ARGUMENT" etc. for a grpc::StatusCode value (the `code` label of i2p_requests_total).
-std::string status_code_name(int code);
-
 // The build's version string (project version + git description when known).
 std::string build_version();
 
