@@ -28,13 +28,15 @@ endfunction()
 
 find_package(Threads REQUIRED)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
-find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs)
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs calib3d)
 find_package(CLI11 CONFIG REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(spdlog REQUIRED)
 # PCL's config pulls in VTK, whose VTK::mpi target needs MPI::MPI_C: find MPI (C) first.
 find_package(MPI COMPONENTS C)
 find_package(PCL 1.13 REQUIRED COMPONENTS common io kdtree search filters features registration)
+# The DPA-I2P network: Debian's LibTorch 1.13 (CPU). Its config also sets TORCH_CXX_FLAGS (the C++11 ABI).
+find_package(Torch REQUIRED)
 # The service: gRPC (callback API, health, reflection), Protobuf, prometheus-cpp.
 find_package(Protobuf REQUIRED)
 find_package(gRPC CONFIG REQUIRED)

@@ -15,15 +15,15 @@ FROM debian:bookworm-slim AS runtime
 # The packages of the libraries the programs link directly (readelf NEEDED + dpkg -S on the built binaries,
 # 2026-12-14); apt brings their own dependencies. libpcl-io (i2p-client's .pcd reader) pulls in VTK.
 RUN apt-get update -qq && apt-get install -y -qq --no-install-recommends \
-      libopencv-core406 libopencv-imgproc406 libopencv-imgcodecs406 libspdlog1.10 libfmt9 \
+      libopencv-core406 libopencv-imgproc406 libopencv-imgcodecs406 libopencv-calib3d406 libspdlog1.10 libfmt9 \
       libpcl-common1.13 libpcl-features1.13 libpcl-filters1.13 libpcl-io1.13 libpcl-kdtree1.13 libpcl-octree1.13 \
       libpcl-sample-consensus1.13 libpcl-search1.13 \
       libgrpc++1.51 libgrpc29 libabsl20220623 libprotobuf32 libprometheus-cpp-core1.0 libprometheus-cpp-pull1.0 \
-      libxxhash0 libhiredis0.14 \
+      libxxhash0 libhiredis0.14 libtorch1.13 \
     && rm -rf /var/lib/apt/lists/*
 RUN useradd --system --uid 10001 i2p
 COPY --from=build /build/server/i2p-server /build/client/i2p-client /build/bench/i2p-null-server \
-                  /build/tools/i2p-eval /build/tools/i2p-synth /usr/local/bin/
+                  /build/tools/i2p-eval /build/tools/i2p-synth /build/tools/i2p-train /usr/local/bin/
 USER i2p
 # gRPC and Prometheus /metrics.
 EXPOSE 50051 8002

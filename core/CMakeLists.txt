@@ -6,7 +6,7 @@
 #   solvers   nearest neighbours (nanoflann k-d tree)                 -> geometry
 #   engines   the registration engine interface and implementations  -> data, solvers (+ OpenCV, PCL inside)
 #   eval      the evaluation harness behind i2p-eval                  -> engines, synth
-# The model layer arrives with the DPA-I2P network.
+#   model     the DPA-I2P network, losses, checkpoints                -> geometry, LibTorch (no other package)
 
 add_library(i2p_common INTERFACE)
 add_library(i2p::common ALIAS i2p_common)
@@ -41,14 +41,30 @@ target_include_directories(i2p_solvers PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/solver
 target_link_libraries(i2p_solvers PUBLIC i2p::geometry)
 i2p_target_warnings(i2p_solvers)
 
+# The DPA-I2P network (LibTorch + Eigen only). <torch/torch.h> costs ~30 s per translation unit on 2 cores: it
+# is precompiled once for the library.
+add_library(i2p_model
+  model/src/config.cpp
+  model/src/point_ops.cpp
+  model/src/modules.cpp
+  model/src/backbones.cpp
+  model/src/network.cpp)
+add_library(i2p::model ALIAS i2p_model)
+target_include_directories(i2p_model PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/model/include)
+target_link_libraries(i2p_model PUBLIC i2p::geometry ${TORCH_LIBRARIES})
+target_precompile_headers(i2p_model PRIVATE <torch/torch.h>)
+i2p_target_warnings(i2p_model)
+set_source_files_properties(model/src/config.cpp model/src/point_ops.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
+
 add_library(i2p_engines
   engines/src/reference_engines.cpp
   engines/src/surface_lifting.cpp
   engines/src/geometric_engine.cpp
-  engines/src/pcl_fpfh_engine.cpp)
+  engines/src/pcl_fpfh_engine.cpp
+  engines/src/dpa_engine.cpp)
 add_library(i2p::engines ALIAS i2p_engines)
 target_include_directories(i2p_engines PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/engines/include)
-target_link_libraries(i2p_engines PUBLIC i2p::data PRIVATE i2p::solvers ${OpenCV_LIBS} ${PCL_LIBRARIES})
+target_link_libraries(i2p_engines PUBLIC i2p::data i2p::model PRIVATE i2p::solvers ${OpenCV_LIBS} ${PCL_LIBRARIES})
 target_include_directories(i2p_engines SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 target_compile_definitions(i2p_engines PRIVATE ${PCL_DEFINITIONS})
 i2p_target_warnings(i2p_engines)
@@ -74,3 +90,6 @@ target_link_libraries(i2p_eval PUBLIC i2p::engines PRIVATE i2p::synth nlohmann_j
 i2p_target_warnings(i2p_eval)
 # GCC 12 reports false -Warray-bounds positives inside Eigen's SSE loads as PCL instantiates them.
 set_source_files_properties(engines/src/pcl_fpfh_engine.cpp PROPERTIES COMPILE_OPTIONS "-Wno-array-bounds")
+target_precompile_headers(i2p_engines PRIVATE <torch/torch.h>)
+set_source_files_properties(engines/src/reference_engines.cpp engines/src/surface_lifting.cpp engines/src/geometric_engine.cpp
+                            engines/src/pcl_fpfh_engine.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)

@@ -64,6 +64,13 @@ target_compile_definitions(test_deploy PRIVATE
   I2P_SERVER_BINARY="$<TARGET_FILE:i2p-server>"
   I2P_CLIENT_BINARY="$<TARGET_FILE:i2p-client>"
   I2P_NULL_SERVER_BINARY="$<TARGET_FILE:i2p-null-server>"
-  I2P_SYNTH_BINARY="$<TARGET_FILE:i2p-synth>")
+  I2P_SYNTH_BINARY="$<TARGET_FILE:i2p-synth>"
+  I2P_TRAIN_BINARY="$<TARGET_FILE:i2p-train>")
 target_compile_options(test_deploy PRIVATE -Wno-restrict)
-add_dependencies(test_deploy i2p-server i2p-client i2p-null-server i2p-synth i2p-eval)
+add_dependencies(test_deploy i2p-server i2p-client i2p-null-server i2p-synth i2p-eval i2p-train)
+
+# The DPA-I2P network (LibTorch): RMDE, PVL, CQP, pose solver, whole-model shapes, gradients, checkpoints and a
+# short training run.
+i2p_test(test_model model_test.cpp)
+target_link_libraries(test_model PRIVATE i2p::model i2p::engines i2p::eval i2p::synth)
+target_precompile_headers(test_model PRIVATE <torch/torch.h>)

@@ -292,7 +292,7 @@ TEST(Dockerfile, RuntimePackagesCoverEveryLibraryTheProgramsLoad) {
   }
   // Every library the loader resolves for the programs (ldd: direct and indirect), and its package.
   std::map<std::string, std::string> library_of;  // dpkg's path -> the program that loads it
-  for (const char* bin : {I2P_SERVER_BINARY, I2P_CLIENT_BINARY, I2P_NULL_SERVER_BINARY, I2P_EVAL_BINARY, I2P_SYNTH_BINARY}) {
+  for (const char* bin : {I2P_SERVER_BINARY, I2P_CLIENT_BINARY, I2P_NULL_SERVER_BINARY, I2P_EVAL_BINARY, I2P_SYNTH_BINARY, I2P_TRAIN_BINARY}) {
     EXPECT_THAT(dockerfile, HasSubstr(fs::path(bin).filename().string())) << "not copied into the image";
     std::istringstream ldd(run(std::string("ldd ") + bin));
     for (std::string line; std::getline(ldd, line);) {

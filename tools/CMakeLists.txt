@@ -12,3 +12,9 @@ target_include_directories(i2p_tools_http INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/
 add_executable(i2p-promplot promplot/main.cpp)
 target_link_libraries(i2p-promplot PRIVATE i2p_tools_http CLI11::CLI11 nlohmann_json::nlohmann_json ${OpenCV_LIBS})
 i2p_target_warnings(i2p-promplot)
+
+# Training of the DPA-I2P network (checkpoints for engine `dpa`).
+add_executable(i2p-train train/main.cpp)
+target_link_libraries(i2p-train PRIVATE i2p::eval i2p::model i2p::engines CLI11::CLI11 spdlog::spdlog ${OpenCV_LIBS})
+target_precompile_headers(i2p-train PRIVATE <torch/torch.h>)
+i2p_target_warnings(i2p-train)

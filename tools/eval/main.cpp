@@ -39,7 +39,9 @@ int main(int argc, char** argv) {
   for (const auto& n : i2p::engines::engine_names()) names += (names.empty() ? "" : ", ") + n;
 
   app.add_option("--engine", engine_name, "registration engine (" + names + ")")->capture_default_str();
-  app.add_option("--checkpoint", checkpoint, "weights for learned engines");
+  app.add_option("--checkpoint", checkpoint, "weights for learned engines (dpa: a checkpoint written by i2p-train)");
+  bool ransac_pnp = false;
+  app.add_flag("--ransac-pnp", ransac_pnp, "dpa: final pose by OpenCV solvePnPRansac (EPnP) on the network's correspondences");
   app.add_option("--data", data, "dataset kind: kitti (object or odometry layout) or synthetic")->capture_default_str();
   app.add_option("--root", root, "folder holding training/ (object layout) or sequences/ (odometry layout)");
   app.add_option("--frames", frames, "comma-separated frame ids (default: every frame found)");
@@ -114,6 +116,7 @@ int main(int argc, char** argv) {
   i2p::eval::GroundTruthTable ground_truth;
   i2p::engines::EngineOptions eo;
   eo.checkpoint = checkpoint;
+  eo.ransac_pnp = ransac_pnp;
   eo.ground_truth = ground_truth.lookup();
   auto engine = i2p::engines::make_engine(engine_name, eo);
   if (!engine) return fail(engine.error());

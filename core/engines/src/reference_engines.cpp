@@ -1,6 +1,7 @@
 // Engines that prove the harness: identity (returns the identity pose) and oracle (returns the ground truth).
 #include <algorithm>
 
+#include "i2p/engines/dpa_engine.hpp"
 #include "i2p/engines/engine.hpp"
 #include "i2p/engines/geometric_engine.hpp"
 #include "i2p/engines/pcl_fpfh_engine.hpp"
@@ -67,11 +68,17 @@ Status require_prior(const data::RegistrationInput& in, const std::string& engin
   return {};
 }
 
-std::vector<std::string> engine_names() { return {"geometric", "pcl-fpfh", "identity", "oracle"}; }
+std::vector<std::string> engine_names() { return {"geometric", "pcl-fpfh", "dpa", "identity", "oracle"}; }
 
 Result<std::unique_ptr<Engine>> make_engine(const std::string& name, const EngineOptions& options) {
   if (name == "geometric") return make_geometric_engine();
   if (name == "pcl-fpfh") return make_pcl_fpfh_engine();
+  if (name == "dpa") {
+    DpaEngineOptions o;
+    o.checkpoint = options.checkpoint;
+    o.ransac_pnp = options.ransac_pnp;
+    return make_dpa_engine(o);
+  }
   if (name == "identity") return std::unique_ptr<Engine>(std::make_unique<IdentityEngine>());
   if (name == "oracle") {
     if (!options.ground_truth)

@@ -55,11 +55,12 @@ Status require_prior(const data::RegistrationInput& input, const std::string& en
 using GroundTruthLookup = std::function<std::optional<geometry::Pose>(const std::string& input_id)>;
 
 struct EngineOptions {
-  std::string checkpoint;          // engines with weights
+  std::string checkpoint;          // engines with weights (dpa)
+  bool ransac_pnp = false;         // dpa: final pose by OpenCV solvePnPRansac on the network's correspondences
   GroundTruthLookup ground_truth;  // oracle
 };
 
-// Engines known to this build: "identity", "oracle" (and later ones as they land).
+// Engines known to this build: "geometric", "pcl-fpfh", "dpa" (needs a checkpoint), "identity", "oracle".
 std::vector<std::string> engine_names();
 Result<std::unique_ptr<Engine>> make_engine(const std::string& name, const EngineOptions& options);
 

@@ -1,0 +1,29 @@
+// Engine `dpa`: the DPA-I2P network (core/model) loaded from an i2p-train checkpoint, one forward pass per
+// batch. Inputs must already be at the checkpoint's image size (the protocol's 160x512 crop, as the service
+// and the evaluation harness prepare them). No LibTorch in this header.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include "i2p/engines/engine.hpp"
+#include "i2p/model/sample.hpp"
+
+namespace i2p::engines {
+
+// A view of the input's arrays (valid while the input lives); no prior -> depth_m = nullptr.
+model::SampleView sample_view(const data::RegistrationInput& input);
+
+struct DpaEngineOptions {
+  std::string checkpoint;   // required
+  bool ransac_pnp = false;  // re-solve the final correspondences with OpenCV's solvePnPRansac (EPnP), as ICL evaluates
+  int threads = 0;          // LibTorch intra-op threads; 0 = leave LibTorch's setting
+  std::uint64_t seed = 0;   // point sampling inside the network's input preparation
+  double inlier_px = 8.0;   // a query is an inlier when its 2D-3D reprojection error is below this
+  double min_fitness = 0.5; // confident when the weighted inlier share reaches this
+};
+
+Result<std::unique_ptr<Engine>> make_dpa_engine(const DpaEngineOptions& options);
+
+}  // namespace i2p::engines

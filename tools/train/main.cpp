@@ -1,0 +1,340 @@
+// i2p-train: trains the DPA-I2P network (core/model) on protocol samples -- synthetic scenes or KITTI odometry --
+// with Adam (paper IV-A), validating after every epoch (RTE / RRE / Acc of the coarse and the final pose) and
+// writing a checkpoint per epoch, a CSV log of every step and a loss-curve picture.
+#include <spdlog/spdlog.h>
+
+#include <CLI/CLI.hpp>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <future>
+#include <numeric>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <random>
+#include <sstream>
+
+#include "i2p/engines/dpa_engine.hpp"
+#include "i2p/eval/harness.hpp"
+#include "i2p/geometry/metrics.hpp"
+#include "i2p/model/network.hpp"
+
+namespace {
+
+using namespace i2p;
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+std::vector<std::string> split_csv(const std::string& s) {
+  std::vector<std::string> out;
+  std::stringstream ss(s);
+  std::string item;
+  while (std::getline(ss, item, ','))
+    if (!item.empty()) out.push_back(item);
+  return out;
+}
+
+int fail(const std::string& what) {
+  std::fprintf(stderr, "i2p-train: %s\n", what.c_str());
+  return 2;
+}
+
+struct Batch {
+  std::vector<data::Sample> samples;
+  Status status;
+};
+
+Batch load_batch(const eval::SampleSource& src, const std::vector<size_t>& indices) {
+  Batch b;
+  for (size_t i : indices) {
+    auto s = src.sample(i);
+    if (!s) {
+      b.status = s.error();
+      return b;
+    }
+    b.samples.push_back(std::move(*s));
+  }
+  return b;
+}
+
+torch::Tensor ground_truth(const std::vector<data::Sample>& samples) {
+  std::vector<geometry::Pose> p;
+  for (const auto& s : samples) p.push_back(s.T_cam_cloud_gt);
+  return model::poses_to_tensor(p);
+}
+
+Result<model::NetworkInputs> inputs_of(const std::vector<data::Sample>& samples, const model::ModelConfig& c, std::uint64_t seed) {
+  std::vector<model::SampleView> views;
+  for (const auto& s : samples) views.push_back(engines::sample_view(s.input));
+  return model::make_inputs(views, c, seed);
+}
+
+struct Validation {
+  geometry::ErrorSummary coarse, final;
+};
+
+Validation validate(model::DpaNet& net, const eval::SampleSource& src, int batch) {
+  net->eval();
+  c10::InferenceMode guard;
+  std::vector<geometry::PoseError> ec, ef;
+  for (size_t i = 0; i < src.size(); i += static_cast<size_t>(batch)) {
+    std::vector<size_t> idx;
+    for (size_t j = i; j < std::min(src.size(), i + static_cast<size_t>(batch)); ++j) idx.push_back(j);
+    auto b = load_batch(src, idx);
+    if (!b.status) continue;
+    auto in = inputs_of(b.samples, net->config(), 0);
+    if (!in) continue;
+    auto out = net->forward(*in);
+    for (size_t k = 0; k < b.samples.size(); ++k) {
+      const auto& gt = b.samples[k].T_cam_cloud_gt;
+      ec.push_back(geometry::pose_error(model::pose_from_tensor(out.T_coarse[static_cast<int64_t>(k)]), gt));
+      ef.push_back(geometry::pose_error(model::pose_from_tensor(out.T_final()[static_cast<int64_t>(k)]), gt));
+    }
+  }
+  net->train();
+  return {geometry::summarize(ec), geometry::summarize(ef)};
+}
+
+// Loss curve (total, and the refined-stage term) per step, smoothed over `window` steps, as a PNG.
+void plot_losses(const fs::path& path, const std::vector<double>& total, const std::vector<double>& refine,
+                 const std::vector<std::pair<size_t, double>>& val_rte) {
+  if (total.size() < 2) return;
+  const int W = 900, H = 420, L = 70, R = 20, T = 30, B = 50;
+  cv::Mat img(H, W, CV_8UC3, cv::Scalar(255, 255, 255));
+  auto smooth = [](const std::vector<double>& v, size_t w) {
+    std::vector<double> out(v.size());
+    double acc = 0;
+    for (size_t i = 0; i < v.size(); ++i) {
+      acc += v[i];
+      if (i >= w) acc -= v[i - w];
+      out[i] = acc / static_cast<double>(std::min(i + 1, w));
+    }
+    return out;
+  };
+  const size_t win = std::max<size_t>(1, total.size() / 50);
+  auto st = smooth(total, win), sr = smooth(refine, win);
+  double ymax = 0;
+  for (double v : st) ymax = std::max(ymax, v);
+  for (auto& [s, v] : val_rte) ymax = std::max(ymax, v);
+  ymax *= 1.05;
+  auto px = [&](size_t i, double y) {
+    return cv::Point(L + static_cast<int>((W - L - R) * static_cast<double>(i) / static_cast<double>(total.size() - 1)),
+                     H - B - static_cast<int>((H - T - B) * std::clamp(y / ymax, 0.0, 1.0)));
+  };
+  cv::rectangle(img, {L, T}, {W - R, H - B}, cv::Scalar(0, 0, 0), 1);
+  for (size_t i = 1; i < st.size(); ++i) {
+    cv::line(img, px(i - 1, st[i - 1]), px(i, st[i]), cv::Scalar(200, 80, 0), 2, cv::LINE_AA);
+    cv::line(img, px(i - 1, sr[i - 1]), px(i, sr[i]), cv::Scalar(0, 140, 0), 1, cv::LINE_AA);
+  }
+  for (auto& [s, v] : val_rte) cv::circle(img, px(std::min(s, total.size() - 1), v), 4, cv::Scalar(0, 0, 220), cv::FILLED, cv::LINE_AA);
+  auto text = [&](const std::string& t, cv::Point p, cv::Scalar c) { cv::putText(img, t, p, cv::FONT_HERSHEY_SIMPLEX, 0.45, c, 1, cv::LINE_AA); };
+  text("training loss (blue: total, green: refined stages), red: validation mean RTE (m)", {L, 20}, {0, 0, 0});
+  text("0", {L - 15, H - B + 5}, {0, 0, 0});
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.2f", ymax);
+  text(buf, {5, T + 10}, {0, 0, 0});
+  text("step " + std::to_string(total.size()), {W - R - 80, H - B + 20}, {0, 0, 0});
+  cv::imwrite(path.string(), img);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"Train the DPA-I2P network (core/model) on protocol samples"};
+  std::string data = "synthetic", root, sequences = "00,01,02,03,04,05,06,07,08", val_sequences = "09,10";
+  std::string preset = "small", config_path, out_dir = "runs/dpa", resume;
+  int count = 64, val_count = 16, epochs = -1, batch = -1, threads = 2, coarse_epochs = -1, max_minutes = 0;
+  double lr = -1;
+  std::uint64_t seed = 1, val_seed = 1000;
+  bool no_progress = false;
+  app.add_option("--data", data, "synthetic or kitti-odometry")->capture_default_str();
+  app.add_option("--count", count, "synthetic: training scenes")->capture_default_str();
+  app.add_option("--seed", seed, "synthetic: scene seed of the training set (and of every random choice)")->capture_default_str();
+  app.add_option("--val-count", val_count, "synthetic: validation scenes")->capture_default_str();
+  app.add_option("--val-seed", val_seed, "synthetic: scene seed of the validation set (keep it apart from --seed)")
+      ->capture_default_str();
+  app.add_option("--root", root, "kitti-odometry: folder holding sequences/");
+  app.add_option("--sequences", sequences, "kitti-odometry: training sequences")->capture_default_str();
+  app.add_option("--val-sequences", val_sequences, "kitti-odometry: validation sequences")->capture_default_str();
+  app.add_option("--preset", preset, "model preset: small (2 CPU cores) or paper")->capture_default_str();
+  app.add_option("--config", config_path, "model config file (key = value lines over the preset; see ModelConfig::to_text)");
+  app.add_option("--epochs", epochs, "epochs (default: the config's)");
+  app.add_option("--coarse-epochs", coarse_epochs, "first epochs training the coarse branch alone (default: the config's)");
+  app.add_option("--batch", batch, "samples per step (default: the config's; paper 4)");
+  app.add_option("--lr", lr, "Adam learning rate (default: the config's; paper 2e-4)");
+  app.add_option("--threads", threads, "LibTorch intra-op threads")->capture_default_str();
+  app.add_option("--out", out_dir, "folder for checkpoints, log.csv and loss.png")->capture_default_str();
+  app.add_option("--resume", resume, "continue from a checkpoint (its optimizer state is read from FILE.optim when present)");
+  app.add_option("--max-minutes", max_minutes, "stop (after a checkpoint) once this much time has passed; 0 = no limit");
+  app.add_flag("--no-progress", no_progress, "no progress line");
+  CLI11_PARSE(app, argc, argv);
+
+  auto cfg = model::ModelConfig::preset(preset);
+  if (!cfg) return fail(cfg.error().message);
+  model::ModelConfig c = *cfg;
+  if (!config_path.empty()) {
+    std::ifstream f(config_path);
+    if (!f) return fail("--config " + config_path + ": cannot read");
+    std::stringstream ss;
+    ss << f.rdbuf();
+    auto parsed = model::ModelConfig::parse(ss.str(), c);
+    if (!parsed) return fail("--config " + config_path + ": " + parsed.error().message);
+    c = *parsed;
+  }
+  if (epochs >= 0) c.epochs = epochs;
+  if (batch > 0) c.batch = batch;
+  if (lr > 0) c.lr = lr;
+  if (coarse_epochs >= 0) c.coarse_only_epochs = coarse_epochs;
+  if (auto st = c.validate(); !st) return fail(st.error().message);
+  torch::set_num_threads(threads);
+  torch::manual_seed(seed);
+
+  // Training samples: random crops, a fresh perturbation of every frame in every epoch (perturbation e of
+  // frame f is sample f * epochs + e). Validation: centre crops, one perturbation, a separate seed.
+  const int P = std::max(1, c.epochs);
+  std::unique_ptr<eval::SampleSource> train_src, val_src;
+  std::string data_label;
+  if (data == "synthetic") {
+    eval::SyntheticSourceOptions o;
+    o.count = count;
+    o.seed = seed;
+    o.perturbations = P;
+    o.crop = data::CropMode::kRandom;
+    auto s = eval::make_synthetic_source(o);
+    if (!s) return fail(s.error().message);
+    train_src = std::move(*s);
+    o.count = val_count;
+    o.seed = val_seed;
+    o.perturbations = 1;
+    o.crop = data::CropMode::kCentre;
+    auto v = eval::make_synthetic_source(o);
+    if (!v) return fail(v.error().message);
+    val_src = std::move(*v);
+    data_label = "synthetic --seed " + std::to_string(seed) + " --count " + std::to_string(count) + " (simulated prior)";
+  } else if (data == "kitti-odometry") {
+    if (root.empty()) return fail("--data kitti-odometry needs --root DIR (holding sequences/)");
+    eval::KittiSourceOptions o;
+    o.root = root;
+    o.sequences = split_csv(sequences);
+    o.seed = seed;
+    o.perturbations = P;
+    o.crop = data::CropMode::kRandom;
+    auto s = eval::make_kitti_source(o);
+    if (!s) return fail(s.error().message);
+    train_src = std::move(*s);
+    o.sequences = split_csv(val_sequences);
+    o.perturbations = 1;
+    o.crop = data::CropMode::kCentre;
+    auto v = eval::make_kitti_source(o);
+    if (!v) return fail(v.error().message);
+    val_src = std::move(*v);
+    data_label = "kitti-odometry " + root + " sequences " + sequences;
+  } else {
+    return fail("--data: '" + data + "' is not one of synthetic, kitti-odometry");
+  }
+  const size_t frames = train_src->size() / static_cast<size_t>(P);
+
+  model::DpaNet net(c);
+  int start_epoch = 0;
+  auto adam = torch::optim::AdamOptions(c.lr).weight_decay(c.weight_decay);
+  std::unique_ptr<torch::optim::Adam> opt;
+  if (!resume.empty()) {
+    model::CheckpointInfo info;
+    auto loaded = model::load_checkpoint(resume, torch::kCPU, &info);
+    if (!loaded) return fail("--resume: " + loaded.error().message);
+    net = *loaded;
+    c = net->config();
+    start_epoch = static_cast<int>(info.epoch);
+    if (epochs >= 0) c.epochs = epochs;
+  }
+  opt = std::make_unique<torch::optim::Adam>(net->parameters(), adam);
+  if (!resume.empty() && fs::exists(resume + ".optim")) torch::load(*opt, resume + ".optim");
+  net->train();
+
+  fs::create_directories(out_dir);
+  std::ofstream log(fs::path(out_dir) / "log.csv", resume.empty() ? std::ios::trunc : std::ios::app);
+  if (resume.empty()) log << "epoch,step,phase,loss,coarse,refine,support,frustum,seconds\n";
+  std::ofstream val_log(fs::path(out_dir) / "validation.csv", resume.empty() ? std::ios::trunc : std::ios::app);
+  if (resume.empty()) val_log << "epoch,step,coarse_rte_m,coarse_rre_deg,coarse_acc,rte_m,rre_deg,acc,rte_std,rre_std\n";
+  {
+    std::ofstream cfg_out(fs::path(out_dir) / "config.txt");
+    cfg_out << c.to_text();
+  }
+  spdlog::info("i2p-train: {} parameters ({:.2f} MB float32), data {} ({} frames x {} perturbations), validation {} samples",
+               net->parameter_count(), static_cast<double>(net->parameter_count()) * 4.0 / 1e6, data_label, frames, P,
+               val_src->size());
+
+  std::vector<double> totals, refines;
+  std::vector<std::pair<size_t, double>> val_points;
+  const auto t_start = Clock::now();
+  std::mt19937_64 rng(seed);
+  size_t step = 0;
+  bool out_of_time = false;
+  for (int epoch = start_epoch; epoch < c.epochs && !out_of_time; ++epoch) {
+    const bool coarse_only = epoch < c.coarse_only_epochs;
+    std::vector<size_t> order(frames);
+    std::iota(order.begin(), order.end(), size_t{0});
+    std::shuffle(order.begin(), order.end(), rng);
+    std::vector<std::vector<size_t>> batches;
+    for (size_t i = 0; i + static_cast<size_t>(c.batch) <= frames; i += static_cast<size_t>(c.batch)) {
+      std::vector<size_t> idx;
+      for (size_t j = i; j < i + static_cast<size_t>(c.batch); ++j) idx.push_back(order[j] * static_cast<size_t>(P) + static_cast<size_t>(epoch % P));
+      batches.push_back(idx);
+    }
+    if (batches.empty()) return fail("fewer frames than --batch");
+    // The next batch is loaded (scene generation, protocol sampling) while this one trains.
+    auto next = std::async(std::launch::async, load_batch, std::cref(*train_src), batches[0]);
+    for (size_t bi = 0; bi < batches.size(); ++bi) {
+      Batch b = next.get();
+      if (bi + 1 < batches.size()) next = std::async(std::launch::async, load_batch, std::cref(*train_src), batches[bi + 1]);
+      if (!b.status) return fail(b.status.error().message);
+      auto in = inputs_of(b.samples, c, seed * 7919 + step);
+      if (!in) return fail(in.error().message);
+      auto out = net->forward(*in, coarse_only);
+      auto loss = model::compute_loss(out, *in, ground_truth(b.samples), c);
+      opt->zero_grad();
+      loss.total.backward();
+      torch::nn::utils::clip_grad_norm_(net->parameters(), 10.0);
+      opt->step();
+      const double secs = std::chrono::duration<double>(Clock::now() - t_start).count();
+      totals.push_back(loss.total.item<double>());
+      refines.push_back(loss.refine);
+      log << epoch + 1 << ',' << step << ',' << (coarse_only ? "coarse" : "full") << ',' << totals.back() << ',' << loss.coarse << ','
+          << loss.refine << ',' << loss.support << ',' << loss.frustum << ',' << secs << '\n';
+      ++step;
+      if (!no_progress) {
+        std::fprintf(stderr, "\repoch %d/%d  batch %zu/%zu  loss %.3f (coarse %.3f refine %.3f sup %.3f frustum %.3f)  %.0f s   ",
+                     epoch + 1, c.epochs, bi + 1, batches.size(), totals.back(), loss.coarse, loss.refine, loss.support,
+                     loss.frustum, secs);
+      }
+      if (max_minutes > 0 && secs > 60.0 * max_minutes) {
+        out_of_time = true;
+        if (bi + 1 < batches.size()) next.wait();
+        break;
+      }
+    }
+    if (!no_progress) std::fprintf(stderr, "\n");
+    log.flush();
+    auto v = validate(net, *val_src, c.batch);
+    val_points.emplace_back(step, v.final.rte_m.mean);
+    spdlog::info("epoch {} validation ({} samples): coarse RTE {:.2f} m RRE {:.2f} deg Acc {:.1f} % | final RTE {:.2f} +- {:.2f} m "
+                 "RRE {:.2f} +- {:.2f} deg Acc {:.1f} %",
+                 epoch + 1, v.final.n, v.coarse.rte_m.mean, v.coarse.rre_deg.mean, v.coarse.acc_percent, v.final.rte_m.mean,
+                 v.final.rte_m.std, v.final.rre_deg.mean, v.final.rre_deg.std, v.final.acc_percent);
+    val_log << epoch + 1 << ',' << step << ',' << v.coarse.rte_m.mean << ',' << v.coarse.rre_deg.mean << ',' << v.coarse.acc_percent
+            << ',' << v.final.rte_m.mean << ',' << v.final.rre_deg.mean << ',' << v.final.acc_percent << ',' << v.final.rte_m.std
+            << ',' << v.final.rre_deg.std << '\n';
+    val_log.flush();
+    char name[32];
+    std::snprintf(name, sizeof name, "epoch_%03d.pt", epoch + 1);
+    const auto ckpt = (fs::path(out_dir) / name).string();
+    if (auto st = model::save_checkpoint(net, ckpt, {epoch + 1, data_label}); !st) return fail(st.error().message);
+    torch::save(*opt, ckpt + ".optim");
+    fs::copy_file(ckpt, fs::path(out_dir) / "last.pt", fs::copy_options::overwrite_existing);
+    fs::copy_file(ckpt + ".optim", fs::path(out_dir) / "last.pt.optim", fs::copy_options::overwrite_existing);
+    plot_losses(fs::path(out_dir) / "loss.png", totals, refines, val_points);
+    spdlog::info("checkpoint {}", ckpt);
+  }
+  return 0;
+}
