@@ -379,5 +379,45 @@ TEST(DpaNet, SmallModelTrainingLossFallsOnSyntheticData) {
   EXPECT_LT(last, 0.8 * first) << "first 4 steps " << first << ", last 4 steps " << last;
 }
 
+
+TEST(DpaEngine, PriorAgreementSeparatesTheTruePoseFromAWrongOne) {
+  auto samples = synthetic_samples(2, 12);
+  for (const auto& s : samples) {
+    auto right = engines::prior_agreement(s.input, s.T_cam_cloud_gt);
+    EXPECT_GE(right.tested, 100);
+    EXPECT_GT(right.share, 0.5) << s.frame_id;
+    auto wrong = engines::prior_agreement(s.input, geometry::Pose::from_yaw_y(1.2, {3, 0, -4}) * s.T_cam_cloud_gt);
+    EXPECT_LT(wrong.share, 0.3) << s.frame_id;
+    std::printf("%s: agreement %.2f of %d (true pose), %.2f of %d (wrong pose)\n", s.frame_id.c_str(), right.share,
+                right.tested, wrong.share, wrong.tested);
+  }
+}
+
+TEST(DpaEngine, RunsABatchFromACheckpointAndAnswersBadInputsAlone) {
+  torch::manual_seed(13);
+  ModelConfig c = ModelConfig::small();
+  DpaNet net(c);
+  const auto path = (std::filesystem::temp_directory_path() / "i2p_engine_test.pt").string();
+  ASSERT_TRUE(save_checkpoint(net, path, {1, "unit test"}).ok());
+  engines::EngineOptions eo;
+  eo.checkpoint = path;
+  auto engine = engines::make_engine("dpa", eo);
+  ASSERT_TRUE(engine.ok()) << engine.error().message;
+  auto samples = synthetic_samples(2, 14);
+  data::RegistrationInput small_image = samples[1].input;
+  small_image.image.width = 256;
+  small_image.camera.width = 256;
+  std::vector<const data::RegistrationInput*> batch{&samples[0].input, &small_image, &samples[1].input};
+  auto results = (*engine)->register_batch(batch);
+  ASSERT_EQ(results.size(), 3u);
+  EXPECT_TRUE(results[0].status.ok());
+  EXPECT_TRUE(results[2].status.ok());
+  ASSERT_FALSE(results[1].status.ok());
+  EXPECT_NE(results[1].status.error().message.find("512x160"), std::string::npos) << results[1].status.error().message;
+  EXPECT_TRUE(results[0].T_cam_cloud.translation_m().allFinite());
+  EXPECT_FALSE(engines::make_engine("dpa", {}).ok()) << "no checkpoint";
+  std::filesystem::remove(path);
+}
+
 }  // namespace
 }  // namespace i2p::model

@@ -6,7 +6,11 @@
 # Prints the table rows, the confident flag's rates and the pcl-fpfh / geometric latency ratio.
 # Then the serving overhead: i2p-server --engine identity against i2p-null-server (same API, answers at once)
 # under the same i2p-client bench load at KITTI-protocol payloads, concurrency 16; prints the throughput ratio.
-# The third argument picks a part: all (default), engines or serving (`make bench-serving`).
+# Then the DPA-I2P network (`make bench-model`): parameters and weight size beside the paper's 179.93 MB, CPU
+# latency per pair at batch 1 and 4 and peak resident memory, for the paper and the small config (random
+# protocol-sized inputs; one process per measurement); with DPA_CHECKPOINT=FILE also the dpa engine's row on a
+# held-out synthetic set beside identity.
+# The third argument picks a part: all (default), engines, serving (`make bench-serving`) or model.
 set -euo pipefail
 build="${1:-build}"
 kitti="${2:-../shared/data/kitti}"
@@ -83,6 +87,24 @@ serving() {
            s / 2, n / 2, s / n }'
 }
 
+model() {
+  local bench_bin="$build/bench/i2p-model-bench"
+  for preset in small paper; do
+    for batch in 1 4; do
+      echo "== model $preset, batch $batch, 2 threads"
+      "$bench_bin" --preset "$preset" --batch "$batch" --threads 2 --iterations 3 | tee "$out/model_${preset}_b$batch.json"
+    done
+  done
+  awk 'BEGIN { printf "paper: DPA-I2P 179.93 MB of weights, 36.81 ms per pair (RTX 4090, batch 4)\n" }'
+  if [[ -n "${DPA_CHECKPOINT:-}" ]]; then
+    for engine in dpa identity; do
+      echo "== held-out synthetic (--seed 1000 --count 24): $engine"
+      "$eval_bin" --no-progress --engine "$engine" --checkpoint "$DPA_CHECKPOINT" --data synthetic --seed 1000 --count 24 \
+        --batch 4 --json "$out/dpa_val_$engine.json" --csv "$out/dpa_val_$engine.csv" | tail -n 1
+    done
+  fi
+}
+
 if [[ $part == all || $part == engines ]]; then
   run synthetic_default --data synthetic --seed 7 --count 200
   run synthetic_poor --data synthetic --seed 7 --count 200 --prior-level poor
@@ -94,5 +116,8 @@ if [[ $part == all || $part == engines ]]; then
 fi
 if [[ $part == all || $part == serving ]]; then
   serving
+fi
+if [[ $part == all || $part == model ]]; then
+  model
 fi
 echo "per-sample CSV and JSON summaries in $out"

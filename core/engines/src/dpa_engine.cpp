@@ -3,6 +3,7 @@
 #include <chrono>
 #include <opencv2/calib3d.hpp>
 
+#include "i2p/engines/surface_lifting.hpp"
 #include "i2p/model/network.hpp"
 
 namespace i2p::engines {
@@ -55,7 +56,6 @@ class DpaEngine final : public Engine {
       const auto& last = out.stages.back();
       auto T = out.T_final().to(torch::kCPU, torch::kDouble);
       auto kp2d = last.kp2d.to(torch::kCPU, torch::kDouble), kp3d = last.kp3d.to(torch::kCPU, torch::kDouble);
-      auto w = last.weights.to(torch::kCPU, torch::kDouble);
       auto K = inputs->K.to(torch::kDouble);
       for (size_t v = 0; v < views.size(); ++v) {
         RegistrationResult& r = results[slot[v]];
@@ -69,8 +69,10 @@ class DpaEngine final : public Engine {
         }
         r.T_cam_cloud = pose;
         r.iterations = c.num_stages;
-        r.fitness = inlier_share(pose, kp3d[b], kp2d[b], w[b], K[b]);
-        r.confident = r.fitness >= options_.min_fitness && pose.translation_m().allFinite();
+        const PriorAgreement agree = prior_agreement(*batch[slot[v]], pose);
+        r.fitness = agree.share;
+        r.confident = agree.share >= options_.min_fitness && agree.tested >= options_.min_points &&
+                      pose.translation_m().allFinite();
       }
     } catch (const std::exception& e) {
       for (size_t s : slot) results[s].status = Error{ErrorCode::kInternal, std::string("engine 'dpa': ") + e.what()};
@@ -79,25 +81,6 @@ class DpaEngine final : public Engine {
   }
 
  private:
-  // Weighted share of the final queries whose 3D keypoint reprojects within inlier_px of its 2D keypoint.
-  double inlier_share(const geometry::Pose& pose, const torch::Tensor& X, const torch::Tensor& u, const torch::Tensor& w,
-                      const torch::Tensor& K) const {
-    auto Xa = X.accessor<double, 2>();
-    auto ua = u.accessor<double, 2>();
-    auto wa = w.accessor<double, 1>();
-    auto Ka = K.accessor<double, 2>();
-    double in = 0, total = 0;
-    for (int64_t q = 0; q < X.size(0); ++q) {
-      const Eigen::Vector3d p = pose * Eigen::Vector3d(Xa[q][0], Xa[q][1], Xa[q][2]);
-      total += wa[q];
-      if (p.z() <= 0.1) continue;
-      const double du = Ka[0][0] * p.x() / p.z() + Ka[0][2] - ua[q][0];
-      const double dv = Ka[1][1] * p.y() / p.z() + Ka[1][2] - ua[q][1];
-      if (du * du + dv * dv < options_.inlier_px * options_.inlier_px) in += wa[q];
-    }
-    return total > 0 ? in / total : 0.0;
-  }
-
   std::optional<geometry::Pose> ransac_pnp(const torch::Tensor& X, const torch::Tensor& u, const torch::Tensor& K) const {
     std::vector<cv::Point3d> obj;
     std::vector<cv::Point2d> img;
@@ -124,6 +107,34 @@ class DpaEngine final : public Engine {
 };
 
 }  // namespace
+
+PriorAgreement prior_agreement(const data::RegistrationInput& input, const geometry::Pose& T_cam_cloud, int max_points) {
+  PriorAgreement out;
+  const auto& prior = input.prior;
+  if (prior.empty() || prior.width() != input.camera.width || prior.height() != input.camera.height || input.cloud.size() == 0)
+    return out;
+  const Eigen::Index n = input.cloud.size();
+  const Eigen::Index stride = std::max<Eigen::Index>(1, n / std::max(1, max_points));
+  const Eigen::Matrix3d R = T_cam_cloud.rotation();
+  const Eigen::Vector3d t = T_cam_cloud.translation_m();
+  // Ground points agree with the prior's ground under any yaw and ground-plane shift: only structure counts.
+  const double ground_y = ground_height_y(input.cloud.xyz_m);
+  int agree = 0;
+  for (Eigen::Index i = 0; i < n; i += stride) {
+    if (input.cloud.xyz_m(1, i) > ground_y - 0.3) continue;
+    const Eigen::Vector3d p = R * input.cloud.xyz_m.col(i).cast<double>() + t;
+    auto uv = input.camera.project(p, 0.5);
+    if (!uv) continue;
+    const int col = static_cast<int>(std::lround((*uv).x())), row = static_cast<int>(std::lround((*uv).y()));
+    if (col < 0 || row < 0 || col >= prior.width() || row >= prior.height()) continue;
+    const double d = prior.depth_m.values[static_cast<size_t>(row) * static_cast<size_t>(prior.width()) + static_cast<size_t>(col)];
+    if (!(d > 0)) continue;
+    ++out.tested;
+    if (std::abs(p.z() - d) < std::max(0.5, 0.1 * d)) ++agree;
+  }
+  out.share = out.tested ? static_cast<double>(agree) / out.tested : 0.0;
+  return out;
+}
 
 model::SampleView sample_view(const data::RegistrationInput& input) {
   model::SampleView v;

@@ -273,14 +273,16 @@ NetworkOutputs DpaNetImpl::forward(const NetworkInputs& in, bool coarse_only) {
 
   // Coarse pose branch (ICL): each point of the coarse level, with the global image descriptor, gives an
   // in-frustum logit, a vote for the camera centre (its position + an offset) and a heading; the votes are
-  // averaged with the softmax of the logits over the sample's points.
+  // averaged with the points' in-frustum probabilities.
   NetworkOutputs out;
   const int lc = c.coarse_level;
   auto g = global_(feats[kLevels - 1].mean({2, 3}));
   auto h = coarse_head_->forward(torch::cat({pfeats[lc], g.index_select(0, in.batch_index[lc])}, 1));
   out.frustum_logits = h.index({Slice(), 0});
-  auto mask_c = padded_mask(in, lc);
-  auto alpha = torch::softmax(to_padded(out.frustum_logits, in, lc).masked_fill(mask_c.logical_not(), kNegInf), 1);
+  // Vote weights: the in-frustum probabilities, normalised over the sample's points. They are trained by the
+  // in-frustum loss alone (detached here), so the pose loss shapes the votes, not which points vote.
+  auto prob = to_padded(torch::sigmoid(out.frustum_logits.detach()), in, lc);  // padding -> 0
+  auto alpha = prob / prob.sum(1, true).clamp_min(1e-6);
   auto xz = in.levels[lc].points.index({Slice(), torch::tensor({0, 2}, torch::TensorOptions().dtype(torch::kLong).device(h.device()))});
   auto votes = to_padded(xz + c.coarse_offset_scale_m * h.index({Slice(), Slice(1, 3)}), in, lc);
   auto heading = to_padded(h.index({Slice(), Slice(3, 5)}), in, lc);
