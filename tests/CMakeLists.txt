@@ -74,3 +74,7 @@ add_dependencies(test_deploy i2p-server i2p-client i2p-null-server i2p-synth i2p
 i2p_test(test_model model_test.cpp)
 target_link_libraries(test_model PRIVATE i2p::model i2p::engines i2p::eval i2p::synth)
 target_precompile_headers(test_model PRIVATE <torch/torch.h>)
+
+# i2p-train as a process: a tiny run, --resume, the checkpoint through i2p-eval --engine dpa, refusals.
+add_test(NAME train_e2e COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/train_e2e.sh $<TARGET_FILE:i2p-train> $<TARGET_FILE:i2p-eval>)
+set_tests_properties(train_e2e PROPERTIES TIMEOUT 600)

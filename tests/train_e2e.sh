@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# i2p-train as a user runs it: a tiny synthetic run (small preset, 2 epochs, the first coarse-only), then
+# --resume for a third epoch, then the checkpoint through i2p-eval --engine dpa. Checks the files a run leaves,
+# the log's phases and the evaluation's table row; and that bad arguments are refused with a message.
+set -euo pipefail
+train="$1"
+eval_bin="$2"
+dir="$(mktemp -d)"
+trap 'rm -rf "$dir"' EXIT
+
+"$train" --data synthetic --count 4 --val-count 2 --epochs 2 --coarse-epochs 1 --batch 2 --out "$dir/run" --no-progress \
+  >"$dir/train.log" 2>&1 || { cat "$dir/train.log"; exit 1; }
+for f in config.txt epoch_001.pt epoch_002.pt last.pt last.pt.optim log.csv validation.csv loss.png; do
+  [[ -s "$dir/run/$f" ]] || { echo "missing $f"; ls -l "$dir/run"; exit 1; }
+done
+grep -q "epoch 2 validation (2 samples)" "$dir/train.log" || { cat "$dir/train.log"; exit 1; }
+# 2 steps per epoch: epoch 1 coarse-only, epoch 2 the whole network.
+[[ "$(grep -c '^[0-9]*,[0-9]*,coarse,' "$dir/run/log.csv")" == 2 ]] || { cat "$dir/run/log.csv"; exit 1; }
+[[ "$(grep -c '^[0-9]*,[0-9]*,full,' "$dir/run/log.csv")" == 2 ]] || { cat "$dir/run/log.csv"; exit 1; }
+[[ "$(wc -l < "$dir/run/validation.csv")" == 3 ]] || { cat "$dir/run/validation.csv"; exit 1; }
+
+"$train" --data synthetic --count 4 --val-count 2 --epochs 3 --batch 2 --out "$dir/run" --resume "$dir/run/last.pt" \
+  --no-progress >"$dir/resume.log" 2>&1 || { cat "$dir/resume.log"; exit 1; }
+grep -q "epoch 3 validation" "$dir/resume.log" || { cat "$dir/resume.log"; exit 1; }
+if grep -q "epoch 1 validation" "$dir/resume.log"; then echo "resume started again at epoch 1"; exit 1; fi
+[[ -s "$dir/run/epoch_003.pt" ]] || { echo "no epoch 3 checkpoint"; exit 1; }
+
+"$eval_bin" --no-progress --engine dpa --checkpoint "$dir/run/last.pt" --data synthetic --count 2 --batch 2 >"$dir/eval.txt" 2>&1 \
+  || { cat "$dir/eval.txt"; exit 1; }
+grep -q "^| dpa | synthetic | simulated (default) | 2 |" "$dir/eval.txt" || { cat "$dir/eval.txt"; exit 1; }
+
+# Refusals name the problem.
+if "$train" --data kitti-odometry --out "$dir/x" >"$dir/bad.txt" 2>&1; then echo "accepted kitti-odometry without --root"; exit 1; fi
+grep -q -- "--root" "$dir/bad.txt" || { cat "$dir/bad.txt"; exit 1; }
+if "$eval_bin" --engine dpa --data synthetic --count 1 >"$dir/bad.txt" 2>&1; then echo "dpa ran without a checkpoint"; exit 1; fi
+grep -q "checkpoint" "$dir/bad.txt" || { cat "$dir/bad.txt"; exit 1; }
+printf 'feature_dim = 30\n' >"$dir/bad.cfg"
+if "$train" --config "$dir/bad.cfg" --out "$dir/x" >"$dir/bad.txt" 2>&1; then echo "accepted a bad config"; exit 1; fi
+grep -q "feature_dim" "$dir/bad.txt" || { cat "$dir/bad.txt"; exit 1; }
+echo "train e2e: ok"
