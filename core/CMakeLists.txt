@@ -61,6 +61,7 @@ add_library(i2p_engines
   engines/src/surface_lifting.cpp
   engines/src/geometric_engine.cpp
   engines/src/pcl_fpfh_engine.cpp
+  engines/src/verification.cpp
   engines/src/dpa_engine.cpp)
 add_library(i2p::engines ALIAS i2p_engines)
 target_include_directories(i2p_engines PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/engines/include)
@@ -92,4 +93,4 @@ i2p_target_warnings(i2p_eval)
 set_source_files_properties(engines/src/pcl_fpfh_engine.cpp PROPERTIES COMPILE_OPTIONS "-Wno-array-bounds")
 target_precompile_headers(i2p_engines PRIVATE <torch/torch.h>)
 set_source_files_properties(engines/src/reference_engines.cpp engines/src/surface_lifting.cpp engines/src/geometric_engine.cpp
-                            engines/src/pcl_fpfh_engine.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
+                            engines/src/pcl_fpfh_engine.cpp engines/src/verification.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)

@@ -61,7 +61,7 @@ engines::RegistrationResult run(const engines::Engine& e, const data::Registrati
 TEST(GeometricEngine, ResultDoesNotDependOnThePerturbation) {
   const auto engine = engines::make_geometric_engine();
   const double cases[][3] = {{179.5, 10, 10}, {-179.5, -10, 10}, {90, 10, -10}, {-45, -7, -7}, {0.5, 0, 0}, {135, 3, -9}};
-  int ok = 0, n = 0;
+  int ok = 0, n = 0, flag_right = 0;
   double rte_sum = 0;
   for (std::uint64_t sc = 0; sc < 3; ++sc) {
     std::vector<Pose> errors_cam;
@@ -75,6 +75,7 @@ TEST(GeometricEngine, ResultDoesNotDependOnThePerturbation) {
       const auto e = geometry::pose_error(r.T_cam_cloud, s.T_cam_cloud_gt);
       errors_cam.push_back(r.T_cam_cloud * s.T_cam_cloud_gt.inverse());
       succeeded.push_back(e.success);
+      flag_right += r.confident == e.success;
       ++n;
       if (e.success) {
         ++ok;
@@ -93,6 +94,9 @@ TEST(GeometricEngine, ResultDoesNotDependOnThePerturbation) {
   // Scene 0 is a hard one (every perturbation ends about 3.5 m off, with a low fitness); the other two succeed.
   EXPECT_GE(ok, 12) << ok << " of " << n;
   EXPECT_LT(rte_sum / std::max(ok, 1), 1.0);
+  // The confident flag tells the two apart, except for scene 0's slides along its street (2.4-6 m off, and the
+  // structure still agrees with the prior there): 14 of 18 today.
+  EXPECT_GE(flag_right, 14) << flag_right << " of " << n;
 }
 
 TEST(GeometricEngine, DegenerateInputIsNotConfidentAndNeverThrows) {

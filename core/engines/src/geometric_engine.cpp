@@ -1,4 +1,5 @@
 #include "i2p/engines/geometric_engine.hpp"
+#include "i2p/engines/verification.hpp"
 #include "i2p/engines/surface_lifting.hpp"
 
 #include <algorithm>
@@ -397,17 +398,11 @@ class GeometricEngine final : public SequentialEngine {
       res.stages.push_back({"edge_refine", us_since(t0)});
     }
 
-    // Ambiguity: the best other hypothesis that ended somewhere else.
-    double rival = 0;
-    for (size_t i = 0; i < refined.size(); ++i) {
-      if (i == best) continue;
-      const auto e = geometry::pose_error(refined[i].T_cam_cloud, final_fit.T_cam_cloud);
-      if (e.rte_m > 2.0 || e.rre_geodesic_deg > 5.0) rival = std::max(rival, refined[i].fitness);
-    }
     res.T_cam_cloud = final_fit.T_cam_cloud;
     res.fitness = final_fit.fitness;
     res.iterations = final_fit.iterations;
-    res.confident = final_fit.fitness >= s_.min_fitness && rival < s_.ambiguity_ratio * refined[best].fitness;
+    const PriorAgreement agree = prior_agreement(in, final_fit.T_cam_cloud);
+    res.confident = agree.share >= s_.min_agreement && agree.tested >= s_.min_agreement_points;
     return res;
   }
 

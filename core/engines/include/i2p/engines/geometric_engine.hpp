@@ -50,10 +50,14 @@ struct GeometricSettings {
   double edge_sigma_px = 1.5, edge_huber_px = 3.0, edge_weight = 1.0;
   double min_scale = 0.8, max_scale = 1.25;
   // Diagnostics: fitness = share of surface points within inlier_m of the cloud after refinement. A result is
-  // confident when fitness >= min_fitness and no distinct hypothesis comes within ambiguity_ratio of it.
+  // confident when the independent prior agreement (verification.hpp: non-ground cloud points projected with
+  // the pose, depth within max(0.5 m, 10 %) of the prior) reaches min_agreement over at least
+  // min_agreement_points points. 0.5 was chosen on a held-out set (synthetic --seed 11 x 150: 93 % of the
+  // failures and 5 % of the successes flagged); the ICP's own fitness is scene-dependent (0.45-0.65 on
+  // synthetic scenes, 0.75-0.9 on KITTI) and cannot separate them with one threshold.
   double inlier_m = 0.4;
-  double min_fitness = 0.42;
-  double ambiguity_ratio = 0.9;
+  double min_agreement = 0.5;
+  int min_agreement_points = 100;
 };
 
 std::unique_ptr<Engine> make_geometric_engine(const GeometricSettings& settings = {});

@@ -1,0 +1,22 @@
+// Checks of a registration result that do not rely on the engine's own objective.
+#pragma once
+
+#include "i2p/data/protocol.hpp"
+#include "i2p/geometry/pose.hpp"
+
+namespace i2p::engines {
+
+// An independent check of a pose that the network's own correspondences cannot give (a PnP fits its own
+// keypoints whatever the pose): cloud points projected under T_cam_cloud into the image, and the share of
+// them, where the prior has depth, whose camera depth agrees with the prior's within max(0.5 m, 10 %). Ground
+// points (within 0.3 m of the cloud's ground height; the frame is gravity-aligned, y down) are left out: the
+// ground agrees under any yaw and ground-plane shift.
+// Occluded points count against it, so a correct pose scores about 0.6-0.9 on the protocol's data and a wrong
+// one near 0. At most max_points points are tested (every k-th).
+struct PriorAgreement {
+  double share = 0;  // in [0, 1]
+  int tested = 0;    // points in the image with prior depth
+};
+PriorAgreement prior_agreement(const data::RegistrationInput& input, const geometry::Pose& T_cam_cloud, int max_points = 4000);
+
+}  // namespace i2p::engines
