@@ -232,6 +232,11 @@ DpaNetImpl::DpaNetImpl(const ModelConfig& c) : config_(c) {
   // Per point: in-frustum logit, camera-centre offset (dx, dz) and heading vote (h_x, h_z).
   coarse_head_ = register_module("coarse", nn::Sequential(nn::Linear(2 * C, C), nn::ReLU(), nn::Linear(C, C), nn::ReLU(),
                                                           nn::Linear(C, 5)));
+  // Cross-modal fusion before the coarse head: the coarse level's points attend to the coarsest image tokens.
+  coarse_attention_ = register_module("coarse_attention", nn::MultiheadAttention(nn::MultiheadAttentionOptions(C, c.num_heads)));
+  coarse_norm1_ = register_module("coarse_norm1", nn::LayerNorm(nn::LayerNormOptions({C})));
+  coarse_norm2_ = register_module("coarse_norm2", nn::LayerNorm(nn::LayerNormOptions({C})));
+  coarse_ffn_ = register_module("coarse_ffn", nn::Sequential(nn::Linear(C, 2 * C), nn::ReLU(), nn::Linear(2 * C, C)));
   point_pe_ = register_module("point_pe", nn::Sequential(nn::Linear(3 * (1 + 2 * c.pe_frequencies), C), nn::ReLU(), nn::Linear(C, C)));
   for (int s = 0; s < c.num_stages; ++s) {
     // PVL modules exist only where delta^l = 1, so every registered parameter is used.
@@ -277,6 +282,17 @@ NetworkOutputs DpaNetImpl::forward(const NetworkInputs& in, bool coarse_only) {
   NetworkOutputs out;
   const int lc = c.coarse_level;
   auto g = global_(feats[kLevels - 1].mean({2, 3}));
+  {
+    // Each point of the coarse level looks at the image (coarsest tokens with their grid encoding): without
+    // it the points could only learn the in-frustum base rate from a single global vector.
+    const int64_t h3 = feats[kLevels - 1].size(2), w3 = feats[kLevels - 1].size(3);
+    auto X3 = feats[kLevels - 1].flatten(2).transpose(1, 2) + grid_encoding(h3, w3, c.feature_dim, feats[kLevels - 1].options()).unsqueeze(0);
+    auto P = to_padded(pfeats[lc], in, lc);
+    auto q = coarse_norm1_(P).transpose(0, 1), kv = X3.transpose(0, 1);
+    P = P + std::get<0>(coarse_attention_->forward(q, kv, kv, {}, /*need_weights=*/false)).transpose(0, 1);
+    P = P + coarse_ffn_->forward(coarse_norm2_(P));
+    pfeats[lc] = P.reshape({-1, P.size(2)}).index_select(0, in.pad_index[lc]);
+  }
   auto h = coarse_head_->forward(torch::cat({pfeats[lc], g.index_select(0, in.batch_index[lc])}, 1));
   out.frustum_logits = h.index({Slice(), 0});
   // Vote weights: the in-frustum probabilities, normalised over the sample's points. They are trained by the

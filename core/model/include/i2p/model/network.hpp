@@ -103,7 +103,9 @@ class DpaNetImpl : public torch::nn::Module {
   KpFcnn points_{nullptr};
   std::array<Rmde, kLevels> rmde_{nullptr, nullptr, nullptr, nullptr};
   torch::nn::Linear global_{nullptr};
-  torch::nn::Sequential coarse_head_{nullptr}, point_pe_{nullptr};
+  torch::nn::Sequential coarse_head_{nullptr}, point_pe_{nullptr}, coarse_ffn_{nullptr};
+  torch::nn::MultiheadAttention coarse_attention_{nullptr};
+  torch::nn::LayerNorm coarse_norm1_{nullptr}, coarse_norm2_{nullptr};
   std::vector<Pvl> pvl_;
   std::vector<DecoderStage> stages_;
   torch::Tensor queries_;
