@@ -92,7 +92,9 @@ model() {
   for preset in small paper; do
     for batch in 1 4; do
       echo "== model $preset, batch $batch, 2 threads"
-      "$bench_bin" --preset "$preset" --batch "$batch" --threads 2 --iterations 3 | tee "$out/model_${preset}_b$batch.json"
+      local iterations=3
+      [[ $preset == paper ]] && iterations=2  # about 25 s a pair on 2 cores
+      "$bench_bin" --preset "$preset" --batch "$batch" --threads 2 --iterations "$iterations" | tee "$out/model_${preset}_b$batch.json"
     done
   done
   awk 'BEGIN { printf "paper: DPA-I2P 179.93 MB of weights, 36.81 ms per pair (RTX 4090, batch 4)\n" }'
