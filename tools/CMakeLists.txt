@@ -1,5 +1,8 @@
+add_library(i2p_tools_common INTERFACE)  # header-only helpers of the tools (tools/common/include)
+target_include_directories(i2p_tools_common INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/common/include)
+
 add_executable(i2p-eval eval/main.cpp)
-target_link_libraries(i2p-eval PRIVATE i2p::eval CLI11::CLI11 spdlog::spdlog)
+target_link_libraries(i2p-eval PRIVATE i2p::eval i2p_tools_common CLI11::CLI11 spdlog::spdlog)
 i2p_target_warnings(i2p-eval)
 
 add_executable(i2p-synth synth/main.cpp)
@@ -15,6 +18,6 @@ i2p_target_warnings(i2p-promplot)
 
 # Training of the DPA-I2P network (checkpoints for engine `dpa`).
 add_executable(i2p-train train/main.cpp)
-target_link_libraries(i2p-train PRIVATE i2p::eval i2p::model i2p::engines CLI11::CLI11 spdlog::spdlog ${OpenCV_LIBS})
+target_link_libraries(i2p-train PRIVATE i2p_tools_common i2p::eval i2p::model i2p::engines CLI11::CLI11 spdlog::spdlog ${OpenCV_LIBS})
 target_precompile_headers(i2p-train PRIVATE <torch/torch.h>)
 i2p_target_warnings(i2p-train)

@@ -8,17 +8,9 @@
 #include <sstream>
 
 #include "i2p/eval/harness.hpp"
+#include "i2p/tools/cli.hpp"
 
 namespace {
-
-std::vector<std::string> split_csv(const std::string& s) {
-  std::vector<std::string> out;
-  std::stringstream ss(s);
-  std::string item;
-  while (std::getline(ss, item, ','))
-    if (!item.empty()) out.push_back(item);
-  return out;
-}
 
 int fail(const i2p::Error& e) {
   std::fprintf(stderr, "i2p-eval: %s: %s\n", i2p::to_string(e.code), e.message.c_str());
@@ -96,8 +88,8 @@ int main(int argc, char** argv) {
     if (root.empty()) return fail(i2p::invalid_argument("--root is required with --data kitti"));
     i2p::eval::KittiSourceOptions so;
     so.root = root;
-    so.frames = split_csv(frames);
-    so.sequences = split_csv(sequences);
+    so.frames = i2p::tools::split_csv(frames);
+    so.sequences = i2p::tools::split_csv(sequences);
     so.perturbations = perturbations;
     so.seed = seed;
     so.protocol = protocol;

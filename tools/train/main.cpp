@@ -17,6 +17,7 @@
 
 #include "i2p/engines/dpa_engine.hpp"
 #include "i2p/eval/harness.hpp"
+#include "i2p/tools/cli.hpp"
 #include "i2p/geometry/metrics.hpp"
 #include "i2p/model/network.hpp"
 
@@ -25,15 +26,6 @@ namespace {
 using namespace i2p;
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
-
-std::vector<std::string> split_csv(const std::string& s) {
-  std::vector<std::string> out;
-  std::stringstream ss(s);
-  std::string item;
-  while (std::getline(ss, item, ','))
-    if (!item.empty()) out.push_back(item);
-  return out;
-}
 
 int fail(const std::string& what) {
   std::fprintf(stderr, "i2p-train: %s\n", what.c_str());
@@ -216,14 +208,14 @@ int main(int argc, char** argv) {
     if (root.empty()) return fail("--data kitti-odometry needs --root DIR (holding sequences/)");
     eval::KittiSourceOptions o;
     o.root = root;
-    o.sequences = split_csv(sequences);
+    o.sequences = i2p::tools::split_csv(sequences);
     o.seed = seed;
     o.perturbations = P;
     o.crop = data::CropMode::kRandom;
     auto s = eval::make_kitti_source(o);
     if (!s) return fail(s.error().message);
     train_src = std::move(*s);
-    o.sequences = split_csv(val_sequences);
+    o.sequences = i2p::tools::split_csv(val_sequences);
     o.perturbations = 1;
     o.crop = data::CropMode::kCentre;
     auto v = eval::make_kitti_source(o);

@@ -54,8 +54,12 @@ class DpaEngine final : public Engine {
       const double network_us = us_since(t1) / static_cast<double>(views.size());
       const auto& last = out.stages.back();
       auto T = out.T_final().to(torch::kCPU, torch::kDouble);
-      auto kp2d = last.kp2d.to(torch::kCPU, torch::kDouble), kp3d = last.kp3d.to(torch::kCPU, torch::kDouble);
-      auto K = inputs->K.to(torch::kDouble);
+      torch::Tensor kp2d, kp3d, K;  // only the RANSAC re-solve reads the correspondences
+      if (options_.ransac_pnp) {
+        kp2d = last.kp2d.to(torch::kCPU, torch::kDouble);
+        kp3d = last.kp3d.to(torch::kCPU, torch::kDouble);
+        K = inputs->K.to(torch::kDouble);
+      }
       for (size_t v = 0; v < views.size(); ++v) {
         RegistrationResult& r = results[slot[v]];
         const auto b = static_cast<int64_t>(v);
