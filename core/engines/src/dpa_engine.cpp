@@ -67,7 +67,11 @@ class DpaEngine final : public Engine {
         r.stages = {{"prepare", prepare_us}, {"network", network_us}};
         if (options_.ransac_pnp) {
           const auto t2 = Clock::now();
-          if (auto refined = ransac_pnp(kp3d[b], kp2d[b], K[b])) pose = *refined;
+          // The re-solved pose replaces the network's only when the independent check prefers it (EPnP on
+          // poor correspondences can return anything, e.g. translations of 1e10 m).
+          if (auto refined = ransac_pnp(kp3d[b], kp2d[b], K[b]))
+            if (prior_agreement(*batch[slot[v]], *refined).share > prior_agreement(*batch[slot[v]], pose).share)
+              pose = *refined;
           r.stages.push_back({"ransac_pnp", us_since(t2)});
         }
         r.T_cam_cloud = pose;
