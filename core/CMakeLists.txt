@@ -60,6 +60,7 @@ add_library(i2p_engines
   engines/src/reference_engines.cpp
   engines/src/surface_lifting.cpp
   engines/src/geometric_engine.cpp
+  engines/src/geometric_settings.cpp
   engines/src/pcl_fpfh_engine.cpp
   engines/src/verification.cpp
   engines/src/dpa_engine.cpp)
@@ -93,4 +94,4 @@ i2p_target_warnings(i2p_eval)
 set_source_files_properties(engines/src/pcl_fpfh_engine.cpp PROPERTIES COMPILE_OPTIONS "-Wno-array-bounds")
 target_precompile_headers(i2p_engines PRIVATE <torch/torch.h>)
 set_source_files_properties(engines/src/reference_engines.cpp engines/src/surface_lifting.cpp engines/src/geometric_engine.cpp
-                            engines/src/pcl_fpfh_engine.cpp engines/src/verification.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
+                            engines/src/geometric_settings.cpp engines/src/pcl_fpfh_engine.cpp engines/src/verification.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)

@@ -34,6 +34,9 @@ int main(int argc, char** argv) {
                  "needs ground truth and cannot be served)")
       ->delimiter(',');
   app.add_option("--checkpoint", o.checkpoint, "Weights for engines that have them");
+  std::vector<std::string> geometric_settings;
+  app.add_option("--geometric-setting", geometric_settings,
+                 "Setting of the geometric engine, key=value (repeatable; the fields of GeometricSettings)");
   app.add_option("--max-batch", o.max_batch, "Most requests per engine call")->capture_default_str();
   app.add_option("--max-queue-delay-us", o.max_queue_delay_us, "Longest a request waits for its batch to fill")
       ->capture_default_str();
@@ -101,6 +104,7 @@ int main(int argc, char** argv) {
       spdlog::error("engine oracle: needs ground truth, which only an evaluation harness has");
       return 2;
     }
+    eo.settings = name == "geometric" ? geometric_settings : std::vector<std::string>{};
     auto e = engines::make_engine(name, eo);
     if (!e) {
       spdlog::error("engine {}: {}", name, e.error().message);

@@ -1,9 +1,12 @@
 #include <gtest/gtest.h>
 
+#include "i2p/engines/geometric_engine.hpp"
+
 #include <cstdio>
 #include <fstream>
 #include <nlohmann/json.hpp>
 
+#include "i2p/engines/geometric_engine.hpp"
 #include "i2p/eval/harness.hpp"
 #include "test_support.hpp"
 
@@ -104,6 +107,52 @@ TEST(Harness, IdentityFailsOnTheProtocol) {
   EXPECT_GT(rep.summary.rre_deg.mean, 60.0);  // |yaw| of U(-180, 180) has mean 90
 }
 
+// The diagnostic --init-from-truth hands the engine the true pose: identity (which returns its initial guess)
+// becomes exact, and the camera-centre error it records is zero; without it, that error has the pose's size.
+TEST(Harness, InitFromGroundTruthAndCentreError) {
+  TinySource source(12);
+  eval::GroundTruthTable gt;
+  auto engine = engines::make_engine("identity", {});
+  ASSERT_TRUE(engine.ok());
+  eval::EvalOptions opts;
+  opts.init_from_ground_truth = true;
+  auto rep = eval::evaluate(**engine, source, gt, opts);
+  ASSERT_TRUE(rep.ok());
+  EXPECT_DOUBLE_EQ(rep->summary.acc_percent, 100.0);
+  for (const auto& r : rep->records) EXPECT_LT(r.centre_error_cam_m.norm(), 1e-6);
+  opts.init_from_ground_truth = false;
+  rep = eval::evaluate(**engine, source, gt, opts);
+  ASSERT_TRUE(rep.ok());
+  for (const auto& r : rep->records) EXPECT_NEAR(r.centre_error_cam_m.norm(), r.error.rte_m, 1e-6 + 1e-9 * r.error.rte_m);
+}
+
+// Engine settings from text: applied to the geometric engine, refused with the key named otherwise.
+TEST(Harness, EngineSettingsAreCheckedAndNamed) {
+  engines::EngineOptions eo;
+  eo.settings = {"candidates=3", "smooth_scale=false"};
+  EXPECT_TRUE(engines::make_engine("geometric", eo).ok());
+  eo.settings = {"candidatez=3"};
+  auto e = engines::make_engine("geometric", eo);
+  ASSERT_FALSE(e.ok());
+  EXPECT_NE(e.error().message.find("candidatez"), std::string::npos) << e.error().message;
+  EXPECT_NE(e.error().message.find("edge_weight"), std::string::npos) << "the known keys are listed";
+  eo.settings = {"candidates=three"};
+  e = engines::make_engine("geometric", eo);
+  ASSERT_FALSE(e.ok());
+  EXPECT_NE(e.error().message.find("'three'"), std::string::npos) << e.error().message;
+  eo.settings = {"candidates"};
+  EXPECT_FALSE(engines::make_engine("geometric", eo).ok());
+  eo.settings = {"candidates=3"};
+  EXPECT_FALSE(engines::make_engine("identity", eo).ok());  // identity has no settings
+  engines::GeometricSettings gs;
+  ASSERT_TRUE(engines::set_geometric_setting(gs, "edge_weight", "2.5").ok());
+  EXPECT_DOUBLE_EQ(gs.edge_weight, 2.5);
+  ASSERT_TRUE(engines::set_geometric_setting(gs, "global_search", "false").ok());
+  EXPECT_FALSE(gs.global_search);
+  EXPECT_NE(engines::geometric_settings_text(gs).find("edge_weight = 2.5"), std::string::npos);
+  EXPECT_FALSE(engines::set_geometric_setting(gs, "global_search", "maybe").ok());
+}
+
 TEST(Harness, ThreadsAndBatchesDoNotChangeResults) {
   const auto a = run("identity", 17, 1, 1), b = run("identity", 17, 2, 4);
   ASSERT_EQ(a.records.size(), b.records.size());
@@ -180,4 +229,7 @@ TEST(EvalCli, BadArgumentsAreNamed) {
   EXPECT_NE(r.output.find("--prior 'magic'"), std::string::npos) << r.output;
   r = run_cli("--engine identity --data kitti");
   EXPECT_NE(r.output.find("--root is required"), std::string::npos) << r.output;
+  r = run_cli("--engine geometric --data synthetic --count 1 --set bev_sise=64");
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("'bev_sise' is unknown"), std::string::npos) << r.output;
 }

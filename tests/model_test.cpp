@@ -390,6 +390,13 @@ TEST(DpaEngine, PriorAgreementSeparatesTheTruePoseFromAWrongOne) {
     EXPECT_LT(wrong.share, 0.3) << s.frame_id;
     std::printf("%s: agreement %.2f of %d (true pose), %.2f of %d (wrong pose)\n", s.frame_id.c_str(), right.share,
                 right.tested, wrong.share, wrong.tested);
+     // A prior 20 % too deep fails the 10 % tolerance beyond 5 m; told its scale, the check agrees again.
+    data::RegistrationInput scaled = s.input;
+    for (auto& d : scaled.prior.depth_m.values) d *= 1.2f;
+    const auto unscaled = engines::prior_agreement(scaled, s.T_cam_cloud_gt);
+    const auto compensated = engines::prior_agreement(scaled, s.T_cam_cloud_gt, 4000, 1.2);
+    EXPECT_LT(unscaled.share, right.share - 0.2) << s.frame_id;
+    EXPECT_NEAR(compensated.share, right.share, 0.1) << s.frame_id;
   }
 }
 

@@ -33,6 +33,11 @@ int main(int argc, char** argv) {
   app.add_option("--engine", engine_name, "registration engine (" + names + ")")->capture_default_str();
   app.add_option("--checkpoint", checkpoint, "weights for learned engines (dpa: a checkpoint written by i2p-train)");
   bool ransac_pnp = false;
+  std::vector<std::string> engine_settings;
+  bool init_truth = false;
+  app.add_flag("--init-from-truth", init_truth,
+               "diagnostic: give the engine the true pose as its initial guess (measures refinement bias, not the protocol)");
+  app.add_option("--set", engine_settings, "engine setting key=value (repeatable; geometric: a GeometricSettings field)");
   app.add_flag("--ransac-pnp", ransac_pnp, "dpa: final pose by OpenCV solvePnPRansac (EPnP) on the network's correspondences");
   app.add_option("--data", data, "dataset kind: kitti (object or odometry layout) or synthetic")->capture_default_str();
   app.add_option("--root", root, "folder holding training/ (object layout) or sequences/ (odometry layout)");
@@ -109,6 +114,7 @@ int main(int argc, char** argv) {
   i2p::engines::EngineOptions eo;
   eo.checkpoint = checkpoint;
   eo.ransac_pnp = ransac_pnp;
+  eo.settings = engine_settings;
   eo.ground_truth = ground_truth.lookup();
   auto engine = i2p::engines::make_engine(engine_name, eo);
   if (!engine) return fail(engine.error());
@@ -120,6 +126,7 @@ int main(int argc, char** argv) {
   opts.threads = threads;
   opts.batch = batch;
   opts.progress = !no_progress;
+  opts.init_from_ground_truth = init_truth;
   auto report = i2p::eval::evaluate(**engine, **source, ground_truth, opts);
   if (!report) return fail(report.error());
 

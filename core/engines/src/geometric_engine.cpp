@@ -3,6 +3,7 @@
 #include "i2p/engines/surface_lifting.hpp"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <Eigen/Eigenvalues>
@@ -19,30 +20,75 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double us_since(Clock::time_point t0) { return std::chrono::duration<double, std::micro>(Clock::now() - t0).count(); }
 
-// Unknowns of the refinement: the left perturbation [w, v] of T_cam_cloud and the prior's smooth scale field
-// log k(r) = sum_m s_m phi_m(r) over the ray coordinates r = (r_x, r_y): phi = {1, r_x, r_y, r_x^2, r_x r_y, r_y^2}.
-// The constant term is the global scale error; the others absorb the prior's smooth low-frequency error, which
-// otherwise bends the lifted surface and biases the pose (measured: ~0.6 m of RTE on the default simulated prior).
-constexpr int kScaleTerms = 6;
-constexpr int kParams = 6 + kScaleTerms;
-using ScaleField = Eigen::Matrix<double, kScaleTerms, 1>;
-inline ScaleField scale_basis(const Eigen::Vector3d& x) {
-  const double rx = x.x() / x.z(), ry = x.y() / x.z();
-  ScaleField phi;
-  phi << 1.0, rx, ry, rx * rx, rx * ry, ry * ry;
-  return phi;
-}
+// Unknowns of the refinement: the left perturbation [w, v] of T_cam_cloud (6), the prior's global log scale s_0
+// (1) and, with smooth_scale, a field of log-scale offsets on a scale_grid_cols x scale_grid_rows grid of nodes
+// over the image, interpolated bilinearly: log k(u, v) = s_0 + sum_j b_j(u, v) s_j. The global term is the
+// prior's per-image scale error; the field absorbs its smooth low-frequency error, which otherwise bends the
+// lifted surface and biases the pose (measured: RTE 0.49 m from the true pose without it, 0.19 m without that
+// error in the simulated prior).
+constexpr int kPoseParams = 6;
+constexpr int kGlobalScale = 6;  // index of s_0
+
+// The (at most 4) field nodes a pixel depends on and their bilinear weights.
+struct FieldTaps {
+  std::array<int, 4> node{-1, -1, -1, -1};
+  std::array<double, 4> weight{0, 0, 0, 0};
+};
+
+class ScaleGrid {
+ public:
+  ScaleGrid(int cols, int rows, int width_px, int height_px) : cols_(std::max(cols, 2)), rows_(std::max(rows, 2)) {
+    du_ = std::max(1.0, static_cast<double>(width_px - 1)) / (cols_ - 1);
+    dv_ = std::max(1.0, static_cast<double>(height_px - 1)) / (rows_ - 1);
+  }
+  int nodes() const { return cols_ * rows_; }
+  FieldTaps taps(double u, double v) const {
+    const double gu = std::clamp(u / du_, 0.0, cols_ - 1.0), gv = std::clamp(v / dv_, 0.0, rows_ - 1.0);
+    const int c = std::min(static_cast<int>(gu), cols_ - 2), r = std::min(static_cast<int>(gv), rows_ - 2);
+    const double a = gu - c, b = gv - r;
+    FieldTaps t;
+    t.node = {r * cols_ + c, r * cols_ + c + 1, (r + 1) * cols_ + c, (r + 1) * cols_ + c + 1};
+    t.weight = {(1 - a) * (1 - b), a * (1 - b), (1 - a) * b, a * b};
+    return t;
+  }
+  // Neighbouring node pairs (for the smoothness prior).
+  std::vector<std::pair<int, int>> edges() const {
+    std::vector<std::pair<int, int>> e;
+    for (int r = 0; r < rows_; ++r)
+      for (int c = 0; c < cols_; ++c) {
+        if (c + 1 < cols_) e.emplace_back(r * cols_ + c, r * cols_ + c + 1);
+        if (r + 1 < rows_) e.emplace_back(r * cols_ + c, (r + 1) * cols_ + c);
+      }
+    return e;
+  }
+
+ private:
+  int cols_, rows_;
+  double du_ = 1, dv_ = 1;
+};
 
 // Lifted surface points with their weights and a structure mask.
 struct Surface {
   Eigen::Matrix3Xf points;
   Eigen::VectorXf weights;
   std::vector<char> structure;  // above the ground by band_low_m or more (set after the ground is known)
+  std::vector<FieldTaps> taps;  // each point's scale-field nodes (from its pixel)
+  int field_nodes = 0;
 };
 
 Surface lift(const data::RegistrationInput& in, const GeometricSettings& s) {
   LiftedSurface l = lift_surface(in, {s.lift_stride_px, s.min_confidence, s.min_depth_m, s.max_depth_m});
-  return {std::move(l.points), std::move(l.weights), {}};
+  Surface surf{std::move(l.points), std::move(l.weights), {}, {}, 0};
+  if (s.smooth_scale) {
+    const ScaleGrid grid(s.scale_grid_cols, s.scale_grid_rows, in.camera.width, in.camera.height);
+    surf.field_nodes = grid.nodes();
+    surf.taps.resize(static_cast<size_t>(surf.points.cols()));
+    for (Eigen::Index i = 0; i < surf.points.cols(); ++i) {
+      const Eigen::Vector3f x = surf.points.col(i);
+      surf.taps[static_cast<size_t>(i)] = grid.taps(in.camera.fx * x.x() / x.z() + in.camera.cx, in.camera.fy * x.y() / x.z() + in.camera.cy);
+    }
+  }
+  return surf;
 }
 
 // Bird's-eye-view raster of the (x, z) positions of structure points: occupancy 1 - exp(-count / 3), blurred.
@@ -90,11 +136,22 @@ geometry::Pose hypothesis_pose(const Hypothesis& h, double ty) {
 
 struct IcpResult {
   geometry::Pose T_cam_cloud;
-  ScaleField log_scale = ScaleField::Zero();  // prior depth = k(r) * true depth, log k(r) = log_scale . phi(r)
+  // [s_0, s_1..s_M]: prior depth = k * true depth with log k = s_0 + sum_j b_j s_j (empty: k = 1).
+  Eigen::VectorXd log_scale;
   double fitness = 0;
   int iterations = 0;
-  double scale_at(const Eigen::Vector3d& x) const { return std::exp(log_scale.dot(scale_basis(x))); }
 };
+
+// log k of surface point i.
+double log_scale_of(const Surface& surf, const Eigen::VectorXd& log_scale, Eigen::Index i) {
+  if (log_scale.size() == 0) return 0.0;
+  double v = log_scale[0];
+  if (surf.field_nodes > 0 && log_scale.size() == 1 + surf.field_nodes) {
+    const FieldTaps& t = surf.taps[static_cast<size_t>(i)];
+    for (int q = 0; q < 4; ++q) v += t.weight[q] * log_scale[1 + t.node[q]];
+  }
+  return v;
+}
 
 // Unit normals of LiDAR points from their 10 nearest neighbours (PCA), computed on first use.
 class NormalCache {
@@ -169,50 +226,86 @@ class EdgeTerm {
     }
     edges_.clear();
     // A point is on a left or right occluding contour when a point within kWin px on its row (or the rows next
-    // to it) lies clearly behind it.
+    // to it) lies clearly behind it. The contour itself lies between the two (the LiDAR's last return on an
+    // object is inside its silhouette by up to a beam spacing, which would pull every contour outwards and bias
+    // the camera forwards), so the residual is taken at the midpoint of their projections.
     constexpr int kWin = 4;
     for (int r = 0; r < h; ++r)
       for (int c = 0; c < w; ++c) {
         const size_t k = static_cast<size_t>(r) * w + c;
         if (owner[k] < 0) continue;
-        bool edge = false;
-        for (int dr = -1; dr <= 1 && !edge; ++dr)
-          for (int dc = -kWin; dc <= kWin && !edge; ++dc) {
+        int behind = -1, best = kWin + 1;
+        for (int dr = -1; dr <= 1; ++dr)
+          for (int dc = -kWin; dc <= kWin; ++dc) {
             const int rr = r + dr, cc = c + dc;
-            if (std::abs(dc) < 1 || rr < 0 || cc < 0 || rr >= h || cc >= w) continue;
+            if (std::abs(dc) < 1 || std::abs(dc) >= best || rr < 0 || cc < 0 || rr >= h || cc >= w) continue;
             const size_t kk = static_cast<size_t>(rr) * w + cc;
-            if (owner[kk] >= 0 && zbuf[kk] > zbuf[k] * 1.25f + 0.5f) edge = true;
+            if (owner[kk] >= 0 && zbuf[kk] > zbuf[k] * 1.25f + 0.5f) {
+              behind = owner[kk];
+              best = std::abs(dc);
+            }
           }
-        if (edge) edges_.push_back(cloud.col(owner[k]));
+        if (behind >= 0) edges_.push_back({cloud.col(owner[k]), cloud.col(behind)});
       }
   }
 
-  // Adds the edge residuals' normal equations for the left perturbation [w, v] of T (first 6 of 7 unknowns).
-  int accumulate(const geometry::Pose& T, Eigen::Matrix<double, kParams, kParams>& H, Eigen::Matrix<double, kParams, 1>& g) const {
+  // Adds the edge residuals' normal equations for the left perturbation [w, v] of T (the first 6 unknowns).
+  int accumulate(const geometry::Pose& T, Eigen::MatrixXd& H, Eigen::VectorXd& g) const {
     int used = 0;
     const double huber = s_.edge_huber_px, inv_var = s_.edge_weight / (s_.edge_sigma_px * s_.edge_sigma_px);
-    for (const auto& y : edges_) {
-      const Eigen::Vector3d p = T * y.cast<double>();
-      if (p.z() < 1.0) continue;
-      const double u = cam_.fx * p.x() / p.z() + cam_.cx, v = cam_.fy * p.y() / p.z() + cam_.cy;
+    for (const auto& [fg, bg] : edges_) {
+      // Pixel and its Jacobian w.r.t. [w, v] for one point; the residual is read at the midpoint.
+      double uv[2][2];
+      Eigen::Matrix<double, 2, 6> Juv[2];
+      bool ok = true;
+      for (int e = 0; e < 2 && ok; ++e) {
+        const Eigen::Vector3d p = T * (e == 0 ? fg : bg).cast<double>();
+        if (p.z() < 1.0) {
+          ok = false;
+          break;
+        }
+        uv[e][0] = cam_.fx * p.x() / p.z() + cam_.cx;
+        uv[e][1] = cam_.fy * p.y() / p.z() + cam_.cy;
+        Eigen::Matrix<double, 2, 3> du_dp;
+        du_dp << cam_.fx / p.z(), 0, -cam_.fx * p.x() / (p.z() * p.z()), 0, cam_.fy / p.z(), -cam_.fy * p.y() / (p.z() * p.z());
+        Eigen::Matrix<double, 3, 6> dp_dxi;
+        dp_dxi << 0, p.z(), -p.y(), 1, 0, 0, -p.z(), 0, p.x(), 0, 1, 0, p.y(), -p.x(), 0, 0, 0, 1;  // [-[p]x | I]
+        Juv[e] = du_dp * dp_dxi;
+      }
+      if (!ok) continue;
+      const double u = 0.5 * (uv[0][0] + uv[1][0]), v = 0.5 * (uv[0][1] + uv[1][1]);
       if (u < 1 || v < 1 || u > cam_.width - 2 || v > cam_.height - 2) continue;
       const double r = bilinear(dt_, u, v);
       if (r >= s_.edge_truncate_px - 0.5) continue;  // no edge nearby: not informative
       const Eigen::RowVector2d grad(bilinear(dtx_, u, v), bilinear(dty_, u, v));
-      Eigen::Matrix<double, 2, 3> du_dp;
-      du_dp << cam_.fx / p.z(), 0, -cam_.fx * p.x() / (p.z() * p.z()), 0, cam_.fy / p.z(), -cam_.fy * p.y() / (p.z() * p.z());
-      Eigen::Matrix<double, 3, 6> dp_dxi;
-      dp_dxi << 0, p.z(), -p.y(), 1, 0, 0, -p.z(), 0, p.x(), 0, 1, 0, p.y(), -p.x(), 0, 0, 0, 1;  // [-[p]x | I]
-      Eigen::Matrix<double, kParams, 1> J = Eigen::Matrix<double, kParams, 1>::Zero();
-      J.head<6>() = (grad * du_dp * dp_dxi).transpose();
+      const Eigen::Matrix<double, 6, 1> J = (grad * 0.5 * (Juv[0] + Juv[1])).transpose();
       const double w = inv_var * (std::abs(r) < huber ? 1.0 : huber / std::abs(r));
-      H += w * J * J.transpose();
-      g += w * J * r;
+      H.topLeftCorner<6, 6>() += w * J * J.transpose();
+      g.head<6>() += w * J * r;
       ++used;
     }
     return used;
   }
   size_t size() const { return edges_.size(); }
+
+  // Mean truncated distance (px) from the selected edges' contour points, projected under T, to the prior's
+  // edges: a chamfer score that reads bearings only, so the prior's scale error does not move its minimum.
+  // Edges that leave the image count as the truncation distance.
+  double chamfer(const geometry::Pose& T) const {
+    if (edges_.empty()) return s_.edge_truncate_px;
+    double sum = 0;
+    for (const auto& [fg, bg] : edges_) {
+      const Eigen::Vector3d a = T * fg.cast<double>(), b = T * bg.cast<double>();
+      double d = s_.edge_truncate_px;
+      if (a.z() > 1.0 && b.z() > 1.0) {
+        const double u = 0.5 * (cam_.fx * a.x() / a.z() + cam_.fx * b.x() / b.z()) + cam_.cx;
+        const double v = 0.5 * (cam_.fy * a.y() / a.z() + cam_.fy * b.y() / b.z()) + cam_.cy;
+        if (u >= 1 && v >= 1 && u <= cam_.width - 2 && v <= cam_.height - 2) d = bilinear(dt_, u, v);
+      }
+      sum += d;
+    }
+    return sum / static_cast<double>(edges_.size());
+  }
 
  private:
   static double bilinear(const cv::Mat& m, double u, double v) {
@@ -224,7 +317,7 @@ class EdgeTerm {
   geometry::PinholeCamera cam_;
   const GeometricSettings& s_;
   cv::Mat dt_, dtx_, dty_;
-  std::vector<Eigen::Vector3f> edges_;
+  std::vector<std::pair<Eigen::Vector3f, Eigen::Vector3f>> edges_;  // (foreground, background) cloud points
 };
 
 // Refinement by Gauss-Newton on point-to-plane residuals with the prior's error model. A surface point
@@ -235,22 +328,27 @@ class EdgeTerm {
 // Unknowns: T_cam_cloud (left perturbation [w, v]) and s = log k; Jacobians J_w = n x a, J_v = -n, J_s = -n . a.
 // Residuals are Huber-weighted in units of their sigma and gated at gate_sigma (and at a shrinking metric gate).
 IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, const solvers::PointIndex& cloud,
-                 NormalCache& normals, const geometry::Pose& T0, const ScaleField& log_scale0, int iterations,
+                 NormalCache& normals, const geometry::Pose& T0, const Eigen::VectorXd& log_scale0, int iterations,
                  const GeometricSettings& s, EdgeTerm* edges = nullptr) {
-  IcpResult res{T0, log_scale0, 0, 0};
-  const int scale_terms = s.estimate_scale ? (s.smooth_scale ? kScaleTerms : 1) : 0;
+  // Scale unknowns: none, s_0, or s_0 and the field's nodes.
+  const int scale_terms = s.estimate_scale ? 1 + surf.field_nodes : 0;
+  IcpResult res{T0, Eigen::VectorXd::Zero(scale_terms), 0, 0};
+  if (log_scale0.size() == scale_terms) res.log_scale = log_scale0;
+  const int P = kPoseParams + scale_terms;
+  const double field_var = s.scale_field_log_std * s.scale_field_log_std;
+  std::array<int, 5> idx{};
+  std::array<double, 5> jsc{};
   for (int it = 0; it < iterations; ++it) {
     const double frac = iterations > 1 ? static_cast<double>(it) / (iterations - 1) : 1.0;
     const double gate = s.icp_gate_start_m * std::pow(s.icp_gate_end_m / s.icp_gate_start_m, frac);
     const geometry::Pose Tinv = res.T_cam_cloud.inverse();
     const Eigen::Matrix3d R = res.T_cam_cloud.rotation();
-    Eigen::Matrix<double, kParams, kParams> H = Eigen::Matrix<double, kParams, kParams>::Zero();
-    Eigen::Matrix<double, kParams, 1> g = Eigen::Matrix<double, kParams, 1>::Zero();
+    Eigen::MatrixXd H = Eigen::MatrixXd::Zero(P, P);
+    Eigen::VectorXd g = Eigen::VectorXd::Zero(P);
     int used = 0;
     for (Eigen::Index k : subset) {
       const Eigen::Vector3d x = surf.points.col(k).cast<double>();
-      const ScaleField phi = scale_basis(x);
-      const Eigen::Vector3d a = x / std::exp(res.log_scale.dot(phi));
+      const Eigen::Vector3d a = x * std::exp(-log_scale_of(surf, res.log_scale, k));
       const Eigen::Vector3d q = Tinv * a;
       const auto [j, d2] = cloud.nearest(q.cast<float>());
       if (j < 0) continue;
@@ -264,10 +362,28 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, c
       const double z = std::abs(r) / sigma;
       if (z > s.gate_sigma) continue;
       const double w = surf.weights[k] / (sigma * sigma) * (z < s.huber_sigma ? 1.0 : s.huber_sigma / z);
-      Eigen::Matrix<double, kParams, 1> J;
-      J << n.cross(a), -n, -n.dot(a) * phi;
-      H += w * J * J.transpose();
-      g += w * J * r;
+      Eigen::Matrix<double, 6, 1> Jp;
+      Jp << n.cross(a), -n;
+      H.topLeftCorner<6, 6>() += w * Jp * Jp.transpose();
+      g.head<6>() += w * Jp * r;
+      // Scale Jacobians are sparse: d r / d s_m = -(n . a) b_m (b_0 = 1).
+      int m = 0;
+      if (scale_terms > 0) {
+        idx[m] = kGlobalScale;
+        jsc[m++] = -n.dot(a);
+        if (surf.field_nodes > 0) {
+          const FieldTaps& t = surf.taps[static_cast<size_t>(k)];
+          for (int tap = 0; tap < 4; ++tap) {
+            idx[m] = kGlobalScale + 1 + t.node[tap];
+            jsc[m++] = -n.dot(a) * t.weight[tap];
+          }
+        }
+      }
+      for (int e = 0; e < m; ++e) {
+        H.block<6, 1>(0, idx[e]) += w * Jp * jsc[e];
+        for (int f = 0; f < m; ++f) H(idx[e], idx[f]) += w * jsc[e] * jsc[f];
+        g[idx[e]] += w * jsc[e] * r;
+      }
       ++used;
     }
     if (edges) {
@@ -276,26 +392,36 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, c
     }
     res.iterations = it + 1;
     if (used < 20) break;
-    // Unused scale terms are fixed; the smooth ones are kept small by a Gaussian prior (sigma 0.05 in log k).
-    for (int m = 0; m < kScaleTerms; ++m) {
-      const int i = 6 + m;
-      if (m >= scale_terms) {
-        H.row(i).setZero();
-        H.col(i).setZero();
-        H(i, i) = 1;
-        g[i] = 0;
-      } else if (m > 0) {
-        H(i, i) += 1.0 / (0.05 * 0.05);
-        g[i] += res.log_scale[m] / (0.05 * 0.05);
+    H.bottomLeftCorner(scale_terms, 6) = H.topRightCorner(6, scale_terms).transpose();
+    // The field's nodes: a zero-mean Gaussian prior (scale_field_log_std) and a smoothness prior between
+    // neighbours (the same std), so that nodes without points stay put.
+    if (surf.field_nodes > 0 && scale_terms > 0) {
+      for (int j = 0; j < surf.field_nodes; ++j) {
+        const int i = kGlobalScale + 1 + j;
+        H(i, i) += 1.0 / field_var;
+        g[i] += res.log_scale[1 + j] / field_var;
+      }
+      const ScaleGrid grid(s.scale_grid_cols, s.scale_grid_rows, 2, 2);
+      for (const auto& [a_, b_] : grid.edges()) {
+        const int i = kGlobalScale + 1 + a_, k2 = kGlobalScale + 1 + b_;
+        const double d = res.log_scale[1 + a_] - res.log_scale[1 + b_];
+        H(i, i) += 1.0 / field_var;
+        H(k2, k2) += 1.0 / field_var;
+        H(i, k2) -= 1.0 / field_var;
+        H(k2, i) -= 1.0 / field_var;
+        g[i] += d / field_var;
+        g[k2] -= d / field_var;
       }
     }
-    H.diagonal() += 1e-6 * Eigen::Matrix<double, kParams, 1>::Ones() + 1e-3 * H.diagonal();  // Levenberg damping
-    const Eigen::Matrix<double, kParams, 1> dx = -H.ldlt().solve(g);
+    H.diagonal() += 1e-6 * Eigen::VectorXd::Ones(P) + 1e-3 * H.diagonal();  // Levenberg damping
+    const Eigen::VectorXd dx = -H.ldlt().solve(g);
     if (!dx.allFinite()) break;
     const geometry::Pose dT = geometry::Pose::from_axis_angle(dx.head<3>(), dx.segment<3>(3));
     res.T_cam_cloud = dT * res.T_cam_cloud;
-    res.log_scale += dx.tail<kScaleTerms>();
-    res.log_scale[0] = std::clamp(res.log_scale[0], std::log(s.min_scale), std::log(s.max_scale));
+    if (scale_terms > 0) {
+      res.log_scale += dx.tail(scale_terms);
+      res.log_scale[0] = std::clamp(res.log_scale[0], std::log(s.min_scale), std::log(s.max_scale));
+    }
     if (dx.head<6>().norm() < 1e-6) break;
   }
   // Fitness: share of the subset's structure points (the ground fits anywhere) within inlier_m of the cloud
@@ -304,8 +430,7 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, c
   int inliers = 0, counted = 0;
   for (Eigen::Index k : subset) {
     if (!surf.structure[static_cast<size_t>(k)]) continue;
-    const Eigen::Vector3d x = surf.points.col(k).cast<double>();
-    const Eigen::Vector3d a = x / res.scale_at(x);
+    const Eigen::Vector3d a = surf.points.col(k).cast<double>() * std::exp(-log_scale_of(surf, res.log_scale, k));
     const double tol = s.inlier_m * std::max(1.0, a.norm() / 10.0);
     ++counted;
     if (cloud.nearest((Tinv * a).cast<float>()).second < tol * tol) ++inliers;
@@ -381,27 +506,91 @@ class GeometricEngine final : public SequentialEngine {
     if (in.T_cam_cloud_init) starts.push_back(*in.T_cam_cloud_init);
     for (const auto& h : hyps) starts.push_back(hypothesis_pose(h, ty0));
     std::vector<IcpResult> refined;
-    for (const auto& T : starts) refined.push_back(refine(surf, coarse, index, normals, T, ScaleField::Zero(), s_.candidate_iterations, s_));
+    for (const auto& T : starts) refined.push_back(refine(surf, coarse, index, normals, T, Eigen::VectorXd(), s_.candidate_iterations, s_));
+    // The candidate whose pose the prior agrees with best (verification.hpp), or the best ICP fitness.
+    std::vector<double> score(refined.size());
+    for (size_t i = 0; i < refined.size(); ++i)
+      score[i] = s_.select_by_agreement ? prior_agreement(in, refined[i].T_cam_cloud, 2000).share : refined[i].fitness;
     size_t best = 0;
     for (size_t i = 1; i < refined.size(); ++i)
-      if (refined[i].fitness > refined[best].fitness) best = i;
+      if (score[i] > score[best]) best = i;
+    // Slide search: corridors (streets) let the ICP settle several metres along the camera's axis, where the
+    // walls still fit. The projected occluding edges of the cloud (poles, trees, car ends) do not: the shift
+    // along the optical axis with the lowest edge chamfer is kept.
+    geometry::Pose T_start = refined[best].T_cam_cloud;
+    std::unique_ptr<EdgeTerm> edges;
+    if (s_.edge_iterations > 0 || s_.slide_search_m > 0) edges = std::make_unique<EdgeTerm>(in, s_);
+    if (s_.slide_search_m > 0 && s_.slide_step_m > 0) {
+      edges->select_edges(in.cloud.xyz_m, T_start);
+      double best_score = edges->chamfer(T_start);
+      const geometry::Pose T0 = T_start;
+      for (double d = -s_.slide_search_m; d <= s_.slide_search_m + 1e-9; d += s_.slide_step_m) {
+        // Moving the camera forward by d: camera-frame points move by -d along z.
+        const geometry::Pose Td = geometry::Pose(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, -d)) * T0;
+        const double sc = edges->chamfer(Td);
+        if (sc < best_score - 1e-9) {
+          best_score = sc;
+          T_start = Td;
+        }
+      }
+    }
     const auto fine = even_subset(surf.points.cols(), s_.icp_points);
     res.stages.push_back({"candidates", us_since(t0)});
-    t0 = Clock::now();
-    IcpResult final_fit =
-        refine(surf, fine, index, normals, refined[best].T_cam_cloud, refined[best].log_scale, s_.icp_iterations, s_);
-    res.stages.push_back({"refine", us_since(t0)});
-    if (s_.edge_iterations > 0) {
-      t0 = Clock::now();
-      EdgeTerm edges(in, s_);
-      final_fit = refine(surf, fine, index, normals, final_fit.T_cam_cloud, final_fit.log_scale, s_.edge_iterations, s_, &edges);
-      res.stages.push_back({"edge_refine", us_since(t0)});
+    // Full refinement of the chosen candidate and, when the slide search moved it, of the slid pose too; the
+    // one the prior agrees with better (with its estimated scale, verification.hpp) is the result.
+    std::vector<geometry::Pose> finals{refined[best].T_cam_cloud};
+    if (geometry::pose_error(T_start, refined[best].T_cam_cloud).rte_m > 0.75) finals.push_back(T_start);
+    // The runners-up by fitness that are different poses (a street seen the other way round fits nearly as well).
+    {
+      std::vector<size_t> order(refined.size());
+      for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+      std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return score[a] > score[b]; });
+      int extra = 0;
+      for (size_t i : order) {
+        if (extra + 1 >= s_.final_candidates) break;
+        bool distinct = true;
+        for (const auto& T : finals) {
+          const auto e = geometry::pose_error(refined[i].T_cam_cloud, T);
+          if (e.rte_m < 2.0 && e.rre_geodesic_deg < 10.0) distinct = false;
+        }
+        if (!distinct) continue;
+        finals.push_back(refined[i].T_cam_cloud);
+        ++extra;
+      }
     }
+    // Each start: the ICP on half the points, then the prior's agreement; the winner gets the edge refinement
+    // on all of them.
+    const auto screen = even_subset(surf.points.cols(), std::max(100, s_.screen_points));
+    IcpResult final_fit;
+    PriorAgreement agree;
+    bool have = false;
+    double refine_us = 0, edge_us = 0;
+    t0 = Clock::now();
+    for (const auto& T : finals) {
+      IcpResult fit = refine(surf, screen, index, normals, T, refined[best].log_scale, s_.icp_iterations, s_);
+      const double k = fit.log_scale.size() > 0 ? std::exp(fit.log_scale[0]) : 1.0;
+      const PriorAgreement a = prior_agreement(in, fit.T_cam_cloud, 2000, k);
+      if (!have || a.share > agree.share) {
+        final_fit = fit;
+        agree = a;
+        have = true;
+      }
+    }
+    refine_us = us_since(t0);
+    t0 = Clock::now();
+    final_fit = refine(surf, fine, index, normals, final_fit.T_cam_cloud, final_fit.log_scale, std::max(1, s_.edge_iterations), s_,
+                       s_.edge_iterations > 0 ? edges.get() : nullptr);
+    edge_us = us_since(t0);
+    {
+      const double k = final_fit.log_scale.size() > 0 ? std::exp(final_fit.log_scale[0]) : 1.0;
+      agree = prior_agreement(in, final_fit.T_cam_cloud, 4000, k);
+    }
+    res.stages.push_back({"refine", refine_us});
+    if (s_.edge_iterations > 0) res.stages.push_back({"edge_refine", edge_us});
 
     res.T_cam_cloud = final_fit.T_cam_cloud;
     res.fitness = final_fit.fitness;
     res.iterations = final_fit.iterations;
-    const PriorAgreement agree = prior_agreement(in, final_fit.T_cam_cloud);
     res.confident = agree.share >= s_.min_agreement && agree.tested >= s_.min_agreement_points;
     return res;
   }

@@ -71,7 +71,18 @@ Status require_prior(const data::RegistrationInput& in, const std::string& engin
 std::vector<std::string> engine_names() { return {"geometric", "pcl-fpfh", "dpa", "identity", "oracle"}; }
 
 Result<std::unique_ptr<Engine>> make_engine(const std::string& name, const EngineOptions& options) {
-  if (name == "geometric") return make_geometric_engine();
+  if (name == "geometric") {
+    GeometricSettings gs;
+    for (const auto& kv : options.settings) {
+      const auto eq = kv.find('=');
+      if (eq == std::string::npos || eq == 0)
+        return invalid_argument("engine setting '" + kv + "' is not of the form key=value");
+      if (Status st = set_geometric_setting(gs, kv.substr(0, eq), kv.substr(eq + 1)); !st.ok()) return st.error();
+    }
+    return make_geometric_engine(gs);
+  }
+  if (!options.settings.empty())
+    return invalid_argument("engine '" + name + "' has no settings (got '" + options.settings.front() + "')");
   if (name == "pcl-fpfh") return make_pcl_fpfh_engine();
   if (name == "dpa") {
     DpaEngineOptions o;

@@ -7,7 +7,8 @@
 
 namespace i2p::engines {
 
-PriorAgreement prior_agreement(const data::RegistrationInput& input, const geometry::Pose& T_cam_cloud, int max_points) {
+PriorAgreement prior_agreement(const data::RegistrationInput& input, const geometry::Pose& T_cam_cloud, int max_points,
+                               double prior_scale) {
   PriorAgreement out;
   const auto& prior = input.prior;
   if (prior.empty() || prior.width() != input.camera.width || prior.height() != input.camera.height || input.cloud.size() == 0)
@@ -29,7 +30,7 @@ PriorAgreement prior_agreement(const data::RegistrationInput& input, const geome
     const double d = prior.depth_m.values[static_cast<size_t>(row) * static_cast<size_t>(prior.width()) + static_cast<size_t>(col)];
     if (!(d > 0)) continue;
     ++out.tested;
-    if (std::abs(p.z() - d) < std::max(0.5, 0.1 * d)) ++agree;
+    if (std::abs(prior_scale * p.z() - d) < std::max(0.5, 0.1 * d)) ++agree;
   }
   out.share = out.tested ? static_cast<double>(agree) / out.tested : 0.0;
   return out;

@@ -92,6 +92,7 @@ Result<EvalReport> evaluate(const engines::Engine& engine, const SampleSource& s
           return;
         }
         ground_truth.put(s->input.id, s->T_cam_cloud_gt);
+        if (options.init_from_ground_truth) s->input.T_cam_cloud_init = s->T_cam_cloud_gt;
         samples.push_back(std::move(*s));
       }
       std::vector<const data::RegistrationInput*> inputs;
@@ -113,6 +114,8 @@ Result<EvalReport> evaluate(const engines::Engine& engine, const SampleSource& s
         r.result = std::move(results[k]);
         const geometry::Pose pred = r.result.status.ok() ? r.result.T_cam_cloud : geometry::Pose{};
         r.error = geometry::pose_error(pred, samples[k].T_cam_cloud_gt, options.thresholds);
+        // A camera centre in the cloud frame is T^-1 (0); mapped by the true pose into the true camera frame.
+        r.centre_error_cam_m = samples[k].T_cam_cloud_gt * (pred.inverse() * Eigen::Vector3d::Zero());
         if (!r.result.status.ok()) r.error.success = false;
         r.latency_ms = ms / static_cast<double>(samples.size());
         if (r.error.success) ++successes;
@@ -203,7 +206,7 @@ Status write_json(const std::filesystem::path& path, const EvalReport& report) {
 Status write_csv(const std::filesystem::path& path, const EvalReport& report) {
   std::ofstream out(path);
   if (!out) return io_error("--csv: cannot write " + path.string());
-  out << "id,frame,rte_m,rre_deg,rre_geodesic_deg,success,latency_ms,fitness,confident,iterations,stages_us,error\n";
+  out << "id,frame,rte_m,rre_deg,rre_geodesic_deg,success,latency_ms,fitness,confident,iterations,stages_us,error,centre_dx_cam_m,centre_dy_cam_m,centre_dz_cam_m\n";
   out << std::setprecision(9);
   for (const auto& r : report.records) {
     std::string err = r.result.status.ok() ? "" : r.result.status.error().message;
@@ -213,7 +216,8 @@ Status write_csv(const std::filesystem::path& path, const EvalReport& report) {
       stages += (stages.empty() ? "" : ";") + st.stage + "=" + std::to_string(static_cast<long>(st.us));
     out << r.id << "," << r.frame_id << "," << r.error.rte_m << "," << r.error.rre_deg << "," << r.error.rre_geodesic_deg << ","
         << (r.error.success ? 1 : 0) << "," << r.latency_ms << "," << r.result.fitness << "," << (r.result.confident ? 1 : 0)
-        << "," << r.result.iterations << "," << stages << "," << err << "\n";
+        << "," << r.result.iterations << "," << stages << "," << err << "," << r.centre_error_cam_m.x() << ","
+        << r.centre_error_cam_m.y() << "," << r.centre_error_cam_m.z() << "\n";
   }
   return {};
 }

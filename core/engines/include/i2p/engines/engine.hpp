@@ -58,6 +58,9 @@ struct EngineOptions {
   std::string checkpoint;          // engines with weights (dpa)
   bool ransac_pnp = false;         // dpa: final pose by OpenCV solvePnPRansac on the network's correspondences
   GroundTruthLookup ground_truth;  // oracle
+  // Engine settings as "key=value" overrides of its defaults (geometric: the fields of GeometricSettings).
+  // An unknown key, a bad value or settings for an engine that has none are INVALID_ARGUMENT.
+  std::vector<std::string> settings;
 };
 
 // Engines known to this build: "geometric", "pcl-fpfh", "dpa" (needs a checkpoint), "identity", "oracle".

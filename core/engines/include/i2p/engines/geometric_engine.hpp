@@ -1,13 +1,16 @@
 // The weights-free, depth-guided engine ("geometric"): the depth prior lifts the image to a surface in the
 // camera frame (the paper's RMDE surface points, Sec. III-B: p = D(u,v) [r_x, r_y, 1]), which is aligned to the
-// LiDAR cloud by a global bird's-eye-view search over heading and ground-plane translation, then a robust
-// Gauss-Newton refinement that absorbs the prior's global scale error, then a projective edge term.
+// LiDAR cloud by a global bird's-eye-view search over heading and ground-plane translation, a slide search along
+// the optical axis scored by projected edges, then a robust Gauss-Newton refinement that absorbs the prior's
+// global scale and smooth scale-field error, chosen among starts by the prior's agreement, then a projective
+// edge term.
 //
 // Precondition (gravity alignment): the cloud's y axis is the camera's y axis (down), up to a small tilt, as in
 // the KITTI protocol and for any cloud levelled by an IMU; the heading and the ground-plane offset are free.
 #pragma once
 
 #include <memory>
+#include <string>
 
 #include "i2p/engines/engine.hpp"
 
@@ -23,12 +26,24 @@ struct GeometricSettings {
   // bird's-eye view with bev_cell_m cells on a bev_size^2 grid, correlated by FFT for every heading bin.
   double bev_cell_m = 1.0;
   int bev_size = 128;
-  double yaw_step_deg = 3.0;
+  double yaw_step_deg = 4.0;
   double search_radius_m = 15.0;  // |translation| on the ground plane; the KITTI protocol's +-10 m needs 14.1
   double band_low_m = 0.3, band_high_m = 3.0;
   double bev_blur_cells = 1.0;
   double bev_highpass_cells = 2.5;  // the map minus its blur at this scale (0: off)
-  int candidates = 8;             // hypotheses refined after the global search
+  int candidates = 6;             // hypotheses refined after the global search
+  // Pick the candidate to refine by prior agreement instead of ICP fitness (measured worse: after 4 iterations
+  // the candidates are too rough for it; the agreement decides among the fully refined ones instead).
+  bool select_by_agreement = false;
+  // Slide search after the candidates: shifts of the chosen pose along the camera's optical axis within
+  // +-slide_search_m (slide_step_m apart), scored by the edge chamfer (0: off). Streets let the ICP settle
+  // metres along the axis; projected occluding edges (poles, trees, car ends) do not slide with it.
+  double slide_search_m = 6.0, slide_step_m = 0.5;
+  // Starts refined in full: the chosen candidate, its slide when it moved, and the next distinct candidates by
+  // fitness up to final_candidates (a street seen the other way round fits nearly as well); the one the prior
+  // agrees with most (with its estimated scale) wins and gets the edge refinement.
+  int final_candidates = 2;
+  int screen_points = 1000;  // surface points of the ICP that screens those candidates
   bool global_search = true;      // false: refine only the input's initial guess (T_cam_cloud_init)
   // Refinement: Gauss-Newton on point-to-plane residuals from surface points to their nearest LiDAR points,
   // confidence-weighted, with the prior's error model (sigma = prior_sigma_rel * depth along the pixel's ray, plus
@@ -39,9 +54,12 @@ struct GeometricSettings {
   double icp_gate_start_m = 2.0, icp_gate_end_m = 0.4;
   double prior_sigma_rel = 0.06, prior_sigma0_m = 0.05, huber_sigma = 1.5, gate_sigma = 4.0;
   bool estimate_scale = true;
-  // A smooth scale field over the image (quadratic in the ray) instead of one number. Off: measured worse
-  // (RTE 1.01 m against 0.76 m from the true pose, 20 synthetic samples), the field trades off against the pose.
-  bool smooth_scale = false;
+  // A smooth field of the prior's log-scale error over the image: scale_grid_cols x scale_grid_rows nodes,
+  // bilinear between them, each with a zero-mean Gaussian prior of scale_field_log_std and the same std on the
+  // difference of neighbours (UniDepth-like errors are smooth in the image, not one number).
+  bool smooth_scale = true;
+  int scale_grid_cols = 7, scale_grid_rows = 5;
+  double scale_field_log_std = 0.03;
   // Projective edge refinement: after the ICP, edge_iterations joint steps that add the distance (px) from the
   // cloud's projected occluding edges to the prior's depth edges (|grad log D| >= edge_log_gradient per px).
   int edge_iterations = 6;
@@ -52,13 +70,20 @@ struct GeometricSettings {
   // Diagnostics: fitness = share of surface points within inlier_m of the cloud after refinement. A result is
   // confident when the independent prior agreement (verification.hpp: non-ground cloud points projected with
   // the pose, depth within max(0.5 m, 10 %) of the prior) reaches min_agreement over at least
-  // min_agreement_points points. 0.5 was chosen on a held-out set (synthetic --seed 11 x 150: 93 % of the
-  // failures and 5 % of the successes flagged); the ICP's own fitness is scene-dependent (0.45-0.65 on
-  // synthetic scenes, 0.75-0.9 on KITTI) and cannot separate them with one threshold.
+  // min_agreement_points points; the cloud's depths are scaled by the estimated global scale first. 0.65 was
+  // chosen on held-out sets (synthetic --seed 11 and 13, 100 each: 75 % of the failures and 2.7 % of the
+  // successes flagged); the ICP's own fitness is scene-dependent (0.45-0.65 on synthetic scenes, 0.75-0.9 on
+  // KITTI) and cannot separate them with one threshold.
   double inlier_m = 0.4;
-  double min_agreement = 0.5;
+  double min_agreement = 0.65;
   int min_agreement_points = 100;
 };
+
+// Sets one field by its name in this struct ("edge_weight", "candidates", ...) from text; INVALID_ARGUMENT naming
+// the key when it is unknown or the value does not parse as the field's type.
+Status set_geometric_setting(GeometricSettings& settings, const std::string& key, const std::string& value);
+// Every field as "key = value" lines (the effective configuration, for logs and --help).
+std::string geometric_settings_text(const GeometricSettings& settings);
 
 std::unique_ptr<Engine> make_geometric_engine(const GeometricSettings& settings = {});
 

@@ -17,6 +17,10 @@ struct PriorAgreement {
   double share = 0;  // in [0, 1]
   int tested = 0;    // points in the image with prior depth
 };
-PriorAgreement prior_agreement(const data::RegistrationInput& input, const geometry::Pose& T_cam_cloud, int max_points = 4000);
+// prior_scale: the prior's estimated global scale error k (prior depth = k * true depth), when the caller has
+// one: the cloud's depths are multiplied by it before the comparison (a 5 % scale error would otherwise fail
+// every point beyond 10 m).
+PriorAgreement prior_agreement(const data::RegistrationInput& input, const geometry::Pose& T_cam_cloud, int max_points = 4000,
+                               double prior_scale = 1.0);
 
 }  // namespace i2p::engines

@@ -79,11 +79,17 @@ struct EvalOptions {
   int batch = 1;    // inputs per register_batch call
   bool progress = false;
   geometry::SuccessThresholds thresholds;
+  // Diagnostic only: hand each engine the ground truth as its initial guess (T_cam_cloud_init), which measures
+  // what an engine's refinement does from the true pose (its bias), not the protocol's accuracy.
+  bool init_from_ground_truth = false;
 };
 
 struct SampleRecord {
   std::string id, frame_id;
   geometry::PoseError error;
+  // Predicted minus true camera centre, in the true camera's frame (x right, y down, z forward), m: tells a
+  // slide along the optical axis (z) from a lateral one.
+  Eigen::Vector3d centre_error_cam_m = Eigen::Vector3d::Zero();
   engines::RegistrationResult result;
   double latency_ms = 0;  // engine time per input (batch time / batch size)
 };
