@@ -24,8 +24,8 @@ double us_since(Clock::time_point t0) { return std::chrono::duration<double, std
 // (1) and, with smooth_scale, a field of log-scale offsets on a scale_grid_cols x scale_grid_rows grid of nodes
 // over the image, interpolated bilinearly: log k(u, v) = s_0 + sum_j b_j(u, v) s_j. The global term is the
 // prior's per-image scale error; the field absorbs its smooth low-frequency error, which otherwise bends the
-// lifted surface and biases the pose (measured: RTE 0.49 m from the true pose without it, 0.19 m without that
-// error in the simulated prior).
+// lifted surface and biases the pose (measured from the true pose, synthetic --seed 11 x 100: RTE 0.49 m without
+// the field, 0.27 m with it; 0.19 m when the simulated prior has no low-frequency error at all).
 constexpr int kPoseParams = 6;
 constexpr int kGlobalScale = 6;  // index of s_0
 
@@ -567,7 +567,7 @@ class GeometricEngine final : public SequentialEngine {
     double refine_us = 0, edge_us = 0;
     t0 = Clock::now();
     for (const auto& T : finals) {
-      IcpResult fit = refine(surf, screen, index, normals, T, refined[best].log_scale, s_.icp_iterations, s_);
+      IcpResult fit = refine(surf, screen, index, normals, T, refined[best].log_scale, s_.screen_iterations, s_);
       const double k = fit.log_scale.size() > 0 ? std::exp(fit.log_scale[0]) : 1.0;
       const PriorAgreement a = prior_agreement(in, fit.T_cam_cloud, 2000, k);
       if (!have || a.share > agree.share) {
@@ -598,7 +598,9 @@ class GeometricEngine final : public SequentialEngine {
   std::vector<Hypothesis> global_search(const BevGrid& grid, const std::vector<Eigen::Vector2f>& cloud_xz,
                                         const std::vector<float>& cloud_w, const std::vector<Eigen::Vector2f>& surf_xz,
                                         const std::vector<float>& surf_w) const {
-    const cv::Mat map = grid.raster(cloud_xz, cloud_w, s_.bev_blur_cells, s_.bev_highpass_cells);
+    // Correlating blur(map) with blur(template) equals correlating the map blurred by sqrt(2) sigma with the
+    // raw template (Gaussians compose), so only the map is blurred, once.
+    const cv::Mat map = grid.raster(cloud_xz, cloud_w, std::sqrt(2.0) * s_.bev_blur_cells, s_.bev_highpass_cells);
     cv::Mat map_f;
     cv::dft(map, map_f, 0);
     const int n = grid.size();
@@ -613,7 +615,7 @@ class GeometricEngine final : public SequentialEngine {
       // R^T X for R = R_y(yaw): x' = c x - s z, z' = s x + c z.
       for (size_t i = 0; i < surf_xz.size(); ++i)
         rotated[i] = {c * surf_xz[i].x() - sn * surf_xz[i].y(), sn * surf_xz[i].x() + c * surf_xz[i].y()};
-      const cv::Mat tmpl = grid.raster(rotated, surf_w, s_.bev_blur_cells, 0.0);
+      const cv::Mat tmpl = grid.raster(rotated, surf_w, 0.0, 0.0);
       cv::dft(tmpl, tmpl_f, 0);
       cv::mulSpectrums(map_f, tmpl_f, prod, 0, true);
       cv::idft(prod, corr, cv::DFT_REAL_OUTPUT | cv::DFT_SCALE);

@@ -43,7 +43,7 @@ struct GeometricSettings {
   // fitness up to final_candidates (a street seen the other way round fits nearly as well); the one the prior
   // agrees with most (with its estimated scale) wins and gets the edge refinement.
   int final_candidates = 2;
-  int screen_points = 1000;  // surface points of the ICP that screens those candidates
+  int screen_points = 1000, screen_iterations = 10;  // the ICP that screens those starts
   bool global_search = true;      // false: refine only the input's initial guess (T_cam_cloud_init)
   // Refinement: Gauss-Newton on point-to-plane residuals from surface points to their nearest LiDAR points,
   // confidence-weighted, with the prior's error model (sigma = prior_sigma_rel * depth along the pixel's ray, plus
