@@ -25,7 +25,7 @@ double us_since(Clock::time_point t0) { return std::chrono::duration<double, std
 // over the image, interpolated bilinearly: log k(u, v) = s_0 + sum_j b_j(u, v) s_j. The global term is the
 // prior's per-image scale error; the field absorbs its smooth low-frequency error, which otherwise bends the
 // lifted surface and biases the pose (measured from the true pose, synthetic --seed 11 x 100: RTE 0.49 m without
-// the field, 0.27 m with it; 0.19 m when the simulated prior has no low-frequency error at all).
+// the field, 0.26 m with it; 0.19 m when the simulated prior has no low-frequency error at all).
 constexpr int kPoseParams = 6;
 constexpr int kGlobalScale = 6;  // index of s_0
 
