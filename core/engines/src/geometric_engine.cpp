@@ -568,8 +568,7 @@ class GeometricEngine final : public SequentialEngine {
     t0 = Clock::now();
     for (const auto& T : finals) {
       IcpResult fit = refine(surf, screen, index, normals, T, refined[best].log_scale, s_.screen_iterations, s_);
-      const double k = fit.log_scale.size() > 0 ? std::exp(fit.log_scale[0]) : 1.0;
-      const PriorAgreement a = prior_agreement(in, fit.T_cam_cloud, 2000, k);
+      const PriorAgreement a = agreement(in, fit, 2000);
       if (!have || a.share > agree.share) {
         final_fit = fit;
         agree = a;
@@ -581,10 +580,7 @@ class GeometricEngine final : public SequentialEngine {
     final_fit = refine(surf, fine, index, normals, final_fit.T_cam_cloud, final_fit.log_scale, std::max(1, s_.edge_iterations), s_,
                        s_.edge_iterations > 0 ? edges.get() : nullptr);
     edge_us = us_since(t0);
-    {
-      const double k = final_fit.log_scale.size() > 0 ? std::exp(final_fit.log_scale[0]) : 1.0;
-      agree = prior_agreement(in, final_fit.T_cam_cloud, 4000, k);
-    }
+    agree = agreement(in, final_fit, 4000);
     res.stages.push_back({"refine", refine_us});
     if (s_.edge_iterations > 0) res.stages.push_back({"edge_refine", edge_us});
 
@@ -593,6 +589,22 @@ class GeometricEngine final : public SequentialEngine {
     res.iterations = final_fit.iterations;
     res.confident = agree.share >= s_.min_agreement && agree.tested >= s_.min_agreement_points;
     return res;
+  }
+
+  // The prior's agreement with a refined pose, its depths corrected by the estimated global scale and, with
+  // agreement_uses_field, by the smooth scale field too.
+  PriorAgreement agreement(const data::RegistrationInput& in, const IcpResult& fit, int max_points) const {
+    if (fit.log_scale.size() == 0) return prior_agreement(in, fit.T_cam_cloud, max_points, 1.0);
+    if (!s_.agreement_uses_field || fit.log_scale.size() == 1)
+      return prior_agreement(in, fit.T_cam_cloud, max_points, std::exp(fit.log_scale[0]));
+    const ScaleGrid grid(s_.scale_grid_cols, s_.scale_grid_rows, in.camera.width, in.camera.height);
+    if (fit.log_scale.size() != 1 + grid.nodes()) return prior_agreement(in, fit.T_cam_cloud, max_points, std::exp(fit.log_scale[0]));
+    return prior_agreement(in, fit.T_cam_cloud, max_points, [&](int col, int row) {
+      const FieldTaps t = grid.taps(col, row);
+      double v = fit.log_scale[0];
+      for (int q = 0; q < 4; ++q) v += t.weight[q] * fit.log_scale[1 + t.node[q]];
+      return std::exp(v);
+    });
   }
 
   std::vector<Hypothesis> global_search(const BevGrid& grid, const std::vector<Eigen::Vector2f>& cloud_xz,

@@ -9,6 +9,11 @@ namespace i2p::engines {
 
 PriorAgreement prior_agreement(const data::RegistrationInput& input, const geometry::Pose& T_cam_cloud, int max_points,
                                double prior_scale) {
+  return prior_agreement(input, T_cam_cloud, max_points, [prior_scale](int, int) { return prior_scale; });
+}
+
+PriorAgreement prior_agreement(const data::RegistrationInput& input, const geometry::Pose& T_cam_cloud, int max_points,
+                               const std::function<double(int col, int row)>& prior_scale_at) {
   PriorAgreement out;
   const auto& prior = input.prior;
   if (prior.empty() || prior.width() != input.camera.width || prior.height() != input.camera.height || input.cloud.size() == 0)
@@ -30,7 +35,7 @@ PriorAgreement prior_agreement(const data::RegistrationInput& input, const geome
     const double d = prior.depth_m.values[static_cast<size_t>(row) * static_cast<size_t>(prior.width()) + static_cast<size_t>(col)];
     if (!(d > 0)) continue;
     ++out.tested;
-    if (std::abs(prior_scale * p.z() - d) < std::max(0.5, 0.1 * d)) ++agree;
+    if (std::abs(prior_scale_at(col, row) * p.z() - d) < std::max(0.5, 0.1 * d)) ++agree;
   }
   out.share = out.tested ? static_cast<double>(agree) / out.tested : 0.0;
   return out;

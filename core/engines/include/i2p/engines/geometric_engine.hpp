@@ -76,6 +76,9 @@ struct GeometricSettings {
   // KITTI) and cannot separate them with one threshold.
   double inlier_m = 0.4;
   double min_agreement = 0.65;
+  // Correct the prior by the estimated scale field too, not only its mean (measured on synthetic --seed 11 x 100 at
+  // 0.65: successes flagged 3.1 -> 1.0 % on the default prior, 54.9 -> 33.8 % on the poor one).
+  bool agreement_uses_field = true;
   int min_agreement_points = 100;
 };
 

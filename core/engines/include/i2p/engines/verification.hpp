@@ -1,6 +1,8 @@
 // Checks of a registration result that do not rely on the engine's own objective.
 #pragma once
 
+#include <functional>
+
 #include "i2p/data/protocol.hpp"
 #include "i2p/geometry/pose.hpp"
 
@@ -22,5 +24,8 @@ struct PriorAgreement {
 // every point beyond 10 m).
 PriorAgreement prior_agreement(const data::RegistrationInput& input, const geometry::Pose& T_cam_cloud, int max_points = 4000,
                                double prior_scale = 1.0);
+// The same with a per-pixel scale k(col, row) (e.g. a smooth scale field an engine estimated).
+PriorAgreement prior_agreement(const data::RegistrationInput& input, const geometry::Pose& T_cam_cloud, int max_points,
+                               const std::function<double(int col, int row)>& prior_scale_at);
 
 }  // namespace i2p::engines
