@@ -507,13 +507,9 @@ class GeometricEngine final : public SequentialEngine {
     for (const auto& h : hyps) starts.push_back(hypothesis_pose(h, ty0));
     std::vector<IcpResult> refined;
     for (const auto& T : starts) refined.push_back(refine(surf, coarse, index, normals, T, Eigen::VectorXd(), s_.candidate_iterations, s_));
-    // The candidate whose pose the prior agrees with best (verification.hpp), or the best ICP fitness.
-    std::vector<double> score(refined.size());
-    for (size_t i = 0; i < refined.size(); ++i)
-      score[i] = s_.select_by_agreement ? prior_agreement(in, refined[i].T_cam_cloud, 2000).share : refined[i].fitness;
     size_t best = 0;
     for (size_t i = 1; i < refined.size(); ++i)
-      if (score[i] > score[best]) best = i;
+      if (refined[i].fitness > refined[best].fitness) best = i;
     // Slide search: corridors (streets) let the ICP settle several metres along the camera's axis, where the
     // walls still fit. The projected occluding edges of the cloud (poles, trees, car ends) do not: the shift
     // along the optical axis with the lowest edge chamfer is kept.
@@ -536,15 +532,15 @@ class GeometricEngine final : public SequentialEngine {
     }
     const auto fine = even_subset(surf.points.cols(), s_.icp_points);
     res.stages.push_back({"candidates", us_since(t0)});
-    // Full refinement of the chosen candidate and, when the slide search moved it, of the slid pose too; the
-    // one the prior agrees with better (with its estimated scale, verification.hpp) is the result.
+    // Starts screened in full: the chosen candidate, its slide when the slide search moved it, and the next
+    // distinct candidates by fitness (GeometricSettings::final_candidates).
     std::vector<geometry::Pose> finals{refined[best].T_cam_cloud};
     if (geometry::pose_error(T_start, refined[best].T_cam_cloud).rte_m > 0.75) finals.push_back(T_start);
     // The runners-up by fitness that are different poses (a street seen the other way round fits nearly as well).
     {
       std::vector<size_t> order(refined.size());
       for (size_t i = 0; i < order.size(); ++i) order[i] = i;
-      std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return score[a] > score[b]; });
+      std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return refined[a].fitness > refined[b].fitness; });
       int extra = 0;
       for (size_t i : order) {
         if (extra + 1 >= s_.final_candidates) break;
@@ -558,31 +554,27 @@ class GeometricEngine final : public SequentialEngine {
         ++extra;
       }
     }
-    // Each start: the ICP on half the points, then the prior's agreement; the winner gets the edge refinement
-    // on all of them.
+    // Each start: screen_iterations ICP steps on screen_points points, then the prior's agreement (with the
+    // estimated scale); the winner gets the edge refinement on icp_points points (one plain ICP step when
+    // edge_iterations is 0).
     const auto screen = even_subset(surf.points.cols(), std::max(100, s_.screen_points));
     IcpResult final_fit;
     PriorAgreement agree;
-    bool have = false;
-    double refine_us = 0, edge_us = 0;
     t0 = Clock::now();
-    for (const auto& T : finals) {
-      IcpResult fit = refine(surf, screen, index, normals, T, refined[best].log_scale, s_.screen_iterations, s_);
+    for (size_t i = 0; i < finals.size(); ++i) {
+      IcpResult fit = refine(surf, screen, index, normals, finals[i], refined[best].log_scale, s_.screen_iterations, s_);
       const PriorAgreement a = agreement(in, fit, 2000);
-      if (!have || a.share > agree.share) {
-        final_fit = fit;
+      if (i == 0 || a.share > agree.share) {
+        final_fit = std::move(fit);
         agree = a;
-        have = true;
       }
     }
-    refine_us = us_since(t0);
+    res.stages.push_back({"refine", us_since(t0)});
     t0 = Clock::now();
     final_fit = refine(surf, fine, index, normals, final_fit.T_cam_cloud, final_fit.log_scale, std::max(1, s_.edge_iterations), s_,
                        s_.edge_iterations > 0 ? edges.get() : nullptr);
-    edge_us = us_since(t0);
+    if (s_.edge_iterations > 0) res.stages.push_back({"edge_refine", us_since(t0)});
     agree = agreement(in, final_fit, 4000);
-    res.stages.push_back({"refine", refine_us});
-    if (s_.edge_iterations > 0) res.stages.push_back({"edge_refine", edge_us});
 
     res.T_cam_cloud = final_fit.T_cam_cloud;
     res.fitness = final_fit.fitness;

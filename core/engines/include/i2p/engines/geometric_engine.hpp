@@ -32,9 +32,6 @@ struct GeometricSettings {
   double bev_blur_cells = 1.0;
   double bev_highpass_cells = 2.5;  // the map minus its blur at this scale (0: off)
   int candidates = 6;             // hypotheses refined after the global search
-  // Pick the candidate to refine by prior agreement instead of ICP fitness (measured worse: after 4 iterations
-  // the candidates are too rough for it; the agreement decides among the fully refined ones instead).
-  bool select_by_agreement = false;
   // Slide search after the candidates: shifts of the chosen pose along the camera's optical axis within
   // +-slide_search_m (slide_step_m apart), scored by the edge chamfer (0: off). Streets let the ICP settle
   // metres along the axis; projected occluding edges (poles, trees, car ends) do not slide with it.
@@ -50,7 +47,7 @@ struct GeometricSettings {
   // prior_sigma0_m), Huber at huber_sigma, residuals beyond gate_sigma dropped, and a metric correspondence gate
   // shrinking from icp_gate_start_m to icp_gate_end_m (both scaled by depth / 10 m beyond 10 m).
   int candidate_iterations = 4, candidate_points = 500;
-  int icp_iterations = 15, icp_points = 2000;
+  int icp_points = 2000;  // points of the final (edge) refinement
   double icp_gate_start_m = 2.0, icp_gate_end_m = 0.4;
   double prior_sigma_rel = 0.06, prior_sigma0_m = 0.05, huber_sigma = 1.5, gate_sigma = 4.0;
   bool estimate_scale = true;
