@@ -123,7 +123,10 @@ TEST(Harness, InitFromGroundTruthAndCentreError) {
   opts.init_from_ground_truth = false;
   rep = eval::evaluate(**engine, source, gt, opts);
   ASSERT_TRUE(rep.ok());
-  for (const auto& r : rep->records) EXPECT_NEAR(r.centre_error_cam_m.norm(), r.error.rte_m, 1e-6 + 1e-9 * r.error.rte_m);
+  for (const auto& r : rep->records) {
+    EXPECT_NEAR(r.centre_error_cam_m.norm(), r.error.rte_m, 1e-6 + 1e-9 * r.error.rte_m);
+    EXPECT_NEAR(r.rotation_error_cam_deg.norm(), r.error.rre_geodesic_deg, 1e-6);
+  }
 }
 
 // Engine settings from text: applied to the geometric engine, refused with the key named otherwise.

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
+#include <vector>
 
 #include "i2p/engines/surface_lifting.hpp"
 
@@ -19,23 +21,43 @@ PriorAgreement prior_agreement(const data::RegistrationInput& input, const geome
   if (prior.empty() || prior.width() != input.camera.width || prior.height() != input.camera.height || input.cloud.size() == 0)
     return out;
   const Eigen::Index n = input.cloud.size();
-  const Eigen::Index stride = std::max<Eigen::Index>(1, n / std::max(1, max_points));
   const Eigen::Matrix3d R = T_cam_cloud.rotation();
   const Eigen::Vector3d t = T_cam_cloud.translation_m();
   // Ground points agree with the prior's ground under any yaw and ground-plane shift: only structure counts.
   const double ground_y = ground_height_y(input.cloud.xyz_m);
-  int agree = 0;
-  for (Eigen::Index i = 0; i < n; i += stride) {
+  // Only the visible surface is compared: the cloud's nearest point per kCell x kCell pixel cell (a z-buffer),
+  // and the points within max(0.3 m, 3 %) behind it. A LiDAR sees through foliage and fences and round
+  // corners that the camera does not; those points are not evidence against a pose.
+  constexpr int kCell = 4;
+  const int cw = (prior.width() + kCell - 1) / kCell, ch = (prior.height() + kCell - 1) / kCell;
+  std::vector<float> zmin(static_cast<size_t>(cw) * ch, std::numeric_limits<float>::infinity());
+  struct Hit {
+    int col, row;
+    float z;
+  };
+  std::vector<Hit> hits;
+  hits.reserve(static_cast<size_t>(n / 4));
+  for (Eigen::Index i = 0; i < n; ++i) {
     if (input.cloud.xyz_m(1, i) > ground_y - 0.3) continue;
     const Eigen::Vector3d p = R * input.cloud.xyz_m.col(i).cast<double>() + t;
     auto uv = input.camera.project(p, 0.5);
     if (!uv) continue;
     const int col = static_cast<int>(std::lround((*uv).x())), row = static_cast<int>(std::lround((*uv).y()));
     if (col < 0 || row < 0 || col >= prior.width() || row >= prior.height()) continue;
-    const double d = prior.depth_m.values[static_cast<size_t>(row) * static_cast<size_t>(prior.width()) + static_cast<size_t>(col)];
+    const size_t cell = static_cast<size_t>(row / kCell) * cw + static_cast<size_t>(col / kCell);
+    zmin[cell] = std::min(zmin[cell], static_cast<float>(p.z()));
+    hits.push_back({col, row, static_cast<float>(p.z())});
+  }
+  const size_t stride = std::max<size_t>(1, hits.size() / static_cast<size_t>(std::max(1, max_points)));
+  int agree = 0;
+  for (size_t k = 0; k < hits.size(); k += stride) {
+    const Hit& h = hits[k];
+    const float front = zmin[static_cast<size_t>(h.row / kCell) * cw + static_cast<size_t>(h.col / kCell)];
+    if (h.z > front + std::max(0.3f, 0.03f * front)) continue;  // hidden behind the visible surface
+    const double d = prior.depth_m.values[static_cast<size_t>(h.row) * static_cast<size_t>(prior.width()) + static_cast<size_t>(h.col)];
     if (!(d > 0)) continue;
     ++out.tested;
-    if (std::abs(prior_scale_at(col, row) * p.z() - d) < std::max(0.5, 0.1 * d)) ++agree;
+    if (std::abs(prior_scale_at(h.col, h.row) * h.z - d) < std::max(0.5, 0.1 * d)) ++agree;
   }
   out.share = out.tested ? static_cast<double>(agree) / out.tested : 0.0;
   return out;

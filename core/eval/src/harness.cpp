@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <iomanip>
@@ -116,6 +117,8 @@ Result<EvalReport> evaluate(const engines::Engine& engine, const SampleSource& s
         r.error = geometry::pose_error(pred, samples[k].T_cam_cloud_gt, options.thresholds);
         // A camera centre in the cloud frame is T^-1 (0); mapped by the true pose into the true camera frame.
         r.centre_error_cam_m = samples[k].T_cam_cloud_gt * (pred.inverse() * Eigen::Vector3d::Zero());
+        const Eigen::AngleAxisd rot_err(pred.rotation() * samples[k].T_cam_cloud_gt.rotation().transpose());
+        r.rotation_error_cam_deg = rot_err.axis() * rot_err.angle() * 180.0 / M_PI;
         if (!r.result.status.ok()) r.error.success = false;
         r.latency_ms = ms / static_cast<double>(samples.size());
         if (r.error.success) ++successes;
@@ -206,7 +209,7 @@ Status write_json(const std::filesystem::path& path, const EvalReport& report) {
 Status write_csv(const std::filesystem::path& path, const EvalReport& report) {
   std::ofstream out(path);
   if (!out) return io_error("--csv: cannot write " + path.string());
-  out << "id,frame,rte_m,rre_deg,rre_geodesic_deg,success,latency_ms,fitness,confident,iterations,stages_us,error,centre_dx_cam_m,centre_dy_cam_m,centre_dz_cam_m\n";
+  out << "id,frame,rte_m,rre_deg,rre_geodesic_deg,success,latency_ms,fitness,confident,iterations,stages_us,error,centre_dx_cam_m,centre_dy_cam_m,centre_dz_cam_m,rot_x_cam_deg,rot_y_cam_deg,rot_z_cam_deg\n";
   out << std::setprecision(9);
   for (const auto& r : report.records) {
     std::string err = r.result.status.ok() ? "" : r.result.status.error().message;
@@ -217,7 +220,8 @@ Status write_csv(const std::filesystem::path& path, const EvalReport& report) {
     out << r.id << "," << r.frame_id << "," << r.error.rte_m << "," << r.error.rre_deg << "," << r.error.rre_geodesic_deg << ","
         << (r.error.success ? 1 : 0) << "," << r.latency_ms << "," << r.result.fitness << "," << (r.result.confident ? 1 : 0)
         << "," << r.result.iterations << "," << stages << "," << err << "," << r.centre_error_cam_m.x() << ","
-        << r.centre_error_cam_m.y() << "," << r.centre_error_cam_m.z() << "\n";
+        << r.centre_error_cam_m.y() << "," << r.centre_error_cam_m.z() << "," << r.rotation_error_cam_deg.x() << ","
+        << r.rotation_error_cam_deg.y() << "," << r.rotation_error_cam_deg.z() << "\n";
   }
   return {};
 }

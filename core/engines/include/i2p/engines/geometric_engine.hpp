@@ -65,14 +65,15 @@ struct GeometricSettings {
   double edge_sigma_px = 1.5, edge_huber_px = 3.0, edge_weight = 1.0;
   double min_scale = 0.8, max_scale = 1.25;
   // Diagnostics: fitness = share of surface points within inlier_m of the cloud after refinement. A result is
-  // confident when the independent prior agreement (verification.hpp: non-ground cloud points projected with
-  // the pose, depth within max(0.5 m, 10 %) of the prior) reaches min_agreement over at least
-  // min_agreement_points points; the cloud's depths are scaled by the estimated global scale first. 0.65 was
-  // chosen on held-out sets (synthetic --seed 11 and 13, 100 each: 75 % of the failures and 2.7 % of the
-  // successes flagged); the ICP's own fitness is scene-dependent (0.45-0.65 on synthetic scenes, 0.75-0.9 on
-  // KITTI) and cannot separate them with one threshold.
+  // confident when the independent prior agreement (verification.hpp: the cloud's visible non-ground points
+  // projected with the pose, depth within max(0.5 m, 10 %) of the prior) reaches min_agreement over at least
+  // min_agreement_points points; the cloud's depths are scaled by the estimated scale first. 0.70 was chosen on
+  // held-out sets (synthetic --seed 11 --count 200 and KITTI --perturbations 50 --seed 3: 50 % / 89.5 % of the
+  // failures and 1.0 % / 3.9 % of the successes flagged; 38 % of the successes on the poor prior); the ICP's own
+  // fitness is scene-dependent (0.45-0.65 on synthetic scenes, 0.75-0.9 on KITTI) and cannot separate them
+  // with one threshold.
   double inlier_m = 0.4;
-  double min_agreement = 0.65;
+  double min_agreement = 0.70;
   // Correct the prior by the estimated scale field too, not only its mean (measured on synthetic --seed 11 x 100 at
   // 0.65: successes flagged 3.1 -> 1.0 % on the default prior, 54.9 -> 33.8 % on the poor one).
   bool agreement_uses_field = true;

@@ -12,9 +12,11 @@ namespace i2p::engines {
 // keypoints whatever the pose): cloud points projected under T_cam_cloud into the image, and the share of
 // them, where the prior has depth, whose camera depth agrees with the prior's within max(0.5 m, 10 %). Ground
 // points (within 0.3 m of the cloud's ground height; the frame is gravity-aligned, y down) are left out: the
-// ground agrees under any yaw and ground-plane shift.
-// Occluded points count against it, so a correct pose scores about 0.6-0.9 on the protocol's data and a wrong
-// one near 0. At most max_points points are tested (every k-th).
+// ground agrees under any yaw and ground-plane shift. Only the visible surface counts: per 4 x 4 pixel cell,
+// the nearest projected point and those within max(0.3 m, 3 %) behind it (a LiDAR sees through foliage and
+// fences, and round corners, where the camera does not).
+// A correct pose scores about 0.65-0.9 on the protocol's data and a wrong one well below. At most max_points
+// of the visible points are tested (every k-th).
 struct PriorAgreement {
   double share = 0;  // in [0, 1]
   int tested = 0;    // points in the image with prior depth

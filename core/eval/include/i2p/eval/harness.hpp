@@ -90,6 +90,9 @@ struct SampleRecord {
   // Predicted minus true camera centre, in the true camera's frame (x right, y down, z forward), m: tells a
   // slide along the optical axis (z) from a lateral one.
   Eigen::Vector3d centre_error_cam_m = Eigen::Vector3d::Zero();
+  // Rotation error R_pred R_gt^T as an axis-angle vector in the true camera's frame, deg: its y component is the
+  // heading error, x the pitch, z the roll; its norm is the geodesic RRE.
+  Eigen::Vector3d rotation_error_cam_deg = Eigen::Vector3d::Zero();
   engines::RegistrationResult result;
   double latency_ms = 0;  // engine time per input (batch time / batch size)
 };
