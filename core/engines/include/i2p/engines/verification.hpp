@@ -15,8 +15,8 @@ namespace i2p::engines {
 // ground agrees under any yaw and ground-plane shift. Only the visible surface counts: per 4 x 4 pixel cell,
 // the nearest projected point and those within max(0.3 m, 3 %) behind it (a LiDAR sees through foliage and
 // fences, and round corners, where the camera does not).
-// A correct pose scores about 0.65-0.9 on the protocol's data and a wrong one well below. At most max_points
-// of the visible points are tested (every k-th).
+// A correct pose scores about 0.65-0.9 on the protocol's data and a wrong one well below. Every projected point
+// takes part in the z-buffer; at most max_points of them (every k-th) are tested, the visible ones of those.
 struct PriorAgreement {
   double share = 0;  // in [0, 1]
   int tested = 0;    // points in the image with prior depth
