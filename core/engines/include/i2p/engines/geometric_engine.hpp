@@ -38,8 +38,10 @@ struct GeometricSettings {
   double slide_search_m = 6.0, slide_step_m = 0.5;
   // Starts refined in full: the chosen candidate, its slide when it moved, and the next distinct candidates by
   // fitness up to final_candidates (a street seen the other way round fits nearly as well); the one the prior
-  // agrees with most (with its estimated scale) wins and gets the edge refinement.
-  int final_candidates = 2;
+  // agrees with most (with its estimated scale) wins and gets the edge refinement. 3 rather than 2: held-out
+  // KITTI --seed 3 x 50 90.5 -> 91.5 %, synthetic --seed 11 x 200 poor prior 67.0 -> 68.5 % (default prior
+  // unchanged at 96 %), about +8 ms; 4 gave no more.
+  int final_candidates = 3;
   int screen_points = 1000, screen_iterations = 10;  // the ICP that screens those starts
   bool global_search = true;      // false: refine only the input's initial guess (T_cam_cloud_init)
   // Refinement: Gauss-Newton on point-to-plane residuals from surface points to their nearest LiDAR points,
@@ -68,10 +70,10 @@ struct GeometricSettings {
   // confident when the independent prior agreement (verification.hpp: the cloud's visible non-ground points
   // projected with the pose, depth within max(0.5 m, 10 %) of the prior) reaches min_agreement over at least
   // min_agreement_points points; the cloud's depths are scaled by the estimated scale first. 0.70 was chosen on
-  // held-out sets (synthetic --seed 11 --count 200 and KITTI --perturbations 50 --seed 3: 50 % / 89.5 % of the
-  // failures and 1.0 % / 3.9 % of the successes flagged; 38 % of the successes on the poor prior); the ICP's own
-  // fitness is scene-dependent (0.45-0.65 on synthetic scenes, 0.75-0.9 on KITTI) and cannot separate them
-  // with one threshold.
+  // held-out sets (synthetic --seed 11 --count 200 and KITTI --perturbations 50 --seed 3, with these defaults:
+  // 62.5 % / 88.2 % of the failures and 1.0 % / 3.8 % of the successes flagged; 38 % of the successes on the
+  // poor prior); the ICP's own fitness is scene-dependent (0.45-0.65 on synthetic scenes, 0.75-0.9 on KITTI)
+  // and cannot separate them with one threshold.
   double inlier_m = 0.4;
   double min_agreement = 0.70;
   // Correct the prior by the estimated scale field too, not only its mean (measured on synthetic --seed 11 x 100 at
