@@ -142,15 +142,18 @@ struct IcpResult {
   int iterations = 0;
 };
 
+// log k = s_0 + sum_j b_j s_j at a pixel with field taps t (log_scale = [s_0, s_1..s_M]).
+double field_log_scale(const Eigen::VectorXd& log_scale, const FieldTaps& t) {
+  double v = log_scale[0];
+  for (int q = 0; q < 4; ++q) v += t.weight[q] * log_scale[1 + t.node[q]];
+  return v;
+}
+
 // log k of surface point i.
 double log_scale_of(const Surface& surf, const Eigen::VectorXd& log_scale, Eigen::Index i) {
   if (log_scale.size() == 0) return 0.0;
-  double v = log_scale[0];
-  if (surf.field_nodes > 0 && log_scale.size() == 1 + surf.field_nodes) {
-    const FieldTaps& t = surf.taps[static_cast<size_t>(i)];
-    for (int q = 0; q < 4; ++q) v += t.weight[q] * log_scale[1 + t.node[q]];
-  }
-  return v;
+  if (surf.field_nodes > 0 && log_scale.size() == 1 + surf.field_nodes) return field_log_scale(log_scale, surf.taps[static_cast<size_t>(i)]);
+  return log_scale[0];
 }
 
 // Unit normals of LiDAR points from their 10 nearest neighbours (PCA), computed on first use.
@@ -336,6 +339,9 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, c
   if (log_scale0.size() == scale_terms) res.log_scale = log_scale0;
   const int P = kPoseParams + scale_terms;
   const double field_var = s.scale_field_log_std * s.scale_field_log_std;
+  // Neighbouring node pairs of the field (its layout only; the image size does not matter here).
+  const auto field_pairs = surf.field_nodes > 0 ? ScaleGrid(s.scale_grid_cols, s.scale_grid_rows, 2, 2).edges()
+                                                : std::vector<std::pair<int, int>>{};
   std::array<int, 5> idx{};
   std::array<double, 5> jsc{};
   for (int it = 0; it < iterations; ++it) {
@@ -401,8 +407,7 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, c
         H(i, i) += 1.0 / field_var;
         g[i] += res.log_scale[1 + j] / field_var;
       }
-      const ScaleGrid grid(s.scale_grid_cols, s.scale_grid_rows, 2, 2);
-      for (const auto& [a_, b_] : grid.edges()) {
+      for (const auto& [a_, b_] : field_pairs) {
         const int i = kGlobalScale + 1 + a_, k2 = kGlobalScale + 1 + b_;
         const double d = res.log_scale[1 + a_] - res.log_scale[1 + b_];
         H(i, i) += 1.0 / field_var;
@@ -591,12 +596,8 @@ class GeometricEngine final : public SequentialEngine {
       return prior_agreement(in, fit.T_cam_cloud, max_points, std::exp(fit.log_scale[0]));
     const ScaleGrid grid(s_.scale_grid_cols, s_.scale_grid_rows, in.camera.width, in.camera.height);
     if (fit.log_scale.size() != 1 + grid.nodes()) return prior_agreement(in, fit.T_cam_cloud, max_points, std::exp(fit.log_scale[0]));
-    return prior_agreement(in, fit.T_cam_cloud, max_points, [&](int col, int row) {
-      const FieldTaps t = grid.taps(col, row);
-      double v = fit.log_scale[0];
-      for (int q = 0; q < 4; ++q) v += t.weight[q] * fit.log_scale[1 + t.node[q]];
-      return std::exp(v);
-    });
+    return prior_agreement(in, fit.T_cam_cloud, max_points,
+                           [&](int col, int row) { return std::exp(field_log_scale(fit.log_scale, grid.taps(col, row))); });
   }
 
   std::vector<Hypothesis> global_search(const BevGrid& grid, const std::vector<Eigen::Vector2f>& cloud_xz,

@@ -1,8 +1,11 @@
 // Named access to GeometricSettings' fields, for overrides from the command line (i2p-eval --set,
-// i2p-server --engine-setting) and for printing the effective configuration.
-#include <charconv>
+// i2p-server --geometric-setting) and for printing the effective configuration.
 #include <sstream>
+#include <string>
+#include <type_traits>
+#include <utility>
 #include <variant>
+#include <vector>
 
 #include "i2p/engines/geometric_engine.hpp"
 

@@ -85,7 +85,7 @@ struct GeometricSettings {
 // Sets one field by its name in this struct ("edge_weight", "candidates", ...) from text; INVALID_ARGUMENT naming
 // the key when it is unknown or the value does not parse as the field's type.
 Status set_geometric_setting(GeometricSettings& settings, const std::string& key, const std::string& value);
-// Every field as "key = value" lines (the effective configuration, for logs and --help).
+// Every field as "key = value" lines (the effective configuration; the names set_geometric_setting accepts).
 std::string geometric_settings_text(const GeometricSettings& settings);
 
 std::unique_ptr<Engine> make_geometric_engine(const GeometricSettings& settings = {});
