@@ -5,11 +5,13 @@
 #include <prometheus/exposer.h>
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <csignal>
 #include <iostream>
 
 #include "i2p/api/allocator.hpp"
 #include "i2p/engines/engine.hpp"
+#include "i2p/engines/geometric_engine.hpp"
 #include "i2p/service/server.hpp"
 
 int main(int argc, char** argv) {
@@ -96,6 +98,13 @@ int main(int argc, char** argv) {
   } else if (std::find(engine_list.begin(), engine_list.end(), o.default_engine) == engine_list.end()) {
     engine_list.push_back(o.default_engine);
   }
+  const bool serves_geometric = std::find(engine_list.begin(), engine_list.end(), "geometric") != engine_list.end();
+  if (!geometric_settings.empty() && !serves_geometric) {
+    std::string served;
+    for (const auto& n : engine_list) served += (served.empty() ? "" : ",") + n;
+    spdlog::error("configuration: --geometric-setting given, but the geometric engine is not served (engines: {})", served);
+    return 2;
+  }
   service::EngineMap engines;
   engines::EngineOptions eo;
   eo.checkpoint = o.checkpoint;
@@ -111,6 +120,17 @@ int main(int argc, char** argv) {
       return 2;
     }
     engines[name] = std::shared_ptr<const engines::Engine>(std::move(*e));
+  }
+  if (!geometric_settings.empty()) {
+    // make_engine accepted them, so they parse here too; the log shows every field, not only the overrides.
+    engines::GeometricSettings gs;
+    for (const auto& kv : geometric_settings) {
+      const auto eq = kv.find('=');
+      (void)engines::set_geometric_setting(gs, kv.substr(0, eq), kv.substr(eq + 1));
+    }
+    std::string text = engines::geometric_settings_text(gs);
+    std::replace(text.begin(), text.end(), '\n', ';');
+    spdlog::info("geometric engine settings (effective, {} overridden): {}", geometric_settings.size(), text);
   }
 
   std::string loaded;

@@ -8,7 +8,9 @@ WORK=$(mktemp -d)
 trap 'kill -9 $PID 2>/dev/null || true; rm -rf "$WORK"' EXIT
 fail() { echo "FAIL: $*"; echo "--- server log"; cat "$WORK/server.log"; exit 1; }
 
-"$SERVER" --listen 127.0.0.1:0 --metrics-listen 127.0.0.1:0 --max-batch 4 >"$WORK/server.log" 2>&1 &
+# final_candidates=3 is the default: the override must be logged with the effective settings, poses unchanged.
+"$SERVER" --listen 127.0.0.1:0 --metrics-listen 127.0.0.1:0 --max-batch 4 --geometric-setting final_candidates=3 \
+  >"$WORK/server.log" 2>&1 &
 PID=$!
 for _ in $(seq 600); do
   grep -q "health SERVING" "$WORK/server.log" && break
@@ -19,6 +21,8 @@ PORT=$(sed -n 's/.*serving i2p.v1.Registration on port \([0-9]*\).*/\1/p' "$WORK
 MPORT=$(sed -n 's/.*metrics on .* (port \([0-9]*\)).*/\1/p' "$WORK/server.log")
 [ -n "$PORT" ] && [ -n "$MPORT" ] || fail "no ports in the start-up log"
 grep -q "configuration: listen=127.0.0.1:0 .*max-batch=4" "$WORK/server.log" || fail "effective configuration not logged"
+grep -q "geometric engine settings (effective, 1 overridden): .*final_candidates = 3;" "$WORK/server.log" \
+  || fail "effective geometric settings not logged"
 echo "server on port $PORT, metrics on $MPORT"
 
 "$CLIENT" health --server 127.0.0.1:$PORT | tee "$WORK/health.txt"
@@ -61,4 +65,11 @@ wait $PID
 RC=$?
 [ $RC -eq 0 ] || fail "exit status $RC after SIGTERM"
 grep -q "drained; exiting" "$WORK/server.log" || fail "no drain message"
+# Settings for an engine that is not served are refused, not ignored.
+set +e
+"$SERVER" --listen 127.0.0.1:0 --engine identity --geometric-setting final_candidates=2 >"$WORK/refused.log" 2>&1
+RC=$?
+set -e
+[ $RC -eq 2 ] || { cat "$WORK/refused.log"; fail "--geometric-setting without the geometric engine should exit 2, got $RC"; }
+grep -q "geometric engine is not served" "$WORK/refused.log" || { cat "$WORK/refused.log"; fail "unexpected refusal text"; }
 echo "e2e: OK"
