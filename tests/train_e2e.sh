@@ -29,6 +29,20 @@ if grep -q "epoch 1 validation" "$dir/resume.log"; then echo "resume started aga
   || { cat "$dir/eval.txt"; exit 1; }
 grep -q "^| dpa | synthetic | simulated (default) | 2 |" "$dir/eval.txt" || { cat "$dir/eval.txt"; exit 1; }
 
+# The hybrid: refinement trained from starts about the truth, served after the geometric engine.
+"$train" --data synthetic --count 4 --val-count 2 --epochs 1 --batch 2 --external-coarse --reproj 1 --out "$dir/ext" --no-progress \
+  >"$dir/ext.log" 2>&1 || { cat "$dir/ext.log"; exit 1; }
+grep -q "epoch 1 validation (2 samples): start RTE .* correspondences .* px off, spread .* px" "$dir/ext.log" || { cat "$dir/ext.log"; exit 1; }
+grep -q "^external_coarse = true" "$dir/ext/config.txt" || { cat "$dir/ext/config.txt"; exit 1; }
+[[ "$(grep -c '^[0-9]*,[0-9]*,coarse,' "$dir/ext/log.csv")" == 0 ]] || { echo "coarse-only steps with --external-coarse"; exit 1; }
+"$eval_bin" --no-progress --engine dpa --checkpoint "$dir/ext/last.pt" --data synthetic --count 2 --batch 2 --csv "$dir/ext.csv" \
+  >"$dir/ext_eval.txt" 2>&1 || { cat "$dir/ext_eval.txt"; exit 1; }
+grep -q "^| dpa | synthetic | simulated (default) | 2 |" "$dir/ext_eval.txt" || { cat "$dir/ext_eval.txt"; exit 1; }
+if "$train" --data synthetic --count 4 --external-coarse --coarse-epochs 1 --out "$dir/x" >"$dir/bad.txt" 2>&1; then
+  echo "accepted coarse-only epochs with --external-coarse"; exit 1
+fi
+grep -q "coarse_only_epochs" "$dir/bad.txt" || { cat "$dir/bad.txt"; exit 1; }
+
 # Refusals name the problem.
 if "$train" --data kitti-odometry --out "$dir/x" >"$dir/bad.txt" 2>&1; then echo "accepted kitti-odometry without --root"; exit 1; fi
 grep -q -- "--root" "$dir/bad.txt" || { cat "$dir/bad.txt"; exit 1; }

@@ -37,7 +37,7 @@ int main(int argc, char** argv) {
   bool init_truth = false;
   app.add_flag("--init-from-truth", init_truth,
                "diagnostic: give the engine the true pose as its initial guess (measures refinement bias, not the protocol)");
-  app.add_option("--set", engine_settings, "engine setting key=value (repeatable; geometric: a GeometricSettings field)");
+  app.add_option("--set", engine_settings, "engine setting key=value (repeatable; geometric: a GeometricSettings field; dpa: accept=better|always)");
   app.add_flag("--ransac-pnp", ransac_pnp, "dpa: final pose by OpenCV solvePnPRansac (EPnP) on the network's correspondences");
   app.add_option("--data", data, "dataset kind: kitti (object or odometry layout) or synthetic")->capture_default_str();
   app.add_option("--root", root, "folder holding training/ (object layout) or sequences/ (odometry layout)");

@@ -4,6 +4,7 @@
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -56,28 +57,55 @@ torch::Tensor ground_truth(const std::vector<data::Sample>& samples) {
   return model::poses_to_tensor(p);
 }
 
-Result<model::NetworkInputs> inputs_of(const std::vector<data::Sample>& samples, const model::ModelConfig& c, std::uint64_t seed) {
+// With external_coarse, `starts` draws each sample's T_init (model::perturb_start about the truth).
+Result<model::NetworkInputs> inputs_of(const std::vector<data::Sample>& samples, const model::ModelConfig& c, std::uint64_t seed,
+                                       std::mt19937_64* starts) {
   std::vector<model::SampleView> views;
   for (const auto& s : samples) views.push_back(engines::sample_view(s.input));
-  return model::make_inputs(views, c, seed);
+  auto in = model::make_inputs(views, c, seed);
+  if (in && c.external_coarse && starts) {
+    std::vector<geometry::Pose> init;
+    for (const auto& s : samples) init.push_back(model::perturb_start(s.T_cam_cloud_gt, c, *starts));
+    in->T_init = model::poses_to_tensor(init);
+  }
+  return in;
 }
 
 struct Validation {
   geometry::ErrorSummary coarse, final;
+  // The last stage's correspondences: median reprojection error under the truth (px) and the spread of the 2D
+  // keypoints (px, standard deviation over the queries): a collapse onto one point shows as a small spread.
+  double reproj_px = 0, spread_px = 0;
 };
 
-Validation validate(model::DpaNet& net, const eval::SampleSource& src, int batch) {
+// "coarse" is T_f: the coarse branch's pose, or with external_coarse the start drawn about the truth (the same
+// starts every epoch: drawn from start_seed in sample order).
+Validation validate(model::DpaNet& net, const eval::SampleSource& src, int batch, std::uint64_t start_seed) {
   net->eval();
+  std::mt19937_64 starts(start_seed);
   c10::InferenceMode guard;
   std::vector<geometry::PoseError> ec, ef;
+  std::vector<double> reproj, spread;
   for (size_t i = 0; i < src.size(); i += static_cast<size_t>(batch)) {
     std::vector<size_t> idx;
     for (size_t j = i; j < std::min(src.size(), i + static_cast<size_t>(batch)); ++j) idx.push_back(j);
     auto b = load_batch(src, idx);
     if (!b.status) continue;
-    auto in = inputs_of(b.samples, net->config(), 0);
+    auto in = inputs_of(b.samples, net->config(), 0, &starts);
     if (!in) continue;
     auto out = net->forward(*in);
+    {
+      const auto& last = out.stages.back();
+      auto T_gt = ground_truth(b.samples);
+      auto proj = model::project_points(last.kp3d, T_gt, in->K);
+      auto r = (proj.uv - last.kp2d).norm(2, -1);  // [B, Q]
+      auto ok = proj.z > 0.5;
+      for (int64_t k = 0; k < r.size(0); ++k) {
+        auto rk = r[k].masked_select(ok[k]);
+        if (rk.numel() > 0) reproj.push_back(rk.median().item<double>());
+        spread.push_back(last.kp2d[k].std(0).norm().item<double>());
+      }
+    }
     for (size_t k = 0; k < b.samples.size(); ++k) {
       const auto& gt = b.samples[k].T_cam_cloud_gt;
       ec.push_back(geometry::pose_error(model::pose_from_tensor(out.T_coarse[static_cast<int64_t>(k)]), gt));
@@ -85,7 +113,12 @@ Validation validate(model::DpaNet& net, const eval::SampleSource& src, int batch
     }
   }
   net->train();
-  return {geometry::summarize(ec), geometry::summarize(ef)};
+  auto median = [](std::vector<double> v) {
+    if (v.empty()) return 0.0;
+    std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
+    return v[v.size() / 2];
+  };
+  return {geometry::summarize(ec), geometry::summarize(ef), median(reproj), median(spread)};
 }
 
 // Loss curve (total, and the refined-stage term) per step, smoothed over `window` steps, as a PNG.
@@ -139,7 +172,8 @@ int main(int argc, char** argv) {
   int count = 64, val_count = 16, epochs = -1, batch = -1, threads = 2, coarse_epochs = -1, max_minutes = 0;
   double lr = -1;
   std::uint64_t seed = 1, val_seed = 1000;
-  bool no_progress = false;
+  bool no_progress = false, external_coarse = false;
+  double reproj = -1;
   app.add_option("--data", data, "synthetic or kitti-odometry")->capture_default_str();
   app.add_option("--count", count, "synthetic: training scenes")->capture_default_str();
   app.add_option("--seed", seed, "synthetic: scene seed of the training set (and of every random choice)")->capture_default_str();
@@ -155,6 +189,10 @@ int main(int argc, char** argv) {
   app.add_option("--coarse-epochs", coarse_epochs, "first epochs training the coarse branch alone (default: the config's)");
   app.add_option("--batch", batch, "samples per step (default: the config's; paper 4)");
   app.add_option("--lr", lr, "Adam learning rate (default: the config's; paper 2e-4)");
+  app.add_flag("--external-coarse", external_coarse,
+               "train the refinement only: T_f is the truth moved by the config's init_noise_* (at inference the "
+               "geometric engine's pose); no coarse-only epochs");
+  app.add_option("--reproj", reproj, "weight of the correspondences' reprojection loss (lambda_reproj; default: the config's)");
   app.add_option("--threads", threads, "LibTorch intra-op threads")->capture_default_str();
   app.add_option("--out", out_dir, "folder for checkpoints, log.csv and loss.png")->capture_default_str();
   app.add_option("--resume", resume, "continue from a checkpoint (its optimizer state is read from FILE.optim when present)");
@@ -178,6 +216,11 @@ int main(int argc, char** argv) {
   if (batch > 0) c.batch = batch;
   if (lr > 0) c.lr = lr;
   if (coarse_epochs >= 0) c.coarse_only_epochs = coarse_epochs;
+  if (external_coarse) {
+    c.external_coarse = true;
+    if (coarse_epochs < 0) c.coarse_only_epochs = 0;
+  }
+  if (reproj >= 0) c.lambda_reproj = reproj;
   if (auto st = c.validate(); !st) return fail(st.error().message);
   torch::set_num_threads(threads);
   torch::manual_seed(seed);
@@ -246,9 +289,9 @@ int main(int argc, char** argv) {
 
   fs::create_directories(out_dir);
   std::ofstream log(fs::path(out_dir) / "log.csv", resume.empty() ? std::ios::trunc : std::ios::app);
-  if (resume.empty()) log << "epoch,step,phase,loss,coarse,refine,support,frustum,seconds\n";
+  if (resume.empty()) log << "epoch,step,phase,loss,coarse,refine,support,frustum,reproj,seconds\n";
   std::ofstream val_log(fs::path(out_dir) / "validation.csv", resume.empty() ? std::ios::trunc : std::ios::app);
-  if (resume.empty()) val_log << "epoch,step,coarse_rte_m,coarse_rre_deg,coarse_acc,rte_m,rre_deg,acc,rte_std,rre_std\n";
+  if (resume.empty()) val_log << "epoch,step,coarse_rte_m,coarse_rre_deg,coarse_acc,rte_m,rre_deg,acc,rte_std,rre_std,reproj_px,spread_px\n";
   {
     std::ofstream cfg_out(fs::path(out_dir) / "config.txt");
     cfg_out << c.to_text();
@@ -260,7 +303,7 @@ int main(int argc, char** argv) {
   std::vector<double> totals, refines;
   std::vector<std::pair<size_t, double>> val_points;
   const auto t_start = Clock::now();
-  std::mt19937_64 rng(seed);
+  std::mt19937_64 rng(seed), starts(seed * 104729 + static_cast<std::uint64_t>(start_epoch));
   size_t step = 0;
   bool out_of_time = false;
   for (int epoch = start_epoch; epoch < c.epochs && !out_of_time; ++epoch) {
@@ -281,7 +324,7 @@ int main(int argc, char** argv) {
       Batch b = next.get();
       if (bi + 1 < batches.size()) next = std::async(std::launch::async, load_batch, std::cref(*train_src), batches[bi + 1]);
       if (!b.status) return fail(b.status.error().message);
-      auto in = inputs_of(b.samples, c, seed * 7919 + step);
+      auto in = inputs_of(b.samples, c, seed * 7919 + step, &starts);
       if (!in) return fail(in.error().message);
       auto out = net->forward(*in, coarse_only);
       auto loss = model::compute_loss(out, *in, ground_truth(b.samples), c);
@@ -293,12 +336,12 @@ int main(int argc, char** argv) {
       totals.push_back(loss.total.item<double>());
       refines.push_back(loss.refine);
       log << epoch + 1 << ',' << step << ',' << (coarse_only ? "coarse" : "full") << ',' << totals.back() << ',' << loss.coarse << ','
-          << loss.refine << ',' << loss.support << ',' << loss.frustum << ',' << secs << '\n';
+          << loss.refine << ',' << loss.support << ',' << loss.frustum << ',' << loss.reproj << ',' << secs << '\n';
       ++step;
       if (!no_progress) {
-        std::fprintf(stderr, "\repoch %d/%d  batch %zu/%zu  loss %.3f (coarse %.3f refine %.3f sup %.3f frustum %.3f)  %.0f s   ",
+        std::fprintf(stderr, "\repoch %d/%d  batch %zu/%zu  loss %.3f (coarse %.3f refine %.3f sup %.3f frustum %.3f reproj %.3f)  %.0f s   ",
                      epoch + 1, c.epochs, bi + 1, batches.size(), totals.back(), loss.coarse, loss.refine, loss.support,
-                     loss.frustum, secs);
+                     loss.frustum, loss.reproj, secs);
       }
       if (max_minutes > 0 && secs > 60.0 * max_minutes) {
         out_of_time = true;
@@ -308,15 +351,15 @@ int main(int argc, char** argv) {
     }
     if (!no_progress) std::fprintf(stderr, "\n");
     log.flush();
-    auto v = validate(net, *val_src, c.batch);
+    auto v = validate(net, *val_src, c.batch, val_seed);
     val_points.emplace_back(step, v.final.rte_m.mean);
-    spdlog::info("epoch {} validation ({} samples): coarse RTE {:.2f} m RRE {:.2f} deg Acc {:.1f} % | final RTE {:.2f} +- {:.2f} m "
-                 "RRE {:.2f} +- {:.2f} deg Acc {:.1f} %",
-                 epoch + 1, v.final.n, v.coarse.rte_m.mean, v.coarse.rre_deg.mean, v.coarse.acc_percent, v.final.rte_m.mean,
-                 v.final.rte_m.std, v.final.rre_deg.mean, v.final.rre_deg.std, v.final.acc_percent);
+    spdlog::info("epoch {} validation ({} samples): {} RTE {:.2f} m RRE {:.2f} deg Acc {:.1f} % | final RTE {:.2f} +- {:.2f} m "
+                 "RRE {:.2f} +- {:.2f} deg Acc {:.1f} % | correspondences {:.1f} px off, spread {:.0f} px",
+                 epoch + 1, v.final.n, c.external_coarse ? "start" : "coarse", v.coarse.rte_m.mean, v.coarse.rre_deg.mean, v.coarse.acc_percent, v.final.rte_m.mean,
+                 v.final.rte_m.std, v.final.rre_deg.mean, v.final.rre_deg.std, v.final.acc_percent, v.reproj_px, v.spread_px);
     val_log << epoch + 1 << ',' << step << ',' << v.coarse.rte_m.mean << ',' << v.coarse.rre_deg.mean << ',' << v.coarse.acc_percent
             << ',' << v.final.rte_m.mean << ',' << v.final.rre_deg.mean << ',' << v.final.acc_percent << ',' << v.final.rte_m.std
-            << ',' << v.final.rre_deg.std << '\n';
+            << ',' << v.final.rre_deg.std << ',' << v.reproj_px << ',' << v.spread_px << '\n';
     val_log.flush();
     char name[32];
     std::snprintf(name, sizeof name, "epoch_%03d.pt", epoch + 1);

@@ -3,6 +3,7 @@
 #include <chrono>
 #include <opencv2/calib3d.hpp>
 
+#include "i2p/engines/geometric_engine.hpp"
 #include "i2p/model/network.hpp"
 
 namespace i2p::engines {
@@ -16,6 +17,7 @@ class DpaEngine final : public Engine {
  public:
   DpaEngine(model::DpaNet net, DpaEngineOptions options) : net_(std::move(net)), options_(std::move(options)) {
     net_->eval();
+    if (net_->config().external_coarse) start_ = make_geometric_engine();
   }
   std::string name() const override { return "dpa"; }
 
@@ -39,6 +41,29 @@ class DpaEngine final : public Engine {
       views.push_back(sample_view(in));
       slot.push_back(i);
     }
+    // External coarse pose: the geometric engine's result for each input (its failures are the input's).
+    std::vector<RegistrationResult> starts;
+    double start_us = 0;
+    if (start_ && !views.empty()) {
+      const auto ts = Clock::now();
+      std::vector<const data::RegistrationInput*> sub;
+      for (size_t s : slot) sub.push_back(batch[s]);
+      auto got = start_->register_batch(sub);
+      start_us = us_since(ts) / static_cast<double>(sub.size());
+      std::vector<model::SampleView> kept_views;
+      std::vector<size_t> kept_slot;
+      for (size_t v = 0; v < got.size(); ++v) {
+        if (!got[v].status) {
+          results[slot[v]].status = got[v].status;
+          continue;
+        }
+        kept_views.push_back(views[v]);
+        kept_slot.push_back(slot[v]);
+        starts.push_back(std::move(got[v]));
+      }
+      views = std::move(kept_views);
+      slot = std::move(kept_slot);
+    }
     if (views.empty()) return results;
     try {
       c10::InferenceMode guard;
@@ -47,6 +72,11 @@ class DpaEngine final : public Engine {
       if (!inputs) {
         for (size_t s : slot) results[s].status = inputs.error();
         return results;
+      }
+      if (start_) {
+        std::vector<geometry::Pose> init;
+        for (const auto& r : starts) init.push_back(r.T_cam_cloud);
+        inputs->T_init = model::poses_to_tensor(init);
       }
       const double prepare_us = us_since(t0) / static_cast<double>(views.size());
       const auto t1 = Clock::now();
@@ -65,6 +95,7 @@ class DpaEngine final : public Engine {
         const auto b = static_cast<int64_t>(v);
         geometry::Pose pose = model::pose_from_tensor(T[b]);
         r.stages = {{"prepare", prepare_us}, {"network", network_us}};
+        if (start_) r.stages.insert(r.stages.begin(), {"geometric_start", start_us});
         if (options_.ransac_pnp) {
           const auto t2 = Clock::now();
           // The re-solved pose replaces the network's only when the independent check prefers it (EPnP on
@@ -74,8 +105,21 @@ class DpaEngine final : public Engine {
               pose = *refined;
           r.stages.push_back({"ransac_pnp", us_since(t2)});
         }
-        r.T_cam_cloud = pose;
         r.iterations = c.num_stages;
+        if (start_) {
+          // Hybrid: keep the geometric start unless the independent check prefers the refinement; the
+          // geometric engine's calibrated flag stays the flag (the accepted pose agrees at least as well).
+          const RegistrationResult& st = starts[v];
+          const double a_net = pose.translation_m().allFinite() ? prior_agreement(*batch[slot[v]], pose).share : -1.0;
+          const double a_start = prior_agreement(*batch[slot[v]], st.T_cam_cloud).share;
+          const bool take = options_.accept_always || a_net > a_start;
+          r.T_cam_cloud = take ? pose : st.T_cam_cloud;
+          r.fitness = std::max(0.0, take ? a_net : a_start);
+          r.iterations += st.iterations;
+          r.confident = st.confident && r.T_cam_cloud.translation_m().allFinite();
+          continue;
+        }
+        r.T_cam_cloud = pose;
         const PriorAgreement agree = prior_agreement(*batch[slot[v]], pose);
         r.fitness = agree.share;
         r.confident = agree.share >= options_.min_agreement && agree.tested >= options_.min_points &&
@@ -111,6 +155,7 @@ class DpaEngine final : public Engine {
 
   mutable model::DpaNet net_;  // forward() is not const in LibTorch; eval mode + inference mode make it read-only
   DpaEngineOptions options_;
+  std::unique_ptr<Engine> start_;  // the geometric engine, for external-coarse checkpoints
 };
 
 }  // namespace

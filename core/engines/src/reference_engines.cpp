@@ -81,15 +81,21 @@ Result<std::unique_ptr<Engine>> make_engine(const std::string& name, const Engin
     }
     return make_geometric_engine(gs);
   }
-  if (!options.settings.empty())
-    return invalid_argument("engine '" + name + "' has no settings (got '" + options.settings.front() + "')");
-  if (name == "pcl-fpfh") return make_pcl_fpfh_engine();
   if (name == "dpa") {
     DpaEngineOptions o;
     o.checkpoint = options.checkpoint;
     o.ransac_pnp = options.ransac_pnp;
+    for (const auto& kv : options.settings) {
+      // One setting: accept=better|always (external-coarse checkpoints, dpa_engine.hpp).
+      if (kv == "accept=always") o.accept_always = true;
+      else if (kv == "accept=better") o.accept_always = false;
+      else return invalid_argument("engine 'dpa' setting '" + kv + "': the only setting is accept=better|always");
+    }
     return make_dpa_engine(o);
   }
+  if (!options.settings.empty())
+    return invalid_argument("engine '" + name + "' has no settings (got '" + options.settings.front() + "')");
+  if (name == "pcl-fpfh") return make_pcl_fpfh_engine();
   if (name == "identity") return std::unique_ptr<Engine>(std::make_unique<IdentityEngine>());
   if (name == "oracle") {
     if (!options.ground_truth)

@@ -94,6 +94,12 @@ void visit_fields(Config& c, F&& f) {
   f("max_level0_points", c.max_level0_points);
   f("coarse_level", c.coarse_level);
   f("coarse_offset_scale_m", c.coarse_offset_scale_m);
+  f("external_coarse", c.external_coarse);
+  f("init_noise_ground_m", c.init_noise_ground_m);
+  f("init_noise_height_m", c.init_noise_height_m);
+  f("init_noise_yaw_deg", c.init_noise_yaw_deg);
+  f("init_noise_tilt_deg", c.init_noise_tilt_deg);
+  f("anchor_sigma_px", c.anchor_sigma_px);
   f("rmde", c.rmde);
   f("rmde_samples", c.rmde_samples);
   f("rmde_s_min_m", c.rmde_s_min_m);
@@ -121,11 +127,15 @@ void visit_fields(Config& c, F&& f) {
   f("gn_damping", c.gn_damping);
   f("gn_min_depth_m", c.gn_min_depth_m);
   f("gn_huber_px", c.gn_huber_px);
+  f("gn_prior_m", c.gn_prior_m);
+  f("gn_prior_deg", c.gn_prior_deg);
   f("lambda_R", c.lambda_R);
   f("lambda_c", c.lambda_c);
   f("lambda_p", c.lambda_p);
   f("lambda_s", c.lambda_s);
   f("lambda_frustum", c.lambda_frustum);
+  f("lambda_reproj", c.lambda_reproj);
+  f("reproj_scale_px", c.reproj_scale_px);
   f("stage_weights", c.stage_weights);
   f("lr", c.lr);
   f("weight_decay", c.weight_decay);
@@ -243,8 +253,15 @@ Status ModelConfig::validate() const {
   if (ffn_multiplier < 1) return bad("ffn_multiplier must be >= 1");
   if (gn_iterations < 1 || gn_damping < 0 || !(gn_min_depth_m > 0) || !(gn_huber_px > 0))
     return bad("gn_iterations >= 1, gn_damping >= 0, gn_min_depth_m and gn_huber_px > 0");
-  if (lambda_R < 0 || lambda_c < 0 || lambda_p < 0 || lambda_s < 0 || lambda_frustum < 0)
+  if (lambda_R < 0 || lambda_c < 0 || lambda_p < 0 || lambda_s < 0 || lambda_frustum < 0 || lambda_reproj < 0)
     return bad("loss weights must be >= 0");
+  if (anchor_sigma_px < 0) return bad("anchor_sigma_px must be >= 0");
+  if (gn_prior_m < 0 || gn_prior_deg < 0) return bad("gn_prior_m and gn_prior_deg must be >= 0");
+  if (!(reproj_scale_px > 0)) return bad("reproj_scale_px must be > 0");
+  if (init_noise_ground_m < 0 || init_noise_height_m < 0 || init_noise_yaw_deg < 0 || init_noise_tilt_deg < 0)
+    return bad("init_noise_* must be >= 0");
+  if (external_coarse && coarse_only_epochs > 0)
+    return bad("coarse_only_epochs must be 0 with external_coarse (there is no coarse branch to train)");
   if (!(lr > 0) || weight_decay < 0 || batch < 1 || epochs < 0 || coarse_only_epochs < 0)
     return bad("lr > 0, weight_decay >= 0, batch >= 1, epochs >= 0, coarse_only_epochs >= 0");
   return {};

@@ -233,7 +233,7 @@ torch::Tensor so3_exp(const torch::Tensor& phi) {
 }
 
 torch::Tensor weighted_pnp(const torch::Tensor& X_in, const torch::Tensor& u_in, const torch::Tensor& w_in,
-                           const torch::Tensor& K_in, const torch::Tensor& T_init, const PnpSettings& st) {
+                           const torch::Tensor& K_in, const torch::Tensor& T_init, const PnpSettings& st, torch::Tensor* update) {
   const auto dtype = X_in.scalar_type();
   auto X = X_in.to(torch::kDouble), u_obs = u_in.to(torch::kDouble), wq = w_in.to(torch::kDouble);
   auto K = K_in.to(torch::kDouble), T0 = T_init.to(torch::kDouble);
@@ -244,6 +244,12 @@ torch::Tensor weighted_pnp(const torch::Tensor& X_in, const torch::Tensor& u_in,
   auto cx = K.index({Slice(), 0, 2}).unsqueeze(1), cy = K.index({Slice(), 1, 2}).unsqueeze(1);
   auto I3 = torch::eye(3, X.options()).view({1, 1, 3, 3});
   auto I6 = torch::eye(6, X.options()).unsqueeze(0);
+  // Prior precision on the accumulated update (translation, rotation), [1, 6].
+  const double mu_t = st.prior_sigma_m > 0 ? std::pow(st.huber_px / st.prior_sigma_m, 2) : 0.0;
+  const double mu_r = st.prior_sigma_rad > 0 ? std::pow(st.huber_px / st.prior_sigma_rad, 2) : 0.0;
+  auto mu = torch::tensor({mu_t, mu_t, mu_t, mu_r, mu_r, mu_r}, X.options()).unsqueeze(0);
+  auto acc = torch::zeros({B, 6}, X.options());  // sum of the updates so far (first order: log(T T_init^-1))
+  const bool prior = mu_t > 0 || mu_r > 0, track = prior || update != nullptr;
   for (int it = 0; it < st.iterations; ++it) {
     auto Xc = torch::matmul(X, R.transpose(1, 2)) + t.unsqueeze(1);  // [B, Q, 3]
     auto z = Xc.index({Ellipsis, 2}).clamp_min(st.min_depth_m);
@@ -265,14 +271,30 @@ torch::Tensor weighted_pnp(const torch::Tensor& X_in, const torch::Tensor& u_in,
     auto g = torch::matmul(JtW, r.unsqueeze(-1)).sum(1);  // [B, 6, 1]
     auto trace = H.diagonal(0, -2, -1).sum(-1).view({B, 1, 1});
     H = H + (st.damping * trace / 6.0 + 1e-9) * I6;
+    if (prior) {
+      // mu/2 |acc + xi|^2: H += diag(mu), g += mu * acc.
+      H = H + torch::diag_embed(mu.expand({B, 6}));
+      g = g + (mu * acc).unsqueeze(-1);
+    }
     auto xi = -torch::linalg_solve(H, g).squeeze(-1);  // [B, 6]
+    if (track) acc = acc + xi;
     auto dR = so3_exp(xi.index({Slice(), Slice(3, 6)}));
     R = torch::matmul(dR, R);
     t = torch::matmul(dR, t.unsqueeze(-1)).squeeze(-1) + xi.index({Slice(), Slice(0, 3)});
   }
   auto bottom = torch::tensor({0.0, 0.0, 0.0, 1.0}, X.options()).view({1, 1, 4}).expand({B, 1, 4});
   auto T = torch::cat({torch::cat({R, t.unsqueeze(-1)}, -1), bottom}, 1);
+  if (update) *update = acc.to(dtype);
   return T.to(dtype);
+}
+
+torch::Tensor apply_twist(const torch::Tensor& T, const torch::Tensor& xi) {
+  const int64_t B = T.size(0);
+  auto dR = so3_exp(xi.index({Slice(), Slice(3, 6)}));
+  auto R = torch::matmul(dR, T.index({Slice(), Slice(0, 3), Slice(0, 3)}));
+  auto t = torch::matmul(dR, T.index({Slice(), Slice(0, 3), 3}).unsqueeze(-1)).squeeze(-1) + xi.index({Slice(), Slice(0, 3)});
+  auto bottom = torch::tensor({0.0, 0.0, 0.0, 1.0}, T.options()).view({1, 1, 4}).expand({B, 1, 4});
+  return torch::cat({torch::cat({R, t.unsqueeze(-1)}, -1), bottom}, 1);
 }
 
 // ---------------------------------------------------------------------------------------------------------

@@ -43,6 +43,24 @@ torch::Tensor grid_encoding(int64_t h, int64_t w, int64_t dim, const torch::Tens
   return pe;
 }
 
+// Q anchor pixels spread over a W x H image by the Halton sequence (bases 2 and 3), [Q, 2].
+torch::Tensor anchor_pixels(int64_t Q, int64_t W, int64_t H, const torch::TensorOptions& opts) {
+  auto halton = [](int64_t i, int base) {
+    double f = 1, r = 0;
+    for (int64_t n = i; n > 0; n /= base) {
+      f /= base;
+      r += f * static_cast<double>(n % base);
+    }
+    return r;
+  };
+  auto a = torch::empty({Q, 2}, torch::kDouble);
+  for (int64_t q = 0; q < Q; ++q) {
+    a[q][0] = halton(q + 1, 2) * static_cast<double>(W);
+    a[q][1] = halton(q + 1, 3) * static_cast<double>(H);
+  }
+  return a.to(opts);
+}
+
 torch::Tensor transform_points(const torch::Tensor& pts, const torch::Tensor& T) {
   return torch::matmul(pts, T.index({Slice(), Slice(0, 3), Slice(0, 3)}).transpose(1, 2)) +
          T.index({Slice(), Slice(0, 3), 3}).unsqueeze(1);
@@ -62,6 +80,7 @@ NetworkInputs NetworkInputs::to(const torch::Device& device) const {
     o.batch_index[l] = batch_index[l].to(device);
     o.pad_index[l] = pad_index[l].to(device);
   }
+  if (T_init.defined()) o.T_init = T_init.to(device);
   return o;
 }
 
@@ -171,7 +190,7 @@ Result<NetworkInputs> make_inputs(std::span<const SampleView> samples, const Mod
 
 // ---------------------------------------------------------------------------------------------------------
 
-DecoderStageImpl::DecoderStageImpl(int dim, int heads, int ffn_multiplier) : scale_(1.0 / std::sqrt(static_cast<double>(dim))) {
+DecoderStageImpl::DecoderStageImpl(int dim, int heads, int ffn_multiplier, double weight_bias) : scale_(1.0 / std::sqrt(static_cast<double>(dim))) {
   self1_ = register_module("self1", nn::MultiheadAttention(nn::MultiheadAttentionOptions(dim, heads)));
   cross_image_ = register_module("cross_image", nn::MultiheadAttention(nn::MultiheadAttentionOptions(dim, heads)));
   self2_ = register_module("self2", nn::MultiheadAttention(nn::MultiheadAttentionOptions(dim, heads)));
@@ -180,6 +199,10 @@ DecoderStageImpl::DecoderStageImpl(int dim, int heads, int ffn_multiplier) : sca
     norms_[i] = register_module("norm" + std::to_string(i), nn::LayerNorm(nn::LayerNormOptions({dim})));
   ffn_ = register_module("ffn", nn::Sequential(nn::Linear(dim, dim * ffn_multiplier), nn::ReLU(), nn::Linear(dim * ffn_multiplier, dim)));
   weight_head_ = register_module("weight_head", nn::Sequential(nn::Linear(dim, dim), nn::ReLU(), nn::Linear(dim, 1)));
+  if (weight_bias != 0.0) {
+    torch::NoGradGuard no_grad;
+    weight_head_[2]->as<nn::Linear>()->bias.fill_(weight_bias);
+  }
   to_image_ = register_module("to_image", nn::Linear(dim, dim));
   to_points_ = register_module("to_points", nn::Linear(dim, dim));
 }
@@ -188,7 +211,8 @@ DecoderStageOutput DecoderStageImpl::forward(const torch::Tensor& queries, const
                                              const torch::Tensor& point_tokens, const torch::Tensor& point_mask,
                                              const torch::Tensor& points, const torch::Tensor& grid,
                                              const torch::Tensor& support, double beta, double eps,
-                                             const torch::Tensor& prune) {
+                                             const torch::Tensor& prune, const torch::Tensor& anchor_image,
+                                             const torch::Tensor& anchor_points) {
   // nn::MultiheadAttention takes (sequence, batch, dim).
   auto seq = [](const torch::Tensor& x) { return x.transpose(0, 1); };
   auto attend = [&](nn::MultiheadAttention& m, const torch::Tensor& q, const torch::Tensor& kv, const torch::Tensor& pad) {
@@ -209,11 +233,13 @@ DecoderStageOutput DecoderStageImpl::forward(const torch::Tensor& queries, const
   // K_I = H_I E_I (Eq. 21).
   auto logits_i = torch::matmul(to_image_(q), image_tokens.transpose(1, 2)) * scale_;
   if (support.defined() && beta > 0) logits_i = logits_i + beta * torch::log(support + eps).unsqueeze(1);
+  if (anchor_image.defined()) logits_i = logits_i + anchor_image;
   if (prune.defined()) logits_i = logits_i.masked_fill(prune.unsqueeze(1), kNegInf);
   out.heat = torch::softmax(logits_i, -1);
   out.kp2d = torch::matmul(out.heat, grid.unsqueeze(0).expand({q.size(0), -1, -1}));
   // Point side: softmax-weighted points.
   auto logits_p = torch::matmul(to_points_(q), point_tokens.transpose(1, 2)) * scale_;
+  if (anchor_points.defined()) logits_p = logits_p + anchor_points;
   logits_p = logits_p.masked_fill(point_mask.logical_not().unsqueeze(1), kNegInf);
   out.kp3d = torch::matmul(torch::softmax(logits_p, -1), points);
   out.weights = torch::sigmoid(weight_head_->forward(q)).squeeze(-1);
@@ -241,9 +267,20 @@ DpaNetImpl::DpaNetImpl(const ModelConfig& c) : config_(c) {
   for (int s = 0; s < c.num_stages; ++s) {
     // PVL modules exist only where delta^l = 1, so every registered parameter is used.
     pvl_.push_back(c.pvl && c.pvl_stages[s] ? register_module("pvl" + std::to_string(s), Pvl(C, C)) : Pvl(nullptr));
-    stages_.push_back(register_module("stage" + std::to_string(s), DecoderStage(C, c.num_heads, c.ffn_multiplier)));
+    stages_.push_back(register_module("stage" + std::to_string(s), DecoderStage(C, c.num_heads, c.ffn_multiplier,
+                                                                                  // A good external start: the PnP weights
+                                                                                  // start at sigmoid(-5) = 0.007, so the
+                                                                                  // solver's prior (gn_prior_*) holds the
+                                                                                  // start until correspondences earn weight.
+                                                                                  c.external_coarse ? -5.0 : 0.0)));
   }
   queries_ = register_parameter("queries", torch::randn({c.num_queries, C}) * 0.1);
+  // External start (our hybrid): each stage's update is gated, T^l = Exp(sigmoid(a_l) xi^l) T^(l-1) with xi^l
+  // the solver's update, so untrained correspondences cannot throw a good start away: a_l starts at -3 (gate
+  // 0.05) without query anchors, at 0 (gate 0.5) with them (their untrained correspondences already agree with
+  // the start); the pose loss opens or closes the gate.
+  if (c.external_coarse)
+    gates_ = register_parameter("gates", torch::full({c.num_stages}, c.anchor_sigma_px > 0 ? 0.0 : -3.0));
 }
 
 int64_t DpaNetImpl::parameter_count() const {
@@ -264,22 +301,9 @@ torch::Tensor coarse_pose(const torch::Tensor& centre_xz, const torch::Tensor& h
   return torch::cat({torch::cat({R_cc, t}, -1), bottom}, 1);
 }
 
-NetworkOutputs DpaNetImpl::forward(const NetworkInputs& in, bool coarse_only) {
+void DpaNetImpl::forward_coarse(const NetworkInputs& in, const std::array<torch::Tensor, kLevels>& feats,
+                                std::array<torch::Tensor, kLevels>& pfeats, NetworkOutputs& out) {
   const ModelConfig& c = config_;
-  const int64_t B = in.batch, H = c.image_height, W = c.image_width;
-  auto feats = image_->forward(in.image);
-  std::array<torch::Tensor, kLevels> K_l;
-  for (int l = 0; l < kLevels; ++l) {
-    const int64_t h = feats[l].size(2), w = feats[l].size(3);
-    K_l[l] = scale_intrinsics(in.K, static_cast<double>(w) / static_cast<double>(W), static_cast<double>(h) / static_cast<double>(H));
-    feats[l] = rmde_[l]->forward(feats[l], resize_nearest(in.depth_m, h, w), resize_nearest(in.confidence, h, w), K_l[l]).features;
-  }
-  auto pfeats = points_->forward(in.levels);
-
-  // Coarse pose branch (ICL): each point of the coarse level, with the global image descriptor, gives an
-  // in-frustum logit, a vote for the camera centre (its position + an offset) and a heading; the votes are
-  // averaged with the points' in-frustum probabilities.
-  NetworkOutputs out;
   const int lc = c.coarse_level;
   auto g = global_(feats[kLevels - 1].mean({2, 3}));
   {
@@ -303,9 +327,34 @@ NetworkOutputs DpaNetImpl::forward(const NetworkInputs& in, bool coarse_only) {
   auto votes = to_padded(xz + c.coarse_offset_scale_m * h.index({Slice(), Slice(1, 3)}), in, lc);
   auto heading = to_padded(h.index({Slice(), Slice(3, 5)}), in, lc);
   out.T_coarse = coarse_pose((alpha.unsqueeze(-1) * votes).sum(1), (alpha.unsqueeze(-1) * heading).sum(1));
+}
+
+NetworkOutputs DpaNetImpl::forward(const NetworkInputs& in, bool coarse_only) {
+  const ModelConfig& c = config_;
+  const int64_t B = in.batch, H = c.image_height, W = c.image_width;
+  auto feats = image_->forward(in.image);
+  std::array<torch::Tensor, kLevels> K_l;
+  for (int l = 0; l < kLevels; ++l) {
+    const int64_t h = feats[l].size(2), w = feats[l].size(3);
+    K_l[l] = scale_intrinsics(in.K, static_cast<double>(w) / static_cast<double>(W), static_cast<double>(h) / static_cast<double>(H));
+    feats[l] = rmde_[l]->forward(feats[l], resize_nearest(in.depth_m, h, w), resize_nearest(in.confidence, h, w), K_l[l]).features;
+  }
+  auto pfeats = points_->forward(in.levels);
+
+  // Coarse pose branch (ICL): each point of the coarse level, with the global image descriptor, gives an
+  // in-frustum logit, a vote for the camera centre (its position + an offset) and a heading; the votes are
+  // averaged with the points' in-frustum probabilities.
+  NetworkOutputs out;
+  if (c.external_coarse) {
+    if (!in.T_init.defined() || in.T_init.dim() != 3 || in.T_init.size(0) != B || in.T_init.size(1) != 4 || in.T_init.size(2) != 4)
+      throw std::invalid_argument("network: external_coarse needs inputs.T_init of shape [batch, 4, 4]");
+    out.T_coarse = in.T_init.to(feats[0].options());
+  } else {
+    forward_coarse(in, feats, pfeats, out);
+  }
   if (coarse_only) return out;
 
-  const PnpSettings pnp{c.gn_iterations, c.gn_damping, c.gn_min_depth_m, c.gn_huber_px};
+  const PnpSettings pnp{c.gn_iterations, c.gn_damping, c.gn_min_depth_m, c.gn_huber_px, c.gn_prior_m, c.gn_prior_deg * M_PI / 180.0};
   auto q = queries_.unsqueeze(0).expand({B, -1, -1});
   auto T_prev = out.T_coarse;
   auto T_f = out.T_coarse.detach();
@@ -340,13 +389,33 @@ NetworkOutputs DpaNetImpl::forward(const NetworkInputs& in, bool coarse_only) {
     auto cols = torch::arange(w_l, opts) * (static_cast<double>(W) / static_cast<double>(w_l));
     auto rows = torch::arange(h_l, opts) * (static_cast<double>(H) / static_cast<double>(h_l));
     auto grid = torch::stack({cols.view({1, w_l}).expand({h_l, w_l}), rows.view({h_l, 1}).expand({h_l, w_l})}, -1).view({h_l * w_l, 2});
-    auto d = stages_[s]->forward(q, X_I, P, mask, pts, grid, so.support, bias ? c.support_beta[s] : 0.0, c.support_eps, prune);
+    // Query anchors (external_coarse with anchor_sigma_px > 0; our addition): query q prefers image cells near
+    // its anchor pixel a_q and points that project near a_q under this stage's start pose, a Gaussian logit
+    // bias -|x - a_q|^2 / (2 sigma^2). Untrained, each query then pairs a pixel with the point seen there, so
+    // the correspondences are spread over the image and agree with the start; training moves them to the truth.
+    torch::Tensor anchor_image, anchor_points;
+    if (c.external_coarse && c.anchor_sigma_px > 0) {
+      auto a = anchor_pixels(c.num_queries, W, H, opts);  // [Q, 2]
+      const double inv = 1.0 / (2.0 * c.anchor_sigma_px * c.anchor_sigma_px);
+      anchor_image = (-(grid.unsqueeze(0) - a.unsqueeze(1)).square().sum(-1) * inv).unsqueeze(0).expand({B, -1, -1});
+      auto proj = project_points(pts, T_prev.detach(), in.K);
+      auto d2 = (proj.uv.unsqueeze(1) - a.view({1, -1, 1, 2})).square().sum(-1);  // [B, Q, Np]
+      anchor_points = (-(d2 * inv).clamp_max(1e4)).masked_fill((proj.z <= c.gn_min_depth_m).unsqueeze(1), -1e4);
+    }
+    auto d = stages_[s]->forward(q, X_I, P, mask, pts, grid, so.support, bias ? c.support_beta[s] : 0.0, c.support_eps, prune,
+                                 anchor_image, anchor_points);
     q = d.queries;
     so.heat = d.heat;
     so.kp2d = d.kp2d;
     so.kp3d = d.kp3d;
     so.weights = d.weights;
-    so.T = weighted_pnp(d.kp3d, d.kp2d, d.weights, in.K, T_prev.detach(), pnp);
+    if (gates_.defined()) {
+      torch::Tensor xi;
+      weighted_pnp(d.kp3d, d.kp2d, d.weights, in.K, T_prev.detach(), pnp, &xi);
+      so.T = apply_twist(T_prev.detach(), torch::sigmoid(gates_[s]) * xi);
+    } else {
+      so.T = weighted_pnp(d.kp3d, d.kp2d, d.weights, in.K, T_prev.detach(), pnp);
+    }
     T_prev = so.T;
     out.stages.push_back(std::move(so));
   }
@@ -369,9 +438,28 @@ LossTerms compute_loss(const NetworkOutputs& o, const NetworkInputs& in, const t
       t.support += kl.item<double>();
     }
   }
+  // Reprojection of each stage's correspondences under T_gt (our addition): log(1 + |pi(T_gt X_q) - u_q| / s),
+  // depths clamped to gn_min_depth_m, averaged over queries and stages.
+  if (c.lambda_reproj > 0 && !o.stages.empty()) {
+    auto K = in.K.to(T_gt.device(), T_gt.scalar_type());
+    torch::Tensor sum;
+    for (const auto& st : o.stages) {
+      auto Xc = torch::matmul(st.kp3d, T_gt.index({Slice(), Slice(0, 3), Slice(0, 3)}).transpose(1, 2)) +
+                T_gt.index({Slice(), Slice(0, 3), 3}).unsqueeze(1);
+      auto z = Xc.index({Ellipsis, 2}).clamp_min(c.gn_min_depth_m);
+      auto u = K.index({Slice(), 0, 0}).unsqueeze(1) * Xc.index({Ellipsis, 0}) / z + K.index({Slice(), 0, 2}).unsqueeze(1);
+      auto v = K.index({Slice(), 1, 1}).unsqueeze(1) * Xc.index({Ellipsis, 1}) / z + K.index({Slice(), 1, 2}).unsqueeze(1);
+      auto r = torch::sqrt((u - st.kp2d.index({Ellipsis, 0})).square() + (v - st.kp2d.index({Ellipsis, 1})).square() + 1e-6);
+      auto term = torch::log1p(r / c.reproj_scale_px).mean();
+      sum = sum.defined() ? sum + term : term;
+    }
+    sum = sum / static_cast<double>(o.stages.size());
+    total = total + c.lambda_reproj * sum;
+    t.reproj = sum.item<double>();
+  }
   // In-frustum labels of the coarse level's points: in front of the camera and inside the image under T_gt.
   const int lc = c.coarse_level;
-  {
+  if (o.frustum_logits.defined()) {
     auto pts = to_padded(in.levels[lc].points, in, lc);
     auto proj = project_points(pts, T_gt, in.K.to(T_gt.device()));
     auto u = proj.uv.index({Ellipsis, 0}), v = proj.uv.index({Ellipsis, 1});
@@ -383,6 +471,20 @@ LossTerms compute_loss(const NetworkOutputs& o, const NetworkInputs& in, const t
   }
   t.total = total;
   return t;
+}
+
+geometry::Pose perturb_start(const geometry::Pose& T_cam_cloud, const ModelConfig& c, std::mt19937_64& rng) {
+  std::normal_distribution<double> n(0.0, 1.0);
+  const double deg = M_PI / 180.0;
+  const geometry::Pose T_cloud_cam = T_cam_cloud.inverse();
+  const Eigen::Vector3d dc(c.init_noise_ground_m * n(rng), c.init_noise_height_m * n(rng), c.init_noise_ground_m * n(rng));
+  const double yaw = c.init_noise_yaw_deg * deg * n(rng), pitch = c.init_noise_tilt_deg * deg * n(rng),
+               roll = c.init_noise_tilt_deg * deg * n(rng);
+  // R' = R_y(yaw) R R_x(pitch) R_z(roll): yaw on the cloud's vertical, tilt on the camera's own axes.
+  const Eigen::Matrix3d R = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitY()).toRotationMatrix() * T_cloud_cam.rotation() *
+                            Eigen::AngleAxisd(pitch, Eigen::Vector3d::UnitX()).toRotationMatrix() *
+                            Eigen::AngleAxisd(roll, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  return geometry::Pose(R, T_cloud_cam.translation_m() + dc).inverse();
 }
 
 geometry::Pose pose_from_tensor(const torch::Tensor& T4x4) {

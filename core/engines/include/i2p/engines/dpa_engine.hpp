@@ -1,5 +1,5 @@
 // Engine `dpa`: the DPA-I2P network (core/model) loaded from an i2p-train checkpoint, one forward pass per
-// batch. Inputs must already be at the checkpoint's image size (the protocol's 160x512 crop, as the service
+// batch (for an external-coarse checkpoint, after the `geometric` engine has given the start poses). Inputs must already be at the checkpoint's image size (the protocol's 160x512 crop, as the service
 // and the evaluation harness prepare them). No LibTorch in this header.
 #pragma once
 
@@ -24,6 +24,11 @@ struct DpaEngineOptions {
   double inlier_px = 8.0;   // RANSAC inlier threshold on the network's correspondences, pixels
   double min_agreement = 0.5; // confident when the prior agreement (verification.hpp) reaches this
   int min_points = 100;     // ... with at least this many cloud points seen in the image
+  // Checkpoints trained with external_coarse (i2p-train --external-coarse) start from the `geometric` engine's
+  // pose (default settings) and refine it. accept_always = false: the refined pose replaces the start only when
+  // the prior agreement prefers it, and `confident` is the geometric engine's flag; true: the network's pose is
+  // returned as it is (to measure the network alone).
+  bool accept_always = false;
 };
 
 

@@ -63,6 +63,19 @@ struct ModelConfig {
   // ---- Coarse pose branch (ICL): per-point in-frustum logit, camera centre on the ground plane, heading ----
   int coarse_level = 2;            // point level whose points vote
   double coarse_offset_scale_m = 20.0;  // the branch's offset outputs are multiplied by this
+  // Where T_f comes from. false: the coarse branch above (the paper). true: the caller supplies it
+  // (NetworkInputs::T_init, e.g. the `geometric` engine's pose) and the network learns only the refinement
+  // stages; the coarse branch is then not run. Our hybrid, not the paper's system.
+  bool external_coarse = false;
+  // Training with external_coarse: T_init = T_gt with the camera moved and turned about its own centre by
+  // zero-mean Gaussian noise of these standard deviations (cloud frame: x, z the ground plane, y down).
+  double init_noise_ground_m = 1.0;   // per ground-plane axis
+  double init_noise_height_m = 0.1;   // along y
+  double init_noise_yaw_deg = 3.0;    // about y
+  double init_noise_tilt_deg = 0.5;   // about the camera's x and z axes (pitch, roll)
+  // With external_coarse: each query's Gaussian anchor around a fixed pixel (network.cpp), sigma in pixels at
+  // the input size; 0 = no anchors.
+  double anchor_sigma_px = 40.0;
 
   // ---- RMDE (Sec. III-B), at every image level ----
   RmdeVariant rmde = RmdeVariant::kFull;
@@ -100,6 +113,9 @@ struct ModelConfig {
   double gn_damping = 1e-3;      // Levenberg damping added to the normal equations (relative to their trace)
   double gn_min_depth_m = 0.5;   // depths are clamped to this inside the solver
   double gn_huber_px = 8.0;      // robust weight on reprojection residuals, pixels at the input size
+  // Prior on the deviation from the stage's start pose (modules.hpp PnpSettings; 0 = off, the paper's solver):
+  // a gn_huber_px residual weighs as much as this many metres / degrees.
+  double gn_prior_m = 0.0, gn_prior_deg = 0.0;
 
   // ---- Losses (Sec. III-E) ----
   double lambda_R = 5.0;   // metres per radian of geodesic rotation error
@@ -107,6 +123,11 @@ struct ModelConfig {
   double lambda_p = 1.0;   // refined stages
   double lambda_s = 0.1;   // support KL
   double lambda_frustum = 1.0;  // the coarse branch's in-frustum BCE
+  // Our addition (0 = off, the paper): every stage's correspondences under T_gt, the Charbonnier distance
+  // between kp2d and the projection of kp3d, in units of reproj_scale_px. A direct signal for each query where
+  // the pose loss reaches the keypoints only through the PnP solver.
+  double lambda_reproj = 0.0;
+  double reproj_scale_px = 16.0;
   std::array<double, kMaxStages> stage_weights{0.5, 0.75, 1.0, 1.0};  // omega_l
 
   // ---- Training (paper IV-A) ----

@@ -98,9 +98,17 @@ struct PnpSettings {
   double damping = 1e-3;
   double min_depth_m = 0.5;
   double huber_px = 8.0;
+  // Optional Gaussian prior on the deviation from T_init (0 = off): a residual of huber_px pixels weighs as much
+  // as prior_sigma_m metres of translation or prior_sigma_rad radians of rotation (mu = (huber_px / sigma)^2 on
+  // the accumulated update). Keeps the start when the correspondences carry little weight.
+  double prior_sigma_m = 0.0, prior_sigma_rad = 0.0;
 };
+// update (optional): the sum of the solver's twists [B, 6] (translation, rotation; left-multiplied, camera
+// frame), to first order log(T T_init^-1).
 torch::Tensor weighted_pnp(const torch::Tensor& X, const torch::Tensor& u, const torch::Tensor& w, const torch::Tensor& K,
-                           const torch::Tensor& T_init, const PnpSettings& settings);
+                           const torch::Tensor& T_init, const PnpSettings& settings, torch::Tensor* update = nullptr);
+// Exp(xi) T for twists xi [B, 6] (translation, rotation) applied on the left of T [B, 4, 4].
+torch::Tensor apply_twist(const torch::Tensor& T, const torch::Tensor& xi);
 
 // Rotation matrix of axis-angle vectors [..., 3] (Rodrigues, with a series near 0 so gradients stay finite).
 torch::Tensor so3_exp(const torch::Tensor& phi);

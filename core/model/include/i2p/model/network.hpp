@@ -10,6 +10,7 @@
 
 #include <array>
 #include <cstdint>
+#include <random>
 #include <span>
 #include <string>
 #include <vector>
@@ -35,6 +36,8 @@ struct NetworkInputs {
   std::array<torch::Tensor, kLevels> batch_index;      // [N_l] long: sample of each packed point
   std::array<torch::Tensor, kLevels> pad_index;        // [N_l] long: b * max_len + i in the padded layout
   std::array<int64_t, kLevels> max_len{};
+  // [B, 4, 4] T_cam_cloud used as T_f when config.external_coarse (required then; ignored otherwise).
+  torch::Tensor T_init;
 
   NetworkInputs to(const torch::Device& device) const;
 };
@@ -56,8 +59,8 @@ struct StageOutput {
 };
 
 struct NetworkOutputs {
-  torch::Tensor T_coarse;        // [B, 4, 4] T_f, yaw-only
-  torch::Tensor frustum_logits;  // [N_coarse_level] per packed point of the coarse level
+  torch::Tensor T_coarse;        // [B, 4, 4] T_f: yaw-only from the coarse branch, or NetworkInputs::T_init
+  torch::Tensor frustum_logits;  // [N_coarse_level] per packed point of the coarse level (undefined with T_init)
   std::vector<StageOutput> stages;
   const torch::Tensor& T_final() const { return stages.empty() ? T_coarse : stages.back().T; }
 };
@@ -71,14 +74,17 @@ struct DecoderStageOutput {
 };
 class DecoderStageImpl : public torch::nn::Module {
  public:
-  DecoderStageImpl(int dim, int heads, int ffn_multiplier);
+  // weight_bias: initial bias of the PnP weight logit (0: weights start at 0.5).
+  DecoderStageImpl(int dim, int heads, int ffn_multiplier, double weight_bias = 0.0);
   // image_tokens [B, HW, C]; point_tokens [B, Np, C] with point_mask [B, Np] (true = real); points [B, Np, 3];
   // grid [HW, 2] pixel coordinates of the image tokens; support [B, HW] or undefined; prune [B, HW] (true =
   // pruned) or undefined.
+  // anchor_image [B, Q, HW] and anchor_points [B, Q, Np]: additive logit biases (undefined = none).
   DecoderStageOutput forward(const torch::Tensor& queries, const torch::Tensor& image_tokens,
                              const torch::Tensor& point_tokens, const torch::Tensor& point_mask,
                              const torch::Tensor& points, const torch::Tensor& grid, const torch::Tensor& support,
-                             double beta, double eps, const torch::Tensor& prune);
+                             double beta, double eps, const torch::Tensor& prune, const torch::Tensor& anchor_image = {},
+                             const torch::Tensor& anchor_points = {});
 
  private:
   torch::nn::MultiheadAttention self1_{nullptr}, cross_image_{nullptr}, self2_{nullptr}, cross_points_{nullptr};
@@ -92,12 +98,18 @@ TORCH_MODULE(DecoderStage);
 class DpaNetImpl : public torch::nn::Module {
  public:
   explicit DpaNetImpl(const ModelConfig& config);
-  // coarse_only: stop after the coarse branch (the paper's first training phase).
+  // coarse_only: stop after the coarse branch (the paper's first training phase). With config.external_coarse
+  // the coarse branch is skipped and T_f = inputs.T_init (std::invalid_argument when it is missing or its batch
+  // size differs).
   NetworkOutputs forward(const NetworkInputs& inputs, bool coarse_only = false);
   const ModelConfig& config() const { return config_; }
   int64_t parameter_count() const;
 
  private:
+  // ICL's coarse branch: sets out.T_coarse and out.frustum_logits (fuses the image into pfeats[coarse_level]).
+  void forward_coarse(const NetworkInputs& in, const std::array<torch::Tensor, kLevels>& feats,
+                      std::array<torch::Tensor, kLevels>& pfeats, NetworkOutputs& out);
+
   ModelConfig config_;
   ResNetFpn image_{nullptr};
   KpFcnn points_{nullptr};
@@ -109,6 +121,7 @@ class DpaNetImpl : public torch::nn::Module {
   std::vector<Pvl> pvl_;
   std::vector<DecoderStage> stages_;
   torch::Tensor queries_;
+  torch::Tensor gates_;  // [num_stages] external_coarse only: a_l of the gated update (network.cpp)
 };
 TORCH_MODULE(DpaNet);
 
@@ -119,13 +132,19 @@ torch::Tensor coarse_pose(const torch::Tensor& centre_xz, const torch::Tensor& h
 
 struct LossTerms {
   torch::Tensor total;  // scalar, differentiable
-  double coarse = 0, refine = 0, support = 0, frustum = 0;  // batch means of each term (before weights)
+  double coarse = 0, refine = 0, support = 0, frustum = 0, reproj = 0;  // batch means of each term (before weights)
 };
 // Eq. (24): lambda_c L_pose(T_f) + lambda_p sum_l omega_l L_pose(T^l) + lambda_s L_sup, plus lambda_frustum
 // times the coarse branch's in-frustum binary cross-entropy (labels from projecting the coarse level's points
-// under T_gt). T_gt [B, 4, 4] T_cam_cloud.
+// under T_gt; skipped when the branch did not run), plus lambda_reproj times the correspondences' reprojection
+// term (config.hpp). T_gt [B, 4, 4] T_cam_cloud.
 LossTerms compute_loss(const NetworkOutputs& outputs, const NetworkInputs& inputs, const torch::Tensor& T_gt,
                        const ModelConfig& config);
+
+// A training start for external_coarse: the camera of T_cam_cloud moved by Gaussian noise on the cloud's
+// axes (init_noise_ground_m on x and z, init_noise_height_m on y) and turned about its own centre (yaw about
+// the cloud's y axis by init_noise_yaw_deg, pitch and roll about its own x and z by init_noise_tilt_deg).
+geometry::Pose perturb_start(const geometry::Pose& T_cam_cloud, const ModelConfig& config, std::mt19937_64& rng);
 
 // [B, 4, 4] <-> poses.
 geometry::Pose pose_from_tensor(const torch::Tensor& T4x4);
