@@ -270,8 +270,9 @@ DpaNetImpl::DpaNetImpl(const ModelConfig& c) : config_(c) {
     stages_.push_back(register_module("stage" + std::to_string(s), DecoderStage(C, c.num_heads, c.ffn_multiplier,
                                                                                   // A good external start: the PnP weights
                                                                                   // start at sigmoid(-5) = 0.007, so the
-                                                                                  // solver's prior (gn_prior_*) holds the
-                                                                                  // start until correspondences earn weight.
+                                                                                  // solver's prior (gn_prior_*, when set)
+                                                                                  // holds the start until correspondences
+                                                                                  // earn weight.
                                                                                   c.external_coarse ? -5.0 : 0.0)));
   }
   queries_ = register_parameter("queries", torch::randn({c.num_queries, C}) * 0.1);
