@@ -38,6 +38,16 @@ grep -q "^external_coarse = true" "$dir/ext/config.txt" || { cat "$dir/ext/confi
 "$eval_bin" --no-progress --engine dpa --checkpoint "$dir/ext/last.pt" --data synthetic --count 2 --batch 2 --csv "$dir/ext.csv" \
   >"$dir/ext_eval.txt" 2>&1 || { cat "$dir/ext_eval.txt"; exit 1; }
 grep -q "^| dpa | synthetic | simulated (default) | 2 |" "$dir/ext_eval.txt" || { cat "$dir/ext_eval.txt"; exit 1; }
+# Resume may change what only training reads (a fine-tune from smaller starts), not the network.
+printf 'init_noise_ground_m = 0.3\ninit_noise_yaw_deg = 1\n' >"$dir/fine.cfg"
+"$train" --data synthetic --count 4 --val-count 2 --epochs 2 --batch 2 --resume "$dir/ext/last.pt" --config "$dir/fine.cfg" \
+  --out "$dir/ext" --no-progress >"$dir/fine.log" 2>&1 || { cat "$dir/fine.log"; exit 1; }
+grep -Eq "^init_noise_ground_m = 0\.(3|29999)" "$dir/ext/config.txt" || { cat "$dir/ext/config.txt"; exit 1; }
+grep -q "epoch 2 validation" "$dir/fine.log" || { cat "$dir/fine.log"; exit 1; }
+printf 'feature_dim = 64\n' >"$dir/arch.cfg"
+if "$train" --data synthetic --count 4 --epochs 3 --resume "$dir/ext/last.pt" --config "$dir/arch.cfg" --out "$dir/ext" \
+  >"$dir/bad.txt" 2>&1; then echo "resume accepted an architecture change"; exit 1; fi
+grep -q "feature_dim" "$dir/bad.txt" || { cat "$dir/bad.txt"; exit 1; }
 if "$train" --data synthetic --count 4 --external-coarse --coarse-epochs 1 --out "$dir/x" >"$dir/bad.txt" 2>&1; then
   echo "accepted coarse-only epochs with --external-coarse"; exit 1
 fi

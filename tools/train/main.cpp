@@ -14,6 +14,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <random>
+#include <set>
 #include <sstream>
 
 #include "i2p/engines/dpa_engine.hpp"
@@ -80,7 +81,9 @@ struct Validation {
 
 // "coarse" is T_f: the coarse branch's pose, or with external_coarse the start drawn about the truth (the same
 // starts every epoch: drawn from start_seed in sample order).
-Validation validate(model::DpaNet& net, const eval::SampleSource& src, int batch, std::uint64_t start_seed) {
+// config: the network's, with this run's training settings (its init_noise_* draw the starts).
+Validation validate(model::DpaNet& net, const model::ModelConfig& config, const eval::SampleSource& src, int batch,
+                    std::uint64_t start_seed) {
   net->eval();
   std::mt19937_64 starts(start_seed);
   c10::InferenceMode guard;
@@ -91,7 +94,7 @@ Validation validate(model::DpaNet& net, const eval::SampleSource& src, int batch
     for (size_t j = i; j < std::min(src.size(), i + static_cast<size_t>(batch)); ++j) idx.push_back(j);
     auto b = load_batch(src, idx);
     if (!b.status) continue;
-    auto in = inputs_of(b.samples, net->config(), 0, &starts);
+    auto in = inputs_of(b.samples, config, 0, &starts);
     if (!in) continue;
     auto out = net->forward(*in);
     {
@@ -203,12 +206,14 @@ int main(int argc, char** argv) {
   auto cfg = model::ModelConfig::preset(preset);
   if (!cfg) return fail(cfg.error().message);
   model::ModelConfig c = *cfg;
+  std::string config_text;
   if (!config_path.empty()) {
     std::ifstream f(config_path);
     if (!f) return fail("--config " + config_path + ": cannot read");
     std::stringstream ss;
     ss << f.rdbuf();
-    auto parsed = model::ModelConfig::parse(ss.str(), c);
+    config_text = ss.str();
+    auto parsed = model::ModelConfig::parse(config_text, c);
     if (!parsed) return fail("--config " + config_path + ": " + parsed.error().message);
     c = *parsed;
   }
@@ -279,9 +284,32 @@ int main(int argc, char** argv) {
     auto loaded = model::load_checkpoint(resume, torch::kCPU, &info);
     if (!loaded) return fail("--resume: " + loaded.error().message);
     net = *loaded;
-    c = net->config();
+    // The checkpoint fixes the network; --config, --reproj and --epochs may change what only training reads
+    // (e.g. a fine-tune from smaller start noise). Anything else that differs is refused, naming the key.
+    const model::ModelConfig trained = net->config();
+    if (external_coarse && !trained.external_coarse) return fail("--resume: --external-coarse, but the checkpoint was not trained so");
+    model::ModelConfig want = trained;
+    if (!config_text.empty()) {
+      auto parsed = model::ModelConfig::parse(config_text, trained);
+      if (!parsed) return fail("--config " + config_path + ": " + parsed.error().message);
+      want = *parsed;
+    }
+    if (reproj >= 0) want.lambda_reproj = reproj;
+    if (epochs >= 0) want.epochs = epochs;
+    if (batch > 0) want.batch = batch;
+    static const std::set<std::string> kTrainingOnly = {
+        "init_noise_ground_m", "init_noise_height_m", "init_noise_yaw_deg", "init_noise_tilt_deg", "lambda_R", "lambda_c",
+        "lambda_p", "lambda_s", "lambda_frustum", "lambda_reproj", "reproj_scale_px", "stage_weights", "epochs",
+        "coarse_only_epochs", "batch"};
+    std::istringstream a(trained.to_text()), b(want.to_text());
+    for (std::string la, lb; std::getline(a, la) && std::getline(b, lb);) {
+      const std::string key = la.substr(0, la.find(" = "));
+      if (la != lb && !kTrainingOnly.count(key))
+        return fail("--resume: --config changes '" + key + "', which the checkpoint's network fixes (only the loss weights, "
+                    "init_noise_*, batch and epochs may change on resume)");
+    }
+    c = want;
     start_epoch = static_cast<int>(info.epoch);
-    if (epochs >= 0) c.epochs = epochs;
   }
   opt = std::make_unique<torch::optim::Adam>(net->parameters(), adam);
   if (!resume.empty() && fs::exists(resume + ".optim")) torch::load(*opt, resume + ".optim");
@@ -351,7 +379,7 @@ int main(int argc, char** argv) {
     }
     if (!no_progress) std::fprintf(stderr, "\n");
     log.flush();
-    auto v = validate(net, *val_src, c.batch, val_seed);
+    auto v = validate(net, c, *val_src, c.batch, val_seed);
     val_points.emplace_back(step, v.final.rte_m.mean);
     spdlog::info("epoch {} validation ({} samples): {} RTE {:.2f} m RRE {:.2f} deg Acc {:.1f} % | final RTE {:.2f} +- {:.2f} m "
                  "RRE {:.2f} +- {:.2f} deg Acc {:.1f} % | correspondences {:.1f} px off, spread {:.0f} px",
