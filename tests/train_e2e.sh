@@ -41,8 +41,9 @@ grep -q "^| dpa | synthetic | simulated (default) | 2 |" "$dir/ext_eval.txt" || 
 # Resume may change what only training reads (a fine-tune from smaller starts), not the network.
 printf 'init_noise_ground_m = 0.3\ninit_noise_yaw_deg = 1\n' >"$dir/fine.cfg"
 "$train" --data synthetic --count 4 --val-count 2 --epochs 2 --batch 2 --resume "$dir/ext/last.pt" --config "$dir/fine.cfg" \
-  --out "$dir/ext" --no-progress >"$dir/fine.log" 2>&1 || { cat "$dir/fine.log"; exit 1; }
-grep -Eq "^init_noise_ground_m = 0\.(3|29999)" "$dir/ext/config.txt" || { cat "$dir/ext/config.txt"; exit 1; }
+  --out "$dir/fine" --no-progress >"$dir/fine.log" 2>&1 || { cat "$dir/fine.log"; exit 1; }
+grep -Eq "^init_noise_ground_m = 0\.(3|29999)" "$dir/fine/config.txt" || { cat "$dir/fine/config.txt"; exit 1; }
+head -1 "$dir/fine/log.csv" | grep -q "^epoch,step,phase" || { echo "resumed into a new folder: log.csv without its header"; exit 1; }
 grep -q "epoch 2 validation" "$dir/fine.log" || { cat "$dir/fine.log"; exit 1; }
 printf 'feature_dim = 64\n' >"$dir/arch.cfg"
 if "$train" --data synthetic --count 4 --epochs 3 --resume "$dir/ext/last.pt" --config "$dir/arch.cfg" --out "$dir/ext" \

@@ -316,10 +316,18 @@ int main(int argc, char** argv) {
   net->train();
 
   fs::create_directories(out_dir);
-  std::ofstream log(fs::path(out_dir) / "log.csv", resume.empty() ? std::ios::trunc : std::ios::app);
-  if (resume.empty()) log << "epoch,step,phase,loss,coarse,refine,support,frustum,reproj,seconds\n";
-  std::ofstream val_log(fs::path(out_dir) / "validation.csv", resume.empty() ? std::ios::trunc : std::ios::app);
-  if (resume.empty()) val_log << "epoch,step,coarse_rte_m,coarse_rre_deg,coarse_acc,rte_m,rre_deg,acc,rte_std,rre_std,reproj_px,spread_px\n";
+  // A resumed run appends to the logs it finds in --out; a new file (a fresh run, or a resume into another
+  // folder) starts with its header.
+  auto open_log = [&](const char* name, const char* header) {
+    const fs::path path = fs::path(out_dir) / name;
+    const bool append = !resume.empty() && fs::exists(path) && fs::file_size(path) > 0;
+    std::ofstream f(path, append ? std::ios::app : std::ios::trunc);
+    if (!append) f << header << '\n';
+    return f;
+  };
+  std::ofstream log = open_log("log.csv", "epoch,step,phase,loss,coarse,refine,support,frustum,reproj,seconds");
+  std::ofstream val_log =
+      open_log("validation.csv", "epoch,step,coarse_rte_m,coarse_rre_deg,coarse_acc,rte_m,rre_deg,acc,rte_std,rre_std,reproj_px,spread_px");
   {
     std::ofstream cfg_out(fs::path(out_dir) / "config.txt");
     cfg_out << c.to_text();
