@@ -123,12 +123,7 @@ int main(int argc, char** argv) {
   }
   if (!geometric_settings.empty()) {
     // make_engine accepted them, so they parse here too; the log shows every field, not only the overrides.
-    engines::GeometricSettings gs;
-    for (const auto& kv : geometric_settings) {
-      const auto eq = kv.find('=');
-      (void)engines::set_geometric_setting(gs, kv.substr(0, eq), kv.substr(eq + 1));
-    }
-    std::string text = engines::geometric_settings_text(gs);
+    std::string text = engines::geometric_settings_text(engines::parse_geometric_settings(geometric_settings).value());
     std::replace(text.begin(), text.end(), '\n', ';');
     spdlog::info("geometric engine settings (effective, {} overridden): {}", geometric_settings.size(), text);
   }

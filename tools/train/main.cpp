@@ -102,7 +102,7 @@ Validation validate(model::DpaNet& net, const model::ModelConfig& config, const 
       auto T_gt = ground_truth(b.samples);
       auto proj = model::project_points(last.kp3d, T_gt, in->K);
       auto r = (proj.uv - last.kp2d).norm(2, -1);  // [B, Q]
-      auto ok = proj.z > 0.5;
+      auto ok = proj.z > config.gn_min_depth_m;
       for (int64_t k = 0; k < r.size(0); ++k) {
         auto rk = r[k].masked_select(ok[k]);
         if (rk.numel() > 0) reproj.push_back(rk.median().item<double>());

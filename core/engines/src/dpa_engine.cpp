@@ -111,7 +111,7 @@ class DpaEngine final : public Engine {
           // geometric engine's calibrated flag stays the flag (the accepted pose agrees at least as well).
           const RegistrationResult& st = starts[v];
           const double a_net = pose.translation_m().allFinite() ? prior_agreement(*batch[slot[v]], pose).share : -1.0;
-          const double a_start = prior_agreement(*batch[slot[v]], st.T_cam_cloud).share;
+          const double a_start = options_.accept_always ? -1.0 : prior_agreement(*batch[slot[v]], st.T_cam_cloud).share;
           const bool take = options_.accept_always || a_net > a_start;
           r.T_cam_cloud = take ? pose : st.T_cam_cloud;
           r.fitness = std::max(0.0, take ? a_net : a_start);

@@ -66,6 +66,16 @@ Status set_geometric_setting(GeometricSettings& s, const std::string& key, const
   return invalid_argument("geometric setting '" + key + "' is unknown (known: " + known + ")");
 }
 
+Result<GeometricSettings> parse_geometric_settings(const std::vector<std::string>& overrides) {
+  GeometricSettings gs;
+  for (const auto& kv : overrides) {
+    const auto eq = kv.find('=');
+    if (eq == std::string::npos || eq == 0) return invalid_argument("engine setting '" + kv + "' is not of the form key=value");
+    if (Status st = set_geometric_setting(gs, kv.substr(0, eq), kv.substr(eq + 1)); !st.ok()) return st.error();
+  }
+  return gs;
+}
+
 std::string geometric_settings_text(const GeometricSettings& s) {
   std::ostringstream out;
   for (const auto& [name, field] : fields()) {

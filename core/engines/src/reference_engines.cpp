@@ -72,14 +72,9 @@ std::vector<std::string> engine_names() { return {"geometric", "pcl-fpfh", "dpa"
 
 Result<std::unique_ptr<Engine>> make_engine(const std::string& name, const EngineOptions& options) {
   if (name == "geometric") {
-    GeometricSettings gs;
-    for (const auto& kv : options.settings) {
-      const auto eq = kv.find('=');
-      if (eq == std::string::npos || eq == 0)
-        return invalid_argument("engine setting '" + kv + "' is not of the form key=value");
-      if (Status st = set_geometric_setting(gs, kv.substr(0, eq), kv.substr(eq + 1)); !st.ok()) return st.error();
-    }
-    return make_geometric_engine(gs);
+    auto gs = parse_geometric_settings(options.settings);
+    if (!gs) return gs.error();
+    return make_geometric_engine(*gs);
   }
   if (name == "dpa") {
     DpaEngineOptions o;

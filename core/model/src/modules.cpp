@@ -30,12 +30,13 @@ torch::Tensor resize_nearest(const torch::Tensor& map, int64_t h, int64_t w) {
   return map.index_select(2, rows).index_select(3, cols);
 }
 
-Projected project_points(const torch::Tensor& points_cloud, const torch::Tensor& T_cam_cloud, const torch::Tensor& K) {
+Projected project_points(const torch::Tensor& points_cloud, const torch::Tensor& T_cam_cloud, const torch::Tensor& K,
+                         double min_depth_m) {
   auto R = T_cam_cloud.index({Slice(), Slice(0, 3), Slice(0, 3)});
   auto t = T_cam_cloud.index({Slice(), Slice(0, 3), 3});
   auto Xc = torch::matmul(points_cloud, R.transpose(1, 2)) + t.unsqueeze(1);  // [B, N, 3]
   auto z = Xc.index({Ellipsis, 2});
-  auto zs = z.clamp_min(1e-6);
+  auto zs = z.clamp_min(min_depth_m);
   auto fx = K.index({Slice(), 0, 0}).unsqueeze(1), fy = K.index({Slice(), 1, 1}).unsqueeze(1);
   auto cx = K.index({Slice(), 0, 2}).unsqueeze(1), cy = K.index({Slice(), 1, 2}).unsqueeze(1);
   auto u = fx * Xc.index({Ellipsis, 0}) / zs + cx;

@@ -445,12 +445,8 @@ LossTerms compute_loss(const NetworkOutputs& o, const NetworkInputs& in, const t
     auto K = in.K.to(T_gt.device(), T_gt.scalar_type());
     torch::Tensor sum;
     for (const auto& st : o.stages) {
-      auto Xc = torch::matmul(st.kp3d, T_gt.index({Slice(), Slice(0, 3), Slice(0, 3)}).transpose(1, 2)) +
-                T_gt.index({Slice(), Slice(0, 3), 3}).unsqueeze(1);
-      auto z = Xc.index({Ellipsis, 2}).clamp_min(c.gn_min_depth_m);
-      auto u = K.index({Slice(), 0, 0}).unsqueeze(1) * Xc.index({Ellipsis, 0}) / z + K.index({Slice(), 0, 2}).unsqueeze(1);
-      auto v = K.index({Slice(), 1, 1}).unsqueeze(1) * Xc.index({Ellipsis, 1}) / z + K.index({Slice(), 1, 2}).unsqueeze(1);
-      auto r = torch::sqrt((u - st.kp2d.index({Ellipsis, 0})).square() + (v - st.kp2d.index({Ellipsis, 1})).square() + 1e-6);
+      auto uv = project_points(st.kp3d, T_gt, K, c.gn_min_depth_m).uv;
+      auto r = torch::sqrt((uv - st.kp2d).square().sum(-1) + 1e-6);
       auto term = torch::log1p(r / c.reproj_scale_px).mean();
       sum = sum.defined() ? sum + term : term;
     }

@@ -1,6 +1,7 @@
 // Engine `dpa`: the DPA-I2P network (core/model) loaded from an i2p-train checkpoint, one forward pass per
-// batch (for an external-coarse checkpoint, after the `geometric` engine has given the start poses). Inputs must already be at the checkpoint's image size (the protocol's 160x512 crop, as the service
-// and the evaluation harness prepare them). No LibTorch in this header.
+// batch (for an external-coarse checkpoint, after the `geometric` engine has given the start poses). Inputs
+// must already be at the checkpoint's image size (the protocol's 160x512 crop, as the service and the
+// evaluation harness prepare them). No LibTorch in this header.
 #pragma once
 
 #include <cstdint>

@@ -11,6 +11,7 @@
 
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "i2p/engines/engine.hpp"
 
@@ -85,6 +86,8 @@ struct GeometricSettings {
 // Sets one field by its name in this struct ("edge_weight", "candidates", ...) from text; INVALID_ARGUMENT naming
 // the key when it is unknown or the value does not parse as the field's type.
 Status set_geometric_setting(GeometricSettings& settings, const std::string& key, const std::string& value);
+// The defaults with "key=value" overrides applied in order; INVALID_ARGUMENT naming the first bad one.
+Result<GeometricSettings> parse_geometric_settings(const std::vector<std::string>& overrides);
 // Every field as "key = value" lines (the effective configuration; the names set_geometric_setting accepts).
 std::string geometric_settings_text(const GeometricSettings& settings);
 

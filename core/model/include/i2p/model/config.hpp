@@ -123,9 +123,9 @@ struct ModelConfig {
   double lambda_p = 1.0;   // refined stages
   double lambda_s = 0.1;   // support KL
   double lambda_frustum = 1.0;  // the coarse branch's in-frustum BCE
-  // Our addition (0 = off, the paper): every stage's correspondences under T_gt, the Charbonnier distance
-  // between kp2d and the projection of kp3d, in units of reproj_scale_px. A direct signal for each query where
-  // the pose loss reaches the keypoints only through the PnP solver.
+  // Our addition (0 = off, the paper): every stage's correspondences under T_gt, log(1 + r / reproj_scale_px)
+  // with r the distance (px) between kp2d and the projection of kp3d. A direct signal for each query where the
+  // pose loss reaches the keypoints only through the PnP solver.
   double lambda_reproj = 0.0;
   double reproj_scale_px = 16.0;
   std::array<double, kMaxStages> stage_weights{0.5, 0.75, 1.0, 1.0};  // omega_l

@@ -26,7 +26,9 @@ torch::Tensor resize_nearest(const torch::Tensor& map, int64_t h, int64_t w);
 struct Projected {
   torch::Tensor uv, z;
 };
-Projected project_points(const torch::Tensor& points_cloud, const torch::Tensor& T_cam_cloud, const torch::Tensor& K);
+// Depths below min_depth_m are clamped to it for the division (z itself is returned unclamped).
+Projected project_points(const torch::Tensor& points_cloud, const torch::Tensor& T_cam_cloud, const torch::Tensor& K,
+                         double min_depth_m = 1e-6);
 
 // ---------------------------------------------------------------------------------------------------------
 // RMDE, Ray-conditioned Metric Depth Encoding (Sec. III-B, Eq. (1)-(14)), for one image level.
