@@ -87,9 +87,8 @@ TEST(GeometricEngine, ResultDoesNotDependOnThePerturbation) {
       }
     }
     // Where it succeeds, it lands in the same place whatever the perturbation (failures may land anywhere).
-    // Not asserted on scene 0: along its street the successes lie 1.0-1.5 m off on either side of the truth
-    // (2.4 m apart), so the refinement's precision there, not the perturbation, decides where they land.
-    if (sc == 0) continue;
+    // Scene 0 is a street: before the rescue stage its results lay 1.0-1.5 m off on either side of the truth,
+    // or 6.7 m off; now all six within 0.4 m.
     const auto first = std::find(succeeded.begin(), succeeded.end(), true) - succeeded.begin();
     for (size_t k = static_cast<size_t>(first) + 1; k < errors_cam.size(); ++k) {
       if (!succeeded[k]) continue;
@@ -98,14 +97,13 @@ TEST(GeometricEngine, ResultDoesNotDependOnThePerturbation) {
       EXPECT_LT(d.rre_geodesic_deg, 1.0) << "scene " << sc << ", case " << k << " vs case " << first;
     }
   }
-  // Scene 0 is a hard one (a street: the perturbations end 1-2.2 m off along it, or 6.7 m off in two cases
-  // that the search's candidates lead to); the other two succeed.
-  EXPECT_GE(ok, 12) << ok << " of " << n;
-  EXPECT_LT(rte_sum / std::max(ok, 1), 1.0);
-  // The confident flag tells the two apart, except for scene 0's near misses along its street (2.2 m off
-  // today, where the structure still agrees with the prior): 17 of 18 today, every case of scenes 1 and 2,
-  // and no result more than 3 m off is ever confident.
-  EXPECT_GE(flag_right, 15) << flag_right << " of " << n;
+  // All 18 succeed today (12 before the rescue stage: scene 0's street held the ICP 1-2.2 m off along it, or
+  // 6.7 m off in two cases that the search's candidates led to); one may slip.
+  EXPECT_GE(ok, 17) << ok << " of " << n;
+  EXPECT_LT(rte_sum / std::max(ok, 1), 0.5);
+  // The confident flag tells the two apart: 18 of 18 today, every case of scenes 1 and 2, and no result more
+  // than 3 m off is ever confident.
+  EXPECT_GE(flag_right, 17) << flag_right << " of " << n;
   EXPECT_EQ(flag_right_easy, 12) << "scenes 1 and 2";
   EXPECT_EQ(far_confident, 0) << "results more than 3 m off that were confident";
 }
@@ -185,4 +183,39 @@ TEST(PclFpfhEngine, RecoversThePoseFromExactDepth) {
   data::RegistrationInput no_prior = s->input;
   no_prior.prior = {};
   EXPECT_FALSE(run(**engine, no_prior).status.ok());
+}
+
+// The rescue stage: from a start slid metres along the optical axis (the ICP stays 1.7-2.2 m off on scene 1's
+// street, and the prior disagrees), the slid starts it screens find the truth; when the prior agrees with the
+// winner (scene 2) it does not run at all.
+TEST(GeometricEngine, RescueFindsTheSlideTheIcpMissed) {
+  auto has_rescue = [](const engines::RegistrationResult& r) {
+    return std::any_of(r.stages.begin(), r.stages.end(), [](const auto& st) { return st.stage == "rescue"; });
+  };
+  engines::GeometricSettings no_rescue;
+  no_rescue.global_search = false;
+  no_rescue.rescue_starts = 0;
+  engines::GeometricSettings with_rescue = no_rescue;
+  with_rescue.rescue_starts = engines::GeometricSettings{}.rescue_starts;
+  for (double slide_m : {-4.5, -3.0}) {
+    auto smp = perturbed(scene(1), 30, 2, 2);
+    // The camera moved back by |slide_m| along its axis: camera-frame points move by -slide_m along z.
+    smp.input.T_cam_cloud_init = Pose(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, -slide_m)) * smp.T_cam_cloud_gt;
+    const auto before = run(*engines::make_geometric_engine(no_rescue), smp.input);
+    const auto e0 = geometry::pose_error(before.T_cam_cloud, smp.T_cam_cloud_gt);
+    EXPECT_GT(e0.rte_m, 1.5) << "slide " << slide_m << ": the case no longer needs the rescue";
+    EXPECT_FALSE(before.confident);
+    EXPECT_FALSE(has_rescue(before));
+    const auto after = run(*engines::make_geometric_engine(with_rescue), smp.input);
+    const auto e1 = geometry::pose_error(after.T_cam_cloud, smp.T_cam_cloud_gt);
+    EXPECT_TRUE(has_rescue(after));
+    EXPECT_LT(e1.rte_m, 0.5) << "slide " << slide_m;
+    EXPECT_LT(e1.rre_geodesic_deg, 1.0) << "slide " << slide_m;
+    EXPECT_TRUE(after.confident);
+  }
+  auto smp = perturbed(scene(2), 30, 2, 2);
+  smp.input.T_cam_cloud_init = Pose(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, 3.0)) * smp.T_cam_cloud_gt;
+  const auto r = run(*engines::make_geometric_engine(with_rescue), smp.input);
+  EXPECT_TRUE(r.confident);
+  EXPECT_FALSE(has_rescue(r)) << "the prior agreed with the winner: no rescue needed";
 }

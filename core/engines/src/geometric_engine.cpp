@@ -542,12 +542,12 @@ class GeometricEngine final : public SequentialEngine {
     std::vector<geometry::Pose> finals{refined[best].T_cam_cloud};
     if (geometry::pose_error(T_start, refined[best].T_cam_cloud).rte_m > 0.75) finals.push_back(T_start);
     // The runners-up by fitness that are different poses (a street seen the other way round fits nearly as well).
+    std::vector<size_t> by_fitness(refined.size());
+    for (size_t i = 0; i < by_fitness.size(); ++i) by_fitness[i] = i;
+    std::stable_sort(by_fitness.begin(), by_fitness.end(), [&](size_t a, size_t b) { return refined[a].fitness > refined[b].fitness; });
     {
-      std::vector<size_t> order(refined.size());
-      for (size_t i = 0; i < order.size(); ++i) order[i] = i;
-      std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return refined[a].fitness > refined[b].fitness; });
       int extra = 0;
-      for (size_t i : order) {
+      for (size_t i : by_fitness) {
         if (extra + 1 >= s_.final_candidates) break;
         bool distinct = true;
         for (const auto& T : finals) {
@@ -575,6 +575,45 @@ class GeometricEngine final : public SequentialEngine {
       }
     }
     res.stages.push_back({"refine", us_since(t0)});
+    // Rescue (GeometricSettings::rescue_starts): when the prior disagrees with the winner, the truth is usually
+    // among the starts not yet screened: a slide of the winner along the optical axis (a street lets the ICP
+    // settle metres away), or the other candidates of the global search. Each is screened as above; one
+    // replaces the winner only when the prior agrees with it clearly more (rescue_margin).
+    if (s_.rescue_starts > 0 && agree.share < s_.min_agreement) {
+      t0 = Clock::now();
+      std::vector<geometry::Pose> extra_starts;
+      auto is_new = [&](const geometry::Pose& T) {
+        for (const auto& F : finals)
+          if (const auto e = geometry::pose_error(T, F); e.rte_m < 1.0 && e.rre_geodesic_deg < 5.0) return false;
+        for (const auto& F : extra_starts)
+          if (const auto e = geometry::pose_error(T, F); e.rte_m < 1.0 && e.rre_geodesic_deg < 5.0) return false;
+        return true;
+      };
+      // Slides by +-rescue_slide_m, +-2 rescue_slide_m, ... (rescue_slides in all). Neither the edge chamfer's
+      // minima nor the agreement's maxima along the axis found the right slide as often: the ICP from a slid
+      // start must first settle the heading (synthetic --seed 7 x 200: 98.0 and 97.0 % against 99.0 %).
+      const geometry::Pose T0 = final_fit.T_cam_cloud;
+      for (int k = 0; k < s_.rescue_slides; ++k) {
+        const double d = (k % 2 == 0 ? -1.0 : 1.0) * (k / 2 + 1) * s_.rescue_slide_m;
+        // Moving the camera forward by d: camera-frame points move by -d along z.
+        const geometry::Pose Td = geometry::Pose(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, -d)) * T0;
+        if (is_new(Td)) extra_starts.push_back(Td);
+      }
+      for (size_t i : by_fitness) {
+        if (static_cast<int>(extra_starts.size()) >= s_.rescue_starts) break;
+        if (is_new(refined[i].T_cam_cloud)) extra_starts.push_back(refined[i].T_cam_cloud);
+      }
+      if (static_cast<int>(extra_starts.size()) > s_.rescue_starts) extra_starts.resize(static_cast<size_t>(s_.rescue_starts));
+      for (const auto& T : extra_starts) {
+        IcpResult fit = refine(surf, screen, index, normals, T, refined[best].log_scale, s_.screen_iterations, s_);
+        const PriorAgreement a = agreement(in, fit, 2000);
+        if (a.share > agree.share + s_.rescue_margin) {
+          final_fit = std::move(fit);
+          agree = a;
+        }
+      }
+      res.stages.push_back({"rescue", us_since(t0)});
+    }
     t0 = Clock::now();
     final_fit = refine(surf, fine, index, normals, final_fit.T_cam_cloud, final_fit.log_scale, std::max(1, s_.edge_iterations), s_,
                        s_.edge_iterations > 0 ? edges.get() : nullptr);
