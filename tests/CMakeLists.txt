@@ -34,7 +34,7 @@ i2p_test(test_synth synth_test.cpp)
 target_link_libraries(test_synth PRIVATE i2p::synth i2p::eval)
 
 i2p_test(test_geometric_engine geometric_engine_test.cpp)
-target_link_libraries(test_geometric_engine PRIVATE i2p::engines i2p::synth)
+target_link_libraries(test_geometric_engine PRIVATE i2p::engines i2p::synth i2p::eval)
 
 i2p_test(test_solvers solvers_test.cpp)
 target_link_libraries(test_solvers PRIVATE i2p::solvers)

@@ -9,8 +9,10 @@
 
 #include "i2p/data/random.hpp"
 #include "i2p/engines/geometric_engine.hpp"
+#include "i2p/eval/harness.hpp"
 #include "i2p/geometry/metrics.hpp"
 #include "i2p/synth/generator.hpp"
+#include "test_support.hpp"
 
 using namespace i2p;
 using geometry::Pose;
@@ -218,4 +220,31 @@ TEST(GeometricEngine, RescueFindsTheSlideTheIcpMissed) {
   const auto r = run(*engines::make_geometric_engine(with_rescue), smp.input);
   EXPECT_TRUE(r.confident);
   EXPECT_FALSE(has_rescue(r)) << "the prior agreed with the winner: no rescue needed";
+}
+
+// The rescue's turned starts, on the real frame that needs them: KITTI 000000 (a facade seen head-on), where
+// the screening ICP stops about 4-5 deg off in heading. Two perturbations of i2p-eval --seed 7 that end turned
+// without them (RRE 5.5-6.2 deg, not confident) and within tolerance with them.
+TEST(GeometricEngine, RescueTurnsAFacadeBackOnKitti) {
+  I2P_REQUIRE_KITTI();
+  eval::KittiSourceOptions o;
+  o.root = test::kitti_root();
+  o.frames = {"000000"};
+  o.perturbations = 50;
+  o.seed = 7;
+  auto src = eval::make_kitti_source(o);
+  ASSERT_TRUE(src.ok()) << src.error().message;
+  engines::GeometricSettings no_turn;
+  no_turn.rescue_yaw_deg = 0;
+  const auto without = engines::make_geometric_engine(no_turn), with = engines::make_geometric_engine();
+  for (size_t k : {8u, 10u}) {
+    auto smp = (*src)->sample(k);
+    ASSERT_TRUE(smp.ok()) << smp.error().message;
+    const auto before = geometry::pose_error(run(*without, smp->input).T_cam_cloud, smp->T_cam_cloud_gt);
+    EXPECT_GT(before.rre_deg, 5.0) << "sample " << k << ": the case no longer needs the turned starts";
+    const auto r = run(*with, smp->input);
+    const auto after = geometry::pose_error(r.T_cam_cloud, smp->T_cam_cloud_gt);
+    EXPECT_TRUE(after.success) << "sample " << k << ": RTE " << after.rte_m << " m, RRE " << after.rre_deg << " deg";
+    EXPECT_LT(after.rre_deg, 3.0) << "sample " << k;
+  }
 }

@@ -577,8 +577,8 @@ class GeometricEngine final : public SequentialEngine {
     res.stages.push_back({"refine", us_since(t0)});
     // Rescue (GeometricSettings::rescue_starts): when the prior disagrees with the winner, the truth is usually
     // among the starts not yet screened: a slide of the winner along the optical axis (a street lets the ICP
-    // settle metres away), or the other candidates of the global search. Each is screened as above; one
-    // replaces the winner only when the prior agrees with it clearly more (rescue_margin).
+    // settle metres away), a turn of a few degrees, or the other candidates of the global search. Each is
+    // screened as above; one replaces the winner only when the prior agrees with it clearly more (rescue_margin).
     if (s_.rescue_starts > 0 && agree.share < s_.min_agreement) {
       t0 = Clock::now();
       std::vector<geometry::Pose> extra_starts;
@@ -599,6 +599,12 @@ class GeometricEngine final : public SequentialEngine {
         const geometry::Pose Td = geometry::Pose(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, -d)) * T0;
         if (is_new(Td)) extra_starts.push_back(Td);
       }
+      // The winner turned by -+rescue_yaw_deg about the camera's centre (a facade seen head-on holds the ICP a
+      // few degrees off in heading where the scale field tilts the wall back: KITTI 000000). Not filtered by
+      // is_new, whose 5-degree tolerance would call them the winner.
+      if (s_.rescue_yaw_deg > 0)
+        for (double sign : {-1.0, 1.0})
+          extra_starts.push_back(geometry::Pose::from_yaw_y(sign * s_.rescue_yaw_deg * M_PI / 180.0, Eigen::Vector3d::Zero()) * T0);
       for (size_t i : by_fitness) {
         if (static_cast<int>(extra_starts.size()) >= s_.rescue_starts) break;
         if (is_new(refined[i].T_cam_cloud)) extra_starts.push_back(refined[i].T_cam_cloud);

@@ -46,14 +46,16 @@ struct GeometricSettings {
   int screen_points = 1000, screen_iterations = 10;  // the ICP that screens those starts
   // Rescue: when the screened winner's prior agreement is below min_agreement, up to rescue_starts more starts
   // are screened the same way: the winner slid along the optical axis by -1, +1, -2, +2, ... x rescue_slide_m
-  // (rescue_slides of them), then the remaining candidates by fitness (rescue_starts 0: off). Acc without ->
-  // with it: synthetic --seed 7 x 200 96.0 -> 99.0 %, held-out --seed 11 96.0 -> 96.5 %; KITTI x 50 --seed 0
-  // 80.5 -> 93.0 %, --seed 3 91.5 -> 93.5 %. It runs where the prior doubts the winner (synthetic ~6 % of the
-  // samples, KITTI ~30 %: its agreement sits nearer the threshold; 35-60 ms each). A rescued start
-  // replaces the winner only when its agreement is higher by rescue_margin (gains under 0.06 were as often
-  // worse poses as better ones: synthetic --seed 7, 11 and KITTI --seed 0, 84 rescues).
-  int rescue_starts = 6, rescue_slides = 4;
-  double rescue_slide_m = 3.0, rescue_margin = 0.06;
+  // (rescue_slides of them), the winner turned by -+rescue_yaw_deg about the camera centre, then the remaining
+  // candidates by fitness (rescue_starts 0: off). Acc without -> with the slides and candidates (6 starts):
+  // synthetic --seed 7 x 200 96.0 -> 99.0 %, held-out --seed 11 96.0 -> 96.5 %; KITTI x 50 --seed 7 92.0 ->
+  // 94.5 %, --seed 0 80.5 -> 93.0 %, --seed 3 91.5 -> 93.5 %; adding the turns (8 starts): KITTI --seed 7
+  // 94.5 -> 98.0 %, --seed 3 93.5 -> 96.0 %, the others unchanged. It runs where the prior doubts the winner
+  // (synthetic ~6 % of the samples, KITTI ~26 %: its agreement sits nearer the threshold; 40-70 ms each). A
+  // rescued start replaces the winner only when its agreement is higher by rescue_margin (gains under 0.06 were
+  // as often worse poses as better ones: synthetic --seed 7, 11 and KITTI --seed 0, 84 rescues).
+  int rescue_starts = 8, rescue_slides = 4;
+  double rescue_slide_m = 3.0, rescue_yaw_deg = 4.0, rescue_margin = 0.06;
   bool global_search = true;      // false: refine only the input's initial guess (T_cam_cloud_init)
   // Refinement: Gauss-Newton on point-to-plane residuals from surface points to their nearest LiDAR points,
   // confidence-weighted, with the prior's error model (sigma = prior_sigma_rel * depth along the pixel's ray, plus
