@@ -3,7 +3,7 @@
 // LiDAR cloud by a global bird's-eye-view search over heading and ground-plane translation, a slide search along
 // the optical axis scored by projected edges, then a robust Gauss-Newton refinement that absorbs the prior's
 // global scale and smooth scale-field error, chosen among starts by the prior's agreement (more starts, slid
-// along the optical axis, when the prior disagrees with the winner), then a projective edge term.
+// along the optical axis or turned, when the prior disagrees with the winner), then a projective edge term.
 //
 // Precondition (gravity alignment): the cloud's y axis is the camera's y axis (down), up to a small tilt, as in
 // the KITTI protocol and for any cloud levelled by an IMU; the heading and the ground-plane offset are free.
