@@ -452,6 +452,19 @@ std::vector<Eigen::Index> even_subset(Eigen::Index n, int count) {
   return idx;
 }
 
+// T with the camera moved forward by d_m along its optical axis (camera-frame points move by -d_m along z).
+geometry::Pose slid_along_axis(const geometry::Pose& T, double d_m) {
+  return geometry::Pose(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, -d_m)) * T;
+}
+
+// Whether T is within rte_m metres and rre_deg degrees (geodesic) of any of the poses.
+bool near_any(const geometry::Pose& T, const std::vector<geometry::Pose>& poses, double rte_m, double rre_deg) {
+  return std::any_of(poses.begin(), poses.end(), [&](const geometry::Pose& F) {
+    const auto e = geometry::pose_error(T, F);
+    return e.rte_m < rte_m && e.rre_geodesic_deg < rre_deg;
+  });
+}
+
 class GeometricEngine final : public SequentialEngine {
  public:
   explicit GeometricEngine(GeometricSettings s) : s_(s) {}
@@ -526,8 +539,7 @@ class GeometricEngine final : public SequentialEngine {
       double best_score = edges->chamfer(T_start);
       const geometry::Pose T0 = T_start;
       for (double d = -s_.slide_search_m; d <= s_.slide_search_m + 1e-9; d += s_.slide_step_m) {
-        // Moving the camera forward by d: camera-frame points move by -d along z.
-        const geometry::Pose Td = geometry::Pose(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, -d)) * T0;
+        const geometry::Pose Td = slid_along_axis(T0, d);
         const double sc = edges->chamfer(Td);
         if (sc < best_score - 1e-9) {
           best_score = sc;
@@ -549,12 +561,7 @@ class GeometricEngine final : public SequentialEngine {
       int extra = 0;
       for (size_t i : by_fitness) {
         if (extra + 1 >= s_.final_candidates) break;
-        bool distinct = true;
-        for (const auto& T : finals) {
-          const auto e = geometry::pose_error(refined[i].T_cam_cloud, T);
-          if (e.rte_m < 2.0 && e.rre_geodesic_deg < 10.0) distinct = false;
-        }
-        if (!distinct) continue;
+        if (near_any(refined[i].T_cam_cloud, finals, 2.0, 10.0)) continue;
         finals.push_back(refined[i].T_cam_cloud);
         ++extra;
       }
@@ -565,15 +572,17 @@ class GeometricEngine final : public SequentialEngine {
     const auto screen = even_subset(surf.points.cols(), std::max(100, s_.screen_points));
     IcpResult final_fit;
     PriorAgreement agree;
-    t0 = Clock::now();
-    for (size_t i = 0; i < finals.size(); ++i) {
-      IcpResult fit = refine(surf, screen, index, normals, finals[i], refined[best].log_scale, s_.screen_iterations, s_);
+    // Screens start T; it replaces the current winner when the prior agrees with it by more than `margin`.
+    auto screen_start = [&](const geometry::Pose& T, bool first, double margin) {
+      IcpResult fit = refine(surf, screen, index, normals, T, refined[best].log_scale, s_.screen_iterations, s_);
       const PriorAgreement a = agreement(in, fit, 2000);
-      if (i == 0 || a.share > agree.share) {
+      if (first || a.share > agree.share + margin) {
         final_fit = std::move(fit);
         agree = a;
       }
-    }
+    };
+    t0 = Clock::now();
+    for (size_t i = 0; i < finals.size(); ++i) screen_start(finals[i], i == 0, 0.0);
     res.stages.push_back({"refine", us_since(t0)});
     // Rescue (GeometricSettings::rescue_starts): when the prior disagrees with the winner, the truth is usually
     // among the starts not yet screened: a slide of the winner along the optical axis (a street lets the ICP
@@ -582,22 +591,14 @@ class GeometricEngine final : public SequentialEngine {
     if (s_.rescue_starts > 0 && agree.share < s_.min_agreement) {
       t0 = Clock::now();
       std::vector<geometry::Pose> extra_starts;
-      auto is_new = [&](const geometry::Pose& T) {
-        for (const auto& F : finals)
-          if (const auto e = geometry::pose_error(T, F); e.rte_m < 1.0 && e.rre_geodesic_deg < 5.0) return false;
-        for (const auto& F : extra_starts)
-          if (const auto e = geometry::pose_error(T, F); e.rte_m < 1.0 && e.rre_geodesic_deg < 5.0) return false;
-        return true;
-      };
+      auto is_new = [&](const geometry::Pose& T) { return !near_any(T, finals, 1.0, 5.0) && !near_any(T, extra_starts, 1.0, 5.0); };
       // Slides by +-rescue_slide_m, +-2 rescue_slide_m, ... (rescue_slides in all). Neither the edge chamfer's
       // minima nor the agreement's maxima along the axis found the right slide as often: the ICP from a slid
       // start must first settle the heading (synthetic --seed 7 x 200: 98.0 and 97.0 % against 99.0 %).
       const geometry::Pose T0 = final_fit.T_cam_cloud;
       for (int k = 0; k < s_.rescue_slides; ++k) {
         const double d = (k % 2 == 0 ? -1.0 : 1.0) * (k / 2 + 1) * s_.rescue_slide_m;
-        // Moving the camera forward by d: camera-frame points move by -d along z.
-        const geometry::Pose Td = geometry::Pose(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, -d)) * T0;
-        if (is_new(Td)) extra_starts.push_back(Td);
+        if (const geometry::Pose Td = slid_along_axis(T0, d); is_new(Td)) extra_starts.push_back(Td);
       }
       // The winner turned by -+rescue_yaw_deg about the camera's centre (a facade seen head-on holds the ICP a
       // few degrees off in heading where the scale field tilts the wall back: KITTI 000000). Not filtered by
@@ -610,14 +611,7 @@ class GeometricEngine final : public SequentialEngine {
         if (is_new(refined[i].T_cam_cloud)) extra_starts.push_back(refined[i].T_cam_cloud);
       }
       if (static_cast<int>(extra_starts.size()) > s_.rescue_starts) extra_starts.resize(static_cast<size_t>(s_.rescue_starts));
-      for (const auto& T : extra_starts) {
-        IcpResult fit = refine(surf, screen, index, normals, T, refined[best].log_scale, s_.screen_iterations, s_);
-        const PriorAgreement a = agreement(in, fit, 2000);
-        if (a.share > agree.share + s_.rescue_margin) {
-          final_fit = std::move(fit);
-          agree = a;
-        }
-      }
+      for (const auto& T : extra_starts) screen_start(T, false, s_.rescue_margin);
       res.stages.push_back({"rescue", us_since(t0)});
     }
     t0 = Clock::now();

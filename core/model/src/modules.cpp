@@ -279,23 +279,28 @@ torch::Tensor weighted_pnp(const torch::Tensor& X_in, const torch::Tensor& u_in,
     }
     auto xi = -torch::linalg_solve(H, g).squeeze(-1);  // [B, 6]
     if (track) acc = acc + xi;
-    auto dR = so3_exp(xi.index({Slice(), Slice(3, 6)}));
-    R = torch::matmul(dR, R);
-    t = torch::matmul(dR, t.unsqueeze(-1)).squeeze(-1) + xi.index({Slice(), Slice(0, 3)});
+    left_twist(R, t, xi);
   }
-  auto bottom = torch::tensor({0.0, 0.0, 0.0, 1.0}, X.options()).view({1, 1, 4}).expand({B, 1, 4});
-  auto T = torch::cat({torch::cat({R, t.unsqueeze(-1)}, -1), bottom}, 1);
   if (update) *update = acc.to(dtype);
-  return T.to(dtype);
+  return se3_matrix(R, t).to(dtype);
+}
+
+void left_twist(torch::Tensor& R, torch::Tensor& t, const torch::Tensor& xi) {
+  auto dR = so3_exp(xi.index({Slice(), Slice(3, 6)}));
+  R = torch::matmul(dR, R);
+  t = torch::matmul(dR, t.unsqueeze(-1)).squeeze(-1) + xi.index({Slice(), Slice(0, 3)});
+}
+
+torch::Tensor se3_matrix(const torch::Tensor& R, const torch::Tensor& t) {
+  auto bottom = torch::tensor({0.0, 0.0, 0.0, 1.0}, R.options()).view({1, 1, 4}).expand({R.size(0), 1, 4});
+  return torch::cat({torch::cat({R, t.unsqueeze(-1)}, -1), bottom}, 1);
 }
 
 torch::Tensor apply_twist(const torch::Tensor& T, const torch::Tensor& xi) {
-  const int64_t B = T.size(0);
-  auto dR = so3_exp(xi.index({Slice(), Slice(3, 6)}));
-  auto R = torch::matmul(dR, T.index({Slice(), Slice(0, 3), Slice(0, 3)}));
-  auto t = torch::matmul(dR, T.index({Slice(), Slice(0, 3), 3}).unsqueeze(-1)).squeeze(-1) + xi.index({Slice(), Slice(0, 3)});
-  auto bottom = torch::tensor({0.0, 0.0, 0.0, 1.0}, T.options()).view({1, 1, 4}).expand({B, 1, 4});
-  return torch::cat({torch::cat({R, t.unsqueeze(-1)}, -1), bottom}, 1);
+  auto R = T.index({Slice(), Slice(0, 3), Slice(0, 3)});
+  auto t = T.index({Slice(), Slice(0, 3), 3});
+  left_twist(R, t, xi);
+  return se3_matrix(R, t);
 }
 
 // ---------------------------------------------------------------------------------------------------------

@@ -297,9 +297,7 @@ torch::Tensor coarse_pose(const torch::Tensor& centre_xz, const torch::Tensor& h
   // R_cloud_cam = R_y(psi); R_cam_cloud is its transpose.
   auto R_cc = torch::stack({torch::stack({c, o, -s}, -1), torch::stack({o, one, o}, -1), torch::stack({s, o, c}, -1)}, -2);
   auto centre = torch::stack({centre_xz.index({Slice(), 0}), o, centre_xz.index({Slice(), 1})}, -1);
-  auto t = -torch::matmul(R_cc, centre.unsqueeze(-1));
-  auto bottom = torch::tensor({0.0, 0.0, 0.0, 1.0}, centre_xz.options()).view({1, 1, 4}).expand({s.size(0), 1, 4});
-  return torch::cat({torch::cat({R_cc, t}, -1), bottom}, 1);
+  return se3_matrix(R_cc, -torch::matmul(R_cc, centre.unsqueeze(-1)).squeeze(-1));
 }
 
 void DpaNetImpl::forward_coarse(const NetworkInputs& in, const std::array<torch::Tensor, kLevels>& feats,
@@ -359,6 +357,10 @@ NetworkOutputs DpaNetImpl::forward(const NetworkInputs& in, bool coarse_only) {
   auto q = queries_.unsqueeze(0).expand({B, -1, -1});
   auto T_prev = out.T_coarse;
   auto T_f = out.T_coarse.detach();
+  // Query anchor pixels (below), the same for every stage.
+  const torch::Tensor anchors = c.external_coarse && c.anchor_sigma_px > 0
+                                    ? anchor_pixels(c.num_queries, W, H, feats[0].options())
+                                    : torch::Tensor();
   for (int s = 0; s < c.num_stages; ++s) {
     const int l = c.stage_level[s];
     const int64_t h_l = feats[l].size(2), w_l = feats[l].size(3);
@@ -395,8 +397,8 @@ NetworkOutputs DpaNetImpl::forward(const NetworkInputs& in, bool coarse_only) {
     // bias -|x - a_q|^2 / (2 sigma^2). Untrained, each query then pairs a pixel with the point seen there, so
     // the correspondences are spread over the image and agree with the start; training moves them to the truth.
     torch::Tensor anchor_image, anchor_points;
-    if (c.external_coarse && c.anchor_sigma_px > 0) {
-      auto a = anchor_pixels(c.num_queries, W, H, opts);  // [Q, 2]
+    if (anchors.defined()) {
+      const auto& a = anchors;  // [Q, 2]
       const double inv = 1.0 / (2.0 * c.anchor_sigma_px * c.anchor_sigma_px);
       anchor_image = (-(grid.unsqueeze(0) - a.unsqueeze(1)).square().sum(-1) * inv).unsqueeze(0).expand({B, -1, -1});
       auto proj = project_points(pts, T_prev.detach(), in.K);

@@ -111,6 +111,10 @@ torch::Tensor weighted_pnp(const torch::Tensor& X, const torch::Tensor& u, const
                            const torch::Tensor& T_init, const PnpSettings& settings, torch::Tensor* update = nullptr);
 // Exp(xi) T for twists xi [B, 6] (translation, rotation) applied on the left of T [B, 4, 4].
 torch::Tensor apply_twist(const torch::Tensor& T, const torch::Tensor& xi);
+// The same on rotation R [B, 3, 3] and translation t [B, 3], in place: R <- dR R, t <- dR t + v, dR = Exp(w).
+void left_twist(torch::Tensor& R, torch::Tensor& t, const torch::Tensor& xi);
+// [R | t; 0 0 0 1] of R [B, 3, 3] and t [B, 3], [B, 4, 4].
+torch::Tensor se3_matrix(const torch::Tensor& R, const torch::Tensor& t);
 
 // Rotation matrix of axis-angle vectors [..., 3] (Rodrigues, with a series near 0 so gradients stay finite).
 torch::Tensor so3_exp(const torch::Tensor& phi);
