@@ -13,6 +13,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <optional>
 #include <sstream>
 
 #include "i2p/api/allocator.hpp"
@@ -166,6 +167,7 @@ struct RegisterArgs {
   std::string image, cloud, calib, intrinsics, depth, confidence, confidence_kind = "uncertainty", depth_key;
   std::string engine, overlay, image_format = "raw";
   std::string cloud_axes = "camera";
+  std::string scanner_origin;  // "x,y,z" (m, camera frame) or "calib"; empty: not sent
   bool json = false;
 };
 
@@ -188,12 +190,14 @@ int cmd_register(const Common& c, const RegisterArgs& a) {
     auto pc = read_cloud(a.cloud);
     if (!pc) return fail(pc.error().message);
     cloud = std::move(*pc);
+    std::optional<Eigen::Vector3d> scanner_origin;
     if (!a.calib.empty()) {
       const std::string text = read_file(a.calib);
       auto cal = data::parse_object_calibration(text, a.calib);
       if (!cal) cal = data::parse_odometry_calibration(text, a.calib);
       if (!cal) return fail(cal.error().message);
       camera = {cal->K(0, 0), cal->K(1, 1), cal->K(0, 2), cal->K(1, 2), image.width, image.height};
+      if (a.scanner_origin == "calib") scanner_origin = cal->T_cam2_velo.translation_m();
     } else if (!a.intrinsics.empty()) {
       double k[4];
       if (std::sscanf(a.intrinsics.c_str(), "%lf,%lf,%lf,%lf", &k[0], &k[1], &k[2], &k[3]) != 4)
@@ -202,11 +206,20 @@ int cmd_register(const Common& c, const RegisterArgs& a) {
     } else {
       return fail("give --calib or --intrinsics with --image");
     }
+    if (a.scanner_origin == "calib" && a.calib.empty()) return fail("--scanner-origin calib needs --calib");
+    if (!a.scanner_origin.empty() && a.scanner_origin != "calib") {
+      double o[3];
+      char tail = 0;
+      if (std::sscanf(a.scanner_origin.c_str(), "%lf,%lf,%lf%c", &o[0], &o[1], &o[2], &tail) != 3)
+        return fail("--scanner-origin: expected x,y,z (metres, camera frame) or calib");
+      scanner_origin = Eigen::Vector3d(o[0], o[1], o[2]);
+    }
     data::RegistrationInput in;
     in.id = "cli";
     in.image = image;
     in.camera = camera;
     in.cloud = cloud;
+    in.scanner_origin_cam_m = scanner_origin;
     if (a.cloud_axes == "lidar") {
       // A LiDAR-style frame (x forward, y left, z up) is turned into camera axes (x right, y down, z forward)
       // before sending, and the pose composed back, so T_cam_cloud still refers to the file's frame.
@@ -429,6 +442,9 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"camera", "lidar"}))
       ->capture_default_str();
   reg->add_option("--intrinsics", ra.intrinsics, "fx,fy,cx,cy at the image's size");
+  reg->add_option("--scanner-origin", ra.scanner_origin,
+                  "Where the scanner of --cloud sat, in the camera frame: x,y,z in metres, or calib (from the "
+                  "--calib file's LiDAR-to-camera-2 transform). For one scan; omit it for maps");
   reg->add_option("--depth", ra.depth, "Depth prior .npy (metres)");
   reg->add_option("--confidence", ra.confidence, "Confidence .npy of --confidence-kind");
   reg->add_option("--confidence-kind", ra.confidence_kind, "uncertainty (UniDepthV2) or confidence ([0, 1])")

@@ -32,6 +32,7 @@ const Fixture& scene(std::uint64_t index) {
   const data::PointCloud cam{f.T_cam_velo.apply(f.cloud_velo.xyz_m), f.cloud_velo.intensity};
   Fixture fx;
   fx.frame = data::make_protocol_frame("s", f.image, f.camera, f.prior.prior, cam, data::ProtocolSettings::kitti());
+  fx.frame.scanner_origin_cam_m = f.T_cam_velo.translation_m();
   auto s = data::make_sample(fx.frame, data::ProtocolSettings::kitti(), data::CropMode::kCentre, index);
   EXPECT_TRUE(s.ok());
   fx.base = std::move(*s);
@@ -160,6 +161,46 @@ TEST(GeometricEngine, InitialGuessAloneIsRefined) {
   EXPECT_LT(e.rre_geodesic_deg, 1.5);
 }
 
+// The edge term's contours placed as the scanner saw them (RegistrationInput::scanner_origin_cam_m). With an
+// exact prior (the rendered depth) and the true pose as the start, only the edge term's own bias moves the
+// camera: seen from a camera 0.27 m ahead of the LiDAR, the LiDAR's first background return beside an object
+// lies inside the object's silhouette, which shrinks the projected contours and pulls the camera forward.
+TEST(GeometricEngine, ScannerOriginRemovesTheEdgeTermsForwardBias) {
+  engines::GeometricSettings with_origin;
+  with_origin.global_search = false;
+  with_origin.rescue_starts = 0;
+  engines::GeometricSettings without = with_origin;
+  without.edge_scanner_origin = false;
+  const auto a = engines::make_geometric_engine(with_origin), b = engines::make_geometric_engine(without);
+  double dz_with = 0, dz_without = 0;
+  constexpr int kScenes = 8;
+  for (std::uint64_t sc = 0; sc < kScenes; ++sc) {
+    auto f = synth::make_synthetic_frame(data::derive_seed(5, {sc}));
+    data::DepthPrior exact;
+    exact.depth_m = f.depth_gt_m;
+    exact.confidence = data::GridF(f.depth_gt_m.width, f.depth_gt_m.height, 1.0f);
+    for (size_t k = 0; k < exact.depth_m.size(); ++k)
+      if (exact.depth_m.values[k] <= 0) exact.confidence.values[k] = 0;
+    const data::PointCloud cam{f.T_cam_velo.apply(f.cloud_velo.xyz_m), f.cloud_velo.intensity};
+    auto frame = data::make_protocol_frame("x", f.image, f.camera, exact, cam, data::ProtocolSettings::kitti());
+    frame.scanner_origin_cam_m = f.T_cam_velo.translation_m();
+    auto smp = data::make_sample(frame, data::ProtocolSettings::kitti(), data::CropMode::kCentre, sc);
+    ASSERT_TRUE(smp.ok());
+    ASSERT_TRUE(smp->input.scanner_origin_cam_m.has_value());
+    smp->input.T_cam_cloud_init = smp->T_cam_cloud_gt;
+    // The predicted camera centre in the true camera's frame: the translation of (T_pred T_gt^-1)^-1.
+    auto forward_m = [&](const engines::Engine& e) {
+      return (run(e, smp->input).T_cam_cloud * smp->T_cam_cloud_gt.inverse()).inverse().translation_m().z();
+    };
+    dz_with += forward_m(*a) / kScenes;
+    dz_without += forward_m(*b) / kScenes;
+  }
+  std::printf("exact prior, from the truth: mean forward error %.3f m with the scanner origin, %.3f m without\n",
+              dz_with, dz_without);
+  EXPECT_LT(dz_with, dz_without - 0.04);
+  EXPECT_LT(std::abs(dz_with), 0.05);
+}
+
 // The PCL baseline works when the lifted surface is exact (scene and sample as `i = 0` of the same recipe:
 // measured RTE 0.05 m), which shows its frames and transform direction are right; on the simulated prior it
 // mostly fails (see README).
@@ -224,7 +265,7 @@ TEST(GeometricEngine, RescueFindsTheSlideTheIcpMissed) {
 
 // The rescue's turned starts, on the real frame that needs them: KITTI 000000 (a facade seen head-on), where
 // the screening ICP stops about 4-5 deg off in heading. Two perturbations of i2p-eval --seed 7 that end turned
-// without them (RRE 5.5-6.2 deg, not confident) and within tolerance with them.
+// without them (RRE 5.9 deg, not confident) and within tolerance with them (1.0-1.1 deg).
 TEST(GeometricEngine, RescueTurnsAFacadeBackOnKitti) {
   I2P_REQUIRE_KITTI();
   eval::KittiSourceOptions o;
@@ -237,7 +278,7 @@ TEST(GeometricEngine, RescueTurnsAFacadeBackOnKitti) {
   engines::GeometricSettings no_turn;
   no_turn.rescue_yaw_deg = 0;
   const auto without = engines::make_geometric_engine(no_turn), with = engines::make_geometric_engine();
-  for (size_t k : {8u, 10u}) {
+  for (size_t k : {12u, 25u}) {
     auto smp = (*src)->sample(k);
     ASSERT_TRUE(smp.ok()) << smp.error().message;
     const auto before = geometry::pose_error(run(*without, smp->input).T_cam_cloud, smp->T_cam_cloud_gt);

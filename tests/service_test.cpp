@@ -46,6 +46,7 @@ class ControlledEngine final : public engines::Engine {
       last_image_ = {in->image.width, in->image.height};
       last_points_ = in->cloud.size();
       last_camera_ = in->camera;
+      last_scanner_ = in->scanner_origin_cam_m;
       last_prior_ = {in->prior.width(), in->prior.height()};
     }
     ++batches_;
@@ -88,6 +89,7 @@ class ControlledEngine final : public engines::Engine {
   mutable std::pair<int, int> last_image_{0, 0}, last_prior_{0, 0};
   mutable Eigen::Index last_points_ = 0;
   mutable geometry::PinholeCamera last_camera_;
+  mutable std::optional<Eigen::Vector3d> last_scanner_;
   bool hold_ = false;
 };
 
@@ -182,10 +184,16 @@ TEST(Service, FullSizeInputsArePreparedLikeTheProtocol) {
   in.camera = frame.camera;
   in.prior = frame.prior.prior;
   in.cloud = {frame.T_cam_velo.apply(frame.cloud_velo.xyz_m), frame.cloud_velo.intensity};
+  in.scanner_origin_cam_m = frame.T_cam_velo.translation_m();
   Harness h;
   v1::RegisterResponse resp;
   const auto st = h.call(api::make_request(in, api::ImageEncoding::kPng, true), &resp);
   ASSERT_TRUE(st.ok()) << st.error_message();
+  ASSERT_TRUE(h.engine->last_scanner_.has_value());  // passed through unchanged (the camera frame is not resized)
+  EXPECT_TRUE(h.engine->last_scanner_->isApprox(frame.T_cam_velo.translation_m(), 1e-12));
+  in.scanner_origin_cam_m.reset();
+  ASSERT_TRUE(h.call(api::make_request(in, api::ImageEncoding::kPng, true), &resp).ok());
+  EXPECT_FALSE(h.engine->last_scanner_.has_value());
   EXPECT_EQ(h.engine->last_image_, std::make_pair(512, 160));
   EXPECT_EQ(h.engine->last_prior_, std::make_pair(512, 160));
   EXPECT_EQ(h.engine->last_points_, 40960);
@@ -444,6 +452,11 @@ TEST(Service, BadInputsGetTheirStatusAndAPreciseMessage) {
        "depth_key '../etc/passwd'"},
       {"initial guess", [](auto& r) { r.mutable_initial_guess()->mutable_rotation()->set_w(0); },
        grpc::StatusCode::INVALID_ARGUMENT, "initial_guess.rotation: the quaternion is zero"},
+      {"scanner origin not finite",
+       [](auto& r) { r.mutable_scanner_origin_cam_m()->set_y(std::numeric_limits<double>::infinity()); },
+       grpc::StatusCode::INVALID_ARGUMENT, "scanner_origin_cam_m: x, y and z must be finite"},
+      {"scanner origin far", [](auto& r) { r.mutable_scanner_origin_cam_m()->set_z(-40); },
+       grpc::StatusCode::INVALID_ARGUMENT, "scanner_origin_cam_m: 40.0"},
       {"image bomb",
        [](auto& r) {
          // A PNG header claiming 100000 x 100000 pixels: refused before any decoding.

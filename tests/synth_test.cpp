@@ -187,6 +187,39 @@ TEST(Synth, KittiLayoutRoundTripAndSameSamples) {
     EXPECT_TRUE(a->T_cam_cloud_gt.is_approx(b->T_cam_cloud_gt, 1e-12));
     EXPECT_TRUE(a->input.cloud.xyz_m.isApprox(b->input.cloud.xyz_m, 1e-6f));
     EXPECT_EQ(a->input.prior.confidence.values, b->input.prior.confidence.values);
+    // The rig's scanner origin: from the simulated mounting, and from the calibration file written for it.
+    ASSERT_TRUE(a->input.scanner_origin_cam_m && b->input.scanner_origin_cam_m);
+    EXPECT_LT((*a->input.scanner_origin_cam_m - *b->input.scanner_origin_cam_m).norm(), 1e-5);
+    EXPECT_NEAR(a->input.scanner_origin_cam_m->z(), -0.27, 0.05);  // the LiDAR sits behind the camera
   }
   fs::remove_all(root);
+}
+
+// --frames on synthetic data: the selected scenes' samples are those rows of the whole run.
+TEST(SyntheticSource, FramesSelectScenesOfTheRun) {
+  eval::SyntheticSourceOptions all;
+  all.count = 3;
+  all.perturbations = 2;
+  all.seed = 4;
+  eval::SyntheticSourceOptions some = all;
+  some.frames = {"000002"};
+  auto a = eval::make_synthetic_source(all);
+  auto b = eval::make_synthetic_source(some);
+  ASSERT_TRUE(a.ok() && b.ok());
+  ASSERT_EQ((*b)->size(), 2u);
+  for (size_t p = 0; p < 2; ++p) {
+    auto x = (*a)->sample(4 + p), y = (*b)->sample(p);
+    ASSERT_TRUE(x.ok() && y.ok());
+    EXPECT_EQ(x->input.id, y->input.id);
+    EXPECT_EQ(y->frame_id, "000002");
+    EXPECT_TRUE(x->T_cam_cloud_gt.is_approx(y->T_cam_cloud_gt, 1e-12));
+    EXPECT_TRUE(x->input.cloud.xyz_m.isApprox(y->input.cloud.xyz_m, 0.0f));
+  }
+  for (const char* bad : {"000003", "12x", "-1"}) {
+    some.frames = {bad};
+    auto r = eval::make_synthetic_source(some);
+    ASSERT_FALSE(r.ok()) << bad;
+    EXPECT_NE(r.error().message.find(std::string("'") + bad + "' is not a synthetic scene id"), std::string::npos)
+        << r.error().message;
+  }
 }

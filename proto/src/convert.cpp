@@ -87,6 +87,15 @@ Result<geometry::Pose> from_proto(const v1::Pose& p, const std::string& field) {
   return geometry::Pose(quat, Eigen::Vector3d(t.x(), t.y(), t.z()));
 }
 
+Result<Eigen::Vector3d> from_proto(const v1::Vector3& v, const std::string& field, double max_norm_m) {
+  const Eigen::Vector3d p(v.x(), v.y(), v.z());
+  if (!p.allFinite()) return invalid_argument(field + ": x, y and z must be finite");
+  if (p.norm() > max_norm_m)
+    return invalid_argument(field + ": " + std::to_string(p.norm()) + " m from the camera; at most " +
+                            std::to_string(max_norm_m) + " m is accepted (metres, in the camera frame)");
+  return p;
+}
+
 Result<data::ImageRgb8> decode_image(const v1::Image& image) {
   switch (image.data_case()) {
     case v1::Image::kEncoded: {
@@ -270,6 +279,12 @@ v1::RegisterRequest make_request(const data::RegistrationInput& in, ImageEncodin
   req.mutable_cloud()->set_layout(xyzi ? v1::POINT_LAYOUT_XYZI : v1::POINT_LAYOUT_XYZ);
   if (with_prior && !in.prior.empty()) encode_depth_prior(in.prior, req.mutable_depth_prior());
   if (in.T_cam_cloud_init) to_proto(*in.T_cam_cloud_init, req.mutable_initial_guess());
+  if (in.scanner_origin_cam_m) {
+    auto* o = req.mutable_scanner_origin_cam_m();
+    o->set_x(in.scanner_origin_cam_m->x());
+    o->set_y(in.scanner_origin_cam_m->y());
+    o->set_z(in.scanner_origin_cam_m->z());
+  }
   return req;
 }
 

@@ -402,6 +402,11 @@ Status Server::Impl::decode(Job& job) {
     if (!init) return init.error();
     job.input.T_cam_cloud_init = *init;
   }
+  if (r.has_scanner_origin_cam_m()) {
+    auto origin = api::from_proto(r.scanner_origin_cam_m(), "scanner_origin_cam_m", 10.0);
+    if (!origin) return origin.error();
+    job.input.scanner_origin_cam_m = *origin;
+  }
 
   // Depth prior: inline (cached under its content hash) or by key (cache, then --depth-dir).
   std::optional<DepthCache::Lookup> prior;

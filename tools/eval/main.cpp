@@ -41,7 +41,7 @@ int main(int argc, char** argv) {
   app.add_flag("--ransac-pnp", ransac_pnp, "dpa: final pose by OpenCV solvePnPRansac (EPnP) on the network's correspondences");
   app.add_option("--data", data, "dataset kind: kitti (object or odometry layout) or synthetic")->capture_default_str();
   app.add_option("--root", root, "folder holding training/ (object layout) or sequences/ (odometry layout)");
-  app.add_option("--frames", frames, "comma-separated frame ids (default: every frame found)");
+  app.add_option("--frames", frames, "comma-separated frame ids (default: every frame found; synthetic: scene ids such as 000098)");
   app.add_option("--sequences", sequences, "odometry layout: comma-separated sequences, e.g. 09,10 (default: all)");
   app.add_option("--perturbations", perturbations, "random perturbations per frame (n = frames x P)")->capture_default_str();
   app.add_option("--count", count, "synthetic: number of scenes (n = count x perturbations)");
@@ -82,6 +82,7 @@ int main(int argc, char** argv) {
     if (count < 1) return fail(i2p::invalid_argument("--count is required (>= 1) with --data synthetic"));
     i2p::eval::SyntheticSourceOptions so;
     so.count = count;
+    so.frames = i2p::tools::split_csv(frames);
     so.perturbations = perturbations;
     so.seed = seed;
     so.prior = *prior_source;

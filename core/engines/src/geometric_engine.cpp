@@ -192,7 +192,10 @@ class NormalCache {
 // transform; it constrains the pose through the image's angles rather than the prior's metric depth.
 class EdgeTerm {
  public:
-  EdgeTerm(const data::RegistrationInput& in, const GeometricSettings& s) : cam_(in.camera), s_(s) {
+  EdgeTerm(const data::RegistrationInput& in, const GeometricSettings& s)
+      : cam_(in.camera),
+        scanner_cam_(s.edge_scanner_origin && in.scanner_origin_cam_m ? *in.scanner_origin_cam_m : Eigen::Vector3d::Zero()),
+        s_(s) {
     const int w = in.prior.width(), h = in.prior.height();
     cv::Mat logd(h, w, CV_32F);
     for (int r = 0; r < h; ++r)
@@ -228,10 +231,13 @@ class EdgeTerm {
       }
     }
     edges_.clear();
+    // The scanner's viewpoint in the cloud frame under T (the camera centre when the input names none).
+    const Eigen::Vector3f V = (T.inverse() * scanner_cam_).cast<float>();
     // A point is on a left or right occluding contour when a point within kWin px on its row (or the rows next
     // to it) lies clearly behind it. The contour itself lies between the two (the LiDAR's last return on an
     // object is inside its silhouette by up to a beam spacing, which would pull every contour outwards and bias
-    // the camera forwards), so the residual is taken at the midpoint of their projections.
+    // the camera forwards), so the residual is taken halfway between them, at the foreground's range (the
+    // contour moves with the foreground as the pose changes).
     constexpr int kWin = 4;
     for (int r = 0; r < h; ++r)
       for (int c = 0; c < w; ++c) {
@@ -248,7 +254,14 @@ class EdgeTerm {
               best = std::abs(dc);
             }
           }
-        if (behind >= 0) edges_.push_back({cloud.col(owner[k]), cloud.col(behind)});
+        if (behind >= 0) {
+          // The contour point: the bearing halfway between the two returns as the scanner saw them, at the
+          // foreground's range (seen from the camera, the scanner's first background return beside an object
+          // lies inside or outside the silhouette by the parallax of the camera-scanner offset).
+          const Eigen::Vector3f a = cloud.col(owner[k]) - V, b = cloud.col(behind) - V;
+          const float ra = a.norm();
+          edges_.push_back({V + ra * (a / ra + b.normalized()).normalized(), cloud.col(owner[k]), cloud.col(behind)});
+        }
       }
   }
 
@@ -256,32 +269,20 @@ class EdgeTerm {
   int accumulate(const geometry::Pose& T, Eigen::MatrixXd& H, Eigen::VectorXd& g) const {
     int used = 0;
     const double huber = s_.edge_huber_px, inv_var = s_.edge_weight / (s_.edge_sigma_px * s_.edge_sigma_px);
-    for (const auto& [fg, bg] : edges_) {
-      // Pixel and its Jacobian w.r.t. [w, v] for one point; the residual is read at the midpoint.
-      double uv[2][2];
-      Eigen::Matrix<double, 2, 6> Juv[2];
-      bool ok = true;
-      for (int e = 0; e < 2 && ok; ++e) {
-        const Eigen::Vector3d p = T * (e == 0 ? fg : bg).cast<double>();
-        if (p.z() < 1.0) {
-          ok = false;
-          break;
-        }
-        uv[e][0] = cam_.fx * p.x() / p.z() + cam_.cx;
-        uv[e][1] = cam_.fy * p.y() / p.z() + cam_.cy;
-        Eigen::Matrix<double, 2, 3> du_dp;
-        du_dp << cam_.fx / p.z(), 0, -cam_.fx * p.x() / (p.z() * p.z()), 0, cam_.fy / p.z(), -cam_.fy * p.y() / (p.z() * p.z());
-        Eigen::Matrix<double, 3, 6> dp_dxi;
-        dp_dxi << 0, p.z(), -p.y(), 1, 0, 0, -p.z(), 0, p.x(), 0, 1, 0, p.y(), -p.x(), 0, 0, 0, 1;  // [-[p]x | I]
-        Juv[e] = du_dp * dp_dxi;
-      }
-      if (!ok) continue;
-      const double u = 0.5 * (uv[0][0] + uv[1][0]), v = 0.5 * (uv[0][1] + uv[1][1]);
+    for (const auto& [c, fg, bg] : edges_) {
+      // Pixel of the contour point and its Jacobian w.r.t. [w, v].
+      const Eigen::Vector3d p = T * c.cast<double>();
+      if (p.z() < 1.0) continue;
+      const double u = cam_.fx * p.x() / p.z() + cam_.cx, v = cam_.fy * p.y() / p.z() + cam_.cy;
       if (u < 1 || v < 1 || u > cam_.width - 2 || v > cam_.height - 2) continue;
+      Eigen::Matrix<double, 2, 3> du_dp;
+      du_dp << cam_.fx / p.z(), 0, -cam_.fx * p.x() / (p.z() * p.z()), 0, cam_.fy / p.z(), -cam_.fy * p.y() / (p.z() * p.z());
+      Eigen::Matrix<double, 3, 6> dp_dxi;
+      dp_dxi << 0, p.z(), -p.y(), 1, 0, 0, -p.z(), 0, p.x(), 0, 1, 0, p.y(), -p.x(), 0, 0, 0, 1;  // [-[p]x | I]
       const double r = bilinear(dt_, u, v);
       if (r >= s_.edge_truncate_px - 0.5) continue;  // no edge nearby: not informative
       const Eigen::RowVector2d grad(bilinear(dtx_, u, v), bilinear(dty_, u, v));
-      const Eigen::Matrix<double, 6, 1> J = (grad * 0.5 * (Juv[0] + Juv[1])).transpose();
+      const Eigen::Matrix<double, 6, 1> J = (grad * du_dp * dp_dxi).transpose();
       const double w = inv_var * (std::abs(r) < huber ? 1.0 : huber / std::abs(r));
       H.topLeftCorner<6, 6>() += w * J * J.transpose();
       g.head<6>() += w * J * r;
@@ -291,13 +292,15 @@ class EdgeTerm {
   }
   size_t size() const { return edges_.size(); }
 
-  // Mean truncated distance (px) from the selected edges' contour points, projected under T, to the prior's
-  // edges: a chamfer score that reads bearings only, so the prior's scale error does not move its minimum.
-  // Edges that leave the image count as the truncation distance.
+  // Mean truncated distance (px) from the selected edges, projected under T, to the prior's edges: a chamfer
+  // score that reads bearings only, so the prior's scale error does not move its minimum. Edges that leave the
+  // image count as the truncation distance. It scores slides of metres (the slide search), where the midpoint
+  // of the two returns' projections works better than the contour point the refinement uses (measured, poor
+  // prior, synthetic --seed 7 x 200: 68.0 % Acc with the contour point, 71.5 % with the midpoint).
   double chamfer(const geometry::Pose& T) const {
     if (edges_.empty()) return s_.edge_truncate_px;
     double sum = 0;
-    for (const auto& [fg, bg] : edges_) {
+    for (const auto& [c, fg, bg] : edges_) {
       const Eigen::Vector3d a = T * fg.cast<double>(), b = T * bg.cast<double>();
       double d = s_.edge_truncate_px;
       if (a.z() > 1.0 && b.z() > 1.0) {
@@ -318,9 +321,14 @@ class EdgeTerm {
            a * b * m.at<float>(r + 1, c + 1);
   }
   geometry::PinholeCamera cam_;
+  Eigen::Vector3d scanner_cam_;  // the scanner's origin in the camera frame (m)
   const GeometricSettings& s_;
-  cv::Mat dt_, dtx_, dty_;
-  std::vector<std::pair<Eigen::Vector3f, Eigen::Vector3f>> edges_;  // (foreground, background) cloud points
+  cv::Mat dt_, dtx_, dty_;  // distance (px) to the prior's nearest edge, and its gradient
+  struct Contour {
+    Eigen::Vector3f point;   // where the contour lies (cloud frame): the refinement's residual
+    Eigen::Vector3f fg, bg;  // the two returns it lies between (cloud frame)
+  };
+  std::vector<Contour> edges_;
 };
 
 // Refinement by Gauss-Newton on point-to-plane residuals with the prior's error model. A surface point

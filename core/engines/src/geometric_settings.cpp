@@ -26,7 +26,7 @@ const std::vector<std::pair<std::string, Field>>& fields() {
       I2P_FIELD(icp_points), I2P_FIELD(icp_gate_start_m), I2P_FIELD(icp_gate_end_m),
       I2P_FIELD(prior_sigma_rel), I2P_FIELD(prior_sigma0_m), I2P_FIELD(huber_sigma), I2P_FIELD(gate_sigma),
       I2P_FIELD(estimate_scale), I2P_FIELD(smooth_scale), I2P_FIELD(scale_grid_cols), I2P_FIELD(scale_grid_rows), I2P_FIELD(scale_field_log_std), I2P_FIELD(edge_iterations), I2P_FIELD(edge_log_gradient),
-      I2P_FIELD(edge_truncate_px), I2P_FIELD(edge_sigma_px), I2P_FIELD(edge_huber_px), I2P_FIELD(edge_weight),
+      I2P_FIELD(edge_truncate_px), I2P_FIELD(edge_sigma_px), I2P_FIELD(edge_huber_px), I2P_FIELD(edge_weight), I2P_FIELD(edge_scanner_origin),
       I2P_FIELD(min_scale), I2P_FIELD(max_scale), I2P_FIELD(inlier_m), I2P_FIELD(min_agreement), I2P_FIELD(agreement_uses_field),
       I2P_FIELD(min_agreement_points),
   };

@@ -1,6 +1,8 @@
 #include <deque>
 #include <future>
 #include <map>
+#include <stdexcept>
+#include <string>
 
 #include "i2p/data/kitti.hpp"
 #include "i2p/data/random.hpp"
@@ -132,8 +134,9 @@ class KittiSource final : public FrameSampleSource {
                                 std::to_string(prior.height()) + ", image is " + std::to_string(kf->image.width) + "x" +
                                 std::to_string(kf->image.height));
     }
-    return FramePtr(std::make_shared<const data::ProtocolFrame>(
-        data::make_protocol_frame(ref.id, std::move(kf->image), kf->camera, std::move(prior), cloud_cam, protocol())));
+    auto pf = data::make_protocol_frame(ref.id, std::move(kf->image), kf->camera, std::move(prior), cloud_cam, protocol());
+    pf.scanner_origin_cam_m = kf->T_cam_velo.translation_m();  // the Velodyne's origin in camera 2's frame
+    return FramePtr(std::make_shared<const data::ProtocolFrame>(std::move(pf)));
   }
 
  private:
@@ -145,26 +148,33 @@ class SyntheticSource final : public FrameSampleSource {
  public:
   explicit SyntheticSource(SyntheticSourceOptions o)
       : FrameSampleSource(o.perturbations, o.seed, o.protocol, o.crop), o_(std::move(o)) {}
+  SyntheticSource(SyntheticSourceOptions o, std::vector<size_t> scenes) : SyntheticSource(std::move(o)) {
+    scenes_ = std::move(scenes);
+  }
   std::string data_name() const override { return "synthetic"; }
   std::string prior_label() const override {
     return o_.prior == PriorSource::kNone ? "none" : "simulated (" + level_name(o_.prior_level) + ")";
   }
 
  protected:
-  size_t frame_count() const override { return static_cast<size_t>(o_.count); }
-  Result<FramePtr> load_frame(size_t f) const override {
+  size_t frame_count() const override { return scenes_.empty() ? static_cast<size_t>(o_.count) : scenes_.size(); }
+  Result<FramePtr> load_frame(size_t k) const override {
+    const size_t f = scenes_.empty() ? k : scenes_[k];
     synth::SynthSettings settings;
     settings.prior_level = o_.prior_level;
     // Scene f of seed S is scene f of `i2p-synth --seed S`.
     auto frame = synth::make_synthetic_frame(data::derive_seed(seed(), {static_cast<std::uint64_t>(f)}), settings);
     const data::PointCloud cloud_cam{frame.T_cam_velo.apply(frame.cloud_velo.xyz_m), frame.cloud_velo.intensity};
     data::DepthPrior prior = o_.prior == PriorSource::kNone ? data::DepthPrior{} : std::move(frame.prior.prior);
-    return FramePtr(std::make_shared<const data::ProtocolFrame>(data::make_protocol_frame(
-        synthetic_frame_id(f), std::move(frame.image), frame.camera, std::move(prior), cloud_cam, protocol())));
+    auto pf = data::make_protocol_frame(synthetic_frame_id(f), std::move(frame.image), frame.camera, std::move(prior),
+                                        cloud_cam, protocol());
+    pf.scanner_origin_cam_m = frame.T_cam_velo.translation_m();  // the simulated LiDAR's origin in the camera frame
+    return FramePtr(std::make_shared<const data::ProtocolFrame>(std::move(pf)));
   }
 
  private:
   SyntheticSourceOptions o_;
+  std::vector<size_t> scenes_;  // the selected scene indices (empty: 0..count-1)
 };
 
 }  // namespace
@@ -194,7 +204,23 @@ Result<std::unique_ptr<SampleSource>> make_synthetic_source(const SyntheticSourc
   if (o.prior == PriorSource::kNpy)
     return invalid_argument("--prior npy needs files: write them with i2p-synth --out DIR and use --data kitti --root DIR");
   if (auto st = o.protocol.validate(); !st) return st.error();
-  return std::unique_ptr<SampleSource>(std::make_unique<SyntheticSource>(o));
+  std::vector<size_t> scenes;
+  for (const auto& id : o.frames) {
+    // A scene's samples do not depend on the selection (they are seeded by its id), so scene 98 of --seed 7
+    // selected alone is the 000098 row of the whole run.
+    size_t used = 0;
+    long long k = -1;
+    try {
+      k = std::stoll(id, &used);
+    } catch (const std::exception&) {
+    }
+    if (used != id.size() || k < 0 || k >= o.count)
+      return invalid_argument("--frames: '" + id + "' is not a synthetic scene id of this run (000000.." +
+                              synthetic_frame_id(static_cast<size_t>(o.count - 1)) + " with --count " +
+                              std::to_string(o.count) + ")");
+    scenes.push_back(static_cast<size_t>(k));
+  }
+  return std::unique_ptr<SampleSource>(std::make_unique<SyntheticSource>(o, std::move(scenes)));
 }
 
 }  // namespace i2p::eval

@@ -27,6 +27,8 @@ std::string status_code_name(int code);
 void to_proto(const geometry::Pose& T, v1::Pose* out);
 // Reads quaternion + translation (the matrix is ignored); `field` names the message in errors.
 Result<geometry::Pose> from_proto(const v1::Pose& pose, const std::string& field);
+// A finite point within max_norm_m of the origin; `field` names the message in errors.
+Result<Eigen::Vector3d> from_proto(const v1::Vector3& v, const std::string& field, double max_norm_m);
 
 // PNG/JPEG bytes or raw RGB8 with its size.
 Result<data::ImageRgb8> decode_image(const v1::Image& image);

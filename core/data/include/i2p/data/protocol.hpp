@@ -48,6 +48,10 @@ struct RegistrationInput {
   DepthPrior prior;                // same size as the image (may be empty when the engine needs none)
   PointCloud cloud;                // in the cloud's own frame
   std::optional<geometry::Pose> T_cam_cloud_init;  // optional initial guess
+  // Where the scanner that took the cloud sat, in the camera frame (metres): the translation of the rig's
+  // T_cam_lidar calibration, e.g. KITTI's LiDAR ~0.27 m behind and 0.08 m above camera 2. It says nothing about
+  // the cloud's frame (the unknown), only the rig; absent for clouds without one viewpoint (maps, merged scans).
+  std::optional<Eigen::Vector3d> scanner_origin_cam_m;
 };
 
 struct Sample {
@@ -64,6 +68,7 @@ struct ProtocolFrame {
   geometry::PinholeCamera camera;
   DepthPrior prior;
   PointCloud cloud_cam_voxelised;
+  std::optional<Eigen::Vector3d> scanner_origin_cam_m;  // copied to every sample (RegistrationInput's field)
 };
 
 ProtocolFrame make_protocol_frame(std::string id, ImageRgb8 image, const geometry::PinholeCamera& camera,

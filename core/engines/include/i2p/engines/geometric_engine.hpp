@@ -74,10 +74,19 @@ struct GeometricSettings {
   double scale_field_log_std = 0.03;
   // Projective edge refinement: after the ICP, edge_iterations joint steps that add the distance (px) from the
   // cloud's projected occluding edges to the prior's depth edges (|grad log D| >= edge_log_gradient per px).
-  int edge_iterations = 6;
+  // 10 rather than 6 (streets converge slowly along their axis): synthetic --seed 7 x 200 successes' RTE 0.224
+  // -> 0.202 m, RRE 0.52 -> 0.50 deg; KITTI --seed 7 x 50 successes' median RTE 0.242 -> 0.202 m; ~+4 ms.
+  int edge_iterations = 10;
   double edge_log_gradient = 0.05;
   float edge_truncate_px = 12.0f;
   double edge_sigma_px = 1.5, edge_huber_px = 3.0, edge_weight = 1.0;
+  // Where the input names the scanner's origin (RegistrationInput::scanner_origin_cam_m), each contour point is
+  // placed between its two returns as the scanner saw them, not as the camera does: seen from a camera 0.27 m
+  // ahead, the scanner's first background return beside an object lies inside the object's silhouette, which
+  // shrinks the contours and pulls the pose forward. From the true pose, synthetic x 200, --seed 7 / --seed 3:
+  // forward bias +0.109 / +0.102 -> +0.031 / +0.021 m, successes' RTE 0.249 / 0.266 -> 0.206 / 0.222 m
+  // (false: the camera centre is the viewpoint).
+  bool edge_scanner_origin = true;
   double min_scale = 0.8, max_scale = 1.25;
   // Diagnostics: fitness = share of surface points within inlier_m of the cloud after refinement. A result is
   // confident when the independent prior agreement (verification.hpp: the cloud's visible non-ground points

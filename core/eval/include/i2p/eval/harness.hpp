@@ -50,6 +50,7 @@ Result<std::unique_ptr<SampleSource>> make_kitti_source(const KittiSourceOptions
 // on `i2p-synth --out DIR --seed S` give the same samples.
 struct SyntheticSourceOptions {
   int count = 1;
+  std::vector<std::string> frames;  // scene ids ("000098") among the count; empty = all of them, in order
   int perturbations = 1;
   std::uint64_t seed = 0;
   PriorSource prior = PriorSource::kSimulated;  // kSimulated or kNone
