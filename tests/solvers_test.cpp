@@ -23,3 +23,29 @@ TEST(PointIndex, NearestMatchesBruteForce) {
   const Eigen::Matrix3Xf none(3, 0);
   EXPECT_EQ(solvers::PointIndex(none).nearest({0, 0, 0}).first, -1);
 }
+
+// The gated search: the nearest point when it lies within the radius, none otherwise.
+TEST(PointIndex, BoundedNearestIsTheNearestWithinTheRadius) {
+  const Eigen::Matrix3Xf pts = Eigen::Matrix3Xf::Random(3, 2000) * 20;
+  const solvers::PointIndex index(pts);
+  int inside = 0, outside = 0;
+  for (int q = 0; q < 400; ++q) {
+    const Eigen::Vector3f x = Eigen::Vector3f::Random() * 25;
+    const auto [j, d2] = index.nearest(x);
+    const float max_d2 = 1.0f;
+    const auto [jb, d2b] = index.nearest(x, max_d2);
+    if (d2 < max_d2) {
+      ++inside;
+      EXPECT_EQ(jb, j);
+      EXPECT_FLOAT_EQ(d2b, d2);
+    } else {
+      ++outside;
+      EXPECT_EQ(jb, -1);
+      EXPECT_FLOAT_EQ(d2b, max_d2);
+    }
+  }
+  EXPECT_GT(inside, 20);  // both branches are exercised
+  EXPECT_GT(outside, 20);
+  const Eigen::Matrix3Xf none(3, 0);
+  EXPECT_EQ(solvers::PointIndex(none).nearest({0, 0, 0}, 4.0f).first, -1);
+}

@@ -364,10 +364,9 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, c
       const Eigen::Vector3d x = surf.points.col(k).cast<double>();
       const Eigen::Vector3d a = x * std::exp(-log_scale_of(surf, res.log_scale, k));
       const Eigen::Vector3d q = Tinv * a;
-      const auto [j, d2] = cloud.nearest(q.cast<float>());
-      if (j < 0) continue;
-      const double dist = std::sqrt(static_cast<double>(d2));
-      if (dist > gate * std::max(1.0, a.norm() / 10.0)) continue;
+      const double max_dist = gate * std::max(1.0, a.norm() / 10.0);
+      const auto [j, d2] = cloud.nearest(q.cast<float>(), static_cast<float>(max_dist * max_dist));
+      if (j < 0) continue;  // nothing within the gate
       const Eigen::Vector3d n = R * normals.normal(j).cast<double>();
       const Eigen::Vector3d p = res.T_cam_cloud * cloud.points().col(j).cast<double>();
       const double r = n.dot(a - p);
@@ -446,7 +445,7 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, c
     const Eigen::Vector3d a = surf.points.col(k).cast<double>() * std::exp(-log_scale_of(surf, res.log_scale, k));
     const double tol = s.inlier_m * std::max(1.0, a.norm() / 10.0);
     ++counted;
-    if (cloud.nearest((Tinv * a).cast<float>()).second < tol * tol) ++inliers;
+    if (cloud.nearest((Tinv * a).cast<float>(), static_cast<float>(tol * tol)).first >= 0) ++inliers;
   }
   res.fitness = counted == 0 ? 0.0 : static_cast<double>(inliers) / counted;
   return res;

@@ -16,7 +16,7 @@ using Tree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<fl
 }  // namespace
 
 struct PointIndex::Impl {
-  explicit Impl(const Eigen::Matrix3Xf& p) : adaptor{p}, tree(3, adaptor, nanoflann::KDTreeSingleIndexAdaptorParams(12)) {
+  explicit Impl(const Eigen::Matrix3Xf& p) : adaptor{p}, tree(3, adaptor, nanoflann::KDTreeSingleIndexAdaptorParams(24)) {
     tree.buildIndex();
   }
   CloudAdaptor adaptor;
@@ -31,6 +31,18 @@ std::pair<int, float> PointIndex::nearest(const Eigen::Vector3f& q) const {
   int idx = -1;
   float d2 = 0;
   impl_->tree.knnSearch(q.data(), 1, &idx, &d2);
+  return {idx, d2};
+}
+
+std::pair<int, float> PointIndex::nearest(const Eigen::Vector3f& q, float max_d2) const {
+  if (points_.cols() == 0) return {-1, max_d2};
+  int idx = -1;
+  float d2 = 0;
+  nanoflann::KNNResultSet<float, int> result(1);
+  result.init(&idx, &d2);
+  d2 = max_d2;  // the result set's worst distance: only closer points are visited and kept
+  impl_->tree.findNeighbors(result, q.data(), nanoflann::SearchParams());
+  if (result.size() == 0) return {-1, max_d2};
   return {idx, d2};
 }
 

@@ -16,6 +16,9 @@ class PointIndex {
 
   // Index of the nearest point and its squared distance (m^2); index -1 when the set is empty.
   std::pair<int, float> nearest(const Eigen::Vector3f& query) const;
+  // The same among the points closer than sqrt(max_d2) (m), or {-1, max_d2} when there is none: the tree is
+  // pruned at that radius, so gated queries (ICP correspondences) cost less than an unbounded search.
+  std::pair<int, float> nearest(const Eigen::Vector3f& query, float max_d2) const;
   // Indices of the k nearest points (fewer when the set is smaller), nearest first.
   std::vector<int> nearest_k(const Eigen::Vector3f& query, int k) const;
   const Eigen::Matrix3Xf& points() const { return points_; }
