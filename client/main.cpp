@@ -285,8 +285,9 @@ int cmd_register(const Common& c, const RegisterArgs& a) {
                 ms_of(resp.timings().queue_us()), ms_of(resp.timings().decode_us()), ms_of(resp.timings().prepare_us()),
                 ms_of(resp.timings().compute_us()));
     print_pose(*T);
-    std::printf("fitness %.3f, confident %s, iterations %d\n", resp.fitness(), resp.confident() ? "yes" : "no",
-                resp.iterations());
+    std::printf("fitness %.3f, confident %s", resp.fitness(), resp.confident() ? "yes" : "no");
+    if (resp.has_agreement()) std::printf(" (prior agreement %.3f)", resp.agreement());
+    std::printf(", iterations %d\n", resp.iterations());
     if (err) std::printf("error against the ground truth: RTE %.3f m, RRE %.3f deg\n", err->rte_m, err->rre_deg);
   }
   if (!a.overlay.empty()) {

@@ -83,6 +83,7 @@ std::set<std::string> exported_names() {
   EXPECT_TRUE(server.ok());
   // Every method/stage/histogram family is registered up front; request counters appear with the first call.
   metrics->request_done("Register", "OK", 0.01);
+  metrics->result("identity", true, 0.8);
   std::set<std::string> names;
   std::istringstream text(metrics->text());
   for (std::string line; std::getline(text, line);)
@@ -127,7 +128,7 @@ TEST(Dashboard, UsesOnlyExportedMetricsAndCoversTheOperatorsList) {
                         "i2p_depth_cache_lookups_total", "i2p_depth_cache_evictions_total", "i2p_depth_cache_bytes",
                         "i2p_depth_cache_capacity_bytes", "process_resident_memory_bytes", "i2p_gpu_memory_used_bytes",
                         "i2p_depth_cache_remote_lookups_total", "i2p_depth_cache_remote_errors_total",
-                        "i2p_depth_cache_remote_up"})
+                        "i2p_depth_cache_remote_up", "i2p_results_total", "i2p_prior_agreement"})
     EXPECT_TRUE(used.count(n)) << "no panel shows " << n;
 }
 
@@ -390,8 +391,8 @@ TEST(Prometheus, EvaluatesEveryDashboardExpressionAgainstALoadedServer) {
   std::unique_ptr<Child> redis;
   std::vector<std::string> server_args = {I2P_SERVER_BINARY, "--config", (kDeploy / "config/server.ini").string(),
                                           "--listen",        "127.0.0.1:0", "--metrics-listen", "127.0.0.1:0",
-                                          "--engine",        "identity",    "--no-warm-up",
-                                          "--depth-cache-mb", "2"};  // small: evictions happen
+                                          "--engine",        "identity",    "--engines", "identity,geometric",
+                                          "--no-warm-up",    "--depth-cache-mb", "2"};  // small: evictions happen
   if (with_redis) {
     const int rport = free_port();
     redis = std::make_unique<Child>(std::vector<std::string>{"/usr/bin/redis-server", "--port", std::to_string(rport), "--bind",
@@ -427,6 +428,8 @@ TEST(Prometheus, EvaluatesEveryDashboardExpressionAgainstALoadedServer) {
   run(client + " bench --server " + server_addr + " --engine identity --count 4 --concurrency 4 --duration 6 --depth-by-key >/dev/null 2>&1");
   run(client + " bench --server " + server_addr + " --engine identity --count 6 --concurrency 2 --duration 2 >/dev/null 2>&1");
   run(client + " register --server " + server_addr + " --synthetic 0 --engine nope >/dev/null 2>&1");
+  // A few geometric results: the engine that reports the prior agreement (the quality panels).
+  run(client + " bench --server " + server_addr + " --engine geometric --count 2 --concurrency 2 --duration 2 >/dev/null 2>&1");
   std::this_thread::sleep_for(std::chrono::seconds(3));  // a few more scrapes
 
   int checked = 0;
@@ -440,7 +443,7 @@ TEST(Prometheus, EvaluatesEveryDashboardExpressionAgainstALoadedServer) {
     EXPECT_FALSE(j["data"]["result"].empty()) << "no data for " << expr;
     ++checked;
   }
-  EXPECT_GE(checked, with_redis ? 17 : 14);
+  EXPECT_GE(checked, with_redis ? 20 : 17);
   std::error_code ec;
   fs::remove_all(work, ec);
 }

@@ -75,6 +75,8 @@ TEST(GeometricEngine, ResultDoesNotDependOnThePerturbation) {
       ASSERT_TRUE(r.status.ok()) << r.status.error().message;
       EXPECT_FALSE(r.stages.empty());
       EXPECT_GT(r.iterations, 0);
+      ASSERT_TRUE(r.agreement.has_value());  // the figure the flag rests on
+      EXPECT_EQ(r.confident, *r.agreement >= engines::GeometricSettings{}.min_agreement);
       const auto e = geometry::pose_error(r.T_cam_cloud, s.T_cam_cloud_gt);
       errors_cam.push_back(r.T_cam_cloud * s.T_cam_cloud_gt.inverse());
       succeeded.push_back(e.success);

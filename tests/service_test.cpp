@@ -59,6 +59,7 @@ class ControlledEngine final : public engines::Engine {
       out[i].T_cam_cloud = batch[i]->T_cam_cloud_init.value_or(geometry::Pose{});
       out[i].fitness = 0.5;
       out[i].confident = true;
+      out[i].agreement = 0.75;
     }
     return out;
   }
@@ -169,6 +170,7 @@ TEST(Service, OracleRoundTripsTheProtocolPose) {
   EXPECT_EQ(resp.engine(), "oracle");
   EXPECT_EQ(resp.batch_size(), 1u);
   EXPECT_TRUE(resp.confident());
+  EXPECT_FALSE(resp.has_agreement());  // the oracle's flag rests on no prior agreement
   EXPECT_FALSE(resp.depth_from_cache());
   EXPECT_GT(resp.timings().total_us(), 0);
   EXPECT_GE(resp.timings().total_us(), resp.timings().decode_us() + resp.timings().compute_us());
@@ -189,6 +191,8 @@ TEST(Service, FullSizeInputsArePreparedLikeTheProtocol) {
   v1::RegisterResponse resp;
   const auto st = h.call(api::make_request(in, api::ImageEncoding::kPng, true), &resp);
   ASSERT_TRUE(st.ok()) << st.error_message();
+  ASSERT_TRUE(resp.has_agreement());
+  EXPECT_DOUBLE_EQ(resp.agreement(), 0.75);
   ASSERT_TRUE(h.engine->last_scanner_.has_value());  // passed through unchanged (the camera frame is not resized)
   EXPECT_TRUE(h.engine->last_scanner_->isApprox(frame.T_cam_velo.translation_m(), 1e-12));
   in.scanner_origin_cam_m.reset();
@@ -585,9 +589,14 @@ TEST(Service, ExportsEveryMetricTheDashboardsUse) {
         "stage=\"postprocess\"", "i2p_batch_size_bucket{", "i2p_queue_depth ", "i2p_inflight_requests ",
         "i2p_depth_cache_lookups_total{result=\"hit\"}", "i2p_depth_cache_lookups_total{result=\"miss\"}",
         "i2p_depth_cache_evictions_total ", "i2p_depth_cache_bytes ", "i2p_depth_cache_capacity_bytes ",
-        "process_resident_memory_bytes ", "le=\"0.1\""})
+        "process_resident_memory_bytes ", "le=\"0.1\"", "i2p_results_total{", "i2p_prior_agreement_bucket{"})
     EXPECT_NE(text.find(name), std::string::npos) << name;
   EXPECT_EQ(metric_value(text, "i2p_requests_total{code=\"OK\",method=\"Register\"}"), 1);
+  // The controlled engine is confident with an agreement of 0.75.
+  EXPECT_EQ(metric_value(text, "i2p_results_total{confident=\"true\",engine=\"controlled\"}"), 1);
+  EXPECT_DOUBLE_EQ(metric_value(text, "i2p_prior_agreement_sum{engine=\"controlled\"}"), 0.75);
+  EXPECT_EQ(metric_value(text, "i2p_prior_agreement_bucket{engine=\"controlled\",le=\"0.7\"}"), 0);
+  EXPECT_EQ(metric_value(text, "i2p_prior_agreement_bucket{engine=\"controlled\",le=\"0.75\"}"), 1);
 }
 
 TEST(Service, ShutdownDrainsQueuedAndRunningWork) {

@@ -126,6 +126,40 @@ Metrics::Metrics() : registry_(std::make_shared<prometheus::Registry>()), state_
                 .Help("Requests per executed batch")
                 .Register(*registry_)
                 .Add({}, prometheus::Histogram::BucketBoundaries{1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64});
+  results_ = &prometheus::BuildCounter()
+                  .Name("i2p_results_total")
+                  .Help("Poses computed, by engine and whether the engine was confident in them")
+                  .Register(*registry_);
+  agreement_ = &prometheus::BuildHistogram()
+                    .Name("i2p_prior_agreement")
+                    .Help("The depth prior's agreement with each computed pose (share of visible cloud points; "
+                          "geometric is confident at >= 0.70)")
+                    .Register(*registry_);
+}
+
+void Metrics::result(const std::string& engine, bool confident, std::optional<double> agreement) {
+  prometheus::Counter* counter;
+  prometheus::Histogram* histogram = nullptr;
+  {
+    std::lock_guard lock(mutex_);
+    auto it = result_counters_.find({engine, confident});
+    if (it == result_counters_.end())
+      it = result_counters_
+               .emplace(std::pair{engine, confident},
+                        &results_->Add({{"engine", engine}, {"confident", confident ? "true" : "false"}}))
+               .first;
+    counter = it->second;
+    if (agreement) {
+      auto hit = agreement_histograms_.find(engine);
+      if (hit == agreement_histograms_.end()) {
+        const prometheus::Histogram::BucketBoundaries b{0.3, 0.4, 0.5, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95};
+        hit = agreement_histograms_.emplace(engine, &agreement_->Add({{"engine", engine}}, b)).first;
+      }
+      histogram = hit->second;
+    }
+  }
+  counter->Increment();
+  if (histogram) histogram->Observe(*agreement);
 }
 
 void Metrics::request_done(const std::string& method, const std::string& code, double seconds) {

@@ -606,6 +606,8 @@ void Server::Impl::run_batch(std::vector<JobPtr>& batch) {
     api::to_proto(r.T_cam_cloud, out->mutable_t_cam_cloud());
     out->set_fitness(r.fitness);
     out->set_confident(r.confident);
+    if (r.agreement) out->set_agreement(*r.agreement);
+    metrics_->result(j.engine_name, r.confident, r.agreement);
     out->set_iterations(r.iterations);
     out->set_engine(j.engine_name);
     out->set_batch_size(static_cast<std::uint32_t>(batch.size()));

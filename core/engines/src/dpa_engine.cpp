@@ -117,11 +117,13 @@ class DpaEngine final : public Engine {
           r.fitness = std::max(0.0, take ? a_net : a_start);
           r.iterations += st.iterations;
           r.confident = st.confident && r.T_cam_cloud.translation_m().allFinite();
+          r.agreement = take ? std::optional<double>(std::max(0.0, a_net)) : st.agreement;
           continue;
         }
         r.T_cam_cloud = pose;
         const PriorAgreement agree = prior_agreement(*batch[slot[v]], pose);
         r.fitness = agree.share;
+        r.agreement = agree.share;
         r.confident = agree.share >= options_.min_agreement && agree.tested >= options_.min_points &&
                       pose.translation_m().allFinite();
       }

@@ -631,6 +631,7 @@ class GeometricEngine final : public SequentialEngine {
     res.fitness = final_fit.fitness;
     res.iterations = final_fit.iterations;
     res.confident = agree.share >= s_.min_agreement && agree.tested >= s_.min_agreement_points;
+    res.agreement = agree.share;
     return res;
   }
 

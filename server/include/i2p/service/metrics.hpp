@@ -12,6 +12,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -48,6 +49,10 @@ class Metrics {
   void queue_time(double seconds) { queue_->Observe(seconds); }
   void stage_time(Stage stage, double seconds) { stages_[static_cast<size_t>(stage)]->Observe(seconds); }
   void batch(size_t size) { batch_->Observe(static_cast<double>(size)); }
+  // One computed result: whether the engine was confident, and the prior agreement that flag rests on (when
+  // the engine reports one). A rising share of not-confident results is the first sign of a drifting depth
+  // prior or a broken calibration.
+  void result(const std::string& engine, bool confident, std::optional<double> agreement);
   void set_state_source(std::function<StateSnapshot()> source);
 
   // The registry behind the exposer (histograms and counters) and a collectable for the scrape-time values.
@@ -68,6 +73,10 @@ class Metrics {
   std::mutex mutex_;  // guards the lazily added label sets below
   std::map<std::pair<std::string, std::string>, prometheus::Counter*> request_counters_;
   std::map<std::string, prometheus::Histogram*> request_histograms_;
+  prometheus::Family<prometheus::Counter>* results_;
+  prometheus::Family<prometheus::Histogram>* agreement_;
+  std::map<std::pair<std::string, bool>, prometheus::Counter*> result_counters_;
+  std::map<std::string, prometheus::Histogram*> agreement_histograms_;
 };
 
 // Resident set size of this process in bytes (/proc/self/statm), 0 when unavailable.

@@ -26,6 +26,10 @@ struct RegistrationResult {
   double fitness = 0;              // engine-defined agreement in [0, 1] (e.g. inlier share)
   int iterations = 0;
   bool confident = false;          // false when the result is probably wrong
+  // The depth prior's agreement with the pose in [0, 1] (verification.hpp: the share of the cloud's visible
+  // points whose depth agrees with the prior), the figure `confident` is based on; absent for engines whose
+  // flag is not (pcl-fpfh, identity, oracle). geometric corrects the prior by its estimated scale first.
+  std::optional<double> agreement;
   std::vector<StageTiming> stages;
 };
 
