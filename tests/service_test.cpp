@@ -594,6 +594,7 @@ TEST(Service, ExportsEveryMetricTheDashboardsUse) {
   EXPECT_EQ(metric_value(text, "i2p_requests_total{code=\"OK\",method=\"Register\"}"), 1);
   // The controlled engine is confident with an agreement of 0.75.
   EXPECT_EQ(metric_value(text, "i2p_results_total{confident=\"true\",engine=\"controlled\"}"), 1);
+  EXPECT_EQ(metric_value(text, "i2p_results_total{confident=\"false\",engine=\"controlled\"}"), 0);  // exists at 0
   EXPECT_DOUBLE_EQ(metric_value(text, "i2p_prior_agreement_sum{engine=\"controlled\"}"), 0.75);
   EXPECT_EQ(metric_value(text, "i2p_prior_agreement_bucket{engine=\"controlled\",le=\"0.7\"}"), 0);
   EXPECT_EQ(metric_value(text, "i2p_prior_agreement_bucket{engine=\"controlled\",le=\"0.75\"}"), 1);

@@ -142,13 +142,10 @@ void Metrics::result(const std::string& engine, bool confident, std::optional<do
   prometheus::Histogram* histogram = nullptr;
   {
     std::lock_guard lock(mutex_);
-    auto it = result_counters_.find({engine, confident});
-    if (it == result_counters_.end())
-      it = result_counters_
-               .emplace(std::pair{engine, confident},
-                        &results_->Add({{"engine", engine}, {"confident", confident ? "true" : "false"}}))
-               .first;
-    counter = it->second;
+    if (!result_counters_.count({engine, true}))  // both series from an engine's first result, so a ratio of
+      for (bool c : {true, false})                 // the two exists while one of them is still 0
+        result_counters_.emplace(std::pair{engine, c}, &results_->Add({{"engine", engine}, {"confident", c ? "true" : "false"}}));
+    counter = result_counters_.at({engine, confident});
     if (agreement) {
       auto hit = agreement_histograms_.find(engine);
       if (hit == agreement_histograms_.end()) {
