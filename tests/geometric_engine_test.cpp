@@ -93,7 +93,7 @@ TEST(GeometricEngine, ResultDoesNotDependOnThePerturbation) {
     }
     // Where it succeeds, it lands in the same place whatever the perturbation (failures may land anywhere).
     // Scene 0 is a street: before the rescue stage its results lay 1.0-1.5 m off on either side of the truth,
-    // or 6.7 m off; now all six within 0.4 m.
+    // or 6.7 m off; now all six within 0.6 m of it, in two groups under 0.5 m apart.
     const auto first = std::find(succeeded.begin(), succeeded.end(), true) - succeeded.begin();
     for (size_t k = static_cast<size_t>(first) + 1; k < errors_cam.size(); ++k) {
       if (!succeeded[k]) continue;

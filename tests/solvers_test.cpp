@@ -26,11 +26,16 @@ TEST(PointIndex, NearestMatchesBruteForce) {
 
 // The gated search: the nearest point when it lies within the radius, none otherwise.
 TEST(PointIndex, BoundedNearestIsTheNearestWithinTheRadius) {
-  const Eigen::Matrix3Xf pts = Eigen::Matrix3Xf::Random(3, 2000) * 20;
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> box(-20.0f, 20.0f), jitter(-0.5f, 0.5f);
+  Eigen::Matrix3Xf pts(3, 2000);
+  for (Eigen::Index i = 0; i < pts.cols(); ++i) pts.col(i) = Eigen::Vector3f(box(rng), box(rng), box(rng));
   const solvers::PointIndex index(pts);
   int inside = 0, outside = 0;
   for (int q = 0; q < 400; ++q) {
-    const Eigen::Vector3f x = Eigen::Vector3f::Random() * 25;
+    // Every other query next to a point (within 0.87 m), the rest anywhere in the box (mostly > 1 m away).
+    const Eigen::Vector3f x = q % 2 == 0 ? Eigen::Vector3f(pts.col(q) + Eigen::Vector3f(jitter(rng), jitter(rng), jitter(rng)))
+                                         : Eigen::Vector3f(box(rng), box(rng), box(rng));
     const auto [j, d2] = index.nearest(x);
     const float max_d2 = 1.0f;
     const auto [jb, d2b] = index.nearest(x, max_d2);
@@ -44,8 +49,8 @@ TEST(PointIndex, BoundedNearestIsTheNearestWithinTheRadius) {
       EXPECT_FLOAT_EQ(d2b, max_d2);
     }
   }
-  EXPECT_GT(inside, 20);  // both branches are exercised
-  EXPECT_GT(outside, 20);
+  EXPECT_GE(inside, 200);  // both branches are exercised
+  EXPECT_GT(outside, 100);
   const Eigen::Matrix3Xf none(3, 0);
   EXPECT_EQ(solvers::PointIndex(none).nearest({0, 0, 0}, 4.0f).first, -1);
 }
