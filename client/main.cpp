@@ -181,6 +181,8 @@ int cmd_register(const Common& c, const RegisterArgs& a) {
   geometry::PinholeCamera camera;
   data::PointCloud cloud;
   const auto encoding = a.image_format == "png" ? api::ImageEncoding::kPng : api::ImageEncoding::kRaw;
+  if (!a.scanner_origin.empty() && a.image.empty())
+    return fail("--scanner-origin applies to --image / --cloud files (protocol samples carry their rig's)");
   if (!a.image.empty()) {
     // Files: the image and cloud as given; intrinsics from a KITTI calib file or fx,fy,cx,cy.
     auto img = data::read_image(a.image);

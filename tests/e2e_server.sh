@@ -34,6 +34,7 @@ RTE=$(sed -n 's/.*RTE \([0-9.]*\) m.*/\1/p' "$WORK/register.txt")
 [ -n "$RTE" ] || fail "register printed no RTE"
 awk -v r="$RTE" 'BEGIN { exit !(r < 1.0) }' || fail "RTE $RTE m on synthetic scene 0 (geometric engine)"
 [ -s "$WORK/overlay.png" ] || fail "no overlay written"
+grep -q 'confident yes (prior agreement 0\.[0-9]*)' "$WORK/register.txt" || fail "register printed no prior agreement"
 
 set +e
 "$CLIENT" register --server 127.0.0.1:$PORT --synthetic 0 --seed 7 --engine nope 2>"$WORK/err.txt"
@@ -41,6 +42,12 @@ RC=$?
 set -e
 [ $RC -eq 3 ] || fail "an unknown engine should exit 3, got $RC"
 grep -q "NOT_FOUND: engine 'nope'" "$WORK/err.txt" || fail "unexpected error text: $(cat "$WORK/err.txt")"
+set +e
+"$CLIENT" register --server 127.0.0.1:$PORT --synthetic 0 --scanner-origin 0,0,-0.27 2>"$WORK/err2.txt"
+RC=$?
+set -e
+[ $RC -ne 0 ] || fail "--scanner-origin with a protocol sample should be refused"
+grep -q "scanner-origin applies to --image" "$WORK/err2.txt" || fail "unexpected error text: $(cat "$WORK/err2.txt")"
 
 "$CLIENT" bench --server 127.0.0.1:$PORT --engine identity --count 2 --concurrency 4 --requests 40 --warmup 4 \
   --json "$WORK/bench.json" --csv "$WORK/bench.csv" | tee "$WORK/bench.txt"
@@ -56,6 +63,7 @@ exec 3>&-
 grep -q 'i2p_requests_total{code="OK",method="Register"}' "$WORK/metrics.txt" || fail "no OK Register counter"
 grep -q 'i2p_requests_total{code="NOT_FOUND",method="Register"} 1' "$WORK/metrics.txt" || fail "NOT_FOUND not counted"
 grep -q '^i2p_batch_size_count' "$WORK/metrics.txt" || fail "no batch size histogram"
+grep -q 'i2p_results_total{confident="true",engine="geometric"} 1' "$WORK/metrics.txt" || fail "geometric result not counted"
 grep -q '^process_resident_memory_bytes' "$WORK/metrics.txt" || fail "no resident memory"
 
 kill -TERM $PID
