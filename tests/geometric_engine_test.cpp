@@ -49,6 +49,16 @@ data::Sample perturbed(const Fixture& fx, double yaw_deg, double tx, double tz) 
   return s;
 }
 
+// The rendered depth as the prior, fully confident where there is a surface (no prior error at all).
+data::DepthPrior exact_prior(const synth::SyntheticFrame& f) {
+  data::DepthPrior exact;
+  exact.depth_m = f.depth_gt_m;
+  exact.confidence = data::GridF(f.depth_gt_m.width, f.depth_gt_m.height, 1.0f);
+  for (size_t k = 0; k < exact.depth_m.size(); ++k)
+    if (exact.depth_m.values[k] <= 0) exact.confidence.values[k] = 0;
+  return exact;
+}
+
 engines::RegistrationResult run(const engines::Engine& e, const data::RegistrationInput& in) {
   const data::RegistrationInput* p = &in;
   auto r = e.register_batch({&p, 1});
@@ -178,13 +188,8 @@ TEST(GeometricEngine, ScannerOriginRemovesTheEdgeTermsForwardBias) {
   constexpr int kScenes = 8;
   for (std::uint64_t sc = 0; sc < kScenes; ++sc) {
     auto f = synth::make_synthetic_frame(data::derive_seed(5, {sc}));
-    data::DepthPrior exact;
-    exact.depth_m = f.depth_gt_m;
-    exact.confidence = data::GridF(f.depth_gt_m.width, f.depth_gt_m.height, 1.0f);
-    for (size_t k = 0; k < exact.depth_m.size(); ++k)
-      if (exact.depth_m.values[k] <= 0) exact.confidence.values[k] = 0;
     const data::PointCloud cam{f.T_cam_velo.apply(f.cloud_velo.xyz_m), f.cloud_velo.intensity};
-    auto frame = data::make_protocol_frame("x", f.image, f.camera, exact, cam, data::ProtocolSettings::kitti());
+    auto frame = data::make_protocol_frame("x", f.image, f.camera, exact_prior(f), cam, data::ProtocolSettings::kitti());
     frame.scanner_origin_cam_m = f.T_cam_velo.translation_m();
     auto smp = data::make_sample(frame, data::ProtocolSettings::kitti(), data::CropMode::kCentre, sc);
     ASSERT_TRUE(smp.ok());
@@ -210,13 +215,8 @@ TEST(PclFpfhEngine, RecoversThePoseFromExactDepth) {
   auto engine = engines::make_engine("pcl-fpfh", {});
   ASSERT_TRUE(engine.ok());
   auto f = synth::make_synthetic_frame(data::derive_seed(7, {0}));
-  data::DepthPrior exact;
-  exact.depth_m = f.depth_gt_m;
-  exact.confidence = data::GridF(f.depth_gt_m.width, f.depth_gt_m.height, 1.0f);
-  for (size_t k = 0; k < exact.depth_m.size(); ++k)
-    if (exact.depth_m.values[k] <= 0) exact.confidence.values[k] = 0;
   const data::PointCloud cam{f.T_cam_velo.apply(f.cloud_velo.xyz_m), f.cloud_velo.intensity};
-  const auto frame = data::make_protocol_frame("x", f.image, f.camera, exact, cam, data::ProtocolSettings::kitti());
+  const auto frame = data::make_protocol_frame("x", f.image, f.camera, exact_prior(f), cam, data::ProtocolSettings::kitti());
   auto s = data::make_sample(frame, data::ProtocolSettings::kitti(), data::CropMode::kCentre, 0);
   ASSERT_TRUE(s.ok());
   const auto r = run(**engine, s->input);

@@ -296,7 +296,7 @@ class EdgeTerm {
   // score that reads bearings only, so the prior's scale error does not move its minimum. Edges that leave the
   // image count as the truncation distance. It scores slides of metres (the slide search), where the midpoint
   // of the two returns' projections works better than the contour point the refinement uses (measured, poor
-  // prior, synthetic --seed 7 x 200: 68.0 % Acc with the contour point, 71.5 % with the midpoint).
+  // prior, synthetic --seed 7 x 200, 10 edge steps: 67.0 % Acc with the contour point, 71.5 % with the midpoint).
   double chamfer(const geometry::Pose& T) const {
     if (edges_.empty()) return s_.edge_truncate_px;
     double sum = 0;
@@ -365,7 +365,7 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, c
       const Eigen::Vector3d a = x * std::exp(-log_scale_of(surf, res.log_scale, k));
       const Eigen::Vector3d q = Tinv * a;
       const double max_dist = gate * std::max(1.0, a.norm() / 10.0);
-      const auto [j, d2] = cloud.nearest(q.cast<float>(), static_cast<float>(max_dist * max_dist));
+      const int j = cloud.nearest(q.cast<float>(), static_cast<float>(max_dist * max_dist)).first;
       if (j < 0) continue;  // nothing within the gate
       const Eigen::Vector3d n = R * normals.normal(j).cast<double>();
       const Eigen::Vector3d p = res.T_cam_cloud * cloud.points().col(j).cast<double>();

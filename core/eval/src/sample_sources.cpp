@@ -28,6 +28,13 @@ std::uint64_t hash_id(const std::string& s) {  // FNV-1a, so a frame's samples d
 
 using FramePtr = std::shared_ptr<const data::ProtocolFrame>;
 
+// A frame of one scan from a camera-LiDAR rig: the scanner's origin in the camera frame is the translation of
+// the rig's T_cam_velo (every sample of the frame carries it).
+FramePtr rig_frame(data::ProtocolFrame frame, const geometry::Pose& T_cam_velo) {
+  frame.scanner_origin_cam_m = T_cam_velo.translation_m();
+  return std::make_shared<const data::ProtocolFrame>(std::move(frame));
+}
+
 // A source of frames, each perturbed `perturbations` times: sample i is perturbation i % P of frame i / P.
 // Frames are loaded once and shared by their perturbations; a small window of recent frames is kept.
 class FrameSampleSource : public SampleSource {
@@ -134,9 +141,8 @@ class KittiSource final : public FrameSampleSource {
                                 std::to_string(prior.height()) + ", image is " + std::to_string(kf->image.width) + "x" +
                                 std::to_string(kf->image.height));
     }
-    auto pf = data::make_protocol_frame(ref.id, std::move(kf->image), kf->camera, std::move(prior), cloud_cam, protocol());
-    pf.scanner_origin_cam_m = kf->T_cam_velo.translation_m();  // the Velodyne's origin in camera 2's frame
-    return FramePtr(std::make_shared<const data::ProtocolFrame>(std::move(pf)));
+    return rig_frame(data::make_protocol_frame(ref.id, std::move(kf->image), kf->camera, std::move(prior), cloud_cam, protocol()),
+                     kf->T_cam_velo);
   }
 
  private:
@@ -166,10 +172,9 @@ class SyntheticSource final : public FrameSampleSource {
     auto frame = synth::make_synthetic_frame(data::derive_seed(seed(), {static_cast<std::uint64_t>(f)}), settings);
     const data::PointCloud cloud_cam{frame.T_cam_velo.apply(frame.cloud_velo.xyz_m), frame.cloud_velo.intensity};
     data::DepthPrior prior = o_.prior == PriorSource::kNone ? data::DepthPrior{} : std::move(frame.prior.prior);
-    auto pf = data::make_protocol_frame(synthetic_frame_id(f), std::move(frame.image), frame.camera, std::move(prior),
-                                        cloud_cam, protocol());
-    pf.scanner_origin_cam_m = frame.T_cam_velo.translation_m();  // the simulated LiDAR's origin in the camera frame
-    return FramePtr(std::make_shared<const data::ProtocolFrame>(std::move(pf)));
+    return rig_frame(data::make_protocol_frame(synthetic_frame_id(f), std::move(frame.image), frame.camera, std::move(prior),
+                                               cloud_cam, protocol()),
+                     frame.T_cam_velo);
   }
 
  private:

@@ -75,7 +75,8 @@ struct GeometricSettings {
   // Projective edge refinement: after the ICP, edge_iterations joint steps that add the distance (px) from the
   // cloud's projected occluding edges to the prior's depth edges (|grad log D| >= edge_log_gradient per px).
   // 10 rather than 6 (streets converge slowly along their axis): synthetic --seed 7 x 200 successes' RTE 0.224
-  // -> 0.202 m, RRE 0.52 -> 0.50 deg; KITTI --seed 7 x 50 successes' median RTE 0.242 -> 0.202 m; ~+4 ms.
+  // -> 0.201 m, RRE 0.52 -> 0.50 deg; KITTI --seed 7 x 50 successes' median RTE 0.242 -> 0.196 m; the stage's
+  // median 10.5 -> 16-18 ms.
   int edge_iterations = 10;
   double edge_log_gradient = 0.05;
   float edge_truncate_px = 12.0f;
