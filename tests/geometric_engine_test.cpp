@@ -279,6 +279,7 @@ TEST(GeometricEngine, RescueTurnsAFacadeBackOnKitti) {
   ASSERT_TRUE(src.ok()) << src.error().message;
   engines::GeometricSettings no_turn;
   no_turn.rescue_yaw_deg = 0;
+  no_turn.rescue_peaks = 0;  // the wider rescue finds sample 25's heading too
   const auto without = engines::make_geometric_engine(no_turn), with = engines::make_geometric_engine();
   for (size_t k : {12u, 25u}) {
     auto smp = (*src)->sample(k);
@@ -290,4 +291,75 @@ TEST(GeometricEngine, RescueTurnsAFacadeBackOnKitti) {
     EXPECT_TRUE(after.success) << "sample " << k << ": RTE " << after.rte_m << " m, RRE " << after.rre_deg << " deg";
     EXPECT_LT(after.rre_deg, 3.0) << "sample " << k;
   }
+}
+
+// The wider rescue (GeometricSettings::rescue_peaks): where neither the candidates nor the rescue's starts hold
+// the truth (the global search ranked its heading below the first six peaks), the search's next peaks do.
+// Synthetic scene 000011 of i2p-eval --seed 11 (5.3 m / 6.4 deg off without them), and on KITTI two samples of
+// --seed 7: 000000 #29 (148 deg off) and 000001 #29 (2.2 m off). Without them each ends flagged.
+TEST(GeometricEngine, WiderRescueTriesTheSearchsNextPeaks) {
+  auto has_stage = [](const engines::RegistrationResult& r) {
+    return std::any_of(r.stages.begin(), r.stages.end(), [](const auto& st) { return st.stage == "rescue_peaks"; });
+  };
+  engines::GeometricSettings narrow;
+  narrow.rescue_peaks = 0;
+  const auto without = engines::make_geometric_engine(narrow), with = engines::make_geometric_engine();
+  auto check = [&](const data::Sample& smp, const std::string& what) {
+    const auto before = run(*without, smp.input);
+    EXPECT_FALSE(geometry::pose_error(before.T_cam_cloud, smp.T_cam_cloud_gt).success) << what << ": the case no longer needs the wider rescue";
+    EXPECT_FALSE(before.confident) << what;
+    EXPECT_FALSE(has_stage(before)) << what;
+    const auto r = run(*with, smp.input);
+    const auto e = geometry::pose_error(r.T_cam_cloud, smp.T_cam_cloud_gt);
+    EXPECT_TRUE(has_stage(r)) << what;
+    EXPECT_TRUE(e.success) << what << ": RTE " << e.rte_m << " m, RRE " << e.rre_deg << " deg";
+  };
+  eval::SyntheticSourceOptions so;
+  so.count = 12;
+  so.frames = {"000011"};
+  so.seed = 11;
+  auto synthetic = eval::make_synthetic_source(so);
+  ASSERT_TRUE(synthetic.ok()) << synthetic.error().message;
+  auto smp = (*synthetic)->sample(0);
+  ASSERT_TRUE(smp.ok()) << smp.error().message;
+  check(*smp, "synthetic 000011");
+  I2P_REQUIRE_KITTI();
+  for (const std::string frame : {"000000", "000001"}) {
+    eval::KittiSourceOptions o;
+    o.root = test::kitti_root();
+    o.frames = {frame};
+    o.perturbations = 50;
+    o.seed = 7;
+    auto src = eval::make_kitti_source(o);
+    ASSERT_TRUE(src.ok()) << src.error().message;
+    auto k = (*src)->sample(29);
+    ASSERT_TRUE(k.ok()) << k.error().message;
+    check(*k, "KITTI " + frame + " #29");
+  }
+}
+
+// The turn check (GeometricSettings::turn_check_vif): on KITTI 000000 (a facade seen head-on, whose tilt the
+// scale field absorbs) the winner of sample #13 of --seed 7 stays 5.9 deg off in heading while the prior
+// agrees with it, so the rescue does not run; the turned starts screened anyway bring it back.
+TEST(GeometricEngine, TurnCheckTurnsAConfidentFacadeBackOnKitti) {
+  I2P_REQUIRE_KITTI();
+  eval::KittiSourceOptions o;
+  o.root = test::kitti_root();
+  o.frames = {"000000"};
+  o.perturbations = 50;
+  o.seed = 7;
+  auto src = eval::make_kitti_source(o);
+  ASSERT_TRUE(src.ok()) << src.error().message;
+  auto smp = src.value()->sample(13);
+  ASSERT_TRUE(smp.ok()) << smp.error().message;
+  engines::GeometricSettings off;
+  off.turn_check_vif = 1e9;
+  const auto before = run(*engines::make_geometric_engine(off), smp->input);
+  EXPECT_GT(geometry::pose_error(before.T_cam_cloud, smp->T_cam_cloud_gt).rre_deg, 5.0) << "the case no longer needs the turn check";
+  EXPECT_TRUE(before.confident);
+  const auto r = run(*engines::make_geometric_engine(), smp->input);
+  EXPECT_TRUE(std::any_of(r.stages.begin(), r.stages.end(), [](const auto& st) { return st.stage == "turn_check"; }));
+  const auto e = geometry::pose_error(r.T_cam_cloud, smp->T_cam_cloud_gt);
+  EXPECT_TRUE(e.success) << "RTE " << e.rte_m << " m, RRE " << e.rre_deg << " deg";
+  EXPECT_LT(e.rre_deg, 3.0);
 }

@@ -140,6 +140,11 @@ struct IcpResult {
   Eigen::VectorXd log_scale;
   double fitness = 0;
   int iterations = 0;
+  // Variance inflation of the heading in the last step's normal equations: (H^-1)_yy H_yy with the field's
+  // priors, i.e. how much the other unknowns (above all the scale field) can absorb a turn about the camera's
+  // y axis. 1: the heading is independent of them; KITTI 000000 (a facade seen head-on) 13-42, other KITTI
+  // frames and synthetic scenes 3-10.
+  double yaw_vif = 1;
 };
 
 // log k = s_0 + sum_j b_j s_j at a pixel with field taps t (log_scale = [s_0, s_1..s_M]).
@@ -352,6 +357,7 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, c
                                                 : std::vector<std::pair<int, int>>{};
   std::array<int, 5> idx{};
   std::array<double, 5> jsc{};
+  Eigen::MatrixXd H_last;  // the last step's normal equations, undamped
   for (int it = 0; it < iterations; ++it) {
     const double frac = iterations > 1 ? static_cast<double>(it) / (iterations - 1) : 1.0;
     const double gate = s.icp_gate_start_m * std::pow(s.icp_gate_end_m / s.icp_gate_start_m, frac);
@@ -425,6 +431,7 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, c
         g[k2] -= d / field_var;
       }
     }
+    H_last = H;  // for IcpResult::yaw_vif
     H.diagonal() += 1e-6 * Eigen::VectorXd::Ones(P) + 1e-3 * H.diagonal();  // Levenberg damping
     const Eigen::VectorXd dx = -H.ldlt().solve(g);
     if (!dx.allFinite()) break;
@@ -435,6 +442,12 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, c
       res.log_scale[0] = std::clamp(res.log_scale[0], std::log(s.min_scale), std::log(s.max_scale));
     }
     if (dx.head<6>().norm() < 1e-6) break;
+  }
+  if (H_last.size() > 0) {  // dx's rotation is left-multiplied, so unknown 1 is the yaw about the camera's y axis
+    Eigen::VectorXd e_yaw = Eigen::VectorXd::Zero(P);
+    e_yaw[1] = 1;
+    H_last.diagonal().array() += 1e-9;
+    res.yaw_vif = H_last.ldlt().solve(e_yaw)[1] * H_last(1, 1);
   }
   // Fitness: share of the subset's structure points (the ground fits anywhere) within inlier_m of the cloud
   // (the tolerance grows with depth beyond 10 m, as the prior's error does).
@@ -513,8 +526,14 @@ class GeometricEngine final : public SequentialEngine {
       }
     }
     std::vector<Hypothesis> hyps;
-    if (s_.global_search && surf_xz.size() >= 20 && cloud_xz.size() >= 20)
-      hyps = global_search(grid, cloud_xz, cloud_w, surf_xz, surf_w);
+    std::vector<Hypothesis> reserve_hyps;  // peaks beyond `candidates`, for the wider rescue
+    if (s_.global_search && surf_xz.size() >= 20 && cloud_xz.size() >= 20) {
+      hyps = global_search(grid, cloud_xz, cloud_w, surf_xz, surf_w, s_.candidates + std::max(0, s_.rescue_peaks));
+      if (static_cast<int>(hyps.size()) > s_.candidates) {
+        reserve_hyps.assign(hyps.begin() + s_.candidates, hyps.end());
+        hyps.resize(static_cast<size_t>(s_.candidates));
+      }
+    }
     res.stages.push_back({"global_search", us_since(t0)});
     if (hyps.empty() && !in.T_cam_cloud_init) return res;
 
@@ -591,6 +610,16 @@ class GeometricEngine final : public SequentialEngine {
     t0 = Clock::now();
     for (size_t i = 0; i < finals.size(); ++i) screen_start(finals[i], i == 0, 0.0);
     res.stages.push_back({"refine", us_since(t0)});
+    // Turn check (GeometricSettings::turn_check_vif): where the heading is weakly held apart from the scale
+    // field, the winner turned by -+rescue_yaw_deg is screened even though the prior agrees with it.
+    if (final_fit.yaw_vif >= s_.turn_check_vif && agree.share >= s_.min_agreement && s_.rescue_yaw_deg > 0) {
+      t0 = Clock::now();
+      const geometry::Pose T0 = final_fit.T_cam_cloud;
+      for (double sign : {-1.0, 1.0})
+        screen_start(geometry::Pose::from_yaw_y(sign * s_.rescue_yaw_deg * M_PI / 180.0, Eigen::Vector3d::Zero()) * T0,
+                     false, s_.turn_check_margin);
+      res.stages.push_back({"turn_check", us_since(t0)});
+    }
     // Rescue (GeometricSettings::rescue_starts): when the prior disagrees with the winner, the truth is usually
     // among the starts not yet screened: a slide of the winner along the optical axis (a street lets the ICP
     // settle metres away), a turn of a few degrees, or the other candidates of the global search. Each is
@@ -620,6 +649,21 @@ class GeometricEngine final : public SequentialEngine {
       if (static_cast<int>(extra_starts.size()) > s_.rescue_starts) extra_starts.resize(static_cast<size_t>(s_.rescue_starts));
       for (const auto& T : extra_starts) screen_start(T, false, s_.rescue_margin);
       res.stages.push_back({"rescue", us_since(t0)});
+      // Wider rescue (GeometricSettings::rescue_peaks): the global search's next peaks, refined like the
+      // candidates, then the distinct ones screened.
+      if (agree.share < s_.min_agreement && !reserve_hyps.empty()) {
+        t0 = Clock::now();
+        std::vector<geometry::Pose> screened = finals;
+        screened.insert(screened.end(), extra_starts.begin(), extra_starts.end());
+        for (const auto& h : reserve_hyps) {
+          const IcpResult fit = refine(surf, coarse, index, normals, hypothesis_pose(h, ty0), Eigen::VectorXd(),
+                                       s_.candidate_iterations, s_);
+          if (near_any(fit.T_cam_cloud, screened, 1.0, 5.0)) continue;
+          screened.push_back(fit.T_cam_cloud);
+          screen_start(fit.T_cam_cloud, false, s_.rescue_margin);
+        }
+        res.stages.push_back({"rescue_peaks", us_since(t0)});
+      }
     }
     t0 = Clock::now();
     final_fit = refine(surf, fine, index, normals, final_fit.T_cam_cloud, final_fit.log_scale, std::max(1, s_.edge_iterations), s_,
@@ -649,7 +693,7 @@ class GeometricEngine final : public SequentialEngine {
 
   std::vector<Hypothesis> global_search(const BevGrid& grid, const std::vector<Eigen::Vector2f>& cloud_xz,
                                         const std::vector<float>& cloud_w, const std::vector<Eigen::Vector2f>& surf_xz,
-                                        const std::vector<float>& surf_w) const {
+                                        const std::vector<float>& surf_w, int count) const {
     // Correlating blur(map) with blur(template) equals correlating the map blurred by sqrt(2) sigma with the
     // raw template (Gaussians compose), so only the map is blurred, once.
     const cv::Mat map = grid.raster(cloud_xz, cloud_w, std::sqrt(2.0) * s_.bev_blur_cells, s_.bev_highpass_cells);
@@ -704,7 +748,7 @@ class GeometricEngine final : public SequentialEngine {
     const double yaw_window = 2.5 * 2 * M_PI / bins;
     std::vector<Hypothesis> peaks;
     for (const auto& h : all) {
-      if (static_cast<int>(peaks.size()) >= s_.candidates) break;
+      if (static_cast<int>(peaks.size()) >= count) break;
       bool suppressed = false;
       for (const auto& p : peaks)
         if (std::abs(std::remainder(h.yaw - p.yaw, 2 * M_PI)) < yaw_window && (h.u - p.u).norm() < 4.0) suppressed = true;
