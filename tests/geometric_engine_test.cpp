@@ -230,6 +230,18 @@ TEST(PclFpfhEngine, RecoversThePoseFromExactDepth) {
   EXPECT_FALSE(run(**engine, no_prior).status.ok());
 }
 
+
+// The stage tests below use cases found with the ICP's error model at prior_sigma_rel = 0.06 (its default until
+// 2026-12-15), where the ICP ends where the stage is needed; at today's 0.03 most of them no longer do. Each
+// test compares the stage off and on in that configuration.
+namespace {
+engines::GeometricSettings loose_error_model() {
+  engines::GeometricSettings s;
+  s.prior_sigma_rel = 0.06;
+  return s;
+}
+}  // namespace
+
 // The rescue stage: from a start slid metres along the optical axis (the ICP stays 1.7-2.2 m off on scene 1's
 // street, and the prior disagrees), the slid starts it screens find the truth; when the prior agrees with the
 // winner (scene 2) it does not run at all.
@@ -237,7 +249,7 @@ TEST(GeometricEngine, RescueFindsTheSlideTheIcpMissed) {
   auto has_rescue = [](const engines::RegistrationResult& r) {
     return std::any_of(r.stages.begin(), r.stages.end(), [](const auto& st) { return st.stage == "rescue"; });
   };
-  engines::GeometricSettings no_rescue;
+  engines::GeometricSettings no_rescue = loose_error_model();
   no_rescue.global_search = false;
   no_rescue.rescue_starts = 0;
   engines::GeometricSettings with_rescue = no_rescue;
@@ -277,10 +289,10 @@ TEST(GeometricEngine, RescueTurnsAFacadeBackOnKitti) {
   o.seed = 7;
   auto src = eval::make_kitti_source(o);
   ASSERT_TRUE(src.ok()) << src.error().message;
-  engines::GeometricSettings no_turn;
+  engines::GeometricSettings no_turn = loose_error_model();
   no_turn.rescue_yaw_deg = 0;
   no_turn.rescue_peaks = 0;  // the wider rescue finds sample 25's heading too
-  const auto without = engines::make_geometric_engine(no_turn), with = engines::make_geometric_engine();
+  const auto without = engines::make_geometric_engine(no_turn), with = engines::make_geometric_engine(loose_error_model());
   for (size_t k : {12u, 25u}) {
     auto smp = (*src)->sample(k);
     ASSERT_TRUE(smp.ok()) << smp.error().message;
@@ -301,9 +313,9 @@ TEST(GeometricEngine, WiderRescueTriesTheSearchsNextPeaks) {
   auto has_stage = [](const engines::RegistrationResult& r) {
     return std::any_of(r.stages.begin(), r.stages.end(), [](const auto& st) { return st.stage == "rescue_peaks"; });
   };
-  engines::GeometricSettings narrow;
+  engines::GeometricSettings narrow = loose_error_model();
   narrow.rescue_peaks = 0;
-  const auto without = engines::make_geometric_engine(narrow), with = engines::make_geometric_engine();
+  const auto without = engines::make_geometric_engine(narrow), with = engines::make_geometric_engine(loose_error_model());
   auto check = [&](const data::Sample& smp, const std::string& what) {
     const auto before = run(*without, smp.input);
     EXPECT_FALSE(geometry::pose_error(before.T_cam_cloud, smp.T_cam_cloud_gt).success) << what << ": the case no longer needs the wider rescue";
@@ -352,12 +364,12 @@ TEST(GeometricEngine, TurnCheckTurnsAConfidentFacadeBackOnKitti) {
   ASSERT_TRUE(src.ok()) << src.error().message;
   auto smp = src.value()->sample(13);
   ASSERT_TRUE(smp.ok()) << smp.error().message;
-  engines::GeometricSettings off;
+  engines::GeometricSettings off = loose_error_model();
   off.turn_check_vif = 1e9;
   const auto before = run(*engines::make_geometric_engine(off), smp->input);
   EXPECT_GT(geometry::pose_error(before.T_cam_cloud, smp->T_cam_cloud_gt).rre_deg, 5.0) << "the case no longer needs the turn check";
   EXPECT_TRUE(before.confident);
-  const auto r = run(*engines::make_geometric_engine(), smp->input);
+  const auto r = run(*engines::make_geometric_engine(loose_error_model()), smp->input);
   EXPECT_TRUE(std::any_of(r.stages.begin(), r.stages.end(), [](const auto& st) { return st.stage == "turn_check"; }));
   const auto e = geometry::pose_error(r.T_cam_cloud, smp->T_cam_cloud_gt);
   EXPECT_TRUE(e.success) << "RTE " << e.rte_m << " m, RRE " << e.rre_deg << " deg";

@@ -77,10 +77,18 @@ struct GeometricSettings {
   // confidence-weighted, with the prior's error model (sigma = prior_sigma_rel * depth along the pixel's ray, plus
   // prior_sigma0_m), Huber at huber_sigma, residuals beyond gate_sigma dropped, and a metric correspondence gate
   // shrinking from icp_gate_start_m to icp_gate_end_m (both scaled by depth / 10 m beyond 10 m).
+  // prior_sigma_rel is the error left once the scale and the field are estimated (noise and what the field
+  // misses), not the prior's raw error: 0.03 rather than 0.06 puts Huber and the gate where the residuals are
+  // (all measured with today's other defaults, 0.06 -> 0.03): synthetic --seed 7 x 200 RTE 0.246 -> 0.181 m,
+  // RRE 0.52 -> 0.42 deg, Acc 99.0 % both; --seed 11 97.0 -> 99.0 %; poor prior 72.0 -> 82.0 %; KITTI x 50
+  // --seed 7 100 -> 99.0 %, --seed 0 95.5 -> 97.0 %, --seed 3 97.0 -> 97.5 %, successes' median RTE 0.20 ->
+  // 0.18 m (--seed 7). 0.04 and 0.025 were worse on the held-out sets (KITTI --seed 0: 93.0 / 95.5 %), 0.02
+  // lost a synthetic scene by 16 m. From the true pose (synthetic --seed 7 x 100, ICP and edge term) the RTE
+  // falls 0.213 -> 0.161 m.
   int candidate_iterations = 4, candidate_points = 500;
   int icp_points = 2000;  // points of the final (edge) refinement
   double icp_gate_start_m = 2.0, icp_gate_end_m = 0.4;
-  double prior_sigma_rel = 0.06, prior_sigma0_m = 0.05, huber_sigma = 1.5, gate_sigma = 4.0;
+  double prior_sigma_rel = 0.03, prior_sigma0_m = 0.05, huber_sigma = 1.5, gate_sigma = 4.0;
   bool estimate_scale = true;
   // A smooth field of the prior's log-scale error over the image: scale_grid_cols x scale_grid_rows nodes,
   // bilinear between them, each with a zero-mean Gaussian prior of scale_field_log_std and the same std on the
