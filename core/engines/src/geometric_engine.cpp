@@ -143,7 +143,7 @@ struct IcpResult {
   // Variance inflation of the heading in the last step's normal equations: (H^-1)_yy H_yy with the field's
   // priors, i.e. how much the other unknowns (above all the scale field) can absorb a turn about the camera's
   // y axis. 1: the heading is independent of them; KITTI 000000 (a facade seen head-on) 13-42, other KITTI
-  // frames and synthetic scenes 3-10.
+  // frames and synthetic scenes 3-10 (measured with the error model at 0.06; at 0.03 a few reach 12).
   double yaw_vif = 1;
 };
 

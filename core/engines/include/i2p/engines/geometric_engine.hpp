@@ -59,18 +59,21 @@ struct GeometricSettings {
   double rescue_slide_m = 3.0, rescue_yaw_deg = 4.0, rescue_margin = 0.06;
   // Wider rescue: when the prior still doubts the winner after the rescue, the global search's next
   // rescue_peaks peaks (beyond `candidates`: a heading or street position the first ones missed) are refined
-  // like candidates and the distinct ones screened the same way, with rescue_margin (0: off). KITTI x 50
-  // --seed 7: Acc 98.5 -> 99.5 % (000000 #29, 148 deg off, and 000001 #29, 2.2 m off), --seed 0 / 3 unchanged
-  // (93.5 / 96.5 %); synthetic --seed 7 unchanged (99.0 %), --seed 11 96.5 -> 97.0 %, poor prior 71.5 -> 72.0 %.
-  // 6 peaks gave the same on KITTI --seed 7 at a p95 of 236 against 178 ms. It runs where the prior still
-  // doubts the winner: KITTI 29 of 200 (frame 000001's agreement sits low), synthetic 6 of 200; ~20-30 ms.
+  // like candidates and the distinct ones screened the same way, with rescue_margin (0: off). With the error
+  // model at 0.06 (below): KITTI x 50 --seed 7 Acc 98.5 -> 99.5 % (000000 #29, 148 deg off, and 000001 #29,
+  // 2.2 m off), --seed 0 / 3 unchanged (93.5 / 96.5 %); synthetic --seed 7 unchanged (99.0 %), --seed 11 96.5
+  // -> 97.0 %, poor prior 71.5 -> 72.0 %; 6 peaks gave the same on KITTI --seed 7 at a p95 of 236 against
+  // 178 ms. With today's 0.03: KITTI --seed 7 98.0 -> 99.0 %, --seed 0 97.0 % both. It runs where the prior
+  // still doubts the winner: KITTI 33 of 200 (frame 000001's agreement sits low), synthetic ~6; ~20-30 ms.
   int rescue_peaks = 3;
   // Turn check: when the screened winner's heading is weakly held apart from the scale field (its variance
   // inflation in the ICP's normal equations >= turn_check_vif: a facade seen head-on, which the field can tilt
   // back), the winner turned by -+rescue_yaw_deg is screened even where the prior agrees, and replaces it when the
-  // prior agrees more by turn_check_margin. KITTI 000000 x 50, --seed 0 / 3 / 7: Acc 80 -> 88 / 98 -> 100 /
-  // 98 -> 100 %; 6 and 8 deg turns were worse (80 and 88-92 %). Synthetic scenes stay below 12 (3-10), so it
-  // does not run there. About 20 ms where it runs.
+  // prior agrees more by turn_check_margin. With the error model at 0.06: KITTI 000000 x 50, --seed 0 / 3 / 7:
+  // Acc 80 -> 88 / 98 -> 100 / 98 -> 100 %; 6 and 8 deg turns were worse (80 and 88-92 %). With today's 0.03,
+  // KITTI x 50 (4 frames): --seed 7 98.5 -> 99.0 %, --seed 0 95.0 -> 97.0 %. At 0.06 the synthetic scenes
+  // stayed below 12 (3-10); at 0.03 it runs on 15 of the 200 synthetic --seed 7 samples and on KITTI 36 of
+  // frame 000000's 50 and 11 of 000003's. About 16-20 ms where it runs.
   double turn_check_vif = 12.0, turn_check_margin = 0.0;
   bool global_search = true;      // false: refine only the input's initial guess (T_cam_cloud_init)
   // Refinement: Gauss-Newton on point-to-plane residuals from surface points to their nearest LiDAR points,
