@@ -309,23 +309,25 @@ TEST(GeometricEngine, RescueTurnsAFacadeBackOnKitti) {
 // the truth (the global search ranked its heading below the first six peaks), the search's next peaks do.
 // Synthetic scene 000011 of i2p-eval --seed 11 (5.3 m / 6.4 deg off without them), and on KITTI two samples of
 // --seed 7: 000000 #29 (148 deg off) and 000001 #29 (2.2 m off). Without them each ends flagged.
-TEST(GeometricEngine, WiderRescueTriesTheSearchsNextPeaks) {
+namespace {
+void expect_wider_rescue_recovers(const data::Sample& smp, const std::string& what) {
   auto has_stage = [](const engines::RegistrationResult& r) {
     return std::any_of(r.stages.begin(), r.stages.end(), [](const auto& st) { return st.stage == "rescue_peaks"; });
   };
   engines::GeometricSettings narrow = loose_error_model();
   narrow.rescue_peaks = 0;
-  const auto without = engines::make_geometric_engine(narrow), with = engines::make_geometric_engine(loose_error_model());
-  auto check = [&](const data::Sample& smp, const std::string& what) {
-    const auto before = run(*without, smp.input);
-    EXPECT_FALSE(geometry::pose_error(before.T_cam_cloud, smp.T_cam_cloud_gt).success) << what << ": the case no longer needs the wider rescue";
-    EXPECT_FALSE(before.confident) << what;
-    EXPECT_FALSE(has_stage(before)) << what;
-    const auto r = run(*with, smp.input);
-    const auto e = geometry::pose_error(r.T_cam_cloud, smp.T_cam_cloud_gt);
-    EXPECT_TRUE(has_stage(r)) << what;
-    EXPECT_TRUE(e.success) << what << ": RTE " << e.rte_m << " m, RRE " << e.rre_deg << " deg";
-  };
+  const auto before = run(*engines::make_geometric_engine(narrow), smp.input);
+  EXPECT_FALSE(geometry::pose_error(before.T_cam_cloud, smp.T_cam_cloud_gt).success) << what << ": the case no longer needs the wider rescue";
+  EXPECT_FALSE(before.confident) << what;
+  EXPECT_FALSE(has_stage(before)) << what;
+  const auto r = run(*engines::make_geometric_engine(loose_error_model()), smp.input);
+  const auto e = geometry::pose_error(r.T_cam_cloud, smp.T_cam_cloud_gt);
+  EXPECT_TRUE(has_stage(r)) << what;
+  EXPECT_TRUE(e.success) << what << ": RTE " << e.rte_m << " m, RRE " << e.rre_deg << " deg";
+}
+}  // namespace
+
+TEST(GeometricEngine, WiderRescueTriesTheSearchsNextPeaks) {
   eval::SyntheticSourceOptions so;
   so.count = 12;
   so.frames = {"000011"};
@@ -334,7 +336,10 @@ TEST(GeometricEngine, WiderRescueTriesTheSearchsNextPeaks) {
   ASSERT_TRUE(synthetic.ok()) << synthetic.error().message;
   auto smp = (*synthetic)->sample(0);
   ASSERT_TRUE(smp.ok()) << smp.error().message;
-  check(*smp, "synthetic 000011");
+  expect_wider_rescue_recovers(*smp, "synthetic 000011");
+}
+
+TEST(GeometricEngine, WiderRescueTriesTheSearchsNextPeaksOnKitti) {
   I2P_REQUIRE_KITTI();
   for (const std::string frame : {"000000", "000001"}) {
     eval::KittiSourceOptions o;
@@ -346,7 +351,7 @@ TEST(GeometricEngine, WiderRescueTriesTheSearchsNextPeaks) {
     ASSERT_TRUE(src.ok()) << src.error().message;
     auto k = (*src)->sample(29);
     ASSERT_TRUE(k.ok()) << k.error().message;
-    check(*k, "KITTI " + frame + " #29");
+    expect_wider_rescue_recovers(*k, "KITTI " + frame + " #29");
   }
 }
 
