@@ -240,6 +240,16 @@ engines::GeometricSettings loose_error_model() {
   s.prior_sigma_rel = 0.06;
   return s;
 }
+
+// One frame of the bench's KITTI set (i2p-eval --data kitti --perturbations 50 --seed 7).
+Result<std::unique_ptr<eval::SampleSource>> kitti_bench_frame(const std::string& frame) {
+  eval::KittiSourceOptions o;
+  o.root = test::kitti_root();
+  o.frames = {frame};
+  o.perturbations = 50;
+  o.seed = 7;
+  return eval::make_kitti_source(o);
+}
 }  // namespace
 
 // The rescue stage: from a start slid metres along the optical axis (the ICP stays 1.7-2.2 m off on scene 1's
@@ -282,12 +292,7 @@ TEST(GeometricEngine, RescueFindsTheSlideTheIcpMissed) {
 // without them (RRE 5.9 deg, not confident) and within tolerance with them (1.0-1.1 deg).
 TEST(GeometricEngine, RescueTurnsAFacadeBackOnKitti) {
   I2P_REQUIRE_KITTI();
-  eval::KittiSourceOptions o;
-  o.root = test::kitti_root();
-  o.frames = {"000000"};
-  o.perturbations = 50;
-  o.seed = 7;
-  auto src = eval::make_kitti_source(o);
+  auto src = kitti_bench_frame("000000");
   ASSERT_TRUE(src.ok()) << src.error().message;
   engines::GeometricSettings no_turn = loose_error_model();
   no_turn.rescue_yaw_deg = 0;
@@ -342,12 +347,7 @@ TEST(GeometricEngine, WiderRescueTriesTheSearchsNextPeaks) {
 TEST(GeometricEngine, WiderRescueTriesTheSearchsNextPeaksOnKitti) {
   I2P_REQUIRE_KITTI();
   for (const std::string frame : {"000000", "000001"}) {
-    eval::KittiSourceOptions o;
-    o.root = test::kitti_root();
-    o.frames = {frame};
-    o.perturbations = 50;
-    o.seed = 7;
-    auto src = eval::make_kitti_source(o);
+    auto src = kitti_bench_frame(frame);
     ASSERT_TRUE(src.ok()) << src.error().message;
     auto k = (*src)->sample(29);
     ASSERT_TRUE(k.ok()) << k.error().message;
@@ -360,12 +360,7 @@ TEST(GeometricEngine, WiderRescueTriesTheSearchsNextPeaksOnKitti) {
 // agrees with it, so the rescue does not run; the turned starts screened anyway bring it back.
 TEST(GeometricEngine, TurnCheckTurnsAConfidentFacadeBackOnKitti) {
   I2P_REQUIRE_KITTI();
-  eval::KittiSourceOptions o;
-  o.root = test::kitti_root();
-  o.frames = {"000000"};
-  o.perturbations = 50;
-  o.seed = 7;
-  auto src = eval::make_kitti_source(o);
+  auto src = kitti_bench_frame("000000");
   ASSERT_TRUE(src.ok()) << src.error().message;
   auto smp = src.value()->sample(13);
   ASSERT_TRUE(smp.ok()) << smp.error().message;

@@ -477,6 +477,11 @@ geometry::Pose slid_along_axis(const geometry::Pose& T, double d_m) {
   return geometry::Pose(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, -d_m)) * T;
 }
 
+// T with the camera turned by yaw_deg about its own y axis (its centre stays put).
+geometry::Pose turned_about_camera(const geometry::Pose& T, double yaw_deg) {
+  return geometry::Pose::from_yaw_y(yaw_deg * M_PI / 180.0, Eigen::Vector3d::Zero()) * T;
+}
+
 // Whether T is within rte_m metres and rre_deg degrees (geodesic) of any of the poses.
 bool near_any(const geometry::Pose& T, const std::vector<geometry::Pose>& poses, double rte_m, double rre_deg) {
   return std::any_of(poses.begin(), poses.end(), [&](const geometry::Pose& F) {
@@ -616,8 +621,7 @@ class GeometricEngine final : public SequentialEngine {
       t0 = Clock::now();
       const geometry::Pose T0 = final_fit.T_cam_cloud;
       for (double sign : {-1.0, 1.0})
-        screen_start(geometry::Pose::from_yaw_y(sign * s_.rescue_yaw_deg * M_PI / 180.0, Eigen::Vector3d::Zero()) * T0,
-                     false, s_.turn_check_margin);
+        screen_start(turned_about_camera(T0, sign * s_.rescue_yaw_deg), false, s_.turn_check_margin);
       res.stages.push_back({"turn_check", us_since(t0)});
     }
     // Rescue (GeometricSettings::rescue_starts): when the prior disagrees with the winner, the truth is usually
@@ -641,7 +645,7 @@ class GeometricEngine final : public SequentialEngine {
       // is_new, whose 5-degree tolerance would call them the winner.
       if (s_.rescue_yaw_deg > 0)
         for (double sign : {-1.0, 1.0})
-          extra_starts.push_back(geometry::Pose::from_yaw_y(sign * s_.rescue_yaw_deg * M_PI / 180.0, Eigen::Vector3d::Zero()) * T0);
+          extra_starts.push_back(turned_about_camera(T0, sign * s_.rescue_yaw_deg));
       for (size_t i : by_fitness) {
         if (static_cast<int>(extra_starts.size()) >= s_.rescue_starts) break;
         if (is_new(refined[i].T_cam_cloud)) extra_starts.push_back(refined[i].T_cam_cloud);

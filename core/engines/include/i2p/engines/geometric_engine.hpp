@@ -64,7 +64,7 @@ struct GeometricSettings {
   // 2.2 m off), --seed 0 / 3 unchanged (93.5 / 96.5 %); synthetic --seed 7 unchanged (99.0 %), --seed 11 96.5
   // -> 97.0 %, poor prior 71.5 -> 72.0 %; 6 peaks gave the same on KITTI --seed 7 at a p95 of 236 against
   // 178 ms. With today's 0.03: KITTI --seed 7 98.0 -> 99.0 %, --seed 0 97.0 % both. It runs where the prior
-  // still doubts the winner: KITTI 33 of 200 (frame 000001's agreement sits low), synthetic ~6; ~20-30 ms.
+  // still doubts the winner: KITTI 33 of 200 (frame 000001's agreement sits low), synthetic 4; ~20-30 ms.
   int rescue_peaks = 3;
   // Turn check: when the screened winner's heading is weakly held apart from the scale field (its variance
   // inflation in the ICP's normal equations >= turn_check_vif: a facade seen head-on, which the field can tilt
