@@ -231,13 +231,16 @@ TEST(PclFpfhEngine, RecoversThePoseFromExactDepth) {
 }
 
 
-// The stage tests below use cases found with the ICP's error model at prior_sigma_rel = 0.06 (its default until
-// 2026-12-15), where the ICP ends where the stage is needed; at today's 0.03 most of them no longer do. Each
-// test compares the stage off and on in that configuration.
+// The stage tests below use cases found with the refinement of 2026-12-14 (the ICP's error model at
+// prior_sigma_rel = 0.06, LiDAR normals from 10 neighbours without the scan-ring test), where the ICP ends
+// where the stage is needed; with today's refinement most of them no longer do. Each test compares the stage
+// off and on in that configuration.
 namespace {
-engines::GeometricSettings loose_error_model() {
+engines::GeometricSettings earlier_refinement() {
   engines::GeometricSettings s;
   s.prior_sigma_rel = 0.06;
+  s.normal_neighbours = 10;
+  s.normal_min_ratio = 0.0;
   return s;
 }
 
@@ -259,7 +262,7 @@ TEST(GeometricEngine, RescueFindsTheSlideTheIcpMissed) {
   auto has_rescue = [](const engines::RegistrationResult& r) {
     return std::any_of(r.stages.begin(), r.stages.end(), [](const auto& st) { return st.stage == "rescue"; });
   };
-  engines::GeometricSettings no_rescue = loose_error_model();
+  engines::GeometricSettings no_rescue = earlier_refinement();
   no_rescue.global_search = false;
   no_rescue.rescue_starts = 0;
   engines::GeometricSettings with_rescue = no_rescue;
@@ -294,10 +297,10 @@ TEST(GeometricEngine, RescueTurnsAFacadeBackOnKitti) {
   I2P_REQUIRE_KITTI();
   auto src = kitti_bench_frame("000000");
   ASSERT_TRUE(src.ok()) << src.error().message;
-  engines::GeometricSettings no_turn = loose_error_model();
+  engines::GeometricSettings no_turn = earlier_refinement();
   no_turn.rescue_yaw_deg = 0;
   no_turn.rescue_peaks = 0;  // the wider rescue finds sample 25's heading too
-  const auto without = engines::make_geometric_engine(no_turn), with = engines::make_geometric_engine(loose_error_model());
+  const auto without = engines::make_geometric_engine(no_turn), with = engines::make_geometric_engine(earlier_refinement());
   for (size_t k : {12u, 25u}) {
     auto smp = (*src)->sample(k);
     ASSERT_TRUE(smp.ok()) << smp.error().message;
@@ -319,13 +322,13 @@ void expect_wider_rescue_recovers(const data::Sample& smp, const std::string& wh
   auto has_stage = [](const engines::RegistrationResult& r) {
     return std::any_of(r.stages.begin(), r.stages.end(), [](const auto& st) { return st.stage == "rescue_peaks"; });
   };
-  engines::GeometricSettings narrow = loose_error_model();
+  engines::GeometricSettings narrow = earlier_refinement();
   narrow.rescue_peaks = 0;
   const auto before = run(*engines::make_geometric_engine(narrow), smp.input);
   EXPECT_FALSE(geometry::pose_error(before.T_cam_cloud, smp.T_cam_cloud_gt).success) << what << ": the case no longer needs the wider rescue";
   EXPECT_FALSE(before.confident) << what;
   EXPECT_FALSE(has_stage(before)) << what;
-  const auto r = run(*engines::make_geometric_engine(loose_error_model()), smp.input);
+  const auto r = run(*engines::make_geometric_engine(earlier_refinement()), smp.input);
   const auto e = geometry::pose_error(r.T_cam_cloud, smp.T_cam_cloud_gt);
   EXPECT_TRUE(has_stage(r)) << what;
   EXPECT_TRUE(e.success) << what << ": RTE " << e.rte_m << " m, RRE " << e.rre_deg << " deg";
@@ -364,12 +367,12 @@ TEST(GeometricEngine, TurnCheckTurnsAConfidentFacadeBackOnKitti) {
   ASSERT_TRUE(src.ok()) << src.error().message;
   auto smp = src.value()->sample(13);
   ASSERT_TRUE(smp.ok()) << smp.error().message;
-  engines::GeometricSettings off = loose_error_model();
+  engines::GeometricSettings off = earlier_refinement();
   off.turn_check_vif = 1e9;
   const auto before = run(*engines::make_geometric_engine(off), smp->input);
   EXPECT_GT(geometry::pose_error(before.T_cam_cloud, smp->T_cam_cloud_gt).rre_deg, 5.0) << "the case no longer needs the turn check";
   EXPECT_TRUE(before.confident);
-  const auto r = run(*engines::make_geometric_engine(loose_error_model()), smp->input);
+  const auto r = run(*engines::make_geometric_engine(earlier_refinement()), smp->input);
   EXPECT_TRUE(std::any_of(r.stages.begin(), r.stages.end(), [](const auto& st) { return st.stage == "turn_check"; }));
   const auto e = geometry::pose_error(r.T_cam_cloud, smp->T_cam_cloud_gt);
   EXPECT_TRUE(e.success) << "RTE " << e.rte_m << " m, RRE " << e.rre_deg << " deg";

@@ -161,14 +161,18 @@ double log_scale_of(const Surface& surf, const Eigen::VectorXd& log_scale, Eigen
   return log_scale[0];
 }
 
-// Unit normals of LiDAR points from their 10 nearest neighbours (PCA), computed on first use.
+// Unit normals of LiDAR points by PCA of their `neighbours` nearest points, computed on first use. A point whose
+// neighbourhood is a line (middle eigenvalue below min_ratio x the largest: a single scan ring, common beyond
+// ~20 m where rings lie further apart than the points along them) has no defined normal: normal() returns zero
+// and the refinement skips it.
 class NormalCache {
  public:
-  explicit NormalCache(const solvers::PointIndex& index)
-      : index_(index), normals_(3, index.points().cols()), done_(static_cast<size_t>(index.points().cols()), 0) {}
+  NormalCache(const solvers::PointIndex& index, int neighbours, double min_ratio)
+      : index_(index), neighbours_(std::max(3, neighbours)), min_ratio_(static_cast<float>(min_ratio)),
+        normals_(3, index.points().cols()), done_(static_cast<size_t>(index.points().cols()), 0) {}
   Eigen::Vector3f normal(int j) {
     if (!done_[static_cast<size_t>(j)]) {
-      const auto nn = index_.nearest_k(index_.points().col(j), 10);
+      const auto nn = index_.nearest_k(index_.points().col(j), neighbours_);
       Eigen::Vector3f mean = Eigen::Vector3f::Zero();
       for (int k : nn) mean += index_.points().col(k);
       mean /= static_cast<float>(nn.size());
@@ -179,6 +183,7 @@ class NormalCache {
       }
       Eigen::SelfAdjointEigenSolver<Eigen::Matrix3f> es(cov);
       normals_.col(j) = es.eigenvectors().col(0);
+      if (es.eigenvalues()[1] < min_ratio_ * es.eigenvalues()[2]) normals_.col(j).setZero();  // ascending order
       done_[static_cast<size_t>(j)] = 1;
     }
     return normals_.col(j);
@@ -186,6 +191,8 @@ class NormalCache {
 
  private:
   const solvers::PointIndex& index_;
+  int neighbours_;
+  float min_ratio_;
   Eigen::Matrix3Xf normals_;
   std::vector<char> done_;
 };
@@ -374,6 +381,7 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, c
       const int j = cloud.nearest(q.cast<float>(), static_cast<float>(max_dist * max_dist)).first;
       if (j < 0) continue;  // nothing within the gate
       const Eigen::Vector3d n = R * normals.normal(j).cast<double>();
+      if (n.squaredNorm() < 0.5) continue;  // no defined normal (NormalCache)
       const Eigen::Vector3d p = res.T_cam_cloud * cloud.points().col(j).cast<double>();
       const double r = n.dot(a - p);
       const double along = s.prior_sigma_rel * a.norm() * n.dot(a.normalized());
@@ -545,7 +553,7 @@ class GeometricEngine final : public SequentialEngine {
     // Refinement of each hypothesis, then of the best one.
     t0 = Clock::now();
     const solvers::PointIndex index(in.cloud.xyz_m);
-    NormalCache normals(index);
+    NormalCache normals(index, s_.normal_neighbours, s_.normal_min_ratio);
     res.stages.push_back({"index", us_since(t0)});
     t0 = Clock::now();
     const auto coarse = even_subset(surf.points.cols(), s_.candidate_points);

@@ -88,6 +88,15 @@ struct GeometricSettings {
   // 0.18 m (--seed 7). 0.04 and 0.025 were worse on the held-out sets (KITTI --seed 0: 93.0 / 95.5 %), 0.02
   // lost a synthetic scene by 16 m. From the true pose (synthetic --seed 7 x 100, ICP and edge term) the RTE
   // falls 0.213 -> 0.161 m.
+  // LiDAR normals (point-to-plane): PCA of normal_neighbours nearest points; a point whose neighbourhood is a
+  // line (middle eigenvalue < normal_min_ratio x the largest: one scan ring) is skipped. 10 neighbours and no
+  // test let far points take arbitrary normals across their ring; 20 and 0.05 (measured with today's other
+  // defaults): synthetic --seed 7 x 200 RTE 0.181 -> 0.137 m, Acc 99.0 -> 99.5 %; KITTI x 50 --seed 7 RTE
+  // 0.363 -> 0.261 m (successes' median 0.177 -> 0.124 m), Acc 99.0 -> 100 %; from the true pose (synthetic
+  // x 100) 0.161 -> 0.132 m. 30 neighbours, 0.02 or 0.08, or also dropping non-planar neighbourhoods gave
+  // the same within 0.005 m.
+  int normal_neighbours = 20;
+  double normal_min_ratio = 0.05;
   int candidate_iterations = 4, candidate_points = 500;
   int icp_points = 2000;  // points of the final (edge) refinement
   double icp_gate_start_m = 2.0, icp_gate_end_m = 0.4;
