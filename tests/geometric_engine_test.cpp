@@ -313,6 +313,36 @@ TEST(GeometricEngine, RescueTurnsAFacadeBackOnKitti) {
   }
 }
 
+// The slide check (GeometricSettings::slide_check_below), with today's defaults: on synthetic scene 000032 of
+// i2p-eval --seed 7 the ICP settles 2.4 m along the street where the prior still agrees (0.81, confident, so
+// the rescue does not run); the winner slid back finds the truth, which the prior agrees with more.
+TEST(GeometricEngine, SlideCheckFindsTheTruthAlongTheStreet) {
+  eval::SyntheticSourceOptions so;
+  so.count = 200;
+  so.frames = {"000032"};
+  so.seed = 7;
+  auto synthetic = eval::make_synthetic_source(so);
+  ASSERT_TRUE(synthetic.ok()) << synthetic.error().message;
+  auto smp = (*synthetic)->sample(0);
+  ASSERT_TRUE(smp.ok()) << smp.error().message;
+  auto has_stage = [](const engines::RegistrationResult& r) {
+    return std::any_of(r.stages.begin(), r.stages.end(), [](const auto& st) { return st.stage == "slide_check"; });
+  };
+  engines::GeometricSettings off;
+  off.slide_check_below = 0;
+  const auto before = run(*engines::make_geometric_engine(off), smp->input);
+  const auto e0 = geometry::pose_error(before.T_cam_cloud, smp->T_cam_cloud_gt);
+  EXPECT_GT(e0.rte_m, 2.0) << "the case no longer needs the slide check";
+  EXPECT_TRUE(before.confident);
+  EXPECT_FALSE(has_stage(before));
+  const auto r = run(*engines::make_geometric_engine(), smp->input);
+  const auto e = geometry::pose_error(r.T_cam_cloud, smp->T_cam_cloud_gt);
+  EXPECT_TRUE(has_stage(r));
+  EXPECT_LT(e.rte_m, 0.5) << "RRE " << e.rre_deg << " deg";
+  EXPECT_TRUE(r.confident);
+  EXPECT_GT(r.agreement, before.agreement);
+}
+
 // The wider rescue (GeometricSettings::rescue_peaks): where neither the candidates nor the rescue's starts hold
 // the truth (the global search ranked its heading below the first six peaks), the search's next peaks do.
 // Synthetic scene 000011 of i2p-eval --seed 11 (5.3 m / 6.4 deg off without them), and on KITTI two samples of

@@ -632,6 +632,19 @@ class GeometricEngine final : public SequentialEngine {
         screen_start(turned_about_camera(T0, sign * s_.rescue_yaw_deg), false, s_.turn_check_margin);
       res.stages.push_back({"turn_check", us_since(t0)});
     }
+    // Slide check (GeometricSettings::slide_check_below): where the prior agrees, but not by much, the winner
+    // slid by -+rescue_slide_m gets a quick refinement (like a candidate's); one the prior agrees with more is
+    // screened in full and replaces the winner by rescue_margin.
+    if (agree.share >= s_.min_agreement && agree.share < s_.slide_check_below && s_.rescue_slide_m > 0) {
+      t0 = Clock::now();
+      const geometry::Pose T0 = final_fit.T_cam_cloud;
+      for (double sign : {-1.0, 1.0}) {
+        const IcpResult quick = refine(surf, coarse, index, normals, slid_along_axis(T0, sign * s_.rescue_slide_m),
+                                       final_fit.log_scale, s_.candidate_iterations, s_);
+        if (agreement(in, quick, 2000).share > agree.share) screen_start(quick.T_cam_cloud, false, s_.rescue_margin);
+      }
+      res.stages.push_back({"slide_check", us_since(t0)});
+    }
     // Rescue (GeometricSettings::rescue_starts): when the prior disagrees with the winner, the truth is usually
     // among the starts not yet screened: a slide of the winner along the optical axis (a street lets the ICP
     // settle metres away), a turn of a few degrees, or the other candidates of the global search. Each is

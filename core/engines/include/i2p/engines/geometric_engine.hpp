@@ -4,7 +4,8 @@
 // the optical axis scored by projected edges, then a robust Gauss-Newton refinement that absorbs the prior's
 // global scale and smooth scale-field error, chosen among starts by the prior's agreement (more starts, slid
 // along the optical axis, turned, or further peaks of the search, when the prior disagrees with the winner;
-// turned starts also where the scale field can absorb a turn), then a projective edge term.
+// turned starts also where the scale field can absorb a turn, slid ones where the prior agrees only just),
+// then a projective edge term.
 //
 // Precondition (gravity alignment): the cloud's y axis is the camera's y axis (down), up to a small tilt, as in
 // the KITTI protocol and for any cloud levelled by an IMU; the heading and the ground-plane offset are free.
@@ -75,6 +76,15 @@ struct GeometricSettings {
   // stayed below 12 (3-10); at 0.03 it runs on 15 of the 200 synthetic --seed 7 samples and on KITTI 36 of
   // frame 000000's 50 and 11 of 000003's. About 16-20 ms where it runs.
   double turn_check_vif = 12.0, turn_check_margin = 0.0;
+  // Slide check: when the screened winner's prior agreement is at least min_agreement but below
+  // slide_check_below, the winner slid by -+rescue_slide_m along the optical axis gets candidate_iterations ICP
+  // steps on candidate_points points; a slide the prior then agrees with more is screened in full and replaces
+  // the winner when the prior agrees more by rescue_margin (min_agreement or less: off). A
+  // street can hold the ICP 2-3 m along the road where the prior still agrees, though less than at the truth
+  // (synthetic 000032 of --seed 7: 0.81 there, 0.94 at the truth). Synthetic --seed 7 x 200 Acc 99.5 -> 100 %,
+  // RTE 0.137 -> 0.125 m; --seed 11, the poor prior and KITTI x 50 --seed 7 / 0 / 3 unchanged. About 5 ms where
+  // it runs: 29 of the 200 synthetic samples, about half of the KITTI ones (their agreement sits lower).
+  double slide_check_below = 0.85;
   bool global_search = true;      // false: refine only the input's initial guess (T_cam_cloud_init)
   // Refinement: Gauss-Newton on point-to-plane residuals from surface points to their nearest LiDAR points,
   // confidence-weighted, with the prior's error model (sigma = prior_sigma_rel * depth along the pixel's ray, plus
