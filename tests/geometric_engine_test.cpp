@@ -231,16 +231,21 @@ TEST(PclFpfhEngine, RecoversThePoseFromExactDepth) {
 }
 
 
-// The stage tests below use cases found with the refinement of 2026-12-14 (the ICP's error model at
-// prior_sigma_rel = 0.06, LiDAR normals from 10 neighbours without the scan-ring test), where the ICP ends
-// where the stage is needed; with today's refinement most of them no longer do. Each test compares the stage
-// off and on in that configuration.
+// The stage tests below use cases found with the engine of 2026-12-14 (the ICP's error model at
+// prior_sigma_rel = 0.06, LiDAR normals from 10 neighbours without the scan-ring test, the rescue's slides of
+// 3 and 6 m each screened in full, no slide check), where the ICP ends where the stage is needed; with today's
+// defaults most of them no longer do. Each test compares the stage off and on in that configuration.
 namespace {
-engines::GeometricSettings earlier_refinement() {
+engines::GeometricSettings earlier_engine() {
   engines::GeometricSettings s;
   s.prior_sigma_rel = 0.06;
   s.normal_neighbours = 10;
   s.normal_min_ratio = 0.0;
+  s.rescue_starts = 8;
+  s.rescue_slides = 4;
+  s.rescue_slide_m = 3.0;
+  s.rescue_quick_slack = -1.0;
+  s.slide_check_below = 0.0;
   return s;
 }
 
@@ -262,11 +267,11 @@ TEST(GeometricEngine, RescueFindsTheSlideTheIcpMissed) {
   auto has_rescue = [](const engines::RegistrationResult& r) {
     return std::any_of(r.stages.begin(), r.stages.end(), [](const auto& st) { return st.stage == "rescue"; });
   };
-  engines::GeometricSettings no_rescue = earlier_refinement();
+  engines::GeometricSettings no_rescue = earlier_engine();
   no_rescue.global_search = false;
   no_rescue.rescue_starts = 0;
   engines::GeometricSettings with_rescue = no_rescue;
-  with_rescue.rescue_starts = engines::GeometricSettings{}.rescue_starts;
+  with_rescue.rescue_starts = earlier_engine().rescue_starts;
   for (double slide_m : {-4.5, -3.0}) {
     auto smp = perturbed(scene(1), 30, 2, 2);
     // The camera moved back by |slide_m| along its axis: camera-frame points move by -slide_m along z.
@@ -297,10 +302,10 @@ TEST(GeometricEngine, RescueTurnsAFacadeBackOnKitti) {
   I2P_REQUIRE_KITTI();
   auto src = kitti_bench_frame("000000");
   ASSERT_TRUE(src.ok()) << src.error().message;
-  engines::GeometricSettings no_turn = earlier_refinement();
+  engines::GeometricSettings no_turn = earlier_engine();
   no_turn.rescue_yaw_deg = 0;
   no_turn.rescue_peaks = 0;  // the wider rescue finds sample 25's heading too
-  const auto without = engines::make_geometric_engine(no_turn), with = engines::make_geometric_engine(earlier_refinement());
+  const auto without = engines::make_geometric_engine(no_turn), with = engines::make_geometric_engine(earlier_engine());
   for (size_t k : {12u, 25u}) {
     auto smp = (*src)->sample(k);
     ASSERT_TRUE(smp.ok()) << smp.error().message;
@@ -310,6 +315,31 @@ TEST(GeometricEngine, RescueTurnsAFacadeBackOnKitti) {
     const auto after = geometry::pose_error(r.T_cam_cloud, smp->T_cam_cloud_gt);
     EXPECT_TRUE(after.success) << "sample " << k << ": RTE " << after.rte_m << " m, RRE " << after.rre_deg << " deg";
     EXPECT_LT(after.rre_deg, 3.0) << "sample " << k;
+  }
+}
+
+// The rescue's short slides (1.5 m, then 3 and 6), with today's defaults: on KITTI frame 000001 (a straight
+// road between hedges) the ICP stops 1-1.9 m off (turned ~2 deg, 1.2 m back) where the prior agrees 0.64-0.69;
+// the rescue's slides of 3 and 6 m alone leave it there (flagged), a 1.5 m slide reaches the truth's basin.
+TEST(GeometricEngine, RescueShortSlideReachesTheTruthOnKitti) {
+  I2P_REQUIRE_KITTI();
+  auto src = kitti_bench_frame("000001");
+  ASSERT_TRUE(src.ok()) << src.error().message;
+  engines::GeometricSettings long_slides;
+  long_slides.rescue_slide_m = 3.0;
+  long_slides.rescue_slides = 4;  // 3 and 6 m, as before
+  long_slides.rescue_starts = 8;
+  const auto before_engine = engines::make_geometric_engine(long_slides), engine = engines::make_geometric_engine();
+  for (size_t k : {13u, 41u}) {
+    auto smp = (*src)->sample(k);
+    ASSERT_TRUE(smp.ok()) << smp.error().message;
+    const auto before = run(*before_engine, smp->input);
+    EXPECT_GT(geometry::pose_error(before.T_cam_cloud, smp->T_cam_cloud_gt).rte_m, 1.0) << "sample " << k << ": the case no longer needs the short slides";
+    EXPECT_FALSE(before.confident) << "sample " << k;
+    const auto r = run(*engine, smp->input);
+    const auto e = geometry::pose_error(r.T_cam_cloud, smp->T_cam_cloud_gt);
+    EXPECT_LT(e.rte_m, 0.7) << "sample " << k << ": RRE " << e.rre_deg << " deg";
+    EXPECT_TRUE(r.confident) << "sample " << k;
   }
 }
 
@@ -352,13 +382,13 @@ void expect_wider_rescue_recovers(const data::Sample& smp, const std::string& wh
   auto has_stage = [](const engines::RegistrationResult& r) {
     return std::any_of(r.stages.begin(), r.stages.end(), [](const auto& st) { return st.stage == "rescue_peaks"; });
   };
-  engines::GeometricSettings narrow = earlier_refinement();
+  engines::GeometricSettings narrow = earlier_engine();
   narrow.rescue_peaks = 0;
   const auto before = run(*engines::make_geometric_engine(narrow), smp.input);
   EXPECT_FALSE(geometry::pose_error(before.T_cam_cloud, smp.T_cam_cloud_gt).success) << what << ": the case no longer needs the wider rescue";
   EXPECT_FALSE(before.confident) << what;
   EXPECT_FALSE(has_stage(before)) << what;
-  const auto r = run(*engines::make_geometric_engine(earlier_refinement()), smp.input);
+  const auto r = run(*engines::make_geometric_engine(earlier_engine()), smp.input);
   const auto e = geometry::pose_error(r.T_cam_cloud, smp.T_cam_cloud_gt);
   EXPECT_TRUE(has_stage(r)) << what;
   EXPECT_TRUE(e.success) << what << ": RTE " << e.rte_m << " m, RRE " << e.rre_deg << " deg";
@@ -397,12 +427,12 @@ TEST(GeometricEngine, TurnCheckTurnsAConfidentFacadeBackOnKitti) {
   ASSERT_TRUE(src.ok()) << src.error().message;
   auto smp = src.value()->sample(13);
   ASSERT_TRUE(smp.ok()) << smp.error().message;
-  engines::GeometricSettings off = earlier_refinement();
+  engines::GeometricSettings off = earlier_engine();
   off.turn_check_vif = 1e9;
   const auto before = run(*engines::make_geometric_engine(off), smp->input);
   EXPECT_GT(geometry::pose_error(before.T_cam_cloud, smp->T_cam_cloud_gt).rre_deg, 5.0) << "the case no longer needs the turn check";
   EXPECT_TRUE(before.confident);
-  const auto r = run(*engines::make_geometric_engine(earlier_refinement()), smp->input);
+  const auto r = run(*engines::make_geometric_engine(earlier_engine()), smp->input);
   EXPECT_TRUE(std::any_of(r.stages.begin(), r.stages.end(), [](const auto& st) { return st.stage == "turn_check"; }));
   const auto e = geometry::pose_error(r.T_cam_cloud, smp->T_cam_cloud_gt);
   EXPECT_TRUE(e.success) << "RTE " << e.rte_m << " m, RRE " << e.rre_deg << " deg";

@@ -633,13 +633,13 @@ class GeometricEngine final : public SequentialEngine {
       res.stages.push_back({"turn_check", us_since(t0)});
     }
     // Slide check (GeometricSettings::slide_check_below): where the prior agrees, but not by much, the winner
-    // slid by -+rescue_slide_m gets a quick refinement (like a candidate's); one the prior agrees with more is
+    // slid by -+slide_check_m gets a quick refinement (like a candidate's); one the prior agrees with more is
     // screened in full and replaces the winner by rescue_margin.
-    if (agree.share >= s_.min_agreement && agree.share < s_.slide_check_below && s_.rescue_slide_m > 0) {
+    if (agree.share >= s_.min_agreement && agree.share < s_.slide_check_below && s_.slide_check_m > 0) {
       t0 = Clock::now();
       const geometry::Pose T0 = final_fit.T_cam_cloud;
       for (double sign : {-1.0, 1.0}) {
-        const IcpResult quick = refine(surf, coarse, index, normals, slid_along_axis(T0, sign * s_.rescue_slide_m),
+        const IcpResult quick = refine(surf, coarse, index, normals, slid_along_axis(T0, sign * s_.slide_check_m),
                                        final_fit.log_scale, s_.candidate_iterations, s_);
         if (agreement(in, quick, 2000).share > agree.share) screen_start(quick.T_cam_cloud, false, s_.rescue_margin);
       }
@@ -653,12 +653,12 @@ class GeometricEngine final : public SequentialEngine {
       t0 = Clock::now();
       std::vector<geometry::Pose> extra_starts;
       auto is_new = [&](const geometry::Pose& T) { return !near_any(T, finals, 1.0, 5.0) && !near_any(T, extra_starts, 1.0, 5.0); };
-      // Slides by +-rescue_slide_m, +-2 rescue_slide_m, ... (rescue_slides in all). Neither the edge chamfer's
+      // Slides by -+rescue_slide_m, -+2 rescue_slide_m, -+4 rescue_slide_m, ... (rescue_slides in all). Neither the edge chamfer's
       // minima nor the agreement's maxima along the axis found the right slide as often: the ICP from a slid
       // start must first settle the heading (synthetic --seed 7 x 200: 98.0 and 97.0 % against 99.0 %).
       const geometry::Pose T0 = final_fit.T_cam_cloud;
       for (int k = 0; k < s_.rescue_slides; ++k) {
-        const double d = (k % 2 == 0 ? -1.0 : 1.0) * (k / 2 + 1) * s_.rescue_slide_m;
+        const double d = (k % 2 == 0 ? -1.0 : 1.0) * std::ldexp(s_.rescue_slide_m, k / 2);
         if (const geometry::Pose Td = slid_along_axis(T0, d); is_new(Td)) extra_starts.push_back(Td);
       }
       // The winner turned by -+rescue_yaw_deg about the camera's centre (a facade seen head-on holds the ICP a
@@ -672,7 +672,16 @@ class GeometricEngine final : public SequentialEngine {
         if (is_new(refined[i].T_cam_cloud)) extra_starts.push_back(refined[i].T_cam_cloud);
       }
       if (static_cast<int>(extra_starts.size()) > s_.rescue_starts) extra_starts.resize(static_cast<size_t>(s_.rescue_starts));
-      for (const auto& T : extra_starts) screen_start(T, false, s_.rescue_margin);
+      // Each start first gets a candidate's quick refinement; only those the prior then agrees with nearly as
+      // much as with the winner (within rescue_quick_slack) are screened in full.
+      for (const auto& T : extra_starts) {
+        if (s_.rescue_quick_slack < 0) {
+          screen_start(T, false, s_.rescue_margin);
+          continue;
+        }
+        const IcpResult quick = refine(surf, coarse, index, normals, T, final_fit.log_scale, s_.candidate_iterations, s_);
+        if (agreement(in, quick, 2000).share > agree.share - s_.rescue_quick_slack) screen_start(quick.T_cam_cloud, false, s_.rescue_margin);
+      }
       res.stages.push_back({"rescue", us_since(t0)});
       // Wider rescue (GeometricSettings::rescue_peaks): the global search's next peaks, refined like the
       // candidates, then the distinct ones screened.

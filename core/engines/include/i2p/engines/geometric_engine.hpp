@@ -47,17 +47,26 @@ struct GeometricSettings {
   int final_candidates = 3;
   int screen_points = 1000, screen_iterations = 10;  // the ICP that screens those starts
   // Rescue: when the screened winner's prior agreement is below min_agreement, up to rescue_starts more starts
-  // are screened the same way: the winner slid along the optical axis by -1, +1, -2, +2, ... x rescue_slide_m
-  // (rescue_slides of them), the winner turned by -+rescue_yaw_deg about the camera centre, then the remaining
-  // candidates by fitness (rescue_starts 0: off). Acc without -> with the slides and candidates (6 starts):
+  // are screened the same way: the winner slid along the optical axis by -1, +1, -2, +2, -4, +4, ... x
+  // rescue_slide_m (rescue_slides of them), the winner turned by -+rescue_yaw_deg about the camera centre, then
+  // the remaining candidates by fitness (rescue_starts 0: off). Each start first gets a candidate's quick
+  // refinement (candidate_iterations on candidate_points) and is screened in full only when the prior then
+  // agrees with it within rescue_quick_slack of the winner (negative: every start in full). Acc without -> with the slides and candidates (6 starts):
   // synthetic --seed 7 x 200 96.0 -> 99.0 %, held-out --seed 11 96.0 -> 96.5 %; KITTI x 50 --seed 7 92.0 ->
   // 94.5 %, --seed 0 80.5 -> 93.0 %, --seed 3 91.5 -> 93.5 %; adding the turns (8 starts): KITTI --seed 7
   // 94.5 -> 98.0 %, --seed 3 93.5 -> 96.0 %, the others unchanged. It runs where the prior doubts the winner
   // (synthetic ~6 % of the samples, KITTI ~26 %: its agreement sits nearer the threshold; 40-70 ms each). A
   // rescued start replaces the winner only when its agreement is higher by rescue_margin (gains under 0.06 were
   // as often worse poses as better ones: synthetic --seed 7, 11 and KITTI --seed 0, 84 rescues).
-  int rescue_starts = 8, rescue_slides = 4;
-  double rescue_slide_m = 3.0, rescue_yaw_deg = 4.0, rescue_margin = 0.06;
+  // Slides of 1.5, 3 and 6 m (were 3 and 6 m; 10 starts, were 8) with the quick refinement first (was every
+  // start in full), all else today's: KITTI frame 000001 (a straight road between hedges) stopped 1-1.9 m off
+  // on 16 of its 50 --seed 7 samples (yaw +1.5-2 deg, 1.2 m back: the prior agrees 0.64-0.69 there, 0.80 near
+  // the truth) and 1.5 m slides reach the truth's basin: KITTI x 50 --seed 7 RTE 0.261 -> 0.188 m, successes
+  // flagged 11 -> 0, --seed 0 0.297 -> 0.281 m, Acc 100 / 99.0 % both; synthetic --seed 7 and the poor prior
+  // unchanged (100 / 85.0 %). The quick refinement halves the stage (KITTI median 80 -> 38 ms) at the same
+  // poses; slack 0 lost a poor-prior scene.
+  int rescue_starts = 10, rescue_slides = 6;
+  double rescue_slide_m = 1.5, rescue_yaw_deg = 4.0, rescue_margin = 0.06, rescue_quick_slack = 0.05;
   // Wider rescue: when the prior still doubts the winner after the rescue, the global search's next
   // rescue_peaks peaks (beyond `candidates`: a heading or street position the first ones missed) are refined
   // like candidates and the distinct ones screened the same way, with rescue_margin (0: off). With the error
@@ -77,14 +86,14 @@ struct GeometricSettings {
   // frame 000000's 50 and 11 of 000003's. About 16-20 ms where it runs.
   double turn_check_vif = 12.0, turn_check_margin = 0.0;
   // Slide check: when the screened winner's prior agreement is at least min_agreement but below
-  // slide_check_below, the winner slid by -+rescue_slide_m along the optical axis gets candidate_iterations ICP
+  // slide_check_below, the winner slid by -+slide_check_m along the optical axis gets candidate_iterations ICP
   // steps on candidate_points points; a slide the prior then agrees with more is screened in full and replaces
   // the winner when the prior agrees more by rescue_margin (min_agreement or less: off). A
   // street can hold the ICP 2-3 m along the road where the prior still agrees, though less than at the truth
   // (synthetic 000032 of --seed 7: 0.81 there, 0.94 at the truth). Synthetic --seed 7 x 200 Acc 99.5 -> 100 %,
   // RTE 0.137 -> 0.125 m; --seed 11, the poor prior and KITTI x 50 --seed 7 / 0 / 3 unchanged. About 5 ms where
   // it runs: 29 of the 200 synthetic samples, about half of the KITTI ones (their agreement sits lower).
-  double slide_check_below = 0.85;
+  double slide_check_below = 0.85, slide_check_m = 3.0;
   bool global_search = true;      // false: refine only the input's initial guess (T_cam_cloud_init)
   // Refinement: Gauss-Newton on point-to-plane residuals from surface points to their nearest LiDAR points,
   // confidence-weighted, with the prior's error model (sigma = prior_sigma_rel * depth along the pixel's ray, plus
