@@ -694,6 +694,8 @@ class GeometricEngine final : public SequentialEngine {
                                        s_.candidate_iterations, s_);
           if (near_any(fit.T_cam_cloud, screened, 1.0, 5.0)) continue;
           screened.push_back(fit.T_cam_cloud);
+          // Like the rescue's starts: screened in full only when the prior nearly agrees after the quick refinement.
+          if (s_.rescue_quick_slack >= 0 && agreement(in, fit, 2000).share <= agree.share - s_.rescue_quick_slack) continue;
           screen_start(fit.T_cam_cloud, false, s_.rescue_margin);
         }
         res.stages.push_back({"rescue_peaks", us_since(t0)});

@@ -69,7 +69,9 @@ struct GeometricSettings {
   double rescue_slide_m = 1.5, rescue_yaw_deg = 4.0, rescue_margin = 0.06, rescue_quick_slack = 0.05;
   // Wider rescue: when the prior still doubts the winner after the rescue, the global search's next
   // rescue_peaks peaks (beyond `candidates`: a heading or street position the first ones missed) are refined
-  // like candidates and the distinct ones screened the same way, with rescue_margin (0: off). With the error
+  // like candidates and the distinct ones the prior agrees with within rescue_quick_slack of the winner are
+  // screened the same way, with rescue_margin (0: off; the slack test, new today, cut the stage's median on
+  // the poor prior 27 -> 9 ms at the same Acc, KITTI x 50 --seed 7 / 0 poses unchanged). With the error
   // model at 0.06 (below): KITTI x 50 --seed 7 Acc 98.5 -> 99.5 % (000000 #29, 148 deg off, and 000001 #29,
   // 2.2 m off), --seed 0 / 3 unchanged (93.5 / 96.5 %); synthetic --seed 7 unchanged (99.0 %), --seed 11 96.5
   // -> 97.0 %, poor prior 71.5 -> 72.0 %; 6 peaks gave the same on KITTI --seed 7 at a p95 of 236 against
