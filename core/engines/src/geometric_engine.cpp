@@ -648,14 +648,16 @@ class GeometricEngine final : public SequentialEngine {
     // Rescue (GeometricSettings::rescue_starts): when the prior disagrees with the winner, the truth is usually
     // among the starts not yet screened: a slide of the winner along the optical axis (a street lets the ICP
     // settle metres away), a turn of a few degrees, or the other candidates of the global search. Each is
-    // screened as above; one replaces the winner only when the prior agrees with it clearly more (rescue_margin).
+    // quick-refined, then screened as above where the prior nearly agrees (rescue_quick_slack); one replaces
+    // the winner only when the prior agrees with it clearly more (rescue_margin).
     if (s_.rescue_starts > 0 && agree.share < s_.min_agreement) {
       t0 = Clock::now();
       std::vector<geometry::Pose> extra_starts;
       auto is_new = [&](const geometry::Pose& T) { return !near_any(T, finals, 1.0, 5.0) && !near_any(T, extra_starts, 1.0, 5.0); };
-      // Slides by -+rescue_slide_m, -+2 rescue_slide_m, -+4 rescue_slide_m, ... (rescue_slides in all). Neither the edge chamfer's
-      // minima nor the agreement's maxima along the axis found the right slide as often: the ICP from a slid
-      // start must first settle the heading (synthetic --seed 7 x 200: 98.0 and 97.0 % against 99.0 %).
+      // Slides by -+rescue_slide_m, -+2 rescue_slide_m, -+4 rescue_slide_m, ... (rescue_slides in all).
+      // Neither the edge chamfer's minima nor the agreement's maxima along the axis found the right slide as
+      // often: the ICP from a slid start must first settle the heading (synthetic --seed 7 x 200: 98.0 and
+      // 97.0 % against 99.0 %).
       const geometry::Pose T0 = final_fit.T_cam_cloud;
       for (int k = 0; k < s_.rescue_slides; ++k) {
         const double d = (k % 2 == 0 ? -1.0 : 1.0) * std::ldexp(s_.rescue_slide_m, k / 2);

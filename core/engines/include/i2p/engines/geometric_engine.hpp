@@ -51,13 +51,14 @@ struct GeometricSettings {
   // rescue_slide_m (rescue_slides of them), the winner turned by -+rescue_yaw_deg about the camera centre, then
   // the remaining candidates by fitness (rescue_starts 0: off). Each start first gets a candidate's quick
   // refinement (candidate_iterations on candidate_points) and is screened in full only when the prior then
-  // agrees with it within rescue_quick_slack of the winner (negative: every start in full). Acc without -> with the slides and candidates (6 starts):
-  // synthetic --seed 7 x 200 96.0 -> 99.0 %, held-out --seed 11 96.0 -> 96.5 %; KITTI x 50 --seed 7 92.0 ->
-  // 94.5 %, --seed 0 80.5 -> 93.0 %, --seed 3 91.5 -> 93.5 %; adding the turns (8 starts): KITTI --seed 7
-  // 94.5 -> 98.0 %, --seed 3 93.5 -> 96.0 %, the others unchanged. It runs where the prior doubts the winner
-  // (synthetic ~6 % of the samples, KITTI ~26 %: its agreement sits nearer the threshold; 40-70 ms each). A
-  // rescued start replaces the winner only when its agreement is higher by rescue_margin (gains under 0.06 were
-  // as often worse poses as better ones: synthetic --seed 7, 11 and KITTI --seed 0, 84 rescues).
+  // agrees with it within rescue_quick_slack of the winner (negative: every start in full). Acc without ->
+  // with the slides and candidates (6 starts, 2026-12-14): synthetic --seed 7 x 200 96.0 -> 99.0 %, held-out
+  // --seed 11 96.0 -> 96.5 %; KITTI x 50 --seed 7 92.0 -> 94.5 %, --seed 0 80.5 -> 93.0 %, --seed 3 91.5 ->
+  // 93.5 %; adding the turns (8 starts): KITTI --seed 7 94.5 -> 98.0 %, --seed 3 93.5 -> 96.0 %, the others
+  // unchanged. It runs where the prior doubts the winner (today: synthetic --seed 7 5 of 200 samples, KITTI
+  // --seed 7 36 of 200, whose agreement sits nearer the threshold; ~40 ms median each). A rescued start
+  // replaces the winner only when its agreement is higher by rescue_margin (gains under 0.06 were as often
+  // worse poses as better ones: synthetic --seed 7, 11 and KITTI --seed 0, 84 rescues).
   // Slides of 1.5, 3 and 6 m (were 3 and 6 m; 10 starts, were 8) with the quick refinement first (was every
   // start in full), all else today's: KITTI frame 000001 (a straight road between hedges) stopped 1-1.9 m off
   // on 16 of its 50 --seed 7 samples (yaw +1.5-2 deg, 1.2 m back: the prior agrees 0.64-0.69 there, 0.80 near
@@ -84,15 +85,16 @@ struct GeometricSettings {
   // prior agrees more by turn_check_margin. With the error model at 0.06: KITTI 000000 x 50, --seed 0 / 3 / 7:
   // Acc 80 -> 88 / 98 -> 100 / 98 -> 100 %; 6 and 8 deg turns were worse (80 and 88-92 %). With today's 0.03,
   // KITTI x 50 (4 frames): --seed 7 98.5 -> 99.0 %, --seed 0 95.0 -> 97.0 %. At 0.06 the synthetic scenes
-  // stayed below 12 (3-10); at 0.03 it runs on 15 of the 200 synthetic --seed 7 samples and on KITTI 36 of
-  // frame 000000's 50 and 11 of 000003's. About 16-20 ms where it runs.
+  // stayed below 12 (3-10); at 0.03 it ran on 15 of the 200 synthetic --seed 7 samples and on KITTI 36 of
+  // frame 000000's 50 and 11 of 000003's; with today's normals on 35 synthetic and 43 KITTI samples (42 of
+  // them frame 000000's). About 16-23 ms where it runs.
   double turn_check_vif = 12.0, turn_check_margin = 0.0;
   // Slide check: when the screened winner's prior agreement is at least min_agreement but below
   // slide_check_below, the winner slid by -+slide_check_m along the optical axis gets candidate_iterations ICP
   // steps on candidate_points points; a slide the prior then agrees with more is screened in full and replaces
-  // the winner when the prior agrees more by rescue_margin (min_agreement or less: off). A
-  // street can hold the ICP 2-3 m along the road where the prior still agrees, though less than at the truth
-  // (synthetic 000032 of --seed 7: 0.81 there, 0.94 at the truth). Synthetic --seed 7 x 200 Acc 99.5 -> 100 %,
+  // the winner when the prior agrees more by rescue_margin (min_agreement or less: off). A street can hold
+  // the ICP 2-3 m along the road where the prior still agrees, though less than at the truth (synthetic
+  // 000032 of --seed 7: 0.81 there, 0.94 at the truth). Synthetic --seed 7 x 200 Acc 99.5 -> 100 %,
   // RTE 0.137 -> 0.125 m; --seed 11, the poor prior and KITTI x 50 --seed 7 / 0 / 3 unchanged. About 5 ms where
   // it runs: 29 of the 200 synthetic samples, about half of the KITTI ones (their agreement sits lower).
   double slide_check_below = 0.85, slide_check_m = 3.0;
