@@ -620,6 +620,12 @@ class GeometricEngine final : public SequentialEngine {
         agree = a;
       }
     };
+    // Gives start T a candidate's quick refinement; screens the result when the prior then agrees with it by
+    // more than `threshold`, replacing the winner by rescue_margin (the slide check's and the rescue's starts).
+    auto quick_then_screen = [&](const geometry::Pose& T, double threshold) {
+      const IcpResult quick = refine(surf, coarse, index, normals, T, final_fit.log_scale, s_.candidate_iterations, s_);
+      if (agreement(in, quick, 2000).share > threshold) screen_start(quick.T_cam_cloud, false, s_.rescue_margin);
+    };
     t0 = Clock::now();
     for (size_t i = 0; i < finals.size(); ++i) screen_start(finals[i], i == 0, 0.0);
     res.stages.push_back({"refine", us_since(t0)});
@@ -638,11 +644,7 @@ class GeometricEngine final : public SequentialEngine {
     if (agree.share >= s_.min_agreement && agree.share < s_.slide_check_below && s_.slide_check_m > 0) {
       t0 = Clock::now();
       const geometry::Pose T0 = final_fit.T_cam_cloud;
-      for (double sign : {-1.0, 1.0}) {
-        const IcpResult quick = refine(surf, coarse, index, normals, slid_along_axis(T0, sign * s_.slide_check_m),
-                                       final_fit.log_scale, s_.candidate_iterations, s_);
-        if (agreement(in, quick, 2000).share > agree.share) screen_start(quick.T_cam_cloud, false, s_.rescue_margin);
-      }
+      for (double sign : {-1.0, 1.0}) quick_then_screen(slid_along_axis(T0, sign * s_.slide_check_m), agree.share);
       res.stages.push_back({"slide_check", us_since(t0)});
     }
     // Rescue (GeometricSettings::rescue_starts): when the prior disagrees with the winner, the truth is usually
@@ -681,8 +683,7 @@ class GeometricEngine final : public SequentialEngine {
           screen_start(T, false, s_.rescue_margin);
           continue;
         }
-        const IcpResult quick = refine(surf, coarse, index, normals, T, final_fit.log_scale, s_.candidate_iterations, s_);
-        if (agreement(in, quick, 2000).share > agree.share - s_.rescue_quick_slack) screen_start(quick.T_cam_cloud, false, s_.rescue_margin);
+        quick_then_screen(T, agree.share - s_.rescue_quick_slack);
       }
       res.stages.push_back({"rescue", us_since(t0)});
       // Wider rescue (GeometricSettings::rescue_peaks): the global search's next peaks, refined like the
