@@ -249,6 +249,22 @@ engines::GeometricSettings earlier_engine() {
   return s;
 }
 
+// Whether the result ran the named stage (its stages_us entry).
+bool has_stage(const engines::RegistrationResult& r, const std::string& stage) {
+  return std::any_of(r.stages.begin(), r.stages.end(), [&](const auto& st) { return st.stage == stage; });
+}
+
+// Synthetic scene `frame` as i2p-eval --data synthetic --count `count` --seed `seed` draws it.
+Result<data::Sample> synthetic_scene(const std::string& frame, std::uint64_t seed, int count) {
+  eval::SyntheticSourceOptions so;
+  so.count = count;
+  so.frames = {frame};
+  so.seed = seed;
+  auto synthetic = eval::make_synthetic_source(so);
+  if (!synthetic.ok()) return synthetic.error();
+  return (*synthetic)->sample(0);
+}
+
 // One frame of the bench's KITTI set (i2p-eval --data kitti --perturbations 50 --seed 7).
 Result<std::unique_ptr<eval::SampleSource>> kitti_bench_frame(const std::string& frame) {
   eval::KittiSourceOptions o;
@@ -264,9 +280,6 @@ Result<std::unique_ptr<eval::SampleSource>> kitti_bench_frame(const std::string&
 // street, and the prior disagrees), the slid starts it screens find the truth; when the prior agrees with the
 // winner (scene 2) it does not run at all.
 TEST(GeometricEngine, RescueFindsTheSlideTheIcpMissed) {
-  auto has_rescue = [](const engines::RegistrationResult& r) {
-    return std::any_of(r.stages.begin(), r.stages.end(), [](const auto& st) { return st.stage == "rescue"; });
-  };
   engines::GeometricSettings no_rescue = earlier_engine();
   no_rescue.global_search = false;
   no_rescue.rescue_starts = 0;
@@ -280,10 +293,10 @@ TEST(GeometricEngine, RescueFindsTheSlideTheIcpMissed) {
     const auto e0 = geometry::pose_error(before.T_cam_cloud, smp.T_cam_cloud_gt);
     EXPECT_GT(e0.rte_m, 1.5) << "slide " << slide_m << ": the case no longer needs the rescue";
     EXPECT_FALSE(before.confident);
-    EXPECT_FALSE(has_rescue(before));
+    EXPECT_FALSE(has_stage(before, "rescue"));
     const auto after = run(*engines::make_geometric_engine(with_rescue), smp.input);
     const auto e1 = geometry::pose_error(after.T_cam_cloud, smp.T_cam_cloud_gt);
-    EXPECT_TRUE(has_rescue(after));
+    EXPECT_TRUE(has_stage(after, "rescue"));
     EXPECT_LT(e1.rte_m, 0.5) << "slide " << slide_m;
     EXPECT_LT(e1.rre_geodesic_deg, 1.0) << "slide " << slide_m;
     EXPECT_TRUE(after.confident);
@@ -292,7 +305,7 @@ TEST(GeometricEngine, RescueFindsTheSlideTheIcpMissed) {
   smp.input.T_cam_cloud_init = Pose(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, 3.0)) * smp.T_cam_cloud_gt;
   const auto r = run(*engines::make_geometric_engine(with_rescue), smp.input);
   EXPECT_TRUE(r.confident);
-  EXPECT_FALSE(has_rescue(r)) << "the prior agreed with the winner: no rescue needed";
+  EXPECT_FALSE(has_stage(r, "rescue")) << "the prior agreed with the winner: no rescue needed";
 }
 
 // The rescue's turned starts, on the real frame that needs them: KITTI 000000 (a facade seen head-on), where
@@ -347,27 +360,18 @@ TEST(GeometricEngine, RescueShortSlideReachesTheTruthOnKitti) {
 // i2p-eval --seed 7 the ICP settles 2.4 m along the street where the prior still agrees (0.81, confident, so
 // the rescue does not run); the winner slid back finds the truth, which the prior agrees with more.
 TEST(GeometricEngine, SlideCheckFindsTheTruthAlongTheStreet) {
-  eval::SyntheticSourceOptions so;
-  so.count = 200;
-  so.frames = {"000032"};
-  so.seed = 7;
-  auto synthetic = eval::make_synthetic_source(so);
-  ASSERT_TRUE(synthetic.ok()) << synthetic.error().message;
-  auto smp = (*synthetic)->sample(0);
+  auto smp = synthetic_scene("000032", 7, 200);
   ASSERT_TRUE(smp.ok()) << smp.error().message;
-  auto has_stage = [](const engines::RegistrationResult& r) {
-    return std::any_of(r.stages.begin(), r.stages.end(), [](const auto& st) { return st.stage == "slide_check"; });
-  };
   engines::GeometricSettings off;
   off.slide_check_below = 0;
   const auto before = run(*engines::make_geometric_engine(off), smp->input);
   const auto e0 = geometry::pose_error(before.T_cam_cloud, smp->T_cam_cloud_gt);
   EXPECT_GT(e0.rte_m, 2.0) << "the case no longer needs the slide check";
   EXPECT_TRUE(before.confident);
-  EXPECT_FALSE(has_stage(before));
+  EXPECT_FALSE(has_stage(before, "slide_check"));
   const auto r = run(*engines::make_geometric_engine(), smp->input);
   const auto e = geometry::pose_error(r.T_cam_cloud, smp->T_cam_cloud_gt);
-  EXPECT_TRUE(has_stage(r));
+  EXPECT_TRUE(has_stage(r, "slide_check"));
   EXPECT_LT(e.rte_m, 0.5) << "RRE " << e.rre_deg << " deg";
   EXPECT_TRUE(r.confident);
   EXPECT_GT(r.agreement, before.agreement);
@@ -379,30 +383,21 @@ TEST(GeometricEngine, SlideCheckFindsTheTruthAlongTheStreet) {
 // --seed 7: 000000 #29 (148 deg off) and 000001 #29 (2.2 m off). Without them each ends flagged.
 namespace {
 void expect_wider_rescue_recovers(const data::Sample& smp, const std::string& what) {
-  auto has_stage = [](const engines::RegistrationResult& r) {
-    return std::any_of(r.stages.begin(), r.stages.end(), [](const auto& st) { return st.stage == "rescue_peaks"; });
-  };
   engines::GeometricSettings narrow = earlier_engine();
   narrow.rescue_peaks = 0;
   const auto before = run(*engines::make_geometric_engine(narrow), smp.input);
   EXPECT_FALSE(geometry::pose_error(before.T_cam_cloud, smp.T_cam_cloud_gt).success) << what << ": the case no longer needs the wider rescue";
   EXPECT_FALSE(before.confident) << what;
-  EXPECT_FALSE(has_stage(before)) << what;
+  EXPECT_FALSE(has_stage(before, "rescue_peaks")) << what;
   const auto r = run(*engines::make_geometric_engine(earlier_engine()), smp.input);
   const auto e = geometry::pose_error(r.T_cam_cloud, smp.T_cam_cloud_gt);
-  EXPECT_TRUE(has_stage(r)) << what;
+  EXPECT_TRUE(has_stage(r, "rescue_peaks")) << what;
   EXPECT_TRUE(e.success) << what << ": RTE " << e.rte_m << " m, RRE " << e.rre_deg << " deg";
 }
 }  // namespace
 
 TEST(GeometricEngine, WiderRescueTriesTheSearchsNextPeaks) {
-  eval::SyntheticSourceOptions so;
-  so.count = 12;
-  so.frames = {"000011"};
-  so.seed = 11;
-  auto synthetic = eval::make_synthetic_source(so);
-  ASSERT_TRUE(synthetic.ok()) << synthetic.error().message;
-  auto smp = (*synthetic)->sample(0);
+  auto smp = synthetic_scene("000011", 11, 12);
   ASSERT_TRUE(smp.ok()) << smp.error().message;
   expect_wider_rescue_recovers(*smp, "synthetic 000011");
 }
@@ -433,7 +428,7 @@ TEST(GeometricEngine, TurnCheckTurnsAConfidentFacadeBackOnKitti) {
   EXPECT_GT(geometry::pose_error(before.T_cam_cloud, smp->T_cam_cloud_gt).rre_deg, 5.0) << "the case no longer needs the turn check";
   EXPECT_TRUE(before.confident);
   const auto r = run(*engines::make_geometric_engine(earlier_engine()), smp->input);
-  EXPECT_TRUE(std::any_of(r.stages.begin(), r.stages.end(), [](const auto& st) { return st.stage == "turn_check"; }));
+  EXPECT_TRUE(has_stage(r, "turn_check"));
   const auto e = geometry::pose_error(r.T_cam_cloud, smp->T_cam_cloud_gt);
   EXPECT_TRUE(e.success) << "RTE " << e.rte_m << " m, RRE " << e.rre_deg << " deg";
   EXPECT_LT(e.rre_deg, 3.0);

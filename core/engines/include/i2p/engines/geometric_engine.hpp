@@ -95,7 +95,8 @@ struct GeometricSettings {
   // the winner when the prior agrees more by rescue_margin (min_agreement or less: off). A street can hold
   // the ICP 2-3 m along the road where the prior still agrees, though less than at the truth (synthetic
   // 000032 of --seed 7: 0.81 there, 0.94 at the truth). Synthetic --seed 7 x 200 Acc 99.5 -> 100 %,
-  // RTE 0.137 -> 0.125 m; --seed 11, the poor prior and KITTI x 50 --seed 7 / 0 / 3 unchanged. About 5 ms where
+  // RTE 0.137 -> 0.125 m; --seed 11, the poor prior and KITTI x 50 --seed 7 / 0 / 3 Acc unchanged (KITTI
+  // --seed 0 RTE 0.299 -> 0.297 m, the others' means the same). About 5 ms where
   // it runs: 29 of the 200 synthetic samples, about half of the KITTI ones (their agreement sits lower).
   double slide_check_below = 0.85, slide_check_m = 3.0;
   bool global_search = true;      // false: refine only the input's initial guess (T_cam_cloud_init)
