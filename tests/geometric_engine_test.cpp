@@ -8,6 +8,7 @@
 #include <map>
 
 #include "i2p/data/random.hpp"
+#include "i2p/data/simulated_prior.hpp"
 #include "i2p/engines/geometric_engine.hpp"
 #include "i2p/eval/harness.hpp"
 #include "i2p/geometry/metrics.hpp"
@@ -181,6 +182,7 @@ TEST(GeometricEngine, ScannerOriginRemovesTheEdgeTermsForwardBias) {
   engines::GeometricSettings with_origin;
   with_origin.global_search = false;
   with_origin.rescue_starts = 0;
+  with_origin.depth_term_weight = 0.0;  // the edge term's own bias, which the depth term would dilute
   engines::GeometricSettings without = with_origin;
   without.edge_scanner_origin = false;
   const auto a = engines::make_geometric_engine(with_origin), b = engines::make_geometric_engine(without);
@@ -208,6 +210,57 @@ TEST(GeometricEngine, ScannerOriginRemovesTheEdgeTermsForwardBias) {
   EXPECT_LT(std::abs(dz_with), 0.05);
 }
 
+// The depth term of the final refinement (GeometricSettings::depth_term_weight), from the true pose on 8 scenes:
+// with only the simulated prior's smooth low-frequency field as its error it lowers the RTE (measured 0.061 ->
+// 0.044 m: the field bends the lifted surface, which the ICP follows, while along the ray, in log depth, it is
+// the scale field the refinement estimates), and with the full default prior the RRE (0.56 -> 0.24 deg).
+TEST(GeometricEngine, DepthTermReducesTheRefinementError) {
+  engines::GeometricSettings with_depth;
+  with_depth.global_search = false;
+  with_depth.rescue_starts = 0;
+  with_depth.slide_search_m = 0;
+  with_depth.slide_check_below = 0;
+  with_depth.turn_check_vif = 1e9;
+  engines::GeometricSettings without = with_depth;
+  without.depth_term_weight = 0.0;
+  ASSERT_GT(with_depth.depth_term_weight, 0.0);
+  const auto a = engines::make_geometric_engine(with_depth), b = engines::make_geometric_engine(without);
+  data::SimulatedPriorSettings field_only;
+  field_only.global_scale_log_std = 0;
+  field_only.noise_log_std_base = field_only.noise_log_std_per_m = 0;
+  field_only.blob_log_bias = 0;
+  field_only.edge_band_px = 0;
+  field_only.unknown_log_std = 0;
+  constexpr int kScenes = 8;
+  double rte_with = 0, rte_without = 0, rre_with = 0, rre_without = 0;
+  for (std::uint64_t sc = 0; sc < kScenes; ++sc) {
+    auto f = synth::make_synthetic_frame(data::derive_seed(9, {sc}));
+    const data::PointCloud cam{f.T_cam_velo.apply(f.cloud_velo.xyz_m), f.cloud_velo.intensity};
+    for (bool full : {false, true}) {
+      const auto prior = data::simulate_prior(f.depth_gt_m, full ? data::SimulatedPriorSettings{} : field_only,
+                                              data::derive_seed(10, {sc})).prior;
+      auto frame = data::make_protocol_frame("x", f.image, f.camera, prior, cam, data::ProtocolSettings::kitti());
+      frame.scanner_origin_cam_m = f.T_cam_velo.translation_m();
+      auto smp = data::make_sample(frame, data::ProtocolSettings::kitti(), data::CropMode::kCentre, sc);
+      ASSERT_TRUE(smp.ok());
+      smp->input.T_cam_cloud_init = smp->T_cam_cloud_gt;
+      const auto ea = geometry::pose_error(run(*a, smp->input).T_cam_cloud, smp->T_cam_cloud_gt);
+      const auto eb = geometry::pose_error(run(*b, smp->input).T_cam_cloud, smp->T_cam_cloud_gt);
+      if (full) {
+        rre_with += ea.rre_deg / kScenes;
+        rre_without += eb.rre_deg / kScenes;
+      } else {
+        rte_with += ea.rte_m / kScenes;
+        rte_without += eb.rte_m / kScenes;
+      }
+    }
+  }
+  std::printf("from the truth: field-only prior RTE %.3f m with the depth term, %.3f m without; default prior "
+              "RRE %.3f deg with, %.3f deg without\n", rte_with, rte_without, rre_with, rre_without);
+  EXPECT_LT(rte_with, 0.85 * rte_without);
+  EXPECT_LT(rre_with, 0.85 * rre_without);
+}
+
 // The PCL baseline works when the lifted surface is exact (scene and sample as `i = 0` of the same recipe:
 // measured RTE 0.05 m), which shows its frames and transform direction are right; on the simulated prior it
 // mostly fails (see README).
@@ -233,7 +286,8 @@ TEST(PclFpfhEngine, RecoversThePoseFromExactDepth) {
 
 // The stage tests below use cases found with the engine of 2026-12-14 (the ICP's error model at
 // prior_sigma_rel = 0.06, LiDAR normals from 10 neighbours without the scan-ring test, the rescue's slides of
-// 3 and 6 m each screened in full, no slide check), where the ICP ends where the stage is needed; with today's
+// 3 and 6 m each screened in full, no slide check, a final refinement of 10 steps on 2000 ICP points without
+// the depth term), where the ICP ends where the stage is needed; with today's
 // defaults most of them no longer do. Each test compares the stage off and on in that configuration.
 namespace {
 engines::GeometricSettings earlier_engine() {
@@ -246,6 +300,9 @@ engines::GeometricSettings earlier_engine() {
   s.rescue_slide_m = 3.0;
   s.rescue_quick_slack = -1.0;
   s.slide_check_below = 0.0;
+  s.depth_term_weight = 0.0;
+  s.edge_iterations = 10;
+  s.icp_points = 2000;
   return s;
 }
 

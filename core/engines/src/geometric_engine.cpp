@@ -197,35 +197,58 @@ class NormalCache {
   std::vector<char> done_;
 };
 
-// Projective edge term (2D-3D): occluding edges of the LiDAR cloud, projected under the current pose, should
-// fall on the depth edges of the prior, whose image positions are exact even where its depths are not (in the
-// spirit of Levinson & Thrun, "Automatic online calibration of cameras and lasers", RSS 2013). The residual of
-// an edge point is the distance (px) from its projection to the nearest prior edge, read from a distance
-// transform; it constrains the pose through the image's angles rather than the prior's metric depth.
-class EdgeTerm {
+// The projective (2D-3D) terms of the final refinement, both read from the LiDAR cloud projected under the
+// current pose (one z-buffer per selection):
+// - Edges: occluding edges of the LiDAR cloud should fall on the depth edges of the prior, whose image
+//   positions are exact even where its depths are not (in the spirit of Levinson & Thrun, "Automatic online
+//   calibration of cameras and lasers", RSS 2013). The residual of an edge point is the distance (px) from its
+//   projection to the nearest prior edge, read from a distance transform; it constrains the pose through the
+//   image's angles rather than the prior's metric depth.
+// - Depth (GeometricSettings::depth_term_weight): each visible LiDAR point y projects to a pixel u, where the
+//   prior predicts its log depth up to the scale field,
+//     r = log D(u) - log k(u) - log z,   z = (T y)_z,   log k(u) = s_0 + sum_j b_j(u) s_j,
+//   sigma = sqrt(prior_sigma_rel^2 + (prior_sigma0_m / z)^2) in log depth. Its correspondence is the ray (no
+//   nearest-neighbour search) and it models the prior's error where it lives, along the ray in log depth (the
+//   RMDE's view of a depth prior, paper Sec. III-B, used here as a measurement rather than a feature).
+class ProjectiveTerms {
  public:
-  EdgeTerm(const data::RegistrationInput& in, const GeometricSettings& s)
+  ProjectiveTerms(const data::RegistrationInput& in, const GeometricSettings& s)
       : cam_(in.camera),
         scanner_cam_(s.edge_scanner_origin && in.scanner_origin_cam_m ? *in.scanner_origin_cam_m : Eigen::Vector3d::Zero()),
+        grid_(s.scale_grid_cols, s.scale_grid_rows, in.camera.width, in.camera.height),
         s_(s) {
     const int w = in.prior.width(), h = in.prior.height();
-    cv::Mat logd(h, w, CV_32F);
+    logd_.create(h, w, CV_32F);
     for (int r = 0; r < h; ++r)
-      for (int c = 0; c < w; ++c) logd.at<float>(r, c) = std::log(std::max(in.prior.depth_m.at(c, r), 0.1f));
+      for (int c = 0; c < w; ++c) logd_.at<float>(r, c) = std::log(std::max(in.prior.depth_m.at(c, r), 0.1f));
     // Left and right contours of objects only (horizontal jumps of log depth): the ground's depth changes fast
     // along image columns near the horizon without being an occluding edge.
-    cv::Mat gx;
-    cv::Sobel(logd, gx, CV_32F, 1, 0, 3, 0.125);
-    cv::Mat not_edge = cv::abs(gx) < static_cast<float>(s.edge_log_gradient);
+    cv::Sobel(logd_, gx_, CV_32F, 1, 0, 3, 0.125);
+    cv::Mat not_edge = cv::abs(gx_) < static_cast<float>(s.edge_log_gradient);
     cv::Mat dt;
     cv::distanceTransform(not_edge, dt, cv::DIST_L2, cv::DIST_MASK_PRECISE);
     dt_ = cv::min(dt, s.edge_truncate_px);
     cv::Sobel(dt_, dtx_, CV_32F, 1, 0, 3, 0.125);
     cv::Sobel(dt_, dty_, CV_32F, 0, 1, 3, 0.125);
+    if (s.depth_term_weight > 0) {
+      // The depth term's pixels: usable prior depth, away from its depth edges (|grad log D| <=
+      // depth_term_max_gradient per px at the pixel and its 8 neighbours, which bilinear reads touch).
+      cv::Sobel(logd_, gy_, CV_32F, 0, 1, 3, 0.125);
+      cv::Mat usable(h, w, CV_8U);
+      for (int r = 0; r < h; ++r)
+        for (int c = 0; c < w; ++c) {
+          const float d = in.prior.depth_m.at(c, r);
+          usable.at<uchar>(r, c) = d >= s.min_depth_m && d <= s.max_depth_m && in.prior.confidence.at(c, r) >= s.min_confidence ? 255 : 0;
+        }
+      const float gmax = static_cast<float>(s.depth_term_max_gradient);
+      const cv::Mat smooth = (cv::abs(gx_) <= gmax) & (cv::abs(gy_) <= gmax) & usable;
+      cv::erode(smooth, depth_ok_, cv::Mat::ones(3, 3, CV_8U));
+    }
   }
 
-  // Foreground points at occluding edges of the cloud seen from pose T (a z-buffer at the image's size).
-  void select_edges(const Eigen::Matrix3Xf& cloud, const geometry::Pose& T) {
+  // Foreground points at occluding edges of the cloud seen from pose T (a z-buffer at the image's size) and, with
+  // the depth term, at most depth_term_points of the visible points on its usable pixels (evenly in the image).
+  void select(const Eigen::Matrix3Xf& cloud, const geometry::Pose& T) {
     const int w = cam_.width, h = cam_.height;
     std::vector<float> zbuf(static_cast<size_t>(w) * h, 0.0f);
     std::vector<int> owner(static_cast<size_t>(w) * h, -1);
@@ -275,10 +298,35 @@ class EdgeTerm {
           edges_.push_back({V + ra * (a / ra + b.normalized()).normalized(), cloud.col(owner[k]), cloud.col(behind)});
         }
       }
+    depth_points_.clear();
+    if (s_.depth_term_weight > 0) {
+      std::vector<int> usable;  // pixels
+      for (size_t k = 0; k < owner.size(); ++k)
+        if (owner[k] >= 0 && depth_ok_.data[k]) usable.push_back(static_cast<int>(k));
+      // The z-buffer of a sparse cloud lets background points show between the returns on a nearer object
+      // (rings lie ~5 px apart at KITTI's resolution), where the prior sees the object: a point with a clearly
+      // nearer one within depth_term_window_px is taken as hidden.
+      const int win = std::max(0, s_.depth_term_window_px);
+      const double step = std::max(1.0, static_cast<double>(usable.size()) / std::max(1, s_.depth_term_points));
+      for (double i = 0; i < static_cast<double>(usable.size()); i += step) {
+        const int k = usable[static_cast<size_t>(i)], r = k / w, c = k % w;
+        const float z_hidden = zbuf[static_cast<size_t>(k)] * 0.75f - 0.5f;
+        bool hidden = false;
+        for (int rr = std::max(0, r - win); rr <= std::min(h - 1, r + win) && !hidden; ++rr)
+          for (int cc = std::max(0, c - win); cc <= std::min(w - 1, c + win); ++cc) {
+            const size_t kk = static_cast<size_t>(rr) * w + cc;
+            if (owner[kk] >= 0 && zbuf[kk] < z_hidden) {
+              hidden = true;
+              break;
+            }
+          }
+        if (!hidden) depth_points_.push_back(cloud.col(owner[static_cast<size_t>(k)]));
+      }
+    }
   }
 
   // Adds the edge residuals' normal equations for the left perturbation [w, v] of T (the first 6 unknowns).
-  int accumulate(const geometry::Pose& T, Eigen::MatrixXd& H, Eigen::VectorXd& g) const {
+  int accumulate_edges(const geometry::Pose& T, Eigen::MatrixXd& H, Eigen::VectorXd& g) const {
     int used = 0;
     const double huber = s_.edge_huber_px, inv_var = s_.edge_weight / (s_.edge_sigma_px * s_.edge_sigma_px);
     for (const auto& [c, fg, bg] : edges_) {
@@ -303,6 +351,54 @@ class EdgeTerm {
     return used;
   }
   size_t size() const { return edges_.size(); }
+
+  // Adds the depth residuals' normal equations: the pose (the first 6 unknowns) and, where the refinement
+  // estimates the scale (scale_terms 1, or 1 + the field's nodes), s_0 and the nodes after it. Jacobians:
+  // dr/dxi = (grad log D(u) du/dp - [0 0 1/z]) [-[p]x | I], dr/ds_0 = -1, dr/ds_j = -b_j(u).
+  void accumulate_depth(const geometry::Pose& T, const Eigen::VectorXd& log_scale, int scale_terms, Eigen::MatrixXd& H,
+                        Eigen::VectorXd& g) const {
+    std::array<int, 5> idx{};
+    std::array<double, 5> jsc{};
+    const double s2_rel = s_.prior_sigma_rel * s_.prior_sigma_rel;
+    for (const Eigen::Vector3f& y : depth_points_) {
+      const Eigen::Vector3d p = T * y.cast<double>();
+      if (p.z() < s_.min_depth_m) continue;
+      const double u = cam_.fx * p.x() / p.z() + cam_.cx, v = cam_.fy * p.y() / p.z() + cam_.cy;
+      if (u < 1 || v < 1 || u > cam_.width - 2 || v > cam_.height - 2) continue;
+      if (!depth_ok_.at<uchar>(static_cast<int>(std::lround(v)), static_cast<int>(std::lround(u)))) continue;
+      const FieldTaps t = grid_.taps(u, v);
+      const double logk = scale_terms > 1 ? field_log_scale(log_scale, t) : (scale_terms == 1 ? log_scale[0] : 0.0);
+      const double r = bilinear(logd_, u, v) - logk - std::log(p.z());
+      const double sigma2 = s2_rel + (s_.prior_sigma0_m / p.z()) * (s_.prior_sigma0_m / p.z());
+      const double zs = std::abs(r) / std::sqrt(sigma2);
+      if (zs > s_.gate_sigma) continue;
+      Eigen::Matrix<double, 2, 3> du_dp;
+      du_dp << cam_.fx / p.z(), 0, -cam_.fx * p.x() / (p.z() * p.z()), 0, cam_.fy / p.z(), -cam_.fy * p.y() / (p.z() * p.z());
+      Eigen::Matrix<double, 3, 6> dp_dxi;
+      dp_dxi << 0, p.z(), -p.y(), 1, 0, 0, -p.z(), 0, p.x(), 0, 1, 0, p.y(), -p.x(), 0, 0, 0, 1;  // [-[p]x | I]
+      const Eigen::RowVector2d grad(bilinear(gx_, u, v), bilinear(gy_, u, v));
+      const Eigen::RowVector3d dr_dp = grad * du_dp - Eigen::RowVector3d(0, 0, 1.0 / p.z());
+      const Eigen::Matrix<double, 6, 1> J = (dr_dp * dp_dxi).transpose();
+      const double w = s_.depth_term_weight / sigma2 * (zs < s_.huber_sigma ? 1.0 : s_.huber_sigma / zs);
+      H.topLeftCorner<6, 6>() += w * J * J.transpose();
+      g.head<6>() += w * J * r;
+      int m = 0;
+      if (scale_terms > 0) {
+        idx[m] = kGlobalScale;
+        jsc[m++] = -1.0;
+        if (scale_terms > 1)
+          for (int tap = 0; tap < 4; ++tap) {
+            idx[m] = kGlobalScale + 1 + t.node[tap];
+            jsc[m++] = -t.weight[tap];
+          }
+      }
+      for (int e = 0; e < m; ++e) {
+        H.block<6, 1>(0, idx[e]) += w * J * jsc[e];
+        for (int f = 0; f < m; ++f) H(idx[e], idx[f]) += w * jsc[e] * jsc[f];
+        g[idx[e]] += w * jsc[e] * r;
+      }
+    }
+  }
 
   // Mean truncated distance (px) from the selected edges, projected under T, to the prior's edges: a chamfer
   // score that reads bearings only, so the prior's scale error does not move its minimum. Edges that leave the
@@ -334,8 +430,12 @@ class EdgeTerm {
   }
   geometry::PinholeCamera cam_;
   Eigen::Vector3d scanner_cam_;  // the scanner's origin in the camera frame (m)
+  ScaleGrid grid_;               // the scale field's layout (the depth term's taps)
   const GeometricSettings& s_;
+  cv::Mat logd_, gx_, gy_;  // the prior's log depth and its gradient (per px; gy_ only with the depth term)
   cv::Mat dt_, dtx_, dty_;  // distance (px) to the prior's nearest edge, and its gradient
+  cv::Mat depth_ok_;        // the depth term's usable pixels (CV_8U, nonzero: usable)
+  std::vector<Eigen::Vector3f> depth_points_;  // the depth term's LiDAR points (cloud frame)
   struct Contour {
     Eigen::Vector3f point;   // where the contour lies (cloud frame): the refinement's residual
     Eigen::Vector3f fg, bg;  // the two returns it lies between (cloud frame)
@@ -352,7 +452,7 @@ class EdgeTerm {
 // Residuals are Huber-weighted in units of their sigma and gated at gate_sigma (and at a shrinking metric gate).
 IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, const solvers::PointIndex& cloud,
                  NormalCache& normals, const geometry::Pose& T0, const Eigen::VectorXd& log_scale0, int iterations,
-                 const GeometricSettings& s, EdgeTerm* edges = nullptr) {
+                 const GeometricSettings& s, ProjectiveTerms* projective = nullptr) {
   // Scale unknowns: none, s_0, or s_0 and the field's nodes.
   const int scale_terms = s.estimate_scale ? 1 + surf.field_nodes : 0;
   IcpResult res{T0, Eigen::VectorXd::Zero(scale_terms), 0, 0};
@@ -413,9 +513,10 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, c
       }
       ++used;
     }
-    if (edges) {
-      if (it % 3 == 0) edges->select_edges(cloud.points(), res.T_cam_cloud);
-      edges->accumulate(res.T_cam_cloud, H, g);
+    if (projective) {
+      if (it % 3 == 0) projective->select(cloud.points(), res.T_cam_cloud);
+      projective->accumulate_edges(res.T_cam_cloud, H, g);
+      if (s.depth_term_weight > 0) projective->accumulate_depth(res.T_cam_cloud, res.log_scale, scale_terms, H, g);
     }
     res.iterations = it + 1;
     if (used < 20) break;
@@ -571,10 +672,10 @@ class GeometricEngine final : public SequentialEngine {
     // walls still fit. The projected occluding edges of the cloud (poles, trees, car ends) do not: the shift
     // along the optical axis with the lowest edge chamfer is kept.
     geometry::Pose T_start = refined[best].T_cam_cloud;
-    std::unique_ptr<EdgeTerm> edges;
-    if (s_.edge_iterations > 0 || s_.slide_search_m > 0) edges = std::make_unique<EdgeTerm>(in, s_);
+    std::unique_ptr<ProjectiveTerms> edges;
+    if (s_.edge_iterations > 0 || s_.slide_search_m > 0) edges = std::make_unique<ProjectiveTerms>(in, s_);
     if (s_.slide_search_m > 0 && s_.slide_step_m > 0) {
-      edges->select_edges(in.cloud.xyz_m, T_start);
+      edges->select(in.cloud.xyz_m, T_start);
       double best_score = edges->chamfer(T_start);
       const geometry::Pose T0 = T_start;
       for (double d = -s_.slide_search_m; d <= s_.slide_search_m + 1e-9; d += s_.slide_step_m) {

@@ -25,7 +25,7 @@ const std::vector<std::pair<std::string, Field>>& fields() {
       I2P_FIELD(candidates), I2P_FIELD(slide_search_m), I2P_FIELD(slide_step_m), I2P_FIELD(final_candidates), I2P_FIELD(screen_points), I2P_FIELD(screen_iterations), I2P_FIELD(rescue_starts), I2P_FIELD(rescue_slides), I2P_FIELD(rescue_slide_m), I2P_FIELD(rescue_yaw_deg), I2P_FIELD(rescue_margin), I2P_FIELD(rescue_quick_slack), I2P_FIELD(rescue_peaks), I2P_FIELD(turn_check_vif), I2P_FIELD(turn_check_margin), I2P_FIELD(slide_check_below), I2P_FIELD(slide_check_m), I2P_FIELD(global_search), I2P_FIELD(normal_neighbours), I2P_FIELD(normal_min_ratio), I2P_FIELD(candidate_iterations), I2P_FIELD(candidate_points),
       I2P_FIELD(icp_points), I2P_FIELD(icp_gate_start_m), I2P_FIELD(icp_gate_end_m),
       I2P_FIELD(prior_sigma_rel), I2P_FIELD(prior_sigma0_m), I2P_FIELD(huber_sigma), I2P_FIELD(gate_sigma),
-      I2P_FIELD(estimate_scale), I2P_FIELD(smooth_scale), I2P_FIELD(scale_grid_cols), I2P_FIELD(scale_grid_rows), I2P_FIELD(scale_field_log_std), I2P_FIELD(edge_iterations), I2P_FIELD(edge_log_gradient),
+      I2P_FIELD(estimate_scale), I2P_FIELD(smooth_scale), I2P_FIELD(scale_grid_cols), I2P_FIELD(scale_grid_rows), I2P_FIELD(scale_field_log_std), I2P_FIELD(edge_iterations), I2P_FIELD(depth_term_weight), I2P_FIELD(depth_term_max_gradient), I2P_FIELD(depth_term_points), I2P_FIELD(depth_term_window_px), I2P_FIELD(edge_log_gradient),
       I2P_FIELD(edge_truncate_px), I2P_FIELD(edge_sigma_px), I2P_FIELD(edge_huber_px), I2P_FIELD(edge_weight), I2P_FIELD(edge_scanner_origin),
       I2P_FIELD(min_scale), I2P_FIELD(max_scale), I2P_FIELD(inlier_m), I2P_FIELD(min_agreement), I2P_FIELD(agreement_uses_field),
       I2P_FIELD(min_agreement_points),

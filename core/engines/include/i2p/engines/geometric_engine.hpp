@@ -122,7 +122,7 @@ struct GeometricSettings {
   int normal_neighbours = 20;
   double normal_min_ratio = 0.05;
   int candidate_iterations = 4, candidate_points = 500;
-  int icp_points = 2000;  // points of the final (edge) refinement
+  int icp_points = 1000;  // ICP points of the final (projective) refinement
   double icp_gate_start_m = 2.0, icp_gate_end_m = 0.4;
   double prior_sigma_rel = 0.03, prior_sigma0_m = 0.05, huber_sigma = 1.5, gate_sigma = 4.0;
   bool estimate_scale = true;
@@ -132,12 +132,24 @@ struct GeometricSettings {
   bool smooth_scale = true;
   int scale_grid_cols = 7, scale_grid_rows = 5;
   double scale_field_log_std = 0.03;
-  // Projective edge refinement: after the ICP, edge_iterations joint steps that add the distance (px) from the
-  // cloud's projected occluding edges to the prior's depth edges (|grad log D| >= edge_log_gradient per px).
-  // 10 rather than 6 (streets converge slowly along their axis): synthetic --seed 7 x 200 successes' RTE 0.224
-  // -> 0.201 m, RRE 0.52 -> 0.50 deg; KITTI --seed 7 x 50 successes' median RTE 0.242 -> 0.196 m; the stage's
-  // median 10.5 -> 16-18 ms.
-  int edge_iterations = 10;
+  // Projective refinement of the winner: edge_iterations joint steps of the ICP (on icp_points surface points),
+  // the edge term (the distance, px, from the cloud's projected occluding edges to the prior's depth edges,
+  // |grad log D| >= edge_log_gradient per px) and the depth term below. 14 steps rather than 10 and 1000 ICP
+  // points rather than 2000 came with the depth term (which converges slower and makes the ICP's share matter
+  // less): with them the stage costs what it did before (~18-20 ms).
+  int edge_iterations = 14;
+  // Depth term (2D-3D, dense): up to depth_term_points LiDAR points visible under the pose (none with a point
+  // nearer by 25 % + 0.5 m within depth_term_window_px: background seen between the rings of a nearer object)
+  // compared in log depth with the prior at their pixels, where |grad log D| <= depth_term_max_gradient per px,
+  // weighted by depth_term_weight against the error model (0: off). Its correspondences need no nearest-neighbour
+  // search, which on the simulated prior's noise biases the ICP forward. Measured 2026-12-15 (i2p-eval
+  // --threads 2, each against today's engine without it, the four settings together): synthetic --seed 7 x 200
+  // RTE 0.125 -> 0.104 m, RRE 0.41 -> 0.23 deg; --seed 11 0.115 -> 0.105 m; poor prior Acc 85.0 % both, RRE
+  // 1.40 -> 0.94 deg; KITTI x 50 --seed 7 RTE 0.188 -> 0.115 m (successes' median 0.120 -> 0.042 m), RRE 0.60
+  // -> 0.39 deg, Acc 100 % both; --seed 0 0.257 -> 0.240 m, Acc 99.0 % both; --seed 3 0.160 -> 0.090 m.
+  // Weight 0.3 / 1.0: synthetic 0.117 / 0.121 m (10 steps); a 0.1 / 0.05 gradient limit: 0.117 / 0.130 m.
+  double depth_term_weight = 0.6, depth_term_max_gradient = 0.2;
+  int depth_term_points = 2000, depth_term_window_px = 2;
   double edge_log_gradient = 0.05;
   float edge_truncate_px = 12.0f;
   double edge_sigma_px = 1.5, edge_huber_px = 3.0, edge_weight = 1.0;
