@@ -173,16 +173,18 @@ class NormalCache {
   Eigen::Vector3f normal(int j) {
     if (!done_[static_cast<size_t>(j)]) {
       const auto nn = index_.nearest_k(index_.points().col(j), neighbours_);
-      Eigen::Vector3f mean = Eigen::Vector3f::Zero();
-      for (int k : nn) mean += index_.points().col(k);
-      mean /= static_cast<float>(nn.size());
-      Eigen::Matrix3f cov = Eigen::Matrix3f::Zero();
+      Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+      for (int k : nn) mean += index_.points().col(k).cast<double>();
+      mean /= static_cast<double>(nn.size());
+      Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
       for (int k : nn) {
-        const Eigen::Vector3f d = index_.points().col(k) - mean;
+        const Eigen::Vector3d d = index_.points().col(k).cast<double>() - mean;
         cov += d * d.transpose();
       }
-      Eigen::SelfAdjointEigenSolver<Eigen::Matrix3f> es(cov);
-      normals_.col(j) = es.eigenvectors().col(0);
+      // The closed-form 3x3 solver (in double): the same normals as the iterative one at a fraction of its cost.
+      Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
+      es.computeDirect(cov);
+      normals_.col(j) = es.eigenvectors().col(0).cast<float>();
       if (es.eigenvalues()[1] < min_ratio_ * es.eigenvalues()[2]) normals_.col(j).setZero();  // ascending order
       done_[static_cast<size_t>(j)] = 1;
     }
@@ -842,28 +844,19 @@ class GeometricEngine final : public SequentialEngine {
     const int n = grid.size();
     const int window = static_cast<int>(std::ceil(s_.search_radius_m / grid.cell()));
     const int bins = static_cast<int>(std::lround(360.0 / s_.yaw_step_deg));
-    std::vector<Hypothesis> per_bin, per_bin_second;
+    std::vector<Hypothesis> per_bin(static_cast<size_t>(bins)), per_bin_second(static_cast<size_t>(bins));
     std::vector<Eigen::Vector2f> rotated(surf_xz.size());
     cv::Mat tmpl_f, prod, corr;
-    for (int b = 0; b < bins; ++b) {
-      const double yaw = -M_PI + (b + 0.5) * 2 * M_PI / bins;
-      const float c = static_cast<float>(std::cos(yaw)), sn = static_cast<float>(std::sin(yaw));
-      // R^T X for R = R_y(yaw): x' = c x - s z, z' = s x + c z.
-      for (size_t i = 0; i < surf_xz.size(); ++i)
-        rotated[i] = {c * surf_xz[i].x() - sn * surf_xz[i].y(), sn * surf_xz[i].x() + c * surf_xz[i].y()};
-      const cv::Mat tmpl = grid.raster(rotated, surf_w, 0.0, 0.0);
-      cv::dft(tmpl, tmpl_f, 0);
-      cv::mulSpectrums(map_f, tmpl_f, prod, 0, true);
-      cv::idft(prod, corr, cv::DFT_REAL_OUTPUT | cv::DFT_SCALE);
-      // corr(u) = sum_c map(c + u) tmpl(c): u is the camera's cell offset in the cloud frame (wrapped).
-      // The two strongest translations (at least 4 m apart: repetitive streets have several).
+    // The two strongest translations of bin b's correlation (at least 4 m apart: repetitive streets have
+    // several); at(dr, dc) reads its value at the camera's cell offset (dr, dc).
+    auto peaks_of_bin = [&](int b, double yaw, auto at) {
       Hypothesis first, second;
       first.score = second.score = -1;
       first.yaw = second.yaw = yaw;
       for (int dr = -window; dr <= window; ++dr)
         for (int dc = -window; dc <= window; ++dc) {
           if (dr * dr + dc * dc > window * window) continue;
-          const float v = corr.at<float>((dr + n) % n, (dc + n) % n);
+          const float v = at(dr, dc);
           const Eigen::Vector2d u(dc * grid.cell(), dr * grid.cell());
           if (v > first.score) {
             if ((u - first.u).norm() >= 4.0) second = first;
@@ -874,8 +867,31 @@ class GeometricEngine final : public SequentialEngine {
             second.u = u;
           }
         }
-      per_bin.push_back(first);
-      per_bin_second.push_back(second);
+      per_bin[static_cast<size_t>(b)] = first;
+      per_bin_second[static_cast<size_t>(b)] = second;
+    };
+    // With an even number of bins, bin b + bins/2 is bin b turned by 180 deg: its rotated points are exactly the
+    // negated ones, whose raster is t'(c) = t(-1 - c) (cells are floor(x / cell)), so its correlation is
+    // IDFT(M T)(u - (1, 1)) instead of IDFT(M conj(T))(u): one template and one forward DFT serve both bins.
+    const bool paired = bins % 2 == 0;
+    for (int b = 0; b < (paired ? bins / 2 : bins); ++b) {
+      const double yaw = -M_PI + (b + 0.5) * 2 * M_PI / bins;
+      const float c = static_cast<float>(std::cos(yaw)), sn = static_cast<float>(std::sin(yaw));
+      // R^T X for R = R_y(yaw): x' = c x - s z, z' = s x + c z.
+      for (size_t i = 0; i < surf_xz.size(); ++i)
+        rotated[i] = {c * surf_xz[i].x() - sn * surf_xz[i].y(), sn * surf_xz[i].x() + c * surf_xz[i].y()};
+      const cv::Mat tmpl = grid.raster(rotated, surf_w, 0.0, 0.0);
+      cv::dft(tmpl, tmpl_f, 0);
+      cv::mulSpectrums(map_f, tmpl_f, prod, 0, true);
+      cv::idft(prod, corr, cv::DFT_REAL_OUTPUT | cv::DFT_SCALE);
+      // corr(u) = sum_c map(c + u) tmpl(c): u is the camera's cell offset in the cloud frame (wrapped).
+      peaks_of_bin(b, yaw, [&](int dr, int dc) { return corr.at<float>((dr + n) % n, (dc + n) % n); });
+      if (paired) {
+        cv::mulSpectrums(map_f, tmpl_f, prod, 0, false);
+        cv::idft(prod, corr, cv::DFT_REAL_OUTPUT | cv::DFT_SCALE);
+        peaks_of_bin(b + bins / 2, -M_PI + (b + bins / 2 + 0.5) * 2 * M_PI / bins,
+                     [&](int dr, int dc) { return corr.at<float>((dr - 1 + 2 * n) % n, (dc - 1 + 2 * n) % n); });
+      }
     }
     // Non-maximum suppression in heading and translation jointly: a peak is dropped only when a stronger one
     // lies within 2.5 heading bins *and* 4 m of it. (Suppressing over heading alone lost the true peak on
