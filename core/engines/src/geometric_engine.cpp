@@ -249,8 +249,9 @@ class ProjectiveTerms {
   }
 
   // Foreground points at occluding edges of the cloud seen from pose T (a z-buffer at the image's size) and, with
-  // the depth term, at most depth_term_points of the visible points on its usable pixels (evenly in the image).
-  void select(const Eigen::Matrix3Xf& cloud, const geometry::Pose& T) {
+  // the depth term and with_depth, at most depth_term_points of the visible points on its usable pixels (evenly
+  // in the image).
+  void select(const Eigen::Matrix3Xf& cloud, const geometry::Pose& T, bool with_depth = true) {
     const int w = cam_.width, h = cam_.height;
     std::vector<float> zbuf(static_cast<size_t>(w) * h, 0.0f);
     std::vector<int> owner(static_cast<size_t>(w) * h, -1);
@@ -301,13 +302,13 @@ class ProjectiveTerms {
         }
       }
     depth_points_.clear();
-    if (s_.depth_term_weight > 0) {
+    if (with_depth && s_.depth_term_weight > 0 && depth_ok_.cols == w && depth_ok_.rows == h) {
       std::vector<int> usable;  // pixels
       for (size_t k = 0; k < owner.size(); ++k)
         if (owner[k] >= 0 && depth_ok_.data[k]) usable.push_back(static_cast<int>(k));
       // The z-buffer of a sparse cloud lets background points show between the returns on a nearer object
-      // (rings lie ~5 px apart at KITTI's resolution), where the prior sees the object: a point with a clearly
-      // nearer one within depth_term_window_px is taken as hidden.
+      // (rings lie ~5 px apart at KITTI's resolution), where the prior sees the object: a point with one nearer
+      // by more than 25 % + 0.5 m within depth_term_window_px is taken as hidden.
       const int win = std::max(0, s_.depth_term_window_px);
       const double step = std::max(1.0, static_cast<double>(usable.size()) / std::max(1, s_.depth_term_points));
       for (double i = 0; i < static_cast<double>(usable.size()); i += step) {
@@ -677,7 +678,7 @@ class GeometricEngine final : public SequentialEngine {
     std::unique_ptr<ProjectiveTerms> edges;
     if (s_.edge_iterations > 0 || s_.slide_search_m > 0) edges = std::make_unique<ProjectiveTerms>(in, s_);
     if (s_.slide_search_m > 0 && s_.slide_step_m > 0) {
-      edges->select(in.cloud.xyz_m, T_start);
+      edges->select(in.cloud.xyz_m, T_start, /*with_depth=*/false);  // the chamfer reads the edges only
       double best_score = edges->chamfer(T_start);
       const geometry::Pose T0 = T_start;
       for (double d = -s_.slide_search_m; d <= s_.slide_search_m + 1e-9; d += s_.slide_step_m) {
