@@ -199,6 +199,44 @@ class NormalCache {
   std::vector<char> done_;
 };
 
+// The pixel of a camera-frame point p (z > 0) and its Jacobians: du_dp (2x3) and dp_dxi = [-[p]x | I] (3x6),
+// for the left perturbation [w, v] of T_cam_cloud.
+struct PixelJacobians {
+  Eigen::Matrix<double, 2, 3> du_dp;
+  Eigen::Matrix<double, 3, 6> dp_dxi;
+};
+PixelJacobians pixel_jacobians(const geometry::PinholeCamera& cam, const Eigen::Vector3d& p) {
+  PixelJacobians j;
+  j.du_dp << cam.fx / p.z(), 0, -cam.fx * p.x() / (p.z() * p.z()), 0, cam.fy / p.z(), -cam.fy * p.y() / (p.z() * p.z());
+  j.dp_dxi << 0, p.z(), -p.y(), 1, 0, 0, -p.z(), 0, p.x(), 0, 1, 0, p.y(), -p.x(), 0, 0, 0, 1;
+  return j;
+}
+
+// Adds one residual r with weight w to the normal equations: pose Jacobian J (the first 6 unknowns) and, where
+// the refinement estimates the scale (scale_terms > 0), d r / d s_0 = ds0 and d r / d s_j = ds0 b_j at the
+// field's taps (null: s_0 only). Only the pose-scale block above the diagonal is filled; refine mirrors it.
+void add_residual(Eigen::MatrixXd& H, Eigen::VectorXd& g, const Eigen::Matrix<double, 6, 1>& J, double r, double w,
+                  int scale_terms, double ds0, const FieldTaps* taps) {
+  H.topLeftCorner<6, 6>() += w * J * J.transpose();
+  g.head<6>() += w * J * r;
+  if (scale_terms <= 0) return;
+  std::array<int, 5> idx{};
+  std::array<double, 5> jsc{};
+  int m = 0;
+  idx[m] = kGlobalScale;
+  jsc[m++] = ds0;
+  if (taps)
+    for (int tap = 0; tap < 4; ++tap) {
+      idx[m] = kGlobalScale + 1 + taps->node[tap];
+      jsc[m++] = ds0 * taps->weight[tap];
+    }
+  for (int e = 0; e < m; ++e) {
+    H.block<6, 1>(0, idx[e]) += w * J * jsc[e];
+    for (int f = 0; f < m; ++f) H(idx[e], idx[f]) += w * jsc[e] * jsc[f];
+    g[idx[e]] += w * jsc[e] * r;
+  }
+}
+
 // The projective (2D-3D) terms of the final refinement, both read from the LiDAR cloud projected under the
 // current pose (one z-buffer per selection):
 // - Edges: occluding edges of the LiDAR cloud should fall on the depth edges of the prior, whose image
@@ -338,17 +376,13 @@ class ProjectiveTerms {
       if (p.z() < 1.0) continue;
       const double u = cam_.fx * p.x() / p.z() + cam_.cx, v = cam_.fy * p.y() / p.z() + cam_.cy;
       if (u < 1 || v < 1 || u > cam_.width - 2 || v > cam_.height - 2) continue;
-      Eigen::Matrix<double, 2, 3> du_dp;
-      du_dp << cam_.fx / p.z(), 0, -cam_.fx * p.x() / (p.z() * p.z()), 0, cam_.fy / p.z(), -cam_.fy * p.y() / (p.z() * p.z());
-      Eigen::Matrix<double, 3, 6> dp_dxi;
-      dp_dxi << 0, p.z(), -p.y(), 1, 0, 0, -p.z(), 0, p.x(), 0, 1, 0, p.y(), -p.x(), 0, 0, 0, 1;  // [-[p]x | I]
       const double r = bilinear(dt_, u, v);
       if (r >= s_.edge_truncate_px - 0.5) continue;  // no edge nearby: not informative
+      const PixelJacobians pj = pixel_jacobians(cam_, p);
       const Eigen::RowVector2d grad(bilinear(dtx_, u, v), bilinear(dty_, u, v));
-      const Eigen::Matrix<double, 6, 1> J = (grad * du_dp * dp_dxi).transpose();
+      const Eigen::Matrix<double, 6, 1> J = (grad * pj.du_dp * pj.dp_dxi).transpose();
       const double w = inv_var * (std::abs(r) < huber ? 1.0 : huber / std::abs(r));
-      H.topLeftCorner<6, 6>() += w * J * J.transpose();
-      g.head<6>() += w * J * r;
+      add_residual(H, g, J, r, w, 0, 0.0, nullptr);
       ++used;
     }
     return used;
@@ -360,8 +394,6 @@ class ProjectiveTerms {
   // dr/dxi = (grad log D(u) du/dp - [0 0 1/z]) [-[p]x | I], dr/ds_0 = -1, dr/ds_j = -b_j(u).
   void accumulate_depth(const geometry::Pose& T, const Eigen::VectorXd& log_scale, int scale_terms, Eigen::MatrixXd& H,
                         Eigen::VectorXd& g) const {
-    std::array<int, 5> idx{};
-    std::array<double, 5> jsc{};
     const double s2_rel = s_.prior_sigma_rel * s_.prior_sigma_rel;
     for (const Eigen::Vector3f& y : depth_points_) {
       const Eigen::Vector3d p = T * y.cast<double>();
@@ -375,31 +407,12 @@ class ProjectiveTerms {
       const double sigma2 = s2_rel + (s_.prior_sigma0_m / p.z()) * (s_.prior_sigma0_m / p.z());
       const double zs = std::abs(r) / std::sqrt(sigma2);
       if (zs > s_.gate_sigma) continue;
-      Eigen::Matrix<double, 2, 3> du_dp;
-      du_dp << cam_.fx / p.z(), 0, -cam_.fx * p.x() / (p.z() * p.z()), 0, cam_.fy / p.z(), -cam_.fy * p.y() / (p.z() * p.z());
-      Eigen::Matrix<double, 3, 6> dp_dxi;
-      dp_dxi << 0, p.z(), -p.y(), 1, 0, 0, -p.z(), 0, p.x(), 0, 1, 0, p.y(), -p.x(), 0, 0, 0, 1;  // [-[p]x | I]
+      const PixelJacobians pj = pixel_jacobians(cam_, p);
       const Eigen::RowVector2d grad(bilinear(gx_, u, v), bilinear(gy_, u, v));
-      const Eigen::RowVector3d dr_dp = grad * du_dp - Eigen::RowVector3d(0, 0, 1.0 / p.z());
-      const Eigen::Matrix<double, 6, 1> J = (dr_dp * dp_dxi).transpose();
+      const Eigen::RowVector3d dr_dp = grad * pj.du_dp - Eigen::RowVector3d(0, 0, 1.0 / p.z());
+      const Eigen::Matrix<double, 6, 1> J = (dr_dp * pj.dp_dxi).transpose();
       const double w = s_.depth_term_weight / sigma2 * (zs < s_.huber_sigma ? 1.0 : s_.huber_sigma / zs);
-      H.topLeftCorner<6, 6>() += w * J * J.transpose();
-      g.head<6>() += w * J * r;
-      int m = 0;
-      if (scale_terms > 0) {
-        idx[m] = kGlobalScale;
-        jsc[m++] = -1.0;
-        if (scale_terms > 1)
-          for (int tap = 0; tap < 4; ++tap) {
-            idx[m] = kGlobalScale + 1 + t.node[tap];
-            jsc[m++] = -t.weight[tap];
-          }
-      }
-      for (int e = 0; e < m; ++e) {
-        H.block<6, 1>(0, idx[e]) += w * J * jsc[e];
-        for (int f = 0; f < m; ++f) H(idx[e], idx[f]) += w * jsc[e] * jsc[f];
-        g[idx[e]] += w * jsc[e] * r;
-      }
+      add_residual(H, g, J, r, w, scale_terms, -1.0, scale_terms > 1 ? &t : nullptr);
     }
   }
 
@@ -465,8 +478,6 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, c
   // Neighbouring node pairs of the field (its layout only; the image size does not matter here).
   const auto field_pairs = surf.field_nodes > 0 ? ScaleGrid(s.scale_grid_cols, s.scale_grid_rows, 2, 2).edges()
                                                 : std::vector<std::pair<int, int>>{};
-  std::array<int, 5> idx{};
-  std::array<double, 5> jsc{};
   Eigen::MatrixXd H_last;  // the last step's normal equations, undamped
   for (int it = 0; it < iterations; ++it) {
     const double frac = iterations > 1 ? static_cast<double>(it) / (iterations - 1) : 1.0;
@@ -494,26 +505,8 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, c
       const double w = surf.weights[k] / (sigma * sigma) * (z < s.huber_sigma ? 1.0 : s.huber_sigma / z);
       Eigen::Matrix<double, 6, 1> Jp;
       Jp << n.cross(a), -n;
-      H.topLeftCorner<6, 6>() += w * Jp * Jp.transpose();
-      g.head<6>() += w * Jp * r;
       // Scale Jacobians are sparse: d r / d s_m = -(n . a) b_m (b_0 = 1).
-      int m = 0;
-      if (scale_terms > 0) {
-        idx[m] = kGlobalScale;
-        jsc[m++] = -n.dot(a);
-        if (surf.field_nodes > 0) {
-          const FieldTaps& t = surf.taps[static_cast<size_t>(k)];
-          for (int tap = 0; tap < 4; ++tap) {
-            idx[m] = kGlobalScale + 1 + t.node[tap];
-            jsc[m++] = -n.dot(a) * t.weight[tap];
-          }
-        }
-      }
-      for (int e = 0; e < m; ++e) {
-        H.block<6, 1>(0, idx[e]) += w * Jp * jsc[e];
-        for (int f = 0; f < m; ++f) H(idx[e], idx[f]) += w * jsc[e] * jsc[f];
-        g[idx[e]] += w * jsc[e] * r;
-      }
+      add_residual(H, g, Jp, r, w, scale_terms, -n.dot(a), surf.field_nodes > 0 ? &surf.taps[static_cast<size_t>(k)] : nullptr);
       ++used;
     }
     if (projective) {
@@ -675,15 +668,15 @@ class GeometricEngine final : public SequentialEngine {
     // walls still fit. The projected occluding edges of the cloud (poles, trees, car ends) do not: the shift
     // along the optical axis with the lowest edge chamfer is kept.
     geometry::Pose T_start = refined[best].T_cam_cloud;
-    std::unique_ptr<ProjectiveTerms> edges;
-    if (s_.edge_iterations > 0 || s_.slide_search_m > 0) edges = std::make_unique<ProjectiveTerms>(in, s_);
+    std::unique_ptr<ProjectiveTerms> projective;
+    if (s_.edge_iterations > 0 || s_.slide_search_m > 0) projective = std::make_unique<ProjectiveTerms>(in, s_);
     if (s_.slide_search_m > 0 && s_.slide_step_m > 0) {
-      edges->select(in.cloud.xyz_m, T_start, /*with_depth=*/false);  // the chamfer reads the edges only
-      double best_score = edges->chamfer(T_start);
+      projective->select(in.cloud.xyz_m, T_start, /*with_depth=*/false);  // the chamfer reads the edges only
+      double best_score = projective->chamfer(T_start);
       const geometry::Pose T0 = T_start;
       for (double d = -s_.slide_search_m; d <= s_.slide_search_m + 1e-9; d += s_.slide_step_m) {
         const geometry::Pose Td = slid_along_axis(T0, d);
-        const double sc = edges->chamfer(Td);
+        const double sc = projective->chamfer(Td);
         if (sc < best_score - 1e-9) {
           best_score = sc;
           T_start = Td;
@@ -810,7 +803,7 @@ class GeometricEngine final : public SequentialEngine {
     }
     t0 = Clock::now();
     final_fit = refine(surf, fine, index, normals, final_fit.T_cam_cloud, final_fit.log_scale, std::max(1, s_.edge_iterations), s_,
-                       s_.edge_iterations > 0 ? edges.get() : nullptr);
+                       s_.edge_iterations > 0 ? projective.get() : nullptr);
     if (s_.edge_iterations > 0) res.stages.push_back({"edge_refine", us_since(t0)});
     agree = agreement(in, final_fit, 4000);
 
