@@ -87,7 +87,6 @@ TEST(GeometricEngine, ResultDoesNotDependOnThePerturbation) {
       EXPECT_FALSE(r.stages.empty());
       EXPECT_GT(r.iterations, 0);
       ASSERT_TRUE(r.agreement.has_value());  // the figure the flag rests on
-      EXPECT_EQ(r.confident, *r.agreement >= engines::GeometricSettings{}.min_agreement);
       const auto e = geometry::pose_error(r.T_cam_cloud, s.T_cam_cloud_gt);
       errors_cam.push_back(r.T_cam_cloud * s.T_cam_cloud_gt.inverse());
       succeeded.push_back(e.success);
@@ -122,6 +121,43 @@ TEST(GeometricEngine, ResultDoesNotDependOnThePerturbation) {
   EXPECT_GE(flag_right, 17) << flag_right << " of " << n;
   EXPECT_EQ(flag_right_easy, 12) << "scenes 1 and 2";
   EXPECT_EQ(far_confident, 0) << "results more than 3 m off that were confident";
+}
+
+// The confident flag's failure score (GeometricSettings::flag_*) on a noisy prior, where the agreement alone
+// cannot tell a correct pose from a wrong one (correct poses agree 0.6-0.75): the first 40 scenes of
+// i2p-eval --data synthetic --seed 7 --prior-level poor (make bench's poor set). Today 7 of its 8 failures
+// flagged and 1 of 32 successes, where the agreement alone at min_agreement flags 6 and 4.
+TEST(GeometricEngine, ConfidentFlagSeparatesFailuresOnAPoorPrior) {
+  eval::SyntheticSourceOptions so;
+  so.count = 40;
+  so.seed = 7;
+  so.prior_level = data::PriorLevel::kPoor;
+  auto src = eval::make_synthetic_source(so);
+  ASSERT_TRUE(src.ok()) << src.error().message;
+  const engines::GeometricSettings settings;
+  const auto engine = engines::make_geometric_engine(settings);
+  int failures = 0, failures_flagged = 0, successes_flagged = 0, successes_flagged_by_agreement = 0;
+  for (size_t i = 0; i < (*src)->size(); ++i) {
+    auto smp = (*src)->sample(i);
+    ASSERT_TRUE(smp.ok()) << smp.error().message;
+    const auto r = run(*engine, smp->input);
+    ASSERT_TRUE(r.status.ok()) << r.status.error().message;
+    ASSERT_TRUE(r.agreement.has_value());
+    const auto e = geometry::pose_error(r.T_cam_cloud, smp->T_cam_cloud_gt);
+    std::printf("scene %zu: RTE %.2f m RRE %.2f deg agreement %.3f confident %d\n", i, e.rte_m, e.rre_deg, *r.agreement,
+                r.confident ? 1 : 0);
+    if (!e.success) {
+      ++failures;
+      failures_flagged += !r.confident;
+    } else {
+      successes_flagged += !r.confident;
+      successes_flagged_by_agreement += *r.agreement < settings.min_agreement;
+    }
+  }
+  ASSERT_GE(failures, 4) << "the set no longer has failures to flag";
+  EXPECT_GE(failures_flagged * 4, failures * 3) << failures_flagged << " of " << failures << " failures flagged";
+  EXPECT_LE(successes_flagged, 3) << "of " << 40 - failures << " successes";
+  EXPECT_LT(successes_flagged, successes_flagged_by_agreement) << "the agreement alone flags fewer successes";
 }
 
 TEST(GeometricEngine, DegenerateInputIsNotConfidentAndNeverThrows) {
@@ -405,7 +441,8 @@ TEST(GeometricEngine, RescueShortSlideReachesTheTruthOnKitti) {
     ASSERT_TRUE(smp.ok()) << smp.error().message;
     const auto before = run(*before_engine, smp->input);
     EXPECT_GT(geometry::pose_error(before.T_cam_cloud, smp->T_cam_cloud_gt).rte_m, 1.0) << "sample " << k << ": the case no longer needs the short slides";
-    EXPECT_FALSE(before.confident) << "sample " << k;
+    // The rescue's trigger (the prior doubts the winner). The flag calls these 1-1.8 m results successes.
+    EXPECT_LT(before.agreement.value_or(1.0), long_slides.min_agreement) << "sample " << k;
     const auto r = run(*engine, smp->input);
     const auto e = geometry::pose_error(r.T_cam_cloud, smp->T_cam_cloud_gt);
     EXPECT_LT(e.rte_m, 0.7) << "sample " << k << ": RRE " << e.rre_deg << " deg";
@@ -444,7 +481,9 @@ void expect_wider_rescue_recovers(const data::Sample& smp, const std::string& wh
   narrow.rescue_peaks = 0;
   const auto before = run(*engines::make_geometric_engine(narrow), smp.input);
   EXPECT_FALSE(geometry::pose_error(before.T_cam_cloud, smp.T_cam_cloud_gt).success) << what << ": the case no longer needs the wider rescue";
-  EXPECT_FALSE(before.confident) << what;
+  // The rescue's trigger (the prior doubts the winner); the flag may still pass a near miss (KITTI 000001 #29
+  // ends 2.2 m off, confident).
+  EXPECT_LT(before.agreement.value_or(1.0), narrow.min_agreement) << what;
   EXPECT_FALSE(has_stage(before, "rescue_peaks")) << what;
   const auto r = run(*engines::make_geometric_engine(earlier_engine()), smp.input);
   const auto e = geometry::pose_error(r.T_cam_cloud, smp.T_cam_cloud_gt);

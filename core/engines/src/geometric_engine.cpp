@@ -688,6 +688,7 @@ class GeometricEngine final : public SequentialEngine {
     // Starts screened in full: the chosen candidate, its slide when the slide search moved it, and the next
     // distinct candidates by fitness (GeometricSettings::final_candidates).
     std::vector<geometry::Pose> finals{refined[best].T_cam_cloud};
+    std::vector<std::pair<geometry::Pose, double>> screened_agreements;  // every screened start's pose and agreement (the flag's rival)
     if (geometry::pose_error(T_start, refined[best].T_cam_cloud).rte_m > 0.75) finals.push_back(T_start);
     // The runners-up by fitness that are different poses (a street seen the other way round fits nearly as well).
     std::vector<size_t> by_fitness(refined.size());
@@ -711,7 +712,8 @@ class GeometricEngine final : public SequentialEngine {
     // Screens start T; it replaces the current winner when the prior agrees with it by more than `margin`.
     auto screen_start = [&](const geometry::Pose& T, bool first, double margin) {
       IcpResult fit = refine(surf, screen, index, normals, T, refined[best].log_scale, s_.screen_iterations, s_);
-      const PriorAgreement a = agreement(in, fit, 2000);
+      const PriorAgreement a = agreement(in, gy_cloud, fit, 2000);
+      screened_agreements.emplace_back(fit.T_cam_cloud, a.share);
       if (first || a.share > agree.share + margin) {
         final_fit = std::move(fit);
         agree = a;
@@ -721,7 +723,7 @@ class GeometricEngine final : public SequentialEngine {
     // more than `threshold`, replacing the winner by rescue_margin (the slide check's and the rescue's starts).
     auto quick_then_screen = [&](const geometry::Pose& T, double threshold) {
       const IcpResult quick = refine(surf, coarse, index, normals, T, final_fit.log_scale, s_.candidate_iterations, s_);
-      if (agreement(in, quick, 2000).share > threshold) screen_start(quick.T_cam_cloud, false, s_.rescue_margin);
+      if (agreement(in, gy_cloud, quick, 2000).share > threshold) screen_start(quick.T_cam_cloud, false, s_.rescue_margin);
     };
     t0 = Clock::now();
     for (size_t i = 0; i < finals.size(); ++i) screen_start(finals[i], i == 0, 0.0);
@@ -795,7 +797,7 @@ class GeometricEngine final : public SequentialEngine {
           if (near_any(fit.T_cam_cloud, screened, 1.0, 5.0)) continue;
           screened.push_back(fit.T_cam_cloud);
           // Like the rescue's starts: screened in full only when the prior nearly agrees after the quick refinement.
-          if (s_.rescue_quick_slack >= 0 && agreement(in, fit, 2000).share <= agree.share - s_.rescue_quick_slack) continue;
+          if (s_.rescue_quick_slack >= 0 && agreement(in, gy_cloud, fit, 2000).share <= agree.share - s_.rescue_quick_slack) continue;
           screen_start(fit.T_cam_cloud, false, s_.rescue_margin);
         }
         res.stages.push_back({"rescue_peaks", us_since(t0)});
@@ -805,26 +807,53 @@ class GeometricEngine final : public SequentialEngine {
     final_fit = refine(surf, fine, index, normals, final_fit.T_cam_cloud, final_fit.log_scale, std::max(1, s_.edge_iterations), s_,
                        s_.edge_iterations > 0 ? projective.get() : nullptr);
     if (s_.edge_iterations > 0) res.stages.push_back({"edge_refine", us_since(t0)});
-    agree = agreement(in, final_fit, 4000);
+    agree = agreement(in, gy_cloud, final_fit, 4000);
 
     res.T_cam_cloud = final_fit.T_cam_cloud;
     res.fitness = final_fit.fitness;
     res.iterations = final_fit.iterations;
-    res.confident = agree.share >= s_.min_agreement && agree.tested >= s_.min_agreement_points;
+    t0 = Clock::now();
+    res.confident = agree.tested >= s_.min_agreement_points && agree.share > 0 &&
+                    failure_score(in, gy_cloud, final_fit, agree.share, screened_agreements) < 0;
+    res.stages.push_back({"flag", us_since(t0)});
     res.agreement = agree.share;
     return res;
   }
 
+  // The confident flag's failure score (GeometricSettings::flag_bias and the flag_w_ weights): below 0 is
+  // confident. cloud_ground_y: ground_height_y of the cloud; `share` is the final pose's agreement (> 0); `screened` every screened start's pose and agreement.
+  double failure_score(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit, double share,
+                       const std::vector<std::pair<geometry::Pose, double>>& screened) const {
+    // The agreement's peak: the pose turned about the camera's y axis and slid along its optical axis, with the
+    // same scale field (no refinement).
+    auto agreement_at = [&](const geometry::Pose& T) { return agreement(in, cloud_ground_y, IcpResult{T, fit.log_scale}, 4000).share; };
+    double turned = 0, slid = 0, rival = 0;
+    if (s_.flag_w_turned != 0)
+      for (double sign : {-1.0, 1.0}) turned = std::max(turned, agreement_at(turned_about_camera(fit.T_cam_cloud, sign * s_.flag_turn_deg)));
+    if (s_.flag_w_slid != 0)
+      for (double sign : {-1.0, 1.0}) slid = std::max(slid, agreement_at(slid_along_axis(fit.T_cam_cloud, sign * s_.flag_slide_m)));
+    // A near tie: the best distinct pose among the screened starts (at the screening's 2000 points).
+    for (const auto& [T, a] : screened) {
+      const auto e = geometry::pose_error(T, fit.T_cam_cloud);
+      if (e.rte_m >= 2.0 || e.rre_geodesic_deg >= 4.0) rival = std::max(rival, a);
+    }
+    return s_.flag_bias + s_.flag_w_agreement * share + s_.flag_w_turned * turned / share + s_.flag_w_slid * slid / share +
+           s_.flag_w_rival * rival / share + s_.flag_w_fitness * fit.fitness + s_.flag_w_log_yaw_vif * std::log(std::max(1.0, fit.yaw_vif));
+  }
+
   // The prior's agreement with a refined pose, its depths corrected by the estimated global scale and, with
-  // agreement_uses_field, by the smooth scale field too.
-  PriorAgreement agreement(const data::RegistrationInput& in, const IcpResult& fit, int max_points) const {
-    if (fit.log_scale.size() == 0) return prior_agreement(in, fit.T_cam_cloud, max_points, 1.0);
+  // agreement_uses_field, by the smooth scale field too. cloud_ground_y: ground_height_y of the input's cloud.
+  PriorAgreement agreement(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit, int max_points) const {
+    auto uniform = [](double k) { return [k](int, int) { return k; }; };
+    if (fit.log_scale.size() == 0) return prior_agreement(in, fit.T_cam_cloud, max_points, uniform(1.0), cloud_ground_y);
     if (!s_.agreement_uses_field || fit.log_scale.size() == 1)
-      return prior_agreement(in, fit.T_cam_cloud, max_points, std::exp(fit.log_scale[0]));
+      return prior_agreement(in, fit.T_cam_cloud, max_points, uniform(std::exp(fit.log_scale[0])), cloud_ground_y);
     const ScaleGrid grid(s_.scale_grid_cols, s_.scale_grid_rows, in.camera.width, in.camera.height);
-    if (fit.log_scale.size() != 1 + grid.nodes()) return prior_agreement(in, fit.T_cam_cloud, max_points, std::exp(fit.log_scale[0]));
-    return prior_agreement(in, fit.T_cam_cloud, max_points,
-                           [&](int col, int row) { return std::exp(field_log_scale(fit.log_scale, grid.taps(col, row))); });
+    if (fit.log_scale.size() != 1 + grid.nodes())
+      return prior_agreement(in, fit.T_cam_cloud, max_points, uniform(std::exp(fit.log_scale[0])), cloud_ground_y);
+    return prior_agreement(
+        in, fit.T_cam_cloud, max_points, [&](int col, int row) { return std::exp(field_log_scale(fit.log_scale, grid.taps(col, row))); },
+        cloud_ground_y);
   }
 
   std::vector<Hypothesis> global_search(const BevGrid& grid, const std::vector<Eigen::Vector2f>& cloud_xz,

@@ -28,7 +28,9 @@ const std::vector<std::pair<std::string, Field>>& fields() {
       I2P_FIELD(estimate_scale), I2P_FIELD(smooth_scale), I2P_FIELD(scale_grid_cols), I2P_FIELD(scale_grid_rows), I2P_FIELD(scale_field_log_std), I2P_FIELD(edge_iterations), I2P_FIELD(depth_term_weight), I2P_FIELD(depth_term_max_gradient), I2P_FIELD(depth_term_points), I2P_FIELD(depth_term_window_px), I2P_FIELD(edge_log_gradient),
       I2P_FIELD(edge_truncate_px), I2P_FIELD(edge_sigma_px), I2P_FIELD(edge_huber_px), I2P_FIELD(edge_weight), I2P_FIELD(edge_scanner_origin),
       I2P_FIELD(min_scale), I2P_FIELD(max_scale), I2P_FIELD(inlier_m), I2P_FIELD(min_agreement), I2P_FIELD(agreement_uses_field),
-      I2P_FIELD(min_agreement_points),
+      I2P_FIELD(min_agreement_points), I2P_FIELD(flag_bias), I2P_FIELD(flag_w_agreement), I2P_FIELD(flag_w_turned),
+      I2P_FIELD(flag_w_slid), I2P_FIELD(flag_w_rival), I2P_FIELD(flag_w_fitness), I2P_FIELD(flag_w_log_yaw_vif),
+      I2P_FIELD(flag_turn_deg), I2P_FIELD(flag_slide_m),
   };
   return table;
 }

@@ -15,7 +15,8 @@ PriorAgreement prior_agreement(const data::RegistrationInput& input, const geome
 }
 
 PriorAgreement prior_agreement(const data::RegistrationInput& input, const geometry::Pose& T_cam_cloud, int max_points,
-                               const std::function<double(int col, int row)>& prior_scale_at) {
+                               const std::function<double(int col, int row)>& prior_scale_at,
+                               std::optional<double> cloud_ground_y_m) {
   PriorAgreement out;
   const auto& prior = input.prior;
   if (prior.empty() || prior.width() != input.camera.width || prior.height() != input.camera.height || input.cloud.size() == 0)
@@ -24,7 +25,7 @@ PriorAgreement prior_agreement(const data::RegistrationInput& input, const geome
   const Eigen::Matrix3d R = T_cam_cloud.rotation();
   const Eigen::Vector3d t = T_cam_cloud.translation_m();
   // Ground points agree with the prior's ground under any yaw and ground-plane shift: only structure counts.
-  const double ground_y = ground_height_y(input.cloud.xyz_m);
+  const double ground_y = cloud_ground_y_m ? *cloud_ground_y_m : ground_height_y(input.cloud.xyz_m);
   // Only the visible surface is compared: the cloud's nearest point per kCell x kCell pixel cell (a z-buffer),
   // and the points within max(0.3 m, 3 %) behind it. A LiDAR sees through foliage and fences and round
   // corners that the camera does not; those points are not evidence against a pose.

@@ -161,20 +161,36 @@ struct GeometricSettings {
   // (false: the camera centre is the viewpoint).
   bool edge_scanner_origin = true;
   double min_scale = 0.8, max_scale = 1.25;
-  // Diagnostics: fitness = share of surface points within inlier_m of the cloud after refinement. A result is
-  // confident when the independent prior agreement (verification.hpp: the cloud's visible non-ground points
-  // projected with the pose, depth within max(0.5 m, 10 %) of the prior) reaches min_agreement over at least
-  // min_agreement_points points; the cloud's depths are scaled by the estimated scale first. 0.70 was chosen on
-  // held-out sets (synthetic --seed 11 --count 200 and KITTI --perturbations 50 --seed 3, with these defaults:
-  // 62.5 % / 88.2 % of the failures and 1.0 % / 3.8 % of the successes flagged; 38 % of the successes on the
-  // poor prior); the ICP's own fitness is scene-dependent (0.45-0.65 on synthetic scenes, 0.75-0.9 on KITTI)
-  // and cannot separate them with one threshold.
+  // Diagnostics: fitness = share of surface points within inlier_m of the cloud after refinement. The search's
+  // stages judge a pose by the independent prior agreement (verification.hpp: the cloud's visible non-ground
+  // points projected with the pose, depth within max(0.5 m, 10 %) of the prior, the cloud's depths scaled by the
+  // estimated scale field first): the rescue runs below min_agreement, the slide and turn checks above it.
+  // 0.70 was chosen on held-out sets (synthetic --seed 11 --count 200 and KITTI --perturbations 50 --seed 3).
   double inlier_m = 0.4;
   double min_agreement = 0.70;
   // Correct the prior by the estimated scale field too, not only its mean (measured on synthetic --seed 11 x 100 at
   // 0.65: successes flagged 3.1 -> 1.0 % on the default prior, 54.9 -> 33.8 % on the poor one).
   bool agreement_uses_field = true;
+  // The confident flag. A result is confident when the prior agreement was tested on at least
+  // min_agreement_points points and the failure score
+  //   z = flag_bias + flag_w_agreement a + flag_w_turned a_turned / a + flag_w_slid a_slid / a
+  //       + flag_w_rival a_rival / a + flag_w_fitness fitness + flag_w_log_yaw_vif ln(yaw_vif)
+  // is below 0, where a is the final pose's agreement, a_turned the higher of the agreements with the pose turned
+  // by -+flag_turn_deg about the camera's y axis and a_slid with it slid by -+flag_slide_m along the optical axis
+  // (same scale field: how sharp the agreement's peak is; a facade seen head-on or a street is flat along it),
+  // a_rival the highest screening agreement of a screened start that ended >= 2 m or >= 4 deg from the result
+  // (a near tie between distinct poses), fitness the ICP's and yaw_vif the heading's variance inflation (how
+  // much the scale field can absorb a turn). The agreement alone cannot tell a noisy prior's correct pose from a
+  // wrong one: the poor prior's correct poses agree 0.6-0.75. A logistic regression (class-balanced) on
+  // held-out sets, none of make bench's: synthetic --seed 11 / 21 / 31 --count 200 at the poor prior and
+  // --seed 11 / 21 at the default one, KITTI --perturbations 50 --seed 0 / 3 / 21; bias moved so that 90 % of
+  // those sets' 98 failures score >= 0. On make bench's poor set (--seed 7) it flags 90.0 % of the failures and
+  // 7.6 % of the successes, where the agreement alone at 0.70 flagged 86.7 % and 17.6 %. The agreement alone
+  // is flag_bias = min_agreement, flag_w_agreement = -1 and the other weights 0.
   int min_agreement_points = 100;
+  double flag_bias = -1.3844, flag_w_agreement = -13.5439, flag_w_turned = 5.5906, flag_w_slid = 7.7461;
+  double flag_w_rival = 2.4928, flag_w_fitness = -4.5336, flag_w_log_yaw_vif = 0.5390;
+  double flag_turn_deg = 5.0, flag_slide_m = 1.0;
 };
 
 // Sets one field by its name in this struct ("edge_weight", "candidates", ...) from text; INVALID_ARGUMENT naming

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <functional>
+#include <optional>
 
 #include "i2p/data/protocol.hpp"
 #include "i2p/geometry/pose.hpp"
@@ -26,8 +27,11 @@ struct PriorAgreement {
 // every point beyond 10 m).
 PriorAgreement prior_agreement(const data::RegistrationInput& input, const geometry::Pose& T_cam_cloud, int max_points = 4000,
                                double prior_scale = 1.0);
-// The same with a per-pixel scale k(col, row) (e.g. a smooth scale field an engine estimated).
+// The same with a per-pixel scale k(col, row) (e.g. a smooth scale field an engine estimated). cloud_ground_y_m:
+// ground_height_y(input.cloud.xyz_m) when the caller has it already (an engine checks many poses of one cloud);
+// computed when absent.
 PriorAgreement prior_agreement(const data::RegistrationInput& input, const geometry::Pose& T_cam_cloud, int max_points,
-                               const std::function<double(int col, int row)>& prior_scale_at);
+                               const std::function<double(int col, int row)>& prior_scale_at,
+                               std::optional<double> cloud_ground_y_m = std::nullopt);
 
 }  // namespace i2p::engines
