@@ -3,7 +3,8 @@
 # issue's benchmark sets, one thread each (latency is per pair on one core), side by side:
 #   synthetic --seed 7 --count 200 at the default and the poor simulated prior, and the shared KITTI frames
 #   x 50 perturbations with the simulated prior from the LiDAR (when ../shared/data/kitti exists).
-# Prints the table rows, the confident flag's rates and the pcl-fpfh / geometric latency ratio.
+# Prints the table rows, the confident flag's rates, the pcl-fpfh / geometric latency ratio and, as a reference for
+# the machine's speed during each row, the geometric engine's global-search stage median (a fixed cost).
 # Then the serving overhead: i2p-server --engine identity against i2p-null-server (same API, answers at once)
 # under the same i2p-client bench load at KITTI-protocol payloads, concurrency 16; prints the throughput ratio.
 # Then the DPA-I2P network (`make bench-model`): parameters and weight size beside the paper's 179.93 MB, CPU
@@ -26,6 +27,14 @@ flag_rates() {  # CSV -> "failures flagged X %, successes flagged Y %"
                  ff, f, f ? 100 * ff / f : 0, sf, s, s ? 100 * sf / s : 0 }' "$1"
 }
 
+# CSV, stage -> the stage's median (ms). The geometric engine's global search costs the same on every sample
+# (fixed-size FFTs), so its median tells how fast this machine ran during the row: 13.3-13.5 ms in a quiet
+# stretch of the 2-core dev VM, up to 20 ms in a slow one, where every latency rises alike.
+stage_median() {
+  awk -F, -v st="$2" 'NR > 1 { n = split($11, kv, ";"); for (i = 1; i <= n; i++) { split(kv[i], p, "="); if (p[1] == st) print p[2] / 1000 } }' "$1" |
+    sort -n | awk -v st="$2" '{ v[++m] = $1 } END { if (m) printf "machine speed reference: %s stage median %.1f ms\n", st, (m % 2) ? v[(m + 1) / 2] : (v[m / 2] + v[m / 2 + 1]) / 2 }'
+}
+
 run() {  # name, then i2p-eval arguments
   local name="$1"; shift
   for engine in "${engines[@]}"; do
@@ -33,6 +42,7 @@ run() {  # name, then i2p-eval arguments
     "$eval_bin" --no-progress --engine "$engine" --threads 1 "$@" \
       --json "$out/${name}_$engine.json" --csv "$out/${name}_$engine.csv" | tail -n 1
     flag_rates "$out/${name}_$engine.csv"
+    if [[ $engine == geometric ]]; then stage_median "$out/${name}_$engine.csv" global_search; fi
   done
   awk -v a="$out/${name}_geometric.json" -v b="$out/${name}_pcl-fpfh.json" 'BEGIN {
       while ((getline l < a) > 0) if (l ~ /latency_ms_median/) { gsub(/[^0-9.]/, "", l); ga = l }

@@ -133,7 +133,7 @@ Metrics::Metrics() : registry_(std::make_shared<prometheus::Registry>()), state_
   agreement_ = &prometheus::BuildHistogram()
                     .Name("i2p_prior_agreement")
                     .Help("The depth prior's agreement with each computed pose (share of visible cloud points; "
-                          "geometric is confident at >= 0.70)")
+                          "the main term of the geometric engine's confident flag; its correct poses mostly agree >= 0.70)")
                     .Register(*registry_);
 }
 

@@ -6,6 +6,7 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <initializer_list>
 #include <Eigen/Eigenvalues>
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
@@ -814,31 +815,48 @@ class GeometricEngine final : public SequentialEngine {
     res.iterations = final_fit.iterations;
     t0 = Clock::now();
     res.confident = agree.tested >= s_.min_agreement_points && agree.share > 0 &&
-                    failure_score(in, gy_cloud, final_fit, agree.share, screened_agreements) < 0;
+                    score_says_confident(in, gy_cloud, final_fit, agree.share, screened_agreements);
     res.stages.push_back({"flag", us_since(t0)});
     res.agreement = agree.share;
     return res;
   }
 
-  // The confident flag's failure score (GeometricSettings::flag_bias and the flag_w_ weights): below 0 is
-  // confident. cloud_ground_y: ground_height_y of the cloud; `share` is the final pose's agreement (> 0); `screened` every screened start's pose and agreement.
-  double failure_score(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit, double share,
-                       const std::vector<std::pair<geometry::Pose, double>>& screened) const {
-    // The agreement's peak: the pose turned about the camera's y axis and slid along its optical axis, with the
-    // same scale field (no refinement).
-    auto agreement_at = [&](const geometry::Pose& T) { return agreement(in, cloud_ground_y, IcpResult{T, fit.log_scale}, 4000).share; };
-    double turned = 0, slid = 0, rival = 0;
-    if (s_.flag_w_turned != 0)
-      for (double sign : {-1.0, 1.0}) turned = std::max(turned, agreement_at(turned_about_camera(fit.T_cam_cloud, sign * s_.flag_turn_deg)));
-    if (s_.flag_w_slid != 0)
-      for (double sign : {-1.0, 1.0}) slid = std::max(slid, agreement_at(slid_along_axis(fit.T_cam_cloud, sign * s_.flag_slide_m)));
+  // Whether the confident flag's failure score (GeometricSettings::flag_bias and the flag_w_ weights) is below 0.
+  // cloud_ground_y: ground_height_y of the cloud; `share`: the final pose's agreement (> 0); `screened`: every
+  // screened start's pose and agreement.
+  bool score_says_confident(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit, double share,
+                            const std::vector<std::pair<geometry::Pose, double>>& screened) const {
     // A near tie: the best distinct pose among the screened starts (at the screening's 2000 points).
+    double rival = 0;
     for (const auto& [T, a] : screened) {
       const auto e = geometry::pose_error(T, fit.T_cam_cloud);
       if (e.rte_m >= 2.0 || e.rre_geodesic_deg >= 4.0) rival = std::max(rival, a);
     }
+    // The agreement's peak: the pose turned about the camera's y axis and slid along its optical axis, with the
+    // same scale field (no refinement). Each term w x / share has x in [0, 1]; where the terms not yet computed
+    // cannot move the score across 0, they are skipped (the flag is the same, ~2 ms less).
+    const double known = s_.flag_bias + s_.flag_w_agreement * share + s_.flag_w_rival * rival / share +
+                         s_.flag_w_fitness * fit.fitness + s_.flag_w_log_yaw_vif * std::log(std::max(1.0, fit.yaw_vif));
+    auto lo = [&](double w) { return std::min(0.0, w / share); };
+    auto hi = [&](double w) { return std::max(0.0, w / share); };
+    auto decided = [&](double partial, std::initializer_list<double> left) {
+      double l = partial, h = partial;
+      for (double w : left) l += lo(w), h += hi(w);
+      return h < -1e-9 || l > 1e-9;
+    };
+    auto agreement_at = [&](const geometry::Pose& T) { return agreement(in, cloud_ground_y, IcpResult{T, fit.log_scale}, 4000).share; };
+    if (decided(known, {s_.flag_w_turned, s_.flag_w_slid})) return known + lo(s_.flag_w_turned) + lo(s_.flag_w_slid) < 0;
+    double turned = 0, slid = 0;
+    if (s_.flag_w_turned != 0)
+      for (double sign : {-1.0, 1.0}) turned = std::max(turned, agreement_at(turned_about_camera(fit.T_cam_cloud, sign * s_.flag_turn_deg)));
+    const double with_turned = known + s_.flag_w_turned * turned / share;
+    if (decided(with_turned, {s_.flag_w_slid})) return with_turned + lo(s_.flag_w_slid) < 0;
+    if (s_.flag_w_slid != 0)
+      for (double sign : {-1.0, 1.0}) slid = std::max(slid, agreement_at(slid_along_axis(fit.T_cam_cloud, sign * s_.flag_slide_m)));
     return s_.flag_bias + s_.flag_w_agreement * share + s_.flag_w_turned * turned / share + s_.flag_w_slid * slid / share +
-           s_.flag_w_rival * rival / share + s_.flag_w_fitness * fit.fitness + s_.flag_w_log_yaw_vif * std::log(std::max(1.0, fit.yaw_vif));
+               s_.flag_w_rival * rival / share + s_.flag_w_fitness * fit.fitness +
+               s_.flag_w_log_yaw_vif * std::log(std::max(1.0, fit.yaw_vif)) <
+           0;
   }
 
   // The prior's agreement with a refined pose, its depths corrected by the estimated global scale and, with

@@ -41,6 +41,7 @@ PriorAgreement prior_agreement(const data::RegistrationInput& input, const geome
   for (Eigen::Index i = 0; i < n; ++i) {
     if (input.cloud.xyz_m(1, i) > ground_y - 0.3) continue;
     const Eigen::Vector3d p = R * input.cloud.xyz_m.col(i).cast<double>() + t;
+    if (!(p.z() > 0.5)) continue;  // behind the camera (project's own test, without the call)
     auto uv = input.camera.project(p, 0.5);
     if (!uv) continue;
     const int col = static_cast<int>(std::lround((*uv).x())), row = static_cast<int>(std::lround((*uv).y()));
