@@ -157,7 +157,7 @@ TEST(GeometricEngine, ConfidentFlagSeparatesFailuresOnAPoorPrior) {
   ASSERT_GE(failures, 4) << "the set no longer has failures to flag";
   EXPECT_GE(failures_flagged * 4, failures * 3) << failures_flagged << " of " << failures << " failures flagged";
   EXPECT_LE(successes_flagged, 3) << "of " << 40 - failures << " successes";
-  EXPECT_LT(successes_flagged, successes_flagged_by_agreement) << "the agreement alone flags fewer successes";
+  EXPECT_LT(successes_flagged, successes_flagged_by_agreement) << "the score flags no fewer successes than the agreement alone";
 }
 
 TEST(GeometricEngine, DegenerateInputIsNotConfidentAndNeverThrows) {

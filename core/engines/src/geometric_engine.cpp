@@ -846,29 +846,25 @@ class GeometricEngine final : public SequentialEngine {
     };
     auto agreement_at = [&](const geometry::Pose& T) { return agreement(in, cloud_ground_y, IcpResult{T, fit.log_scale}, 4000).share; };
     if (decided(known, {s_.flag_w_turned, s_.flag_w_slid})) return known + lo(s_.flag_w_turned) + lo(s_.flag_w_slid) < 0;
-    double turned = 0, slid = 0;
+    double turned = 0, slid = 0;  // the higher agreement of each pair
     if (s_.flag_w_turned != 0)
       for (double sign : {-1.0, 1.0}) turned = std::max(turned, agreement_at(turned_about_camera(fit.T_cam_cloud, sign * s_.flag_turn_deg)));
     const double with_turned = known + s_.flag_w_turned * turned / share;
     if (decided(with_turned, {s_.flag_w_slid})) return with_turned + lo(s_.flag_w_slid) < 0;
     if (s_.flag_w_slid != 0)
       for (double sign : {-1.0, 1.0}) slid = std::max(slid, agreement_at(slid_along_axis(fit.T_cam_cloud, sign * s_.flag_slide_m)));
-    return s_.flag_bias + s_.flag_w_agreement * share + s_.flag_w_turned * turned / share + s_.flag_w_slid * slid / share +
-               s_.flag_w_rival * rival / share + s_.flag_w_fitness * fit.fitness +
-               s_.flag_w_log_yaw_vif * std::log(std::max(1.0, fit.yaw_vif)) <
-           0;
+    return with_turned + s_.flag_w_slid * slid / share < 0;
   }
 
   // The prior's agreement with a refined pose, its depths corrected by the estimated global scale and, with
   // agreement_uses_field, by the smooth scale field too. cloud_ground_y: ground_height_y of the input's cloud.
   PriorAgreement agreement(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit, int max_points) const {
-    auto uniform = [](double k) { return [k](int, int) { return k; }; };
-    if (fit.log_scale.size() == 0) return prior_agreement(in, fit.T_cam_cloud, max_points, uniform(1.0), cloud_ground_y);
+    if (fit.log_scale.size() == 0) return prior_agreement(in, fit.T_cam_cloud, max_points, 1.0, cloud_ground_y);
     if (!s_.agreement_uses_field || fit.log_scale.size() == 1)
-      return prior_agreement(in, fit.T_cam_cloud, max_points, uniform(std::exp(fit.log_scale[0])), cloud_ground_y);
+      return prior_agreement(in, fit.T_cam_cloud, max_points, std::exp(fit.log_scale[0]), cloud_ground_y);
     const ScaleGrid grid(s_.scale_grid_cols, s_.scale_grid_rows, in.camera.width, in.camera.height);
     if (fit.log_scale.size() != 1 + grid.nodes())
-      return prior_agreement(in, fit.T_cam_cloud, max_points, uniform(std::exp(fit.log_scale[0])), cloud_ground_y);
+      return prior_agreement(in, fit.T_cam_cloud, max_points, std::exp(fit.log_scale[0]), cloud_ground_y);
     return prior_agreement(
         in, fit.T_cam_cloud, max_points, [&](int col, int row) { return std::exp(field_log_scale(fit.log_scale, grid.taps(col, row))); },
         cloud_ground_y);

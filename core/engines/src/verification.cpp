@@ -10,8 +10,8 @@
 namespace i2p::engines {
 
 PriorAgreement prior_agreement(const data::RegistrationInput& input, const geometry::Pose& T_cam_cloud, int max_points,
-                               double prior_scale) {
-  return prior_agreement(input, T_cam_cloud, max_points, [prior_scale](int, int) { return prior_scale; });
+                               double prior_scale, std::optional<double> cloud_ground_y_m) {
+  return prior_agreement(input, T_cam_cloud, max_points, [prior_scale](int, int) { return prior_scale; }, cloud_ground_y_m);
 }
 
 PriorAgreement prior_agreement(const data::RegistrationInput& input, const geometry::Pose& T_cam_cloud, int max_points,

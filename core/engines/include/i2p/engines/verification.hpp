@@ -24,12 +24,11 @@ struct PriorAgreement {
 };
 // prior_scale: the prior's estimated global scale error k (prior depth = k * true depth), when the caller has
 // one: the cloud's depths are multiplied by it before the comparison (a 5 % scale error would otherwise fail
-// every point beyond 10 m).
+// every point beyond 10 m). cloud_ground_y_m: ground_height_y(input.cloud.xyz_m) when the caller has it already
+// (an engine checks many poses of one cloud); computed when absent.
 PriorAgreement prior_agreement(const data::RegistrationInput& input, const geometry::Pose& T_cam_cloud, int max_points = 4000,
-                               double prior_scale = 1.0);
-// The same with a per-pixel scale k(col, row) (e.g. a smooth scale field an engine estimated). cloud_ground_y_m:
-// ground_height_y(input.cloud.xyz_m) when the caller has it already (an engine checks many poses of one cloud);
-// computed when absent.
+                               double prior_scale = 1.0, std::optional<double> cloud_ground_y_m = std::nullopt);
+// The same with a per-pixel scale k(col, row) (e.g. a smooth scale field an engine estimated).
 PriorAgreement prior_agreement(const data::RegistrationInput& input, const geometry::Pose& T_cam_cloud, int max_points,
                                const std::function<double(int col, int row)>& prior_scale_at,
                                std::optional<double> cloud_ground_y_m = std::nullopt);
