@@ -36,6 +36,9 @@ target_link_libraries(test_synth PRIVATE i2p::synth i2p::eval)
 i2p_test(test_geometric_engine geometric_engine_test.cpp)
 target_link_libraries(test_geometric_engine PRIVATE i2p::engines i2p::synth i2p::eval)
 
+i2p_test(test_surface_lifting surface_lifting_test.cpp)
+target_link_libraries(test_surface_lifting PRIVATE i2p::engines)
+
 i2p_test(test_solvers solvers_test.cpp)
 target_link_libraries(test_solvers PRIVATE i2p::solvers)
 
@@ -74,6 +77,11 @@ add_dependencies(test_deploy i2p-server i2p-client i2p-null-server i2p-synth i2p
 i2p_test(test_model model_test.cpp)
 target_link_libraries(test_model PRIVATE i2p::model i2p::engines i2p::eval i2p::synth)
 target_precompile_headers(test_model PRIVATE <torch/torch.h>)
+
+# tools/fit_flag.py reproduces the geometric engine's confident flag from i2p-eval's flag features.
+add_test(NAME fit_flag COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/fit_flag_test.sh $<TARGET_FILE:i2p-eval>
+         ${CMAKE_SOURCE_DIR}/tools/fit_flag.py)
+set_tests_properties(fit_flag PROPERTIES TIMEOUT 300)
 
 # i2p-train as a process: a tiny run, --resume, the checkpoint through i2p-eval --engine dpa, refusals.
 add_test(NAME train_e2e COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/train_e2e.sh $<TARGET_FILE:i2p-train> $<TARGET_FILE:i2p-eval>)

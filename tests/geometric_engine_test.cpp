@@ -124,12 +124,13 @@ TEST(GeometricEngine, ResultDoesNotDependOnThePerturbation) {
 }
 
 // The confident flag's failure score (GeometricSettings::flag_*) on a noisy prior, where the agreement alone
-// cannot tell a correct pose from a wrong one (correct poses agree 0.6-0.75): the first 40 scenes of
-// i2p-eval --data synthetic --seed 7 --prior-level poor (make bench's poor set). Today 7 of its 8 failures
-// flagged and 1 of 32 successes, where the agreement alone at min_agreement flags 6 and 4.
+// cannot tell a correct pose from a wrong one (correct poses agree 0.6-0.75): the first 80 scenes of
+// i2p-eval --data synthetic --seed 7 --prior-level poor (make bench's poor set). Today 12 of its 14 failures
+// flagged and 1 of 66 successes, where the agreement alone at min_agreement flags 12 and 5. (80 rather than
+// 40 scenes since the lifting's smoothing: 40 held 7 failures, so one miss moved the rate by 14 points.)
 TEST(GeometricEngine, ConfidentFlagSeparatesFailuresOnAPoorPrior) {
   eval::SyntheticSourceOptions so;
-  so.count = 40;
+  so.count = 80;
   so.seed = 7;
   so.prior_level = data::PriorLevel::kPoor;
   auto src = eval::make_synthetic_source(so);
@@ -154,9 +155,9 @@ TEST(GeometricEngine, ConfidentFlagSeparatesFailuresOnAPoorPrior) {
       successes_flagged_by_agreement += *r.agreement < settings.min_agreement;
     }
   }
-  ASSERT_GE(failures, 4) << "the set no longer has failures to flag";
+  ASSERT_GE(failures, 8) << "the set no longer has failures to flag";
   EXPECT_GE(failures_flagged * 4, failures * 3) << failures_flagged << " of " << failures << " failures flagged";
-  EXPECT_LE(successes_flagged, 3) << "of " << 40 - failures << " successes";
+  EXPECT_LE(successes_flagged * 20, 80 - failures) << successes_flagged << " of " << 80 - failures << " successes flagged (at most 5 %)";
   EXPECT_LT(successes_flagged, successes_flagged_by_agreement) << "the score flags no fewer successes than the agreement alone";
 }
 

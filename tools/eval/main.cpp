@@ -7,6 +7,7 @@
 #include <iostream>
 #include <sstream>
 
+#include "i2p/engines/geometric_engine.hpp"
 #include "i2p/eval/harness.hpp"
 #include "i2p/tools/cli.hpp"
 
@@ -68,7 +69,16 @@ int main(int argc, char** argv) {
   app.add_option("--threads", threads, "samples in parallel")->capture_default_str();
   app.add_option("--batch", batch, "inputs per engine call")->capture_default_str();
   app.add_flag("--no-progress", no_progress, "no progress bar");
+  bool print_settings = false;
+  app.add_flag("--print-settings", print_settings,
+               "print the geometric engine's effective settings (the defaults with --set applied) as key = value lines and exit");
   CLI11_PARSE(app, argc, argv);
+  if (print_settings) {
+    auto gs = i2p::engines::parse_geometric_settings(engine_settings);
+    if (!gs) return fail(gs.error());
+    std::cout << i2p::engines::geometric_settings_text(*gs);
+    return 0;
+  }
 
   auto prior_source = i2p::eval::parse_prior_source(prior);
   if (!prior_source) return fail(prior_source.error());

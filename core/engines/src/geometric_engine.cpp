@@ -78,7 +78,7 @@ struct Surface {
 };
 
 Surface lift(const data::RegistrationInput& in, const GeometricSettings& s) {
-  LiftedSurface l = lift_surface(in, {s.lift_stride_px, s.min_confidence, s.min_depth_m, s.max_depth_m});
+  LiftedSurface l = lift_surface(in, {s.lift_stride_px, s.min_confidence, s.min_depth_m, s.max_depth_m, s.lift_smooth_px, s.lift_smooth_log, s.lift_smooth_above_noise});
   Surface surf{std::move(l.points), std::move(l.weights), {}, {}, 0};
   if (s.smooth_scale) {
     const ScaleGrid grid(s.scale_grid_cols, s.scale_grid_rows, in.camera.width, in.camera.height);
@@ -815,7 +815,8 @@ class GeometricEngine final : public SequentialEngine {
     res.iterations = final_fit.iterations;
     t0 = Clock::now();
     res.confident = agree.tested >= s_.min_agreement_points && agree.share > 0 &&
-                    score_says_confident(in, gy_cloud, final_fit, agree.share, screened_agreements);
+                    score_says_confident(in, gy_cloud, final_fit, agree.share, screened_agreements,
+                                         s_.record_flag_features ? &res.diagnostics : nullptr);
     res.stages.push_back({"flag", us_since(t0)});
     res.agreement = agree.share;
     return res;
@@ -823,9 +824,11 @@ class GeometricEngine final : public SequentialEngine {
 
   // Whether the confident flag's failure score (GeometricSettings::flag_bias and the flag_w_ weights) is below 0.
   // cloud_ground_y: ground_height_y of the cloud; `share`: the final pose's agreement (> 0); `screened`: every
-  // screened start's pose and agreement.
+  // screened start's pose and agreement. With `features`, every term is computed and appended to it
+  // (GeometricSettings::record_flag_features).
   bool score_says_confident(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit, double share,
-                            const std::vector<std::pair<geometry::Pose, double>>& screened) const {
+                            const std::vector<std::pair<geometry::Pose, double>>& screened,
+                            std::vector<std::pair<std::string, double>>* features = nullptr) const {
     // A near tie: the best distinct pose among the screened starts (at the screening's 2000 points).
     double rival = 0;
     for (const auto& [T, a] : screened) {
@@ -835,8 +838,9 @@ class GeometricEngine final : public SequentialEngine {
     // The agreement's peak: the pose turned about the camera's y axis and slid along its optical axis, with the
     // same scale field (no refinement). Each term w x / share has x in [0, 1]; where the terms not yet computed
     // cannot move the score across 0, they are skipped (the flag is the same, ~2 ms less).
+    const double log_yaw_vif = std::log(std::max(1.0, fit.yaw_vif));
     const double known = s_.flag_bias + s_.flag_w_agreement * share + s_.flag_w_rival * rival / share +
-                         s_.flag_w_fitness * fit.fitness + s_.flag_w_log_yaw_vif * std::log(std::max(1.0, fit.yaw_vif));
+                         s_.flag_w_fitness * fit.fitness + s_.flag_w_log_yaw_vif * log_yaw_vif;
     auto lo = [&](double w) { return std::min(0.0, w / share); };
     auto hi = [&](double w) { return std::max(0.0, w / share); };
     auto decided = [&](double partial, std::initializer_list<double> left) {
@@ -845,6 +849,16 @@ class GeometricEngine final : public SequentialEngine {
       return h < -1e-9 || l > 1e-9;
     };
     auto agreement_at = [&](const geometry::Pose& T) { return agreement(in, cloud_ground_y, IcpResult{T, fit.log_scale}, 4000).share; };
+    if (features) {
+      double turned = 0, slid = 0;
+      for (double sign : {-1.0, 1.0}) {
+        turned = std::max(turned, agreement_at(turned_about_camera(fit.T_cam_cloud, sign * s_.flag_turn_deg)));
+        slid = std::max(slid, agreement_at(slid_along_axis(fit.T_cam_cloud, sign * s_.flag_slide_m)));
+      }
+      features->insert(features->end(), {{"flag_agreement", share}, {"flag_turned", turned}, {"flag_slid", slid},
+                                         {"flag_rival", rival}, {"flag_fitness", fit.fitness}, {"flag_log_yaw_vif", log_yaw_vif}});
+      return known + s_.flag_w_turned * turned / share + s_.flag_w_slid * slid / share < 0;
+    }
     if (decided(known, {s_.flag_w_turned, s_.flag_w_slid})) return known + lo(s_.flag_w_turned) + lo(s_.flag_w_slid) < 0;
     double turned = 0, slid = 0;  // the higher agreement of each pair
     if (s_.flag_w_turned != 0)

@@ -19,7 +19,7 @@ using Field = std::variant<int GeometricSettings::*, float GeometricSettings::*,
 #define I2P_FIELD(name) {#name, &GeometricSettings::name}
 const std::vector<std::pair<std::string, Field>>& fields() {
   static const std::vector<std::pair<std::string, Field>> table = {
-      I2P_FIELD(lift_stride_px), I2P_FIELD(min_confidence), I2P_FIELD(min_depth_m), I2P_FIELD(max_depth_m),
+      I2P_FIELD(lift_stride_px), I2P_FIELD(min_confidence), I2P_FIELD(min_depth_m), I2P_FIELD(max_depth_m), I2P_FIELD(lift_smooth_px), I2P_FIELD(lift_smooth_log), I2P_FIELD(lift_smooth_above_noise),
       I2P_FIELD(bev_cell_m), I2P_FIELD(bev_size), I2P_FIELD(yaw_step_deg), I2P_FIELD(search_radius_m),
       I2P_FIELD(band_low_m), I2P_FIELD(band_high_m), I2P_FIELD(bev_blur_cells), I2P_FIELD(bev_highpass_cells),
       I2P_FIELD(candidates), I2P_FIELD(slide_search_m), I2P_FIELD(slide_step_m), I2P_FIELD(final_candidates), I2P_FIELD(screen_points), I2P_FIELD(screen_iterations), I2P_FIELD(rescue_starts), I2P_FIELD(rescue_slides), I2P_FIELD(rescue_slide_m), I2P_FIELD(rescue_yaw_deg), I2P_FIELD(rescue_margin), I2P_FIELD(rescue_quick_slack), I2P_FIELD(rescue_peaks), I2P_FIELD(turn_check_vif), I2P_FIELD(turn_check_margin), I2P_FIELD(slide_check_below), I2P_FIELD(slide_check_m), I2P_FIELD(global_search), I2P_FIELD(normal_neighbours), I2P_FIELD(normal_min_ratio), I2P_FIELD(candidate_iterations), I2P_FIELD(candidate_points),
@@ -30,7 +30,7 @@ const std::vector<std::pair<std::string, Field>>& fields() {
       I2P_FIELD(min_scale), I2P_FIELD(max_scale), I2P_FIELD(inlier_m), I2P_FIELD(min_agreement), I2P_FIELD(agreement_uses_field),
       I2P_FIELD(min_agreement_points), I2P_FIELD(flag_bias), I2P_FIELD(flag_w_agreement), I2P_FIELD(flag_w_turned),
       I2P_FIELD(flag_w_slid), I2P_FIELD(flag_w_rival), I2P_FIELD(flag_w_fitness), I2P_FIELD(flag_w_log_yaw_vif),
-      I2P_FIELD(flag_turn_deg), I2P_FIELD(flag_slide_m),
+      I2P_FIELD(flag_turn_deg), I2P_FIELD(flag_slide_m), I2P_FIELD(record_flag_features),
   };
   return table;
 }
@@ -80,10 +80,11 @@ Result<GeometricSettings> parse_geometric_settings(const std::vector<std::string
 
 std::string geometric_settings_text(const GeometricSettings& s) {
   std::ostringstream out;
+  out.precision(12);  // enough to read a fitted weight back unchanged
   for (const auto& [name, field] : fields()) {
     out << name << " = ";
     std::visit([&](auto member) {
-      if constexpr (std::is_same_v<std::remove_reference_t<decltype(s.*member)>, bool>)
+      if constexpr (std::is_same_v<std::remove_cvref_t<decltype(s.*member)>, bool>)
         out << (s.*member ? "true" : "false");
       else
         out << s.*member;

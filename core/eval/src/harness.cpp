@@ -209,7 +209,7 @@ Status write_json(const std::filesystem::path& path, const EvalReport& report) {
 Status write_csv(const std::filesystem::path& path, const EvalReport& report) {
   std::ofstream out(path);
   if (!out) return io_error("--csv: cannot write " + path.string());
-  out << "id,frame,rte_m,rre_deg,rre_geodesic_deg,success,latency_ms,fitness,confident,iterations,stages_us,error,centre_dx_cam_m,centre_dy_cam_m,centre_dz_cam_m,rot_x_cam_deg,rot_y_cam_deg,rot_z_cam_deg,agreement\n";
+  out << "id,frame,rte_m,rre_deg,rre_geodesic_deg,success,latency_ms,fitness,confident,iterations,stages_us,error,centre_dx_cam_m,centre_dy_cam_m,centre_dz_cam_m,rot_x_cam_deg,rot_y_cam_deg,rot_z_cam_deg,agreement,diagnostics\n";
   out << std::setprecision(9);
   for (const auto& r : report.records) {
     std::string err = r.result.status.ok() ? "" : r.result.status.error().message;
@@ -222,7 +222,10 @@ Status write_csv(const std::filesystem::path& path, const EvalReport& report) {
         << "," << r.result.iterations << "," << stages << "," << err << "," << r.centre_error_cam_m.x() << ","
         << r.centre_error_cam_m.y() << "," << r.centre_error_cam_m.z() << "," << r.rotation_error_cam_deg.x() << ","
         << r.rotation_error_cam_deg.y() << "," << r.rotation_error_cam_deg.z() << ","
-        << (r.result.agreement ? std::to_string(*r.result.agreement) : std::string()) << "\n";
+        << (r.result.agreement ? std::to_string(*r.result.agreement) : std::string()) << ",";
+    for (size_t k = 0; k < r.result.diagnostics.size(); ++k)  // "name=value;name=value"
+      out << (k ? ";" : "") << r.result.diagnostics[k].first << "=" << r.result.diagnostics[k].second;
+    out << "\n";
   }
   return {};
 }

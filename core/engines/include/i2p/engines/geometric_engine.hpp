@@ -25,6 +25,20 @@ struct GeometricSettings {
   int lift_stride_px = 2;
   float min_confidence = 0.3f;
   float min_depth_m = 1.0f, max_depth_m = 50.0f;
+  // Edge-preserving smoothing of the prior before lifting where its pixel noise is above lift_smooth_above_noise
+  // in log depth (LiftSettings::smooth_px / smooth_log / smooth_above_noise; lift_smooth_px 0: off). Pixel noise
+  // biases the ICP forward (surface_lifting.hpp); smoothing a prior that has little costs its fine structure
+  // (applied to every sample, KITTI x 50 --seed 3: successes' median RTE 0.041 -> 0.059 m; synthetic --seed 7
+  // lost a scene), hence the threshold: between the default simulated prior's 0.012-0.015 and KITTI's
+  // 0.015-0.019 on one side and the poor prior's 0.024-0.030 on the other (--seed 7 and 11 / 0 and 7, x 200).
+  // Measured 2026-12-15 (i2p-eval --threads 2; off -> on), poor prior x 200: --seed 7 Acc 85.0 -> 86.0 %,
+  // successes' median RTE 0.358 -> 0.250 m, failures / successes flagged 90.0 / 7.6 -> 92.9 / 2.9 %;
+  // --seed 11 82.0 -> 86.0 %, 88.9 / 4.3 -> 92.9 / 3.5 %; --seed 21 84.0 -> 90.0 %, 96.9 / 8.3 -> 90.0 / 5.0 %;
+  // --seed 31 86.0 -> 86.5 %, 89.3 / 5.8 -> 81.5 / 3.5 %; KITTI x 50 --seed 7 at the poor prior: Acc 74.5 % both,
+  // successes' median RTE 0.522 -> 0.353 m, successes flagged 18.1 -> 6.7 %, median latency 183 -> 145 ms.
+  // The default prior and KITTI's stay below the threshold: their poses are unchanged. A spatial std of 5 px
+  // was no better (poor --seed 7 / 11), a range std of 0.1 worse (--seed 11 85.5 %).
+  double lift_smooth_px = 2.5, lift_smooth_log = 0.2, lift_smooth_above_noise = 0.021;
   // Global search: occupancy of "structure" (height above the ground in [band_low_m, band_high_m]) rasterised in
   // bird's-eye view with bev_cell_m cells on a bev_size^2 grid, correlated by FFT for every heading bin.
   double bev_cell_m = 1.0;
@@ -191,6 +205,11 @@ struct GeometricSettings {
   double flag_bias = -1.3844, flag_w_agreement = -13.5439, flag_w_turned = 5.5906, flag_w_slid = 7.7461;
   double flag_w_rival = 2.4928, flag_w_fitness = -4.5336, flag_w_log_yaw_vif = 0.5390;
   double flag_turn_deg = 5.0, flag_slide_m = 1.0;
+  // Diagnostic: compute every term of the failure score (no early decision; ~2 ms more) and return them in
+  // RegistrationResult::diagnostics as flag_agreement, flag_turned, flag_slid, flag_rival, flag_fitness and
+  // flag_log_yaw_vif (the raw a, a_turned, a_slid, a_rival, fitness, ln(yaw_vif); the flag is the same). What
+  // tools/fit_flag.py refits the flag_ weights from (i2p-eval --set record_flag_features=true --csv ...).
+  bool record_flag_features = false;
 };
 
 // Sets one field by its name in this struct ("edge_weight", "candidates", ...) from text; INVALID_ARGUMENT naming

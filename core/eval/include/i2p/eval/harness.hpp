@@ -116,6 +116,8 @@ double percentile(std::vector<double> values, double q);
 std::string format_table(const EvalReport& report);
 std::string report_json(const EvalReport& report);  // the fields of `i2p-eval --json`
 Status write_json(const std::filesystem::path& path, const EvalReport& report);
+// One row per sample (`i2p-eval --csv`); the last column, diagnostics, holds the engine's named figures
+// (RegistrationResult::diagnostics) as "name=value;name=value", empty when it gave none.
 Status write_csv(const std::filesystem::path& path, const EvalReport& report);
 
 }  // namespace i2p::eval

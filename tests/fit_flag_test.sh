@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# tools/fit_flag.py against the engine: i2p-eval's flag features (--set record_flag_features=true) scored with the
+# engine's configured weights (i2p-eval --print-settings) give the engine's own confident flag on every row, a
+# fit runs on them, and the tool refuses a CSV without features.
+set -euo pipefail
+eval_bin="$1"
+tool="$2"
+dir="$(mktemp -d)"
+trap 'rm -rf "$dir"' EXIT
+
+"$eval_bin" --no-progress --engine geometric --threads 2 --data synthetic --seed 7 --count 12 --prior-level poor \
+  --set record_flag_features=true --csv "$dir/f.csv" >"$dir/eval.txt" 2>&1 || { cat "$dir/eval.txt"; exit 1; }
+"$eval_bin" --print-settings >"$dir/settings.txt"
+grep -q "^flag_w_agreement = " "$dir/settings.txt" || { cat "$dir/settings.txt"; exit 1; }
+python3 "$tool" --settings "$dir/settings.txt" --check "$dir/f.csv" --expect-same >"$dir/check.txt" 2>&1 \
+  || { cat "$dir/check.txt"; exit 1; }
+grep -q "differs from the CSV's confident: 0" "$dir/check.txt" || { cat "$dir/check.txt"; exit 1; }
+# A weight changed by --set shows in the settings and changes the decisions' count only through the score.
+"$eval_bin" --print-settings --set flag_bias=100 | grep -q "^flag_bias = 100$"
+python3 "$tool" --fit "$dir/f.csv" --iterations 300 >"$dir/fit.txt" 2>&1 || { cat "$dir/fit.txt"; exit 1; }
+grep -q "^--set flag_bias=" "$dir/fit.txt" || { cat "$dir/fit.txt"; exit 1; }
+# Without features (the default), the tool says what is missing.
+"$eval_bin" --no-progress --engine geometric --data synthetic --seed 7 --count 1 --csv "$dir/plain.csv" >/dev/null 2>&1
+if python3 "$tool" --fit "$dir/plain.csv" >"$dir/plain.txt" 2>&1; then echo "a CSV without features was accepted"; exit 1; fi
+grep -q "record_flag_features=true" "$dir/plain.txt" || { cat "$dir/plain.txt"; exit 1; }
+echo "fit_flag: the engine's flag reproduced on $(($(wc -l < "$dir/f.csv") - 1)) rows"

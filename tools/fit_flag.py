@@ -1,0 +1,157 @@
+#!/usr/bin/env python3
+"""Refit the geometric engine's confident-flag weights (GeometricSettings::flag_*) from i2p-eval CSVs.
+
+The flag is a failure score: z = flag_bias + w_a a + w_t a_turned/a + w_s a_slid/a + w_r a_rival/a
++ w_f fitness + w_v ln(yaw_vif); a result is confident when z < 0. This fits the weights by a class-balanced,
+L2-regularised logistic regression of "failure" (RTE >= 2 m or RRE >= 5 deg, the CSV's success column) on those
+terms, pooled over the fitting CSVs, then moves the bias so that --failures (default 90 %) of the pooled
+failures score >= 0. It prints the --set overrides and each CSV's rates (fitting and held-out ones).
+
+The CSVs must carry the features: run i2p-eval with --set record_flag_features=true --csv FILE. Pure Python
+(no numpy), a few seconds for a few thousand rows.
+
+  tools/fit_flag.py --fit a.csv b.csv --check held_out.csv
+  tools/fit_flag.py --weights=BIAS,W_A,W_T,W_S,W_R,W_F,W_V --check some.csv   (rates of given weights)
+  tools/fit_flag.py --settings <(i2p-eval --print-settings) --check some.csv --expect-same
+      (the engine's configured weights; --expect-same fails when a row's decision differs from its CSV's
+      confident column, i.e. when this script and the engine disagree on the score)
+"""
+import argparse
+import csv
+import math
+import sys
+
+TERMS = ["flag_w_agreement", "flag_w_turned", "flag_w_slid", "flag_w_rival", "flag_w_fitness", "flag_w_log_yaw_vif"]
+
+
+def load(path):
+    """Rows of (term values, is_failure) for the samples that have flag features."""
+    rows = []
+    with open(path, newline="") as f:
+        for r in csv.DictReader(f):
+            d = dict(kv.split("=", 1) for kv in (r.get("diagnostics") or "").split(";") if "=" in kv)
+            if "flag_agreement" not in d:
+                continue
+            a = float(d["flag_agreement"])
+            if a <= 0:
+                continue  # never confident (the engine's own rule); says nothing about the weights
+            x = [a, float(d["flag_turned"]) / a, float(d["flag_slid"]) / a, float(d["flag_rival"]) / a,
+                 float(d["flag_fitness"]), float(d["flag_log_yaw_vif"])]
+            rows.append((x, r["success"] == "0"))
+    if not rows:
+        sys.exit(f"{path}: no rows with flag features (run i2p-eval with --set record_flag_features=true)")
+    return rows
+
+
+def fit(rows, l2, iterations, rate):
+    """Class-balanced logistic regression by gradient descent on standardised terms; returns raw (w, b)."""
+    m = len(rows[0][0])
+    mu = [sum(x[i] for x, _ in rows) / len(rows) for i in range(m)]
+    sd = [max(1e-9, math.sqrt(sum((x[i] - mu[i]) ** 2 for x, _ in rows) / len(rows))) for i in range(m)]
+    xs = [[(x[i] - mu[i]) / sd[i] for i in range(m)] for x, _ in rows]
+    ys = [1.0 if y else 0.0 for _, y in rows]
+    n_fail = sum(ys)
+    if n_fail == 0 or n_fail == len(ys):
+        sys.exit("the fitting sets need both failures and successes")
+    w_fail, w_ok = len(ys) / (2 * n_fail), len(ys) / (2 * (len(ys) - n_fail))
+    w, b = [0.0] * m, 0.0
+    for _ in range(iterations):
+        gw, gb = [0.0] * m, 0.0
+        for x, y in zip(xs, ys):
+            z = max(-30.0, min(30.0, b + sum(wi * xi for wi, xi in zip(w, x))))
+            e = (1 / (1 + math.exp(-z)) - y) * (w_fail if y else w_ok)
+            gb += e
+            for i in range(m):
+                gw[i] += e * x[i]
+        b -= rate * gb / len(xs)
+        for i in range(m):
+            w[i] -= rate * (gw[i] / len(xs) + l2 * w[i])
+    raw = [w[i] / sd[i] for i in range(m)]
+    return raw, b - sum(raw[i] * mu[i] for i in range(m))
+
+
+def load_confident(path):
+    """The CSV's own confident column for the rows load() keeps, in the same order."""
+    out = []
+    with open(path, newline="") as f:
+        for r in csv.DictReader(f):
+            d = dict(kv.split("=", 1) for kv in (r.get("diagnostics") or "").split(";") if "=" in kv)
+            if "flag_agreement" in d and float(d["flag_agreement"]) > 0:
+                out.append(r["confident"] == "1")
+    return out
+
+
+def settings_weights(path):
+    """flag_bias and the TERMS from `i2p-eval --print-settings` output (key = value lines)."""
+    kv = {}
+    with open(path) as f:
+        for line in f:
+            if "=" in line:
+                k, v = line.split("=", 1)
+                kv[k.strip()] = v.strip()
+    missing = [k for k in ["flag_bias"] + TERMS if k not in kv]
+    if missing:
+        sys.exit("%s: no %s (expected i2p-eval --print-settings output)" % (path, ", ".join(missing)))
+    return float(kv["flag_bias"]), [float(kv[k]) for k in TERMS]
+
+
+def score(x, w, b):
+    return b + sum(wi * xi for wi, xi in zip(w, x))
+
+
+def rates(rows, w, b):
+    fails = [score(x, w, b) >= 0 for x, f in rows if f]
+    oks = [score(x, w, b) >= 0 for x, f in rows if not f]
+    return sum(fails), len(fails), sum(oks), len(oks)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--fit", nargs="+", default=[], help="CSVs the weights are fitted on")
+    ap.add_argument("--weights", help="no fit: rates of these comma-separated flag_bias and " + ", ".join(TERMS))
+    ap.add_argument("--settings", help="no fit: rates of the weights in this i2p-eval --print-settings output")
+    ap.add_argument("--expect-same", action="store_true",
+                    help="with --weights or --settings: exit 1 when a row's decision differs from the CSV's confident")
+    ap.add_argument("--check", nargs="*", default=[], help="held-out CSVs, rates only")
+    ap.add_argument("--failures", type=float, default=0.90, help="share of the pooled failures to flag")
+    ap.add_argument("--l2", type=float, default=0.01)
+    ap.add_argument("--iterations", type=int, default=3000)
+    ap.add_argument("--rate", type=float, default=0.5)
+    args = ap.parse_args()
+    if sum(map(bool, (args.fit, args.weights, args.settings))) != 1:
+        sys.exit("give one of --fit CSVs, --weights or --settings")
+    data = {p: load(p) for p in args.fit + args.check}
+    if args.settings:
+        b, w = settings_weights(args.settings)
+    elif args.weights:
+        values = [float(v) for v in args.weights.split(",")]
+        if len(values) != 1 + len(TERMS):
+            sys.exit("--weights needs %d numbers" % (1 + len(TERMS)))
+        b, w = values[0], values[1:]
+    else:
+        pooled = [r for p in args.fit for r in data[p]]
+        w, b = fit(pooled, args.l2, args.iterations, args.rate)
+        # Move the bias: the failure at the --failures quantile of the pooled failures' scores lands on 0.
+        fail_scores = sorted((score(x, w, 0.0) for x, f in pooled if f), reverse=True)
+        if not fail_scores:
+            sys.exit("the fitting sets have no failures")
+        k = max(0, math.ceil(args.failures * len(fail_scores)) - 1)
+        b = -fail_scores[k]
+    print("--set flag_bias=%.4f " % b + " ".join("--set %s=%.4f" % (t, wi) for t, wi in zip(TERMS, w)))
+    for p in args.fit + args.check:
+        ff, nf, fo, no = rates(data[p], w, b)
+        kind = "fit " if p in args.fit else "held"
+        print("%s %s: failures flagged %d/%d (%.1f %%), successes flagged %d/%d (%.1f %%)" % (
+            kind, p, ff, nf, 100.0 * ff / nf if nf else float("nan"), fo, no, 100.0 * fo / no if no else float("nan")))
+    if args.expect_same:
+        differ = 0
+        for p in args.check:
+            confident = load_confident(p)
+            differ += sum((score(x, w, b) < 0) != c for (x, _), c in zip(data[p], confident))
+        print("rows whose decision differs from the CSV's confident: %d" % differ)
+        if differ:
+            sys.exit(1)
+
+
+if __name__ == "__main__":
+    main()
