@@ -28,16 +28,19 @@ struct GeometricSettings {
   // Edge-preserving smoothing of the prior before lifting where its pixel noise is above lift_smooth_above_noise
   // in log depth (LiftSettings::smooth_px / smooth_log / smooth_above_noise; lift_smooth_px 0: off). Pixel noise
   // biases the ICP forward (surface_lifting.hpp); smoothing a prior that has little costs its fine structure
-  // (applied to every sample, KITTI x 50 --seed 3: successes' median RTE 0.041 -> 0.059 m; synthetic --seed 7
-  // lost a scene), hence the threshold: between the default simulated prior's 0.012-0.015 and KITTI's
-  // 0.015-0.019 on one side and the poor prior's 0.024-0.030 on the other (--seed 7 and 11 / 0 and 7, x 200).
+  // (forced on for every sample, in a version without the border rule: KITTI x 50 --seed 3 successes' median
+  // RTE 0.041 -> 0.059 m; synthetic --seed 7 lost a scene), hence the threshold: between the default simulated
+  // prior's 0.012-0.015 and KITTI's 0.015-0.019 on one side and the poor prior's 0.024-0.030 on the other
+  // (--seed 7 and 11 / 0 and 7, x 200).
   // Measured 2026-12-15 (i2p-eval --threads 2; off -> on), poor prior x 200: --seed 7 Acc 85.0 -> 86.0 %,
   // successes' median RTE 0.358 -> 0.250 m, failures / successes flagged 90.0 / 7.6 -> 92.9 / 2.9 %;
   // --seed 11 82.0 -> 86.0 %, 88.9 / 4.3 -> 92.9 / 3.5 %; --seed 21 84.0 -> 90.0 %, 96.9 / 8.3 -> 90.0 / 5.0 %;
-  // --seed 31 86.0 -> 86.5 %, 89.3 / 5.8 -> 81.5 / 3.5 %; KITTI x 50 --seed 7 at the poor prior: Acc 74.5 % both,
-  // successes' median RTE 0.522 -> 0.353 m, successes flagged 18.1 -> 6.7 %, median latency 183 -> 145 ms.
-  // The default prior and KITTI's stay below the threshold: their poses are unchanged. A spatial std of 5 px
-  // was no better (poor --seed 7 / 11), a range std of 0.1 worse (--seed 11 85.5 %).
+  // --seed 31 86.0 -> 86.5 %, 89.3 / 5.8 -> 81.5 / 3.5 %; KITTI x 50 --seed 7 at the poor prior: Acc 74.5 ->
+  // 76.5 %, successes' median RTE 0.522 -> 0.349 m, successes flagged 18.1 -> 6.5 % (every failure flagged
+  // both), median latency 166 -> 142 ms. The default prior and KITTI's stay below the threshold: their poses
+  // are unchanged. In the version without the border rule, a spatial std of 5 px was mixed (poor --seed 7 /
+  // 11 Acc 86.0 / 89.5 % against 88.0 / 88.0 % at 2.5 px, lift 7-8 ms against 3) and a range std of 0.1
+  // worse (--seed 11 85.5 % against 88.0 %).
   double lift_smooth_px = 2.5, lift_smooth_log = 0.2, lift_smooth_above_noise = 0.021;
   // Global search: occupancy of "structure" (height above the ground in [band_low_m, band_high_m]) rasterised in
   // bird's-eye view with bev_cell_m cells on a bev_size^2 grid, correlated by FFT for every heading bin.
