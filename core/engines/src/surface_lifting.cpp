@@ -10,7 +10,8 @@ namespace i2p::engines {
 
 namespace {
 
-// LiftedSurface::pixel_noise_log on the grid's log depth, over the usable cells whose 4 neighbours are usable.
+// LiftedSurface::pixel_noise_log on the grid's log depth, over the usable cells whose 4 neighbours are
+// usable.
 double pixel_noise(const cv::Mat& logd, const cv::Mat& usable) {
   std::vector<float> dev;
   dev.reserve(static_cast<size_t>(logd.total()));
@@ -19,8 +20,8 @@ double pixel_noise(const cv::Mat& logd, const cv::Mat& usable) {
       if (!usable.at<uchar>(i, j) || !usable.at<uchar>(i - 1, j) || !usable.at<uchar>(i + 1, j) ||
           !usable.at<uchar>(i, j - 1) || !usable.at<uchar>(i, j + 1))
         continue;
-      const float mean4 = 0.25f * (logd.at<float>(i - 1, j) + logd.at<float>(i + 1, j) + logd.at<float>(i, j - 1) +
-                                   logd.at<float>(i, j + 1));
+      const float mean4 = 0.25f * (logd.at<float>(i - 1, j) + logd.at<float>(i + 1, j) +
+                                   logd.at<float>(i, j - 1) + logd.at<float>(i, j + 1));
       dev.push_back(std::abs(logd.at<float>(i, j) - mean4));
     }
   if (dev.size() < 100) return 0.0;
@@ -37,38 +38,41 @@ LiftedSurface lift_surface(const data::RegistrationInput& in, const LiftSettings
   // The lifted grid: cell (i, j) is pixel (c0 + j stride, r0 + i stride).
   const int rows = prior.height() > r0 ? (prior.height() - r0 + stride - 1) / stride : 0;
   const int cols = prior.width() > c0 ? (prior.width() - c0 + stride - 1) / stride : 0;
-  cv::Mat depth(rows, cols, CV_32F), logd(rows, cols, CV_32F), conf(rows, cols, CV_32F), usable(rows, cols, CV_8U);
+  cv::Mat depth(rows, cols, CV_32F), logd(rows, cols, CV_32F), conf(rows, cols, CV_32F),
+      usable(rows, cols, CV_8U);
   for (int i = 0; i < rows; ++i)
     for (int j = 0; j < cols; ++j) {
       const float d = prior.depth_m.at(c0 + j * stride, r0 + i * stride);
       const float c = prior.confidence.at(c0 + j * stride, r0 + i * stride);
       depth.at<float>(i, j) = d;
-      logd.at<float>(i, j) = std::log(std::max(d, 1e-3f));
-      conf.at<float>(i, j) = std::max(c, 0.0f);
+      // A NaN or infinite depth (never lifted) reads as 1 km to the filters, whose range tables need finite
+      // input.
+      logd.at<float>(i, j) = std::log(std::isfinite(d) ? std::max(d, 1e-3f) : 1e3f);
+      conf.at<float>(i, j) = std::isfinite(c) ? std::max(c, 0.0f) : 0.0f;
       usable.at<uchar>(i, j) = d >= s.min_depth_m && d <= s.max_depth_m && c >= s.min_confidence ? 1 : 0;
     }
   LiftedSurface out;
   out.pixel_noise_log = pixel_noise(logd, usable);
   if (s.smooth_px > 0 && rows > 0 && cols > 0 && out.pixel_noise_log >= s.smooth_above_noise) {
     // Normalised convolution: 1 / d' = sum w c / d / sum w c over the joint bilateral weights w (range from
-    // log D), c the confidence (0 outside [min_depth_m, max_depth_m]), so unreliable pixels (sky, the filled
-    // region above the LiDAR's reach) do not pull their neighbours.
+    // log D), c the confidence (0 outside [min_depth_m, max_depth_m] and for d <= 0), so unreliable pixels
+    // (sky, the filled region above the LiDAR's reach) do not pull their neighbours.
     cv::Mat num(rows, cols, CV_32F), den(rows, cols, CV_32F), num_s, den_s;
     for (int i = 0; i < rows; ++i)
       for (int j = 0; j < cols; ++j) {
         const float d = depth.at<float>(i, j);
-        const float c = d >= s.min_depth_m && d <= s.max_depth_m ? conf.at<float>(i, j) : 0.0f;
-        num.at<float>(i, j) = c / std::max(d, 1e-3f);
+        const float c = d >= s.min_depth_m && d <= s.max_depth_m && d > 0 ? conf.at<float>(i, j) : 0.0f;
+        num.at<float>(i, j) = c > 0 ? c / d : 0.0f;
         den.at<float>(i, j) = c;
       }
     const double sigma_cells = s.smooth_px / stride;  // the spatial std on the grid
     const int diameter = 2 * static_cast<int>(std::ceil(2 * sigma_cells)) + 1;
     cv::ximgproc::jointBilateralFilter(logd, num, num_s, diameter, s.smooth_log, sigma_cells);
     cv::ximgproc::jointBilateralFilter(logd, den, den_s, diameter, s.smooth_log, sigma_cells);
-    // Cells whose window reaches outside the grid keep their depth: a one-sided or mirrored average of a tilted
-    // plane (the ground at the image's bottom) is biased. (The filters' border is OpenCV's default reflection:
-    // with BORDER_CONSTANT 0, outside the joint image's range, OpenCV 4.6's jointBilateralFilter crashed in
-    // about one run in three of the poor prior x 200, in the filter itself.)
+    // Cells whose window reaches outside the grid keep their depth: a one-sided or mirrored average of a
+    // tilted plane (the ground at the image's bottom) is biased. (The filters' border is OpenCV's default
+    // reflection: with BORDER_CONSTANT 0, outside the joint image's range, OpenCV 4.6's jointBilateralFilter
+    // crashed in about one run in three of the poor prior x 200, in the filter itself.)
     const int radius = diameter / 2;
     for (int i = radius; i < rows - radius; ++i)
       for (int j = radius; j < cols - radius; ++j) {
@@ -84,7 +88,8 @@ LiftedSurface lift_surface(const data::RegistrationInput& in, const LiftSettings
     for (int j = 0; j < cols; ++j) {
       if (!usable.at<uchar>(i, j)) continue;
       const int r = r0 + i * stride, c = c0 + j * stride;
-      pts.push_back((in.camera.ray_unnormalised({c, r}) * depth.at<float>(i, j)).cast<float>());  // Eq. (5): p = z d~
+      pts.push_back(
+          (in.camera.ray_unnormalised({c, r}) * depth.at<float>(i, j)).cast<float>());  // Eq. (5): p = z d~
       w.push_back(conf.at<float>(i, j));
     }
   out.points.resize(3, static_cast<Eigen::Index>(pts.size()));
