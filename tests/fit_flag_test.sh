@@ -15,8 +15,12 @@ grep -q "^flag_w_agreement = " "$dir/settings.txt" || { cat "$dir/settings.txt";
 python3 "$tool" --settings "$dir/settings.txt" --check "$dir/f.csv" --expect-same >"$dir/check.txt" 2>&1 \
   || { cat "$dir/check.txt"; exit 1; }
 grep -q "differs from the CSV's confident: 0" "$dir/check.txt" || { cat "$dir/check.txt"; exit 1; }
-# A weight changed by --set shows in the settings and changes the decisions' count only through the score.
-"$eval_bin" --print-settings --set flag_bias=100 | grep -q "^flag_bias = 100$"
+# A weight changed by --set shows in the printed settings, and the engine's flag differs from those weights.
+"$eval_bin" --print-settings --set flag_bias=100 >"$dir/changed.txt"
+grep -q "^flag_bias = 100$" "$dir/changed.txt" || { cat "$dir/changed.txt"; exit 1; }
+if python3 "$tool" --settings "$dir/changed.txt" --check "$dir/f.csv" --expect-same >"$dir/changed_check.txt" 2>&1; then
+  echo "weights that flag everything reproduced the engine's flag"; cat "$dir/changed_check.txt"; exit 1
+fi
 python3 "$tool" --fit "$dir/f.csv" --iterations 300 >"$dir/fit.txt" 2>&1 || { cat "$dir/fit.txt"; exit 1; }
 grep -q "^--set flag_bias=" "$dir/fit.txt" || { cat "$dir/fit.txt"; exit 1; }
 # Without features (the default), the tool says what is missing.

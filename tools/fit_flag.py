@@ -25,7 +25,7 @@ TERMS = ["flag_w_agreement", "flag_w_turned", "flag_w_slid", "flag_w_rival", "fl
 
 
 def load(path):
-    """Rows of (term values, is_failure) for the samples that have flag features."""
+    """Rows of (term values, is_failure, the CSV's confident) for the samples that have flag features."""
     rows = []
     with open(path, newline="") as f:
         for r in csv.DictReader(f):
@@ -37,7 +37,7 @@ def load(path):
                 continue  # never confident (the engine's own rule); says nothing about the weights
             x = [a, float(d["flag_turned"]) / a, float(d["flag_slid"]) / a, float(d["flag_rival"]) / a,
                  float(d["flag_fitness"]), float(d["flag_log_yaw_vif"])]
-            rows.append((x, r["success"] == "0"))
+            rows.append((x, r["success"] == "0", r["confident"] == "1"))
     if not rows:
         sys.exit(f"{path}: no rows with flag features (run i2p-eval with --set record_flag_features=true)")
     return rows
@@ -46,10 +46,10 @@ def load(path):
 def fit(rows, l2, iterations, rate):
     """Class-balanced logistic regression by gradient descent on standardised terms; returns raw (w, b)."""
     m = len(rows[0][0])
-    mu = [sum(x[i] for x, _ in rows) / len(rows) for i in range(m)]
-    sd = [max(1e-9, math.sqrt(sum((x[i] - mu[i]) ** 2 for x, _ in rows) / len(rows))) for i in range(m)]
-    xs = [[(x[i] - mu[i]) / sd[i] for i in range(m)] for x, _ in rows]
-    ys = [1.0 if y else 0.0 for _, y in rows]
+    mu = [sum(x[i] for x, _, _ in rows) / len(rows) for i in range(m)]
+    sd = [max(1e-9, math.sqrt(sum((x[i] - mu[i]) ** 2 for x, _, _ in rows) / len(rows))) for i in range(m)]
+    xs = [[(x[i] - mu[i]) / sd[i] for i in range(m)] for x, _, _ in rows]
+    ys = [1.0 if y else 0.0 for _, y, _ in rows]
     n_fail = sum(ys)
     if n_fail == 0 or n_fail == len(ys):
         sys.exit("the fitting sets need both failures and successes")
@@ -68,17 +68,6 @@ def fit(rows, l2, iterations, rate):
             w[i] -= rate * (gw[i] / len(xs) + l2 * w[i])
     raw = [w[i] / sd[i] for i in range(m)]
     return raw, b - sum(raw[i] * mu[i] for i in range(m))
-
-
-def load_confident(path):
-    """The CSV's own confident column for the rows load() keeps, in the same order."""
-    out = []
-    with open(path, newline="") as f:
-        for r in csv.DictReader(f):
-            d = dict(kv.split("=", 1) for kv in (r.get("diagnostics") or "").split(";") if "=" in kv)
-            if "flag_agreement" in d and float(d["flag_agreement"]) > 0:
-                out.append(r["confident"] == "1")
-    return out
 
 
 def settings_weights(path):
@@ -100,8 +89,8 @@ def score(x, w, b):
 
 
 def rates(rows, w, b):
-    fails = [score(x, w, b) >= 0 for x, f in rows if f]
-    oks = [score(x, w, b) >= 0 for x, f in rows if not f]
+    fails = [score(x, w, b) >= 0 for x, f, _ in rows if f]
+    oks = [score(x, w, b) >= 0 for x, f, _ in rows if not f]
     return sum(fails), len(fails), sum(oks), len(oks)
 
 
@@ -132,7 +121,7 @@ def main():
         pooled = [r for p in args.fit for r in data[p]]
         w, b = fit(pooled, args.l2, args.iterations, args.rate)
         # Move the bias: the failure at the --failures quantile of the pooled failures' scores lands on 0.
-        fail_scores = sorted((score(x, w, 0.0) for x, f in pooled if f), reverse=True)
+        fail_scores = sorted((score(x, w, 0.0) for x, f, _ in pooled if f), reverse=True)
         if not fail_scores:
             sys.exit("the fitting sets have no failures")
         k = max(0, math.ceil(args.failures * len(fail_scores)) - 1)
@@ -146,8 +135,7 @@ def main():
     if args.expect_same:
         differ = 0
         for p in args.check:
-            confident = load_confident(p)
-            differ += sum((score(x, w, b) < 0) != c for (x, _), c in zip(data[p], confident))
+            differ += sum((score(x, w, b) < 0) != confident for x, _, confident in data[p])
         print("rows whose decision differs from the CSV's confident: %d" % differ)
         if differ:
             sys.exit(1)

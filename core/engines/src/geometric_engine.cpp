@@ -78,7 +78,8 @@ struct Surface {
 };
 
 Surface lift(const data::RegistrationInput& in, const GeometricSettings& s) {
-  LiftedSurface l = lift_surface(in, {s.lift_stride_px, s.min_confidence, s.min_depth_m, s.max_depth_m, s.lift_smooth_px, s.lift_smooth_log, s.lift_smooth_above_noise});
+  LiftedSurface l = lift_surface(in, {s.lift_stride_px, s.min_confidence, s.min_depth_m, s.max_depth_m,
+                                      s.lift_smooth_px, s.lift_smooth_log, s.lift_smooth_above_noise});
   Surface surf{std::move(l.points), std::move(l.weights), {}, {}, 0};
   if (s.smooth_scale) {
     const ScaleGrid grid(s.scale_grid_cols, s.scale_grid_rows, in.camera.width, in.camera.height);
@@ -849,24 +850,28 @@ class GeometricEngine final : public SequentialEngine {
       return h < -1e-9 || l > 1e-9;
     };
     auto agreement_at = [&](const geometry::Pose& T) { return agreement(in, cloud_ground_y, IcpResult{T, fit.log_scale}, 4000).share; };
+    // The higher agreement of each pair: turned by -+flag_turn_deg, slid by -+flag_slide_m.
+    auto best_turned = [&] {
+      double best = 0;
+      for (double sign : {-1.0, 1.0}) best = std::max(best, agreement_at(turned_about_camera(fit.T_cam_cloud, sign * s_.flag_turn_deg)));
+      return best;
+    };
+    auto best_slid = [&] {
+      double best = 0;
+      for (double sign : {-1.0, 1.0}) best = std::max(best, agreement_at(slid_along_axis(fit.T_cam_cloud, sign * s_.flag_slide_m)));
+      return best;
+    };
     if (features) {
-      double turned = 0, slid = 0;
-      for (double sign : {-1.0, 1.0}) {
-        turned = std::max(turned, agreement_at(turned_about_camera(fit.T_cam_cloud, sign * s_.flag_turn_deg)));
-        slid = std::max(slid, agreement_at(slid_along_axis(fit.T_cam_cloud, sign * s_.flag_slide_m)));
-      }
+      const double turned = best_turned(), slid = best_slid();
       features->insert(features->end(), {{"flag_agreement", share}, {"flag_turned", turned}, {"flag_slid", slid},
                                          {"flag_rival", rival}, {"flag_fitness", fit.fitness}, {"flag_log_yaw_vif", log_yaw_vif}});
       return known + s_.flag_w_turned * turned / share + s_.flag_w_slid * slid / share < 0;
     }
     if (decided(known, {s_.flag_w_turned, s_.flag_w_slid})) return known + lo(s_.flag_w_turned) + lo(s_.flag_w_slid) < 0;
-    double turned = 0, slid = 0;  // the higher agreement of each pair
-    if (s_.flag_w_turned != 0)
-      for (double sign : {-1.0, 1.0}) turned = std::max(turned, agreement_at(turned_about_camera(fit.T_cam_cloud, sign * s_.flag_turn_deg)));
+    const double turned = s_.flag_w_turned != 0 ? best_turned() : 0.0;
     const double with_turned = known + s_.flag_w_turned * turned / share;
     if (decided(with_turned, {s_.flag_w_slid})) return with_turned + lo(s_.flag_w_slid) < 0;
-    if (s_.flag_w_slid != 0)
-      for (double sign : {-1.0, 1.0}) slid = std::max(slid, agreement_at(slid_along_axis(fit.T_cam_cloud, sign * s_.flag_slide_m)));
+    const double slid = s_.flag_w_slid != 0 ? best_slid() : 0.0;
     return with_turned + s_.flag_w_slid * slid / share < 0;
   }
 

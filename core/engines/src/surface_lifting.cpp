@@ -38,6 +38,8 @@ LiftedSurface lift_surface(const data::RegistrationInput& in, const LiftSettings
   // The lifted grid: cell (i, j) is pixel (c0 + j stride, r0 + i stride).
   const int rows = prior.height() > r0 ? (prior.height() - r0 + stride - 1) / stride : 0;
   const int cols = prior.width() > c0 ? (prior.width() - c0 + stride - 1) / stride : 0;
+  // A depth the lifting takes (NaN fails both tests); d > 0 as well, should min_depth_m be set to 0 or below.
+  auto in_range = [&](float d) { return d >= s.min_depth_m && d <= s.max_depth_m && d > 0; };
   cv::Mat depth(rows, cols, CV_32F), logd(rows, cols, CV_32F), conf(rows, cols, CV_32F),
       usable(rows, cols, CV_8U);
   for (int i = 0; i < rows; ++i)
@@ -49,7 +51,7 @@ LiftedSurface lift_surface(const data::RegistrationInput& in, const LiftSettings
       // input.
       logd.at<float>(i, j) = std::log(std::isfinite(d) ? std::max(d, 1e-3f) : 1e3f);
       conf.at<float>(i, j) = std::isfinite(c) ? std::max(c, 0.0f) : 0.0f;
-      usable.at<uchar>(i, j) = d >= s.min_depth_m && d <= s.max_depth_m && c >= s.min_confidence ? 1 : 0;
+      usable.at<uchar>(i, j) = in_range(d) && c >= s.min_confidence ? 1 : 0;
     }
   LiftedSurface out;
   out.pixel_noise_log = pixel_noise(logd, usable);
@@ -61,7 +63,7 @@ LiftedSurface lift_surface(const data::RegistrationInput& in, const LiftSettings
     for (int i = 0; i < rows; ++i)
       for (int j = 0; j < cols; ++j) {
         const float d = depth.at<float>(i, j);
-        const float c = d >= s.min_depth_m && d <= s.max_depth_m && d > 0 ? conf.at<float>(i, j) : 0.0f;
+        const float c = in_range(d) ? conf.at<float>(i, j) : 0.0f;
         num.at<float>(i, j) = c > 0 ? c / d : 0.0f;
         den.at<float>(i, j) = c;
       }
