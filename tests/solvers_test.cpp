@@ -54,3 +54,41 @@ TEST(PointIndex, BoundedNearestIsTheNearestWithinTheRadius) {
   const Eigen::Matrix3Xf none(3, 0);
   EXPECT_EQ(solvers::PointIndex(none).nearest({0, 0, 0}, 4.0f).first, -1);
 }
+
+// The seeded search answers as the unseeded one does whatever the seed (the nearest point, a near one, a far
+// one outside the gate, none, out of range); any_within agrees with brute force, with and without a seed.
+TEST(PointIndex, SeededSearchAndAnyWithinAnswerAsTheExactSearch) {
+  std::mt19937 rng(9);
+  std::uniform_real_distribution<float> box(-20.0f, 20.0f), jitter(-0.6f, 0.6f);
+  std::uniform_int_distribution<int> pick(0, 1999);
+  Eigen::Matrix3Xf pts(3, 2000);
+  for (Eigen::Index i = 0; i < pts.cols(); ++i) pts.col(i) = Eigen::Vector3f(box(rng), box(rng), box(rng));
+  const solvers::PointIndex index(pts);
+  const float max_d2 = 1.0f;
+  int within = 0, seeded_inside = 0;
+  for (int q = 0; q < 600; ++q) {
+    const Eigen::Vector3f x = q % 2 == 0 ? Eigen::Vector3f(pts.col(q) + Eigen::Vector3f(jitter(rng), jitter(rng), jitter(rng)))
+                                         : Eigen::Vector3f(box(rng), box(rng), box(rng));
+    const auto exact = index.nearest(x, max_d2);
+    const auto [nn, nn_d2] = index.nearest(x);
+    // A near point that is not the nearest: the nearest of the query moved by 0.4 m.
+    const int near = index.nearest(Eigen::Vector3f(x + Eigen::Vector3f(0.4f, 0, 0))).first;
+    for (int seed : {nn, near, pick(rng), -1, 5000}) {
+      const auto got = index.nearest(x, max_d2, seed);
+      EXPECT_EQ(got.first, exact.first) << "query " << q << " seed " << seed;
+      EXPECT_FLOAT_EQ(got.second, exact.second);
+      if (seed >= 0 && seed < pts.cols() && (pts.col(seed) - x).squaredNorm() < max_d2) ++seeded_inside;
+    }
+    const bool brute = (pts.colwise() - x).colwise().squaredNorm().minCoeff() < max_d2;
+    within += brute;
+    EXPECT_EQ(index.any_within(x, max_d2), brute) << "query " << q;
+    EXPECT_EQ(index.any_within(x, max_d2, near), brute) << "query " << q;
+    EXPECT_EQ(index.any_within(x, max_d2, pick(rng)), brute) << "query " << q;
+  }
+  EXPECT_GT(within, 250);  // both answers are exercised
+  EXPECT_LT(within, 550);
+  EXPECT_GT(seeded_inside, 400);  // the seed's bound is used, not only the fallback
+  const Eigen::Matrix3Xf none(3, 0);
+  EXPECT_FALSE(solvers::PointIndex(none).any_within({0, 0, 0}, 4.0f, 0));
+  EXPECT_EQ(solvers::PointIndex(none).nearest({0, 0, 0}, 4.0f, 0).first, -1);
+}

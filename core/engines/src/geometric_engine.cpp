@@ -481,6 +481,9 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, c
   const auto field_pairs = surf.field_nodes > 0 ? ScaleGrid(s.scale_grid_cols, s.scale_grid_rows, 2, 2).edges()
                                                 : std::vector<std::pair<int, int>>{};
   Eigen::MatrixXd H_last;  // the last step's normal equations, undamped
+  // Each subset point's match in the previous step (-1: none), the seed of its next search (same answers, fewer
+  // tree cells visited: the pose moves little between steps).
+  std::vector<int> match(subset.size(), -1);
   for (int it = 0; it < iterations; ++it) {
     const double frac = iterations > 1 ? static_cast<double>(it) / (iterations - 1) : 1.0;
     const double gate = s.icp_gate_start_m * std::pow(s.icp_gate_end_m / s.icp_gate_start_m, frac);
@@ -489,12 +492,14 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, c
     Eigen::MatrixXd H = Eigen::MatrixXd::Zero(P, P);
     Eigen::VectorXd g = Eigen::VectorXd::Zero(P);
     int used = 0;
-    for (Eigen::Index k : subset) {
+    for (size_t m = 0; m < subset.size(); ++m) {
+      const Eigen::Index k = subset[m];
       const Eigen::Vector3d x = surf.points.col(k).cast<double>();
       const Eigen::Vector3d a = x * std::exp(-log_scale_of(surf, res.log_scale, k));
       const Eigen::Vector3d q = Tinv * a;
       const double max_dist = gate * std::max(1.0, a.norm() / 10.0);
-      const int j = cloud.nearest(q.cast<float>(), static_cast<float>(max_dist * max_dist)).first;
+      const int j = cloud.nearest(q.cast<float>(), static_cast<float>(max_dist * max_dist), match[m]).first;
+      if (j >= 0) match[m] = j;
       if (j < 0) continue;  // nothing within the gate
       const Eigen::Vector3d n = R * normals.normal(j).cast<double>();
       if (n.squaredNorm() < 0.5) continue;  // no defined normal (NormalCache)
@@ -560,12 +565,13 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, c
   // (the tolerance grows with depth beyond 10 m, as the prior's error does).
   const geometry::Pose Tinv = res.T_cam_cloud.inverse();
   int inliers = 0, counted = 0;
-  for (Eigen::Index k : subset) {
+  for (size_t m = 0; m < subset.size(); ++m) {
+    const Eigen::Index k = subset[m];
     if (!surf.structure[static_cast<size_t>(k)]) continue;
     const Eigen::Vector3d a = surf.points.col(k).cast<double>() * std::exp(-log_scale_of(surf, res.log_scale, k));
     const double tol = s.inlier_m * std::max(1.0, a.norm() / 10.0);
     ++counted;
-    if (cloud.nearest((Tinv * a).cast<float>(), static_cast<float>(tol * tol)).first >= 0) ++inliers;
+    if (cloud.any_within((Tinv * a).cast<float>(), static_cast<float>(tol * tol), match[m])) ++inliers;
   }
   res.fitness = counted == 0 ? 0.0 : static_cast<double>(inliers) / counted;
   return res;

@@ -13,6 +13,29 @@ struct CloudAdaptor {
   bool kdtree_get_bbox(BBox&) const { return false; }
 };
 using Tree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, CloudAdaptor>, CloudAdaptor, 3, int>;
+
+// A nanoflann result set that ends the search at the first point closer than the radius.
+struct FirstWithin {
+  float radius_d2;
+  bool found = false;
+  float worstDist() const { return radius_d2; }
+  bool full() const { return found; }
+  bool addPoint(float, int) {
+    found = true;
+    return false;  // stop searching
+  }
+};
+
+// Squared distance of point i from q, summed as nanoflann's L2_Simple_Adaptor sums it (so that a seed and the
+// tree's own candidates compare exactly).
+float distance_d2(const Eigen::Matrix3Xf& pts, int i, const Eigen::Vector3f& q) {
+  float d2 = 0;
+  for (int k = 0; k < 3; ++k) {
+    const float d = q[k] - pts(k, i);
+    d2 += d * d;
+  }
+  return d2;
+}
 }  // namespace
 
 struct PointIndex::Impl {
@@ -44,6 +67,27 @@ std::pair<int, float> PointIndex::nearest(const Eigen::Vector3f& q, float max_d2
   impl_->tree.findNeighbors(result, q.data(), nanoflann::SearchParams());
   if (result.size() == 0) return {-1, max_d2};
   return {idx, d2};
+}
+
+std::pair<int, float> PointIndex::nearest(const Eigen::Vector3f& q, float max_d2, int seed) const {
+  if (seed < 0 || seed >= points_.cols()) return nearest(q, max_d2);
+  const float seed_d2 = distance_d2(points_, seed, q);
+  if (!(seed_d2 < max_d2)) return nearest(q, max_d2);
+  int idx = seed;
+  float d2 = seed_d2;
+  nanoflann::KNNResultSet<float, int> result(1);
+  result.init(&idx, &d2);
+  result.addPoint(seed_d2, seed);  // the bound: only points closer than the seed are visited and kept
+  impl_->tree.findNeighbors(result, q.data(), nanoflann::SearchParams());
+  return {idx, d2};
+}
+
+bool PointIndex::any_within(const Eigen::Vector3f& q, float max_d2, int seed) const {
+  if (points_.cols() == 0) return false;
+  if (seed >= 0 && seed < points_.cols() && distance_d2(points_, seed, q) < max_d2) return true;
+  FirstWithin result{max_d2};
+  impl_->tree.findNeighbors(result, q.data(), nanoflann::SearchParams());
+  return result.found;
 }
 
 std::vector<int> PointIndex::nearest_k(const Eigen::Vector3f& q, int k) const {
