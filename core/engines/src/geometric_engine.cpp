@@ -293,8 +293,19 @@ class ProjectiveTerms {
   // in the image).
   void select(const Eigen::Matrix3Xf& cloud, const geometry::Pose& T, bool with_depth = true) {
     const int w = cam_.width, h = cam_.height;
-    std::vector<float> zbuf(static_cast<size_t>(w) * h, 0.0f);
-    std::vector<int> owner(static_cast<size_t>(w) * h, -1);
+    // The z-buffer is kept between calls: only the previous call's box of written pixels is cleared (a pixel's
+    // depth is read only where it has an owner), and only the box is scanned below (in raster order, as a
+    // scan of the whole image would visit its pixels).
+    std::vector<float>& zbuf = zbuf_;
+    std::vector<int>& owner = owner_;
+    if (owner.size() != static_cast<size_t>(w) * h) {
+      zbuf.assign(static_cast<size_t>(w) * h, 0.0f);
+      owner.assign(static_cast<size_t>(w) * h, -1);
+    } else {
+      for (int r = box_[0]; r <= box_[1]; ++r)
+        std::fill(owner.begin() + static_cast<std::ptrdiff_t>(r) * w + box_[2], owner.begin() + static_cast<std::ptrdiff_t>(r) * w + box_[3] + 1, -1);
+    }
+    int r0 = h, r1 = -1, c0 = w, c1 = -1;  // the box of pixels written by this call
     const Eigen::Matrix3Xf pc = T.apply(cloud);
     for (Eigen::Index i = 0; i < pc.cols(); ++i) {
       const float z = pc(2, i);
@@ -306,8 +317,10 @@ class ProjectiveTerms {
       if (owner[k] < 0 || z < zbuf[k]) {
         zbuf[k] = z;
         owner[k] = static_cast<int>(i);
+        r0 = std::min(r0, r), r1 = std::max(r1, r), c0 = std::min(c0, c), c1 = std::max(c1, c);
       }
     }
+    box_ = {r0, r1, c0, c1};
     edges_.clear();
     // The scanner's viewpoint in the cloud frame under T (the camera centre when the input names none).
     const Eigen::Vector3f V = (T.inverse() * scanner_cam_).cast<float>();
@@ -317,8 +330,8 @@ class ProjectiveTerms {
     // the camera forwards), so the residual is taken halfway between them, at the foreground's range (the
     // contour moves with the foreground as the pose changes).
     constexpr int kWin = 4;
-    for (int r = 0; r < h; ++r)
-      for (int c = 0; c < w; ++c) {
+    for (int r = r0; r <= r1; ++r)
+      for (int c = c0; c <= c1; ++c) {
         const size_t k = static_cast<size_t>(r) * w + c;
         if (owner[k] < 0) continue;
         int behind = -1, best = kWin + 1;
@@ -344,8 +357,11 @@ class ProjectiveTerms {
     depth_points_.clear();
     if (with_depth && s_.depth_term_weight > 0 && depth_ok_.cols == w && depth_ok_.rows == h) {
       std::vector<int> usable;  // pixels
-      for (size_t k = 0; k < owner.size(); ++k)
-        if (owner[k] >= 0 && depth_ok_.data[k]) usable.push_back(static_cast<int>(k));
+      for (int r = r0; r <= r1; ++r)
+        for (int c = c0; c <= c1; ++c) {
+          const size_t k = static_cast<size_t>(r) * w + c;
+          if (owner[k] >= 0 && depth_ok_.data[k]) usable.push_back(static_cast<int>(k));
+        }
       // The z-buffer of a sparse cloud lets background points show between the returns on a nearer object
       // (rings lie ~5 px apart at KITTI's resolution), where the prior sees the object: a point with one nearer
       // by more than 25 % + 0.5 m within depth_term_window_px is taken as hidden.
@@ -459,6 +475,9 @@ class ProjectiveTerms {
     Eigen::Vector3f fg, bg;  // the two returns it lies between (cloud frame)
   };
   std::vector<Contour> edges_;
+  std::vector<float> zbuf_;              // select's z-buffer (m), one per pixel, valid where owner_ >= 0
+  std::vector<int> owner_;               // the cloud point seen at each pixel (-1: none)
+  std::array<int, 4> box_{0, -1, 0, -1};  // rows r0..r1, columns c0..c1 that select wrote last (empty)
 };
 
 // Refinement by Gauss-Newton on point-to-plane residuals with the prior's error model. A surface point
