@@ -83,7 +83,7 @@ std::set<std::string> exported_names() {
   EXPECT_TRUE(server.ok());
   // Every method/stage/histogram family is registered up front; request counters appear with the first call.
   metrics->request_done("Register", "OK", 0.01);
-  metrics->result("identity", true, 0.8);
+  metrics->result("identity", true, 0.8, 0.015);
   std::set<std::string> names;
   std::istringstream text(metrics->text());
   for (std::string line; std::getline(text, line);)
@@ -128,7 +128,7 @@ TEST(Dashboard, UsesOnlyExportedMetricsAndCoversTheOperatorsList) {
                         "i2p_depth_cache_lookups_total", "i2p_depth_cache_evictions_total", "i2p_depth_cache_bytes",
                         "i2p_depth_cache_capacity_bytes", "process_resident_memory_bytes", "i2p_gpu_memory_used_bytes",
                         "i2p_depth_cache_remote_lookups_total", "i2p_depth_cache_remote_errors_total",
-                        "i2p_depth_cache_remote_up", "i2p_results_total", "i2p_prior_agreement"})
+                        "i2p_depth_cache_remote_up", "i2p_results_total", "i2p_prior_agreement", "i2p_prior_pixel_noise"})
     EXPECT_TRUE(used.count(n)) << "no panel shows " << n;
 }
 

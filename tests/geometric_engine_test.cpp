@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <map>
 
 #include "i2p/data/random.hpp"
@@ -60,6 +61,13 @@ data::DepthPrior exact_prior(const synth::SyntheticFrame& f) {
   return exact;
 }
 
+// A named figure of the result's diagnostics, or NaN when it is missing.
+double diagnostic(const engines::RegistrationResult& r, const std::string& name) {
+  for (const auto& [n, v] : r.diagnostics)
+    if (n == name) return v;
+  return std::numeric_limits<double>::quiet_NaN();
+}
+
 engines::RegistrationResult run(const engines::Engine& e, const data::RegistrationInput& in) {
   const data::RegistrationInput* p = &in;
   auto r = e.register_batch({&p, 1});
@@ -87,6 +95,11 @@ TEST(GeometricEngine, ResultDoesNotDependOnThePerturbation) {
       EXPECT_FALSE(r.stages.empty());
       EXPECT_GT(r.iterations, 0);
       ASSERT_TRUE(r.agreement.has_value());  // the figure the flag rests on
+      // The default simulated prior's pixel noise (0.012-0.015 in i2p-eval's sets) is below the smoothing's
+      // threshold, and the result says so.
+      EXPECT_GT(diagnostic(r, "prior_pixel_noise_log"), 0.005);
+      EXPECT_LT(diagnostic(r, "prior_pixel_noise_log"), engines::GeometricSettings{}.lift_smooth_above_noise);
+      EXPECT_EQ(diagnostic(r, "prior_smoothed"), 0.0);
       const auto e = geometry::pose_error(r.T_cam_cloud, s.T_cam_cloud_gt);
       errors_cam.push_back(r.T_cam_cloud * s.T_cam_cloud_gt.inverse());
       succeeded.push_back(e.success);
@@ -144,6 +157,9 @@ TEST(GeometricEngine, ConfidentFlagSeparatesFailuresOnAPoorPrior) {
     const auto r = run(*engine, smp->input);
     ASSERT_TRUE(r.status.ok()) << r.status.error().message;
     ASSERT_TRUE(r.agreement.has_value());
+    // The poor prior's pixel noise (0.024-0.030) is above the threshold: every result was smoothed.
+    EXPECT_GT(diagnostic(r, "prior_pixel_noise_log"), settings.lift_smooth_above_noise) << "scene " << i;
+    EXPECT_EQ(diagnostic(r, "prior_smoothed"), 1.0) << "scene " << i;
     const auto e = geometry::pose_error(r.T_cam_cloud, smp->T_cam_cloud_gt);
     std::printf("scene %zu: RTE %.2f m RRE %.2f deg agreement %.3f confident %d\n", i, e.rte_m, e.rre_deg, *r.agreement,
                 r.confident ? 1 : 0);

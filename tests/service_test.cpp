@@ -60,6 +60,7 @@ class ControlledEngine final : public engines::Engine {
       out[i].fitness = 0.5;
       out[i].confident = true;
       out[i].agreement = 0.75;
+      out[i].diagnostics = {{"other", 1.0}, {"prior_pixel_noise_log", 0.018}};
     }
     return out;
   }
@@ -598,6 +599,10 @@ TEST(Service, ExportsEveryMetricTheDashboardsUse) {
   EXPECT_DOUBLE_EQ(metric_value(text, "i2p_prior_agreement_sum{engine=\"controlled\"}"), 0.75);
   EXPECT_EQ(metric_value(text, "i2p_prior_agreement_bucket{engine=\"controlled\",le=\"0.7\"}"), 0);
   EXPECT_EQ(metric_value(text, "i2p_prior_agreement_bucket{engine=\"controlled\",le=\"0.75\"}"), 1);
+  // The prior's pixel noise, from the result's diagnostics (0.018).
+  EXPECT_DOUBLE_EQ(metric_value(text, "i2p_prior_pixel_noise_sum{engine=\"controlled\"}"), 0.018);
+  EXPECT_EQ(metric_value(text, "i2p_prior_pixel_noise_bucket{engine=\"controlled\",le=\"0.0175\"}"), 0);
+  EXPECT_EQ(metric_value(text, "i2p_prior_pixel_noise_bucket{engine=\"controlled\",le=\"0.021\"}"), 1);
 }
 
 TEST(Service, ShutdownDrainsQueuedAndRunningWork) {

@@ -21,8 +21,11 @@ out="$build/bench"
 mkdir -p "$out"
 engines=(geometric pcl-fpfh)
 
+# i2p-eval's CSV columns are read by their header names (col["success"] is the column's number).
+csv_header='NR == 1 { for (i = 1; i <= NF; i++) col[$i] = i; next }'
+
 flag_rates() {  # CSV -> "failures flagged X %, successes flagged Y %"
-  awk -F, 'NR > 1 { if ($6 == 0) { f++; if ($9 == 0) ff++ } else { s++; if ($9 == 0) sf++ } }
+  awk -F, "$csv_header"' { if ($col["success"] == 0) { f++; if ($col["confident"] == 0) ff++ } else { s++; if ($col["confident"] == 0) sf++ } }
            END { printf "confident flag: %d/%d failures flagged (%.1f %%), %d/%d successes flagged (%.1f %%)\n",
                  ff, f, f ? 100 * ff / f : 0, sf, s, s ? 100 * sf / s : 0 }' "$1"
 }
@@ -31,7 +34,7 @@ flag_rates() {  # CSV -> "failures flagged X %, successes flagged Y %"
 # (fixed-size FFTs), so its median tells how fast this machine ran during the row: 13.3-13.5 ms in a quiet
 # stretch of the 2-core dev VM, up to 20 ms in a slow one, where every latency rises alike.
 stage_median() {
-  awk -F, -v st="$2" 'NR > 1 { n = split($11, kv, ";"); for (i = 1; i <= n; i++) { split(kv[i], p, "="); if (p[1] == st) print p[2] / 1000 } }' "$1" |
+  awk -F, -v st="$2" "$csv_header"' { n = split($col["stages_us"], kv, ";"); for (i = 1; i <= n; i++) { split(kv[i], p, "="); if (p[1] == st) print p[2] / 1000 } }' "$1" |
     sort -n | awk -v st="$2" '{ v[++m] = $1 } END { if (m) printf "machine speed reference: %s stage median %.1f ms\n", st, (m % 2) ? v[(m + 1) / 2] : (v[m / 2] + v[m / 2 + 1]) / 2 }'
 }
 

@@ -135,11 +135,18 @@ Metrics::Metrics() : registry_(std::make_shared<prometheus::Registry>()), state_
                     .Help("The depth prior's agreement with each computed pose (share of visible cloud points; "
                           "the main term of the geometric engine's confident flag; its correct poses mostly agree >= 0.70)")
                     .Register(*registry_);
+  pixel_noise_ = &prometheus::BuildHistogram()
+                      .Name("i2p_prior_pixel_noise")
+                      .Help("The depth prior's measured pixel noise per request (robust std of log depth against its "
+                            "neighbours; the geometric engine smooths the prior above 0.021)")
+                      .Register(*registry_);
 }
 
-void Metrics::result(const std::string& engine, bool confident, std::optional<double> agreement) {
+void Metrics::result(const std::string& engine, bool confident, std::optional<double> agreement,
+                     std::optional<double> pixel_noise_log) {
   prometheus::Counter* counter;
   prometheus::Histogram* histogram = nullptr;
+  prometheus::Histogram* noise_histogram = nullptr;
   {
     std::lock_guard lock(mutex_);
     if (!result_counters_.count({engine, true}))  // both series from an engine's first result, so a ratio of
@@ -154,9 +161,19 @@ void Metrics::result(const std::string& engine, bool confident, std::optional<do
       }
       histogram = hit->second;
     }
+    if (pixel_noise_log) {
+      auto hit = pixel_noise_histograms_.find(engine);
+      if (hit == pixel_noise_histograms_.end()) {
+        // Simulated priors: default 0.012-0.015, KITTI's 0.015-0.019, poor 0.024-0.030; smoothing above 0.021.
+        const prometheus::Histogram::BucketBoundaries b{0.005, 0.01, 0.0125, 0.015, 0.0175, 0.021, 0.025, 0.03, 0.04, 0.06};
+        hit = pixel_noise_histograms_.emplace(engine, &pixel_noise_->Add({{"engine", engine}}, b)).first;
+      }
+      noise_histogram = hit->second;
+    }
   }
   counter->Increment();
   if (histogram) histogram->Observe(*agreement);
+  if (noise_histogram) noise_histogram->Observe(*pixel_noise_log);
 }
 
 void Metrics::request_done(const std::string& method, const std::string& code, double seconds) {

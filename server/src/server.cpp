@@ -607,7 +607,10 @@ void Server::Impl::run_batch(std::vector<JobPtr>& batch) {
     out->set_fitness(r.fitness);
     out->set_confident(r.confident);
     if (r.agreement) out->set_agreement(*r.agreement);
-    metrics_->result(j.engine_name, r.confident, r.agreement);
+    std::optional<double> pixel_noise;
+    for (const auto& [name, value] : r.diagnostics)
+      if (name == "prior_pixel_noise_log") pixel_noise = value;
+    metrics_->result(j.engine_name, r.confident, r.agreement, pixel_noise);
     out->set_iterations(r.iterations);
     out->set_engine(j.engine_name);
     out->set_batch_size(static_cast<std::uint32_t>(batch.size()));

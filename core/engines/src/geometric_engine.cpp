@@ -75,12 +75,14 @@ struct Surface {
   std::vector<char> structure;  // above the ground by band_low_m or more (set after the ground is known)
   std::vector<FieldTaps> taps;  // each point's scale-field nodes (from its pixel)
   int field_nodes = 0;
+  double pixel_noise_log = 0;  // LiftedSurface::pixel_noise_log of the prior
+  bool smoothed = false;       // whether the lifting smoothed the prior (above lift_smooth_above_noise)
 };
 
 Surface lift(const data::RegistrationInput& in, const GeometricSettings& s) {
   LiftedSurface l = lift_surface(in, {s.lift_stride_px, s.min_confidence, s.min_depth_m, s.max_depth_m,
                                       s.lift_smooth_px, s.lift_smooth_log, s.lift_smooth_above_noise});
-  Surface surf{std::move(l.points), std::move(l.weights), {}, {}, 0};
+  Surface surf{std::move(l.points), std::move(l.weights), {}, {}, 0, l.pixel_noise_log, l.smoothed};
   if (s.smooth_scale) {
     const ScaleGrid grid(s.scale_grid_cols, s.scale_grid_rows, in.camera.width, in.camera.height);
     surf.field_nodes = grid.nodes();
@@ -636,6 +638,10 @@ class GeometricEngine final : public SequentialEngine {
     auto t0 = Clock::now();
     Surface surf = lift(in, s_);
     res.stages.push_back({"lift", us_since(t0)});
+    // The prior's measured pixel noise and whether it was smoothed, on every result: what to read when a new
+    // depth network's maps are first served (is the smoothing's threshold between its clean and noisy maps?).
+    res.diagnostics.insert(res.diagnostics.end(),
+                           {{"prior_pixel_noise_log", surf.pixel_noise_log}, {"prior_smoothed", surf.smoothed ? 1.0 : 0.0}});
     if (surf.points.cols() < 100) return res;
 
     // Global search over heading and ground-plane translation (bird's-eye-view correlation by FFT).

@@ -2,7 +2,8 @@
 // change: i2p_requests_total{method,code}, i2p_request_duration_seconds{method}, i2p_queue_duration_seconds,
 // i2p_stage_duration_seconds{stage}, i2p_batch_size, i2p_queue_depth, i2p_inflight_requests,
 // i2p_depth_cache_lookups_total{result}, i2p_depth_cache_evictions_total, i2p_depth_cache_bytes,
-// i2p_depth_cache_capacity_bytes, process_resident_memory_bytes; with a shared (Redis) tier also
+// i2p_depth_cache_capacity_bytes, i2p_results_total{engine,confident}, i2p_prior_agreement{engine},
+// i2p_prior_pixel_noise{engine}, process_resident_memory_bytes; with a shared (Redis) tier also
 // i2p_depth_cache_remote_lookups_total{result}, i2p_depth_cache_remote_errors_total, i2p_depth_cache_remote_up.
 // Durations in seconds (base units).
 #pragma once
@@ -51,8 +52,10 @@ class Metrics {
   void batch(size_t size) { batch_->Observe(static_cast<double>(size)); }
   // One computed result: whether the engine was confident, and the prior agreement that flag rests on (when
   // the engine reports one). A rising share of not-confident results is the first sign of a drifting depth
-  // prior or a broken calibration.
-  void result(const std::string& engine, bool confident, std::optional<double> agreement);
+  // prior or a broken calibration. pixel_noise_log: the prior's measured pixel noise (geometric's
+  // prior_pixel_noise_log diagnostic), where the engine reports it.
+  void result(const std::string& engine, bool confident, std::optional<double> agreement,
+              std::optional<double> pixel_noise_log = std::nullopt);
   void set_state_source(std::function<StateSnapshot()> source);
 
   // The registry behind the exposer (histograms and counters) and a collectable for the scrape-time values.
@@ -77,6 +80,8 @@ class Metrics {
   prometheus::Family<prometheus::Histogram>* agreement_;
   std::map<std::pair<std::string, bool>, prometheus::Counter*> result_counters_;
   std::map<std::string, prometheus::Histogram*> agreement_histograms_;
+  prometheus::Family<prometheus::Histogram>* pixel_noise_;
+  std::map<std::string, prometheus::Histogram*> pixel_noise_histograms_;
 };
 
 // Resident set size of this process in bytes (/proc/self/statm), 0 when unavailable.

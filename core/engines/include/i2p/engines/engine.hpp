@@ -31,8 +31,9 @@ struct RegistrationResult {
   // flag is not (pcl-fpfh, identity, oracle). geometric corrects the prior by its estimated scale first.
   std::optional<double> agreement;
   std::vector<StageTiming> stages;
-  // Engine-defined named figures for diagnosis and tuning, e.g. geometric's confident-flag features with
-  // GeometricSettings::record_flag_features (empty unless asked for).
+  // Engine-defined named figures for diagnosis and tuning: geometric's prior_pixel_noise_log and
+  // prior_smoothed on every result that got as far as the lifting (surface_lifting.hpp), and its confident-flag
+  // features with GeometricSettings::record_flag_features.
   std::vector<std::pair<std::string, double>> diagnostics;
 };
 
