@@ -46,7 +46,7 @@ echo
 echo "== a few of the server's metrics (http://127.0.0.1:$mport/metrics)"
 exec 3<>"/dev/tcp/127.0.0.1/$mport"
 printf 'GET /metrics HTTP/1.0\r\nHost: localhost\r\n\r\n' >&3
-grep -E '^(i2p_requests_total|i2p_batch_size_(sum|count)|i2p_depth_cache_lookups_total|i2p_results_total|process_resident_memory_bytes)' <&3 || true
+grep -E '^(i2p_requests_total|i2p_batch_size_(sum|count)|i2p_depth_cache_lookups_total|i2p_results_total|i2p_prior_pixel_noise_(sum|count)|process_resident_memory_bytes)' <&3 || true
 exec 3>&-
 
 echo
