@@ -11,6 +11,7 @@
 #include <csignal>
 #include <cstdio>
 #include <filesystem>
+#include <map>
 #include <fstream>
 #include <iostream>
 #include <optional>
@@ -290,6 +291,12 @@ int cmd_register(const Common& c, const RegisterArgs& a) {
     std::printf("fitness %.3f, confident %s", resp.fitness(), resp.confident() ? "yes" : "no");
     if (resp.has_agreement()) std::printf(" (prior agreement %.3f)", resp.agreement());
     std::printf(", iterations %d\n", resp.iterations());
+    if (!resp.diagnostics().empty()) {
+      const std::map<std::string, double> sorted(resp.diagnostics().begin(), resp.diagnostics().end());
+      std::printf("diagnostics:");
+      for (const auto& [name, value] : sorted) std::printf(" %s=%.4g", name.c_str(), value);
+      std::printf("\n");
+    }
     if (err) std::printf("error against the ground truth: RTE %.3f m, RRE %.3f deg\n", err->rte_m, err->rre_deg);
   }
   if (!a.overlay.empty()) {

@@ -194,6 +194,10 @@ TEST(Service, FullSizeInputsArePreparedLikeTheProtocol) {
   ASSERT_TRUE(st.ok()) << st.error_message();
   ASSERT_TRUE(resp.has_agreement());
   EXPECT_DOUBLE_EQ(resp.agreement(), 0.75);
+  // The engine's diagnostics reach the client by name.
+  ASSERT_EQ(resp.diagnostics().size(), 2u);
+  EXPECT_DOUBLE_EQ(resp.diagnostics().at("prior_pixel_noise_log"), 0.018);
+  EXPECT_DOUBLE_EQ(resp.diagnostics().at("other"), 1.0);
   ASSERT_TRUE(h.engine->last_scanner_.has_value());  // passed through unchanged (the camera frame is not resized)
   EXPECT_TRUE(h.engine->last_scanner_->isApprox(frame.T_cam_velo.translation_m(), 1e-12));
   in.scanner_origin_cam_m.reset();

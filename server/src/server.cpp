@@ -608,8 +608,11 @@ void Server::Impl::run_batch(std::vector<JobPtr>& batch) {
     out->set_confident(r.confident);
     if (r.agreement) out->set_agreement(*r.agreement);
     std::optional<double> pixel_noise;
-    for (const auto& [name, value] : r.diagnostics)
+    out->clear_diagnostics();
+    for (const auto& [name, value] : r.diagnostics) {
+      (*out->mutable_diagnostics())[name] = value;
       if (name == "prior_pixel_noise_log") pixel_noise = value;
+    }
     metrics_->result(j.engine_name, r.confident, r.agreement, pixel_noise);
     out->set_iterations(r.iterations);
     out->set_engine(j.engine_name);
