@@ -11,9 +11,9 @@
 #include <csignal>
 #include <cstdio>
 #include <filesystem>
-#include <map>
 #include <fstream>
 #include <iostream>
+#include <map>
 #include <optional>
 #include <sstream>
 

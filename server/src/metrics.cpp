@@ -153,23 +153,17 @@ void Metrics::result(const std::string& engine, bool confident, std::optional<do
       for (bool c : {true, false})                 // the two exists while one of them is still 0
         result_counters_.emplace(std::pair{engine, c}, &results_->Add({{"engine", engine}, {"confident", c ? "true" : "false"}}));
     counter = result_counters_.at({engine, confident});
-    if (agreement) {
-      auto hit = agreement_histograms_.find(engine);
-      if (hit == agreement_histograms_.end()) {
-        const prometheus::Histogram::BucketBoundaries b{0.3, 0.4, 0.5, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95};
-        hit = agreement_histograms_.emplace(engine, &agreement_->Add({{"engine", engine}}, b)).first;
-      }
-      histogram = hit->second;
-    }
-    if (pixel_noise_log) {
-      auto hit = pixel_noise_histograms_.find(engine);
-      if (hit == pixel_noise_histograms_.end()) {
-        // Simulated priors: default 0.012-0.015, KITTI's 0.015-0.019, poor 0.024-0.030; smoothing above 0.021.
-        const prometheus::Histogram::BucketBoundaries b{0.005, 0.01, 0.0125, 0.015, 0.0175, 0.021, 0.025, 0.03, 0.04, 0.06};
-        hit = pixel_noise_histograms_.emplace(engine, &pixel_noise_->Add({{"engine", engine}}, b)).first;
-      }
-      noise_histogram = hit->second;
-    }
+    // The engine's series of a per-engine histogram family, added on its first observation.
+    auto series = [&](std::map<std::string, prometheus::Histogram*>& made, prometheus::Family<prometheus::Histogram>& family,
+                      const prometheus::Histogram::BucketBoundaries& buckets) {
+      auto hit = made.find(engine);
+      if (hit == made.end()) hit = made.emplace(engine, &family.Add({{"engine", engine}}, buckets)).first;
+      return hit->second;
+    };
+    if (agreement) histogram = series(agreement_histograms_, *agreement_, {0.3, 0.4, 0.5, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95});
+    // Simulated priors: default 0.012-0.015, KITTI's 0.015-0.019, poor 0.024-0.030; smoothing above 0.021.
+    if (pixel_noise_log)
+      noise_histogram = series(pixel_noise_histograms_, *pixel_noise_, {0.005, 0.01, 0.0125, 0.015, 0.0175, 0.021, 0.025, 0.03, 0.04, 0.06});
   }
   counter->Increment();
   if (histogram) histogram->Observe(*agreement);

@@ -611,7 +611,7 @@ void Server::Impl::run_batch(std::vector<JobPtr>& batch) {
     out->clear_diagnostics();
     for (const auto& [name, value] : r.diagnostics) {
       (*out->mutable_diagnostics())[name] = value;
-      if (name == "prior_pixel_noise_log") pixel_noise = value;
+      if (name == engines::kDiagnosticPriorPixelNoise) pixel_noise = value;
     }
     metrics_->result(j.engine_name, r.confident, r.agreement, pixel_noise);
     out->set_iterations(r.iterations);

@@ -520,8 +520,8 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, c
       const Eigen::Vector3d q = Tinv * a;
       const double max_dist = gate * std::max(1.0, a.norm() / 10.0);
       const int j = cloud.nearest(q.cast<float>(), static_cast<float>(max_dist * max_dist), match[m]).first;
-      if (j >= 0) match[m] = j;
       if (j < 0) continue;  // nothing within the gate
+      match[m] = j;
       const Eigen::Vector3d n = R * normals.normal(j).cast<double>();
       if (n.squaredNorm() < 0.5) continue;  // no defined normal (NormalCache)
       const Eigen::Vector3d p = res.T_cam_cloud * cloud.points().col(j).cast<double>();
@@ -641,7 +641,7 @@ class GeometricEngine final : public SequentialEngine {
     // The prior's measured pixel noise and whether it was smoothed, on every result: what to read when a new
     // depth network's maps are first served (is the smoothing's threshold between its clean and noisy maps?).
     res.diagnostics.insert(res.diagnostics.end(),
-                           {{"prior_pixel_noise_log", surf.pixel_noise_log}, {"prior_smoothed", surf.smoothed ? 1.0 : 0.0}});
+                           {{kDiagnosticPriorPixelNoise, surf.pixel_noise_log}, {kDiagnosticPriorSmoothed, surf.smoothed ? 1.0 : 0.0}});
     if (surf.points.cols() < 100) return res;
 
     // Global search over heading and ground-plane translation (bird's-eye-view correlation by FFT).

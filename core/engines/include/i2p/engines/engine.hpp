@@ -20,6 +20,10 @@ struct StageTiming {
   double us = 0;      // microseconds
 };
 
+// Names of RegistrationResult::diagnostics that more than one layer reads (the server's metrics among them).
+inline constexpr const char* kDiagnosticPriorPixelNoise = "prior_pixel_noise_log";  // surface_lifting.hpp
+inline constexpr const char* kDiagnosticPriorSmoothed = "prior_smoothed";           // 1: the lifting smoothed it
+
 struct RegistrationResult {
   Status status;                   // per-input failure (the rest of the batch is unaffected)
   geometry::Pose T_cam_cloud;      // maps the input cloud into the camera frame
