@@ -41,6 +41,8 @@ find_package(Torch REQUIRED)
 find_package(Protobuf REQUIRED)
 find_package(gRPC CONFIG REQUIRED)
 find_package(prometheus-cpp CONFIG REQUIRED)
+# OpenSSL (libcrypto): the bearer tokens' digests and constant-time comparison; gRPC's TLS is its own build.
+find_package(OpenSSL REQUIRED)
 # xxHash: content keys of inline depth priors (no CMake config in Debian; pkg-config has it).
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(xxhash REQUIRED IMPORTED_TARGET libxxhash)

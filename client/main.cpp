@@ -62,7 +62,17 @@ struct Common {
   std::vector<std::string> servers = {"localhost:50051"};
   int timeout_ms = 10000;
   double max_message_mb = 64;
+  client::SecurityFiles security_files;
+  client::Security security;  // loaded from security_files before a subcommand runs
   size_t max_bytes() const { return static_cast<size_t>(std::clamp(max_message_mb, 1.0, 2047.0) * 1024 * 1024); }
+  std::shared_ptr<grpc::Channel> channel(const std::string& server) const {
+    return client::make_channel(server, max_bytes(), 0, security);
+  }
+  // A call's context: the deadline and the token.
+  void prepare(grpc::ClientContext& ctx) const {
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(timeout_ms));
+    client::authorize(ctx, security);
+  }
 };
 
 // Where a sample comes from: the shared KITTI frames, a synthetic scene, or files.
@@ -132,9 +142,9 @@ void print_pose(const geometry::Pose& T) {
 int cmd_health(const Common& c) {
   int worst = 0;
   for (const auto& server : c.servers) {
-    auto stub = grpc::health::v1::Health::NewStub(client::make_channel(server, c.max_bytes()));
+    auto stub = grpc::health::v1::Health::NewStub(c.channel(server));
     grpc::ClientContext ctx;
-    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(c.timeout_ms));
+    c.prepare(ctx);
     grpc::health::v1::HealthCheckRequest req;
     grpc::health::v1::HealthCheckResponse resp;
     const auto st = stub->Check(&ctx, req, &resp);
@@ -151,9 +161,9 @@ int cmd_health(const Common& c) {
 }
 
 int cmd_info(const Common& c) {
-  auto stub = v1::Registration::NewStub(client::make_channel(c.servers.front(), c.max_bytes()));
+  auto stub = v1::Registration::NewStub(c.channel(c.servers.front()));
   grpc::ClientContext ctx;
-  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(c.timeout_ms));
+  c.prepare(ctx);
   v1::ServerInfo info;
   const auto st = stub->GetServerInfo(&ctx, {}, &info);
   if (!st.ok()) return fail("GetServerInfo: " + st.error_message());
@@ -247,9 +257,9 @@ int cmd_register(const Common& c, const RegisterArgs& a) {
   if (!a.engine.empty()) req.set_engine(a.engine);
   if (req.request_id().empty() || req.request_id() == "cli") req.set_request_id("cli-" + std::to_string(getpid()));
 
-  auto stub = v1::Registration::NewStub(client::make_channel(c.servers.front(), c.max_bytes()));
+  auto stub = v1::Registration::NewStub(c.channel(c.servers.front()));
   grpc::ClientContext ctx;
-  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(c.timeout_ms));
+  c.prepare(ctx);
   v1::RegisterResponse resp;
   const auto t0 = std::chrono::steady_clock::now();
   const auto st = stub->Register(&ctx, req, &resp);
@@ -327,9 +337,9 @@ int cmd_put_depth(const Common& c, const PutArgs& a) {
   }
   int worst = 0;
   for (const auto& server : c.servers) {
-    auto stub = v1::Registration::NewStub(client::make_channel(server, c.max_bytes()));
+    auto stub = v1::Registration::NewStub(c.channel(server));
     grpc::ClientContext ctx;
-    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(c.timeout_ms));
+    c.prepare(ctx);
     v1::PutDepthPriorResponse resp;
     const auto st = stub->PutDepthPrior(&ctx, put, &resp);
     if (!st.ok()) {
@@ -358,6 +368,7 @@ int cmd_bench(const Common& c, const BenchArgs& a, client::BenchOptions o) {
   o.servers = c.servers;
   o.timeout_ms = c.timeout_ms;
   o.max_message_bytes = c.max_bytes();
+  o.security = c.security;
   o.arrival = a.arrival == "poisson" ? client::Arrival::kPoisson : client::Arrival::kConstant;
   SampleArgs sa = a.sample;
   if (a.data == "kitti" && sa.kitti_root.empty()) return fail("--data kitti needs --kitti-root");
@@ -367,7 +378,7 @@ int cmd_bench(const Common& c, const BenchArgs& a, client::BenchOptions o) {
   const size_t n = std::min<size_t>((*src)->size(), static_cast<size_t>(std::max(1, a.count)));
   std::vector<v1::RegisterRequest> requests;
   const auto encoding = a.image_format == "png" ? api::ImageEncoding::kPng : api::ImageEncoding::kRaw;
-  auto stub = v1::Registration::NewStub(client::make_channel(c.servers.front(), c.max_bytes()));
+  auto stub = v1::Registration::NewStub(c.channel(c.servers.front()));
   for (size_t i = 0; i < n; ++i) {
     auto s = (*src)->sample(i);
     if (!s) return fail(s.error().message);
@@ -380,9 +391,9 @@ int cmd_bench(const Common& c, const BenchArgs& a, client::BenchOptions o) {
       put.set_key("bench-" + (*src)->data_name() + "-" + std::to_string(a.sample.seed) + "-" + std::to_string(i));
       api::encode_depth_prior(s->input.prior, put.mutable_prior());
       for (const auto& server : c.servers) {
-        auto s2 = v1::Registration::NewStub(client::make_channel(server, c.max_bytes()));
+        auto s2 = v1::Registration::NewStub(c.channel(server));
         grpc::ClientContext ctx;
-        ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(c.timeout_ms));
+        c.prepare(ctx);
         v1::PutDepthPriorResponse resp;
         const auto st = s2->PutDepthPrior(&ctx, put, &resp);
         if (!st.ok()) return fail("PutDepthPrior to " + server + ": " + st.error_message());
@@ -424,6 +435,13 @@ int main(int argc, char** argv) {
     sub->add_option("--server", common.servers, "host:port (repeat for several servers)")->capture_default_str();
     sub->add_option("--timeout-ms", common.timeout_ms, "Deadline of every call")->capture_default_str();
     sub->add_option("--max-message-mb", common.max_message_mb, "Message size limit (MiB)")->capture_default_str();
+    auto& f = common.security_files;
+    sub->add_flag("--tls", f.tls, "TLS, the server verified against the system's roots");
+    sub->add_option("--tls-ca", f.ca, "TLS, the server's certificate verified against this PEM CA");
+    sub->add_option("--tls-cert", f.cert, "PEM client certificate (mTLS, with --tls-key)");
+    sub->add_option("--tls-key", f.key, "PEM private key of --tls-cert");
+    sub->add_option("--tls-server-name", f.server_name, "Name expected in the server's certificate (default: the host)");
+    sub->add_option("--token-file", f.token_file, "File holding the bearer token (default: $I2P_TOKEN when set)");
   };
   auto add_sample = [](CLI::App* sub, SampleArgs& s) {
     sub->add_option("--kitti-root", s.kitti_root, "KITTI root (training/ or sequences/)");
@@ -505,6 +523,9 @@ int main(int argc, char** argv) {
   std::signal(SIGPIPE, SIG_IGN);  // a peer (Redis, a client) going away must be an error, not the end
   i2p::api::tune_allocator_for_large_messages();
   if (common.servers.empty()) return fail("--server: at least one address", 2);
+  auto security = client::load_security(common.security_files);
+  if (!security) return fail(security.error().message, 2);
+  common.security = std::move(*security);
   if (*health) return cmd_health(common);
   if (*info) return cmd_info(common);
   if (*reg) return cmd_register(common, ra);

@@ -1,5 +1,6 @@
 # The service layer (gRPC handlers, batcher, depth-prior cache, metrics) and the i2p-server program.
 add_library(i2p_service
+  src/auth.cpp
   src/depth_cache.cpp
   src/metrics.cpp
   src/redis_store.cpp
@@ -8,7 +9,7 @@ add_library(i2p::service ALIAS i2p_service)
 target_include_directories(i2p_service PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(i2p_service
   PUBLIC i2p::api i2p::engines prometheus-cpp::core
-  PRIVATE gRPC::grpc++_reflection spdlog::spdlog Threads::Threads PkgConfig::hiredis)
+  PRIVATE gRPC::grpc++_reflection spdlog::spdlog Threads::Threads PkgConfig::hiredis OpenSSL::Crypto)
 target_compile_definitions(i2p_service PRIVATE I2P_VERSION="${I2P_VERSION_STRING}")
 i2p_target_warnings(i2p_service)
 

@@ -1,6 +1,7 @@
 // i2p-server: the registration service. Flags, or the same keys in a config file (--config, INI/TOML as
-// CLI11 reads them: `max-batch = 8`). SIGTERM / SIGINT drain: health NOT_SERVING, no new calls, queued and
-// running requests finished (cancelled after --drain-timeout-s), exit 0.
+// CLI11 reads them: `max-batch = 8`). SIGTERM / SIGINT drain: health NOT_SERVING at once while calls are
+// still accepted for --drain-grace-s (a second signal ends the grace), then no new calls, queued and running
+// requests finished (cancelled after --drain-timeout-s), exit 0. SIGHUP re-reads --auth-tokens.
 #include <CLI/CLI.hpp>
 #include <prometheus/exposer.h>
 #include <spdlog/spdlog.h>
@@ -60,6 +61,20 @@ int main(int argc, char** argv) {
   app.add_option("--max-message-mb", max_message_mb, "gRPC message size limit, both ways (MiB)")->capture_default_str();
   app.add_option("--drain-timeout-s", drain_timeout_s, "On SIGTERM: how long queued work may still finish")
       ->capture_default_str();
+  app.add_option("--drain-grace-s", o.drain_grace_s,
+                 "On SIGTERM: NOT_SERVING but still accepting calls this long, so load balancers move away first")
+      ->capture_default_str();
+  std::string tls_cert, tls_key, tls_client_ca, auth_tokens;
+  app.add_option("--tls-cert", tls_cert, "PEM certificate chain: serve TLS only (with --tls-key)");
+  app.add_option("--tls-key", tls_key, "PEM private key of --tls-cert");
+  app.add_option("--tls-client-ca", tls_client_ca, "PEM CA: require client certificates it signed (mTLS)");
+  app.add_option("--auth-tokens", auth_tokens,
+                 "File of `NAME TOKEN` lines: i2p.v1 calls need `authorization: Bearer TOKEN` (SIGHUP re-reads it)");
+  app.add_option("--health-listen", o.health_listen,
+                 "Plaintext port serving grpc.health.v1 Check alone, for probes that cannot speak TLS (empty = off)");
+  app.add_option("--max-inflight-per-caller", o.max_inflight_per_caller,
+                 "Requests one caller may have in flight; beyond -> RESOURCE_EXHAUSTED (0 = no bound)")
+      ->capture_default_str();
   app.add_option("--log-level", log_level, "trace, debug (every request), info, warn, error")
       ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error"}))
       ->capture_default_str();
@@ -80,6 +95,10 @@ int main(int argc, char** argv) {
   o.depth_dir = depth_dir;
   o.depth_dir_kind = *data::parse_confidence_kind(depth_dir_kind);
   o.warm_up = !no_warm_up;
+  o.tls_cert = tls_cert;
+  o.tls_key = tls_key;
+  o.tls_client_ca = tls_client_ca;
+  o.auth_tokens = auth_tokens;
   if (auto st = o.validate(); !st) {
     spdlog::error("configuration: {}", st.error().message);
     return 2;
@@ -90,6 +109,7 @@ int main(int argc, char** argv) {
   sigemptyset(&signals);
   sigaddset(&signals, SIGINT);
   sigaddset(&signals, SIGTERM);
+  sigaddset(&signals, SIGHUP);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 
   if (engine_list.empty()) {
@@ -133,12 +153,13 @@ int main(int argc, char** argv) {
   spdlog::info(
       "i2p-server {} configuration: listen={} metrics-listen={} engine={} engines={} checkpoint='{}' device={} "
       "max-batch={} max-queue-delay-us={} max-queue={} lanes={} prepare-workers={} depth-cache-mb={} depth-cache='{}' depth-dir='{}' "
-      "depth-dir-confidence-kind={} max-message-mb={} drain-timeout-s={} input={}x{} image-scale={} points={} "
-      "voxel-m={}",
+      "depth-dir-confidence-kind={} max-message-mb={} drain-timeout-s={} drain-grace-s={} input={}x{} image-scale={} "
+      "points={} voxel-m={} tls={} client-certificates={} auth-tokens='{}' max-inflight-per-caller={}",
       service::build_version(), o.listen, metrics_listen, o.default_engine, loaded, o.checkpoint, o.device, o.max_batch,
       o.max_queue_delay_us, o.max_queue, o.lanes, o.prepare_workers, depth_cache_mb, o.depth_cache_remote, depth_dir, depth_dir_kind,
-      max_message_mb, drain_timeout_s, o.protocol.crop_width, o.protocol.crop_height, o.protocol.image_scale,
-      o.protocol.num_points, o.protocol.voxel_m);
+      max_message_mb, drain_timeout_s, o.drain_grace_s, o.protocol.crop_width, o.protocol.crop_height,
+      o.protocol.image_scale, o.protocol.num_points, o.protocol.voxel_m, !tls_cert.empty(), !tls_client_ca.empty(),
+      auth_tokens, o.max_inflight_per_caller);
 
   auto metrics = std::make_shared<service::Metrics>();
   std::unique_ptr<prometheus::Exposer> exposer;
@@ -159,11 +180,41 @@ int main(int argc, char** argv) {
     spdlog::error("start-up failed: {}", server.error().message);
     return 1;
   }
-  spdlog::info("serving i2p.v1.Registration on port {} (health SERVING)", (*server)->port());
+  spdlog::info("serving i2p.v1.Registration on port {} (health SERVING), {}{}", (*server)->port(),
+               tls_cert.empty() ? "plaintext" : tls_client_ca.empty() ? "TLS" : "TLS with client certificates",
+               auth_tokens.empty() ? "" : ", bearer tokens");
+  if ((*server)->health_port() != 0)
+    spdlog::info("health probes (plaintext, grpc.health.v1 Check only) on port {}", (*server)->health_port());
+  if (tls_cert.empty() && o.listen.rfind("127.", 0) != 0 && o.listen.rfind("localhost", 0) != 0)
+    spdlog::warn("listening on {} in plaintext: anyone who reaches the port can use it (see --tls-cert, --auth-tokens)",
+                 o.listen);
 
   int sig = 0;
-  sigwait(&signals, &sig);
-  spdlog::info("{} received: draining (up to {} s)", sig == SIGTERM ? "SIGTERM" : "SIGINT", drain_timeout_s);
+  for (;;) {
+    sigwait(&signals, &sig);
+    if (sig != SIGHUP) break;
+    if (auto st = (*server)->reload_tokens(); st)
+      spdlog::info("SIGHUP: tokens re-read from {}", auth_tokens);
+    else
+      spdlog::error("SIGHUP: {} (the previous tokens stay in force)", st.error().message);
+  }
+  const char* name = sig == SIGTERM ? "SIGTERM" : "SIGINT";
+  (*server)->begin_drain();
+  if (o.drain_grace_s > 0) {
+    spdlog::info("{} received: health NOT_SERVING, still accepting calls for {} s (a second signal skips it)", name,
+                 o.drain_grace_s);
+    const auto grace = std::chrono::duration<double>(o.drain_grace_s);
+    const auto until = std::chrono::steady_clock::now() + std::chrono::duration_cast<std::chrono::nanoseconds>(grace);
+    for (;;) {
+      const auto left = until - std::chrono::steady_clock::now();
+      if (left <= std::chrono::nanoseconds(0)) break;
+      const auto ns = std::chrono::duration_cast<std::chrono::nanoseconds>(left).count();
+      const timespec ts{static_cast<time_t>(ns / 1000000000), static_cast<long>(ns % 1000000000)};
+      const int got = sigtimedwait(&signals, nullptr, &ts);
+      if (got == SIGTERM || got == SIGINT) break;
+    }
+  }
+  spdlog::info("{}: draining (up to {} s)", name, drain_timeout_s);
   const auto state = (*server)->state();
   spdlog::info("draining {} in-flight requests ({} queued)", state.inflight_requests, state.queue_depth);
   (*server)->shutdown(std::chrono::milliseconds(static_cast<long>(drain_timeout_s * 1000)));

@@ -360,6 +360,8 @@ class Child {
   ~Child() {
     if (pid_ <= 0) return;
     kill(pid_, SIGTERM);
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    kill(pid_, SIGTERM);  // a second signal ends i2p-server's drain grace period
     for (int i = 0; i < 100 && waitpid(pid_, nullptr, WNOHANG) == 0; ++i)
       std::this_thread::sleep_for(std::chrono::milliseconds(50));
     kill(pid_, SIGKILL);

@@ -36,10 +36,10 @@ TEST(Norm, InvalidDepthGetsZeroAndConstantMapGetsOne) {
 }
 
 TEST(DepthPrior, KindsAreExplicitAndChecked) {
-  auto u = make_depth_prior(GridF(3, 2, 10.f), ramp(3, 2, 0.01f, 0.5f), ConfidenceKind::kUniDepthUncertainty, "prior");
+  auto u = make_depth_prior(ramp(3, 2, 10.f, 0.5f), ramp(3, 2, 0.01f, 0.5f), ConfidenceKind::kUniDepthUncertainty, "prior");
   ASSERT_TRUE(u.ok());
   EXPECT_GT(u->confidence.values[0], u->confidence.values[5]);
-  auto c = make_depth_prior(GridF(3, 2, 10.f), ramp(3, 2, 0.1f, 0.1f), ConfidenceKind::kNormalizedConfidence, "prior");
+  auto c = make_depth_prior(ramp(3, 2, 10.f, 0.5f), ramp(3, 2, 0.1f, 0.1f), ConfidenceKind::kNormalizedConfidence, "prior");
   ASSERT_TRUE(c.ok());
   EXPECT_FLOAT_EQ(c->confidence.values[5], 0.6f);  // passed through unchanged
   // A normalised confidence outside [0, 1] is rejected (never silently rescaled).
@@ -68,6 +68,26 @@ TEST(DepthPrior, RejectsBadDepthAndSizeMismatch) {
   auto zero_unc = make_depth_prior(GridF(3, 2, 1.f), GridF(3, 2, 0.f), ConfidenceKind::kUniDepthUncertainty, "prior");
   ASSERT_FALSE(zero_unc.ok());
   EXPECT_NE(zero_unc.error().message.find("uncertainty must be positive"), std::string::npos);
+}
+
+// A map with (almost) nothing usable, or one depth everywhere, says nothing about the scene: refused with the
+// reason instead of being answered with a meaningless pose.
+TEST(DepthPrior, RejectsMapsThatCarryNoStructure) {
+  const GridF conf(40, 10, 0.5f);
+  auto far = make_depth_prior(GridF(40, 10, 1e30f), conf, ConfidenceKind::kNormalizedConfidence, "prior");
+  ASSERT_FALSE(far.ok());
+  EXPECT_NE(far.error().message.find("prior.depth: 0 of 400 pixels hold a usable depth in (0, 1000] m"),
+            std::string::npos) << far.error().message;
+  auto flat = make_depth_prior(GridF(40, 10, 12.f), conf, ConfidenceKind::kNormalizedConfidence, "prior");
+  ASSERT_FALSE(flat.ok());
+  EXPECT_NE(flat.error().message.find("every usable pixel holds the same depth"), std::string::npos);
+  // The bound is a share: 5 % usable pixels (20 of 400) with some structure pass, 19 do not.
+  for (int usable : {19, 20}) {
+    GridF d(40, 10, 0.f);
+    for (int i = 0; i < usable; ++i) d.values[static_cast<size_t>(i)] = 5.f + 0.1f * static_cast<float>(i);
+    const auto p = make_depth_prior(d, conf, ConfidenceKind::kNormalizedConfidence, "prior");
+    EXPECT_EQ(p.ok(), usable == 20) << usable;
+  }
 }
 
 TEST(DepthPrior, NpyFilesLikeUniDepthWrites) {

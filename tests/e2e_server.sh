@@ -60,8 +60,8 @@ exec 3<>/dev/tcp/127.0.0.1/$MPORT
 printf 'GET /metrics HTTP/1.0\r\nHost: localhost\r\n\r\n' >&3
 cat <&3 >"$WORK/metrics.txt"
 exec 3>&-
-grep -q 'i2p_requests_total{code="OK",method="Register"}' "$WORK/metrics.txt" || fail "no OK Register counter"
-grep -q 'i2p_requests_total{code="NOT_FOUND",method="Register"} 1' "$WORK/metrics.txt" || fail "NOT_FOUND not counted"
+grep -q 'i2p_requests_total{caller="anonymous",code="OK",method="Register"}' "$WORK/metrics.txt" || fail "no OK Register counter"
+grep -q 'i2p_requests_total{caller="anonymous",code="NOT_FOUND",method="Register"} 1' "$WORK/metrics.txt" || fail "NOT_FOUND not counted"
 grep -q '^i2p_batch_size_count' "$WORK/metrics.txt" || fail "no batch size histogram"
 grep -q 'i2p_results_total{confident="true",engine="geometric"} 1' "$WORK/metrics.txt" || fail "geometric result not counted"
 grep -q '^process_resident_memory_bytes' "$WORK/metrics.txt" || fail "no resident memory"

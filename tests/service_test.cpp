@@ -26,131 +26,14 @@
 #include "i2p/eval/harness.hpp"
 #include "i2p/service/server.hpp"
 #include "i2p/synth/generator.hpp"
+#include "service_harness.hpp"
 
 namespace {
 
 using namespace i2p;
+using namespace i2p_service_test;
 namespace v1 = ::i2p::v1;
 using ::testing::HasSubstr;
-
-// An engine under the test's control: records what it computed, can hold a batch until released, returns
-// the initial guess (or identity).
-class ControlledEngine final : public engines::Engine {
- public:
-  std::string name() const override { return "controlled"; }
-  std::vector<engines::RegistrationResult> register_batch(
-      std::span<const data::RegistrationInput* const> batch) const override {
-    std::unique_lock lock(mutex_);
-    for (const auto* in : batch) {
-      computed_.insert(in->id);
-      last_image_ = {in->image.width, in->image.height};
-      last_points_ = in->cloud.size();
-      last_camera_ = in->camera;
-      last_scanner_ = in->scanner_origin_cam_m;
-      last_prior_ = {in->prior.width(), in->prior.height()};
-    }
-    ++batches_;
-    entered_.notify_all();
-    released_cv_.wait(lock, [&] { return !hold_; });
-    lock.unlock();
-    if (delay_ms_ > 0) std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms_));
-    std::vector<engines::RegistrationResult> out(batch.size());
-    for (size_t i = 0; i < batch.size(); ++i) {
-      out[i].T_cam_cloud = batch[i]->T_cam_cloud_init.value_or(geometry::Pose{});
-      out[i].fitness = 0.5;
-      out[i].confident = true;
-      out[i].agreement = 0.75;
-      out[i].diagnostics = {{"other", 1.0}, {"prior_pixel_noise_log", 0.018}};
-    }
-    return out;
-  }
-  void hold() {
-    std::lock_guard lock(mutex_);
-    hold_ = true;
-  }
-  void release() {
-    {
-      std::lock_guard lock(mutex_);
-      hold_ = false;
-    }
-    released_cv_.notify_all();
-  }
-  bool wait_batches(int n, std::chrono::milliseconds timeout = std::chrono::seconds(10)) {
-    std::unique_lock lock(mutex_);
-    return entered_.wait_for(lock, timeout, [&] { return batches_ >= n; });
-  }
-  bool computed(const std::string& id) const {
-    std::lock_guard lock(mutex_);
-    return computed_.count(id) > 0;
-  }
-  int delay_ms_ = 0;
-  mutable std::mutex mutex_;
-  mutable std::condition_variable entered_, released_cv_;
-  mutable std::set<std::string> computed_;
-  mutable int batches_ = 0;
-  mutable std::pair<int, int> last_image_{0, 0}, last_prior_{0, 0};
-  mutable Eigen::Index last_points_ = 0;
-  mutable geometry::PinholeCamera last_camera_;
-  mutable std::optional<Eigen::Vector3d> last_scanner_;
-  bool hold_ = false;
-};
-
-// One synthetic protocol sample, made once.
-const data::Sample& sample() {
-  static const data::Sample s = [] {
-    eval::SyntheticSourceOptions o;
-    o.count = 1;
-    o.seed = 7;
-    auto src = eval::make_synthetic_source(o);
-    return *(*src)->sample(0);
-  }();
-  return s;
-}
-
-v1::RegisterRequest request(const std::string& id, bool with_prior = true) {
-  auto r = api::make_request(sample().input, api::ImageEncoding::kRaw, with_prior);
-  r.set_request_id(id);
-  return r;
-}
-
-struct Harness {
-  std::shared_ptr<ControlledEngine> engine = std::make_shared<ControlledEngine>();
-  eval::GroundTruthTable truth;
-  std::shared_ptr<service::Metrics> metrics = std::make_shared<service::Metrics>();
-  std::unique_ptr<service::Server> server;
-  std::unique_ptr<v1::Registration::Stub> stub;
-
-  explicit Harness(service::ServerOptions o = {}) {
-    o.listen = "127.0.0.1:0";
-    o.warm_up = false;
-    o.default_engine = "controlled";
-    engines::EngineOptions eo;
-    eo.ground_truth = truth.lookup();
-    service::EngineMap engines{{"controlled", engine}};
-    engines["oracle"] = std::shared_ptr<const engines::Engine>(engines::make_engine("oracle", eo).value());
-    engines["geometric"] = std::shared_ptr<const engines::Engine>(engines::make_engine("geometric", {}).value());
-    auto s = service::Server::start(o, engines, metrics);
-    if (!s) throw std::runtime_error(s.error().message);
-    server = std::move(*s);
-    stub = v1::Registration::NewStub(channel());
-  }
-  std::shared_ptr<grpc::Channel> channel(int connection = 0) const {
-    return client::make_channel("127.0.0.1:" + std::to_string(server->port()), 64 << 20, connection);
-  }
-  grpc::Status call(const v1::RegisterRequest& req, v1::RegisterResponse* resp,
-                    std::chrono::milliseconds timeout = std::chrono::seconds(30)) const {
-    grpc::ClientContext ctx;
-    ctx.set_deadline(std::chrono::system_clock::now() + timeout);
-    return stub->Register(&ctx, req, resp);
-  }
-};
-
-// Sum of a counter in Prometheus text, e.g. value("i2p_depth_cache_lookups_total{result=\"hit\"}").
-double metric_value(const std::string& text, const std::string& series) {
-  const auto pos = text.find("\n" + series + " ");
-  if (pos == std::string::npos) return -1;
-  return std::stod(text.substr(pos + series.size() + 2));
-}
 
 TEST(Service, OracleRoundTripsTheProtocolPose) {
   Harness h;
@@ -301,7 +184,7 @@ TEST(Service, ExpiredDeadlineIsNeverComputed) {
   for (int k = 0; k < 100 && h.server->state().inflight_requests > 0; ++k)
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   EXPECT_FALSE(h.engine->computed("late"));
-  EXPECT_EQ(metric_value(h.metrics->text(), "i2p_requests_total{code=\"DEADLINE_EXCEEDED\",method=\"Register\"}"), 1);
+  EXPECT_EQ(metric_value(h.metrics->text(), "i2p_requests_total{caller=\"anonymous\",code=\"DEADLINE_EXCEEDED\",method=\"Register\"}"), 1);
 }
 
 TEST(Service, DepthCacheCountsHitsAndMissesThatAddUpToLookups) {
@@ -473,7 +356,7 @@ TEST(Service, BadInputsGetTheirStatusAndAPreciseMessage) {
                                       'R', 0, 1, 0x86, 0xa0, 0, 1, 0x86, 0xa0, 8, 2, 0, 0, 0};
          r.mutable_image()->set_encoded(png, sizeof png);
        },
-       grpc::StatusCode::INVALID_ARGUMENT, "image.encoded: the header claims 100000x100000 pixels"},
+       grpc::StatusCode::INVALID_ARGUMENT, "image.encoded (from its header): 100000x100000 pixels; this server accepts at most 4096x1280"},
       {"far point",
        [](auto& r) {
          const float far = 3e6f;
@@ -596,7 +479,7 @@ TEST(Service, ExportsEveryMetricTheDashboardsUse) {
         "i2p_depth_cache_evictions_total ", "i2p_depth_cache_bytes ", "i2p_depth_cache_capacity_bytes ",
         "process_resident_memory_bytes ", "le=\"0.1\"", "i2p_results_total{", "i2p_prior_agreement_bucket{"})
     EXPECT_NE(text.find(name), std::string::npos) << name;
-  EXPECT_EQ(metric_value(text, "i2p_requests_total{code=\"OK\",method=\"Register\"}"), 1);
+  EXPECT_EQ(metric_value(text, "i2p_requests_total{caller=\"anonymous\",code=\"OK\",method=\"Register\"}"), 1);
   // The controlled engine is confident with an agreement of 0.75.
   EXPECT_EQ(metric_value(text, "i2p_results_total{confident=\"true\",engine=\"controlled\"}"), 1);
   EXPECT_EQ(metric_value(text, "i2p_results_total{confident=\"false\",engine=\"controlled\"}"), 0);  // exists at 0
@@ -674,19 +557,6 @@ TEST(Service, HealthIsServingOnceStarted) {
   grpc::health::v1::HealthCheckResponse resp;
   ASSERT_TRUE(stub->Check(&ctx, req, &resp).ok());
   EXPECT_EQ(resp.status(), grpc::health::v1::HealthCheckResponse::SERVING);
-}
-
-int free_port() {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  addr.sin_port = 0;
-  ::bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr);
-  socklen_t len = sizeof addr;
-  ::getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len);
-  ::close(fd);
-  return ntohs(addr.sin_port);
 }
 
 TEST(Service, HealthIsNotServingUntilWarmedUp) {

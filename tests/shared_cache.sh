@@ -102,12 +102,12 @@ grep -q "reachable again" "$WORK/a.log" || fail "A did not report the shared tie
 "$CLIENT" register --server "$B" --synthetic 2 --seed 7 --depth-key shared-3 >"$WORK/b3.txt" || fail "register on B after Redis came back"
 grep -q "depth prior from cache" "$WORK/b3.txt" || fail "B did not find shared-3 through the restarted Redis"
 # One channel over both replicas (what a headless Service's DNS name gives): calls spread round-robin.
-before_a=$(metrics "$(mport_of a)" | sed -n 's/^i2p_requests_total{code="OK",method="Register"} \([0-9]*\).*/\1/p')
-before_b=$(metrics "$(mport_of b)" | sed -n 's/^i2p_requests_total{code="OK",method="Register"} \([0-9]*\).*/\1/p')
+before_a=$(metrics "$(mport_of a)" | sed -n 's/^i2p_requests_total{caller="anonymous",code="OK",method="Register"} \([0-9]*\).*/\1/p')
+before_b=$(metrics "$(mport_of b)" | sed -n 's/^i2p_requests_total{caller="anonymous",code="OK",method="Register"} \([0-9]*\).*/\1/p')
 "$CLIENT" bench --server "ipv4:$A,$B" --engine identity --count 2 --concurrency 2 --warmup 20 --requests 60 >/dev/null \
   || fail "bench over an ipv4: target with both replicas"
-after_a=$(metrics "$(mport_of a)" | sed -n 's/^i2p_requests_total{code="OK",method="Register"} \([0-9]*\).*/\1/p')
-after_b=$(metrics "$(mport_of b)" | sed -n 's/^i2p_requests_total{code="OK",method="Register"} \([0-9]*\).*/\1/p')
+after_a=$(metrics "$(mport_of a)" | sed -n 's/^i2p_requests_total{caller="anonymous",code="OK",method="Register"} \([0-9]*\).*/\1/p')
+after_b=$(metrics "$(mport_of b)" | sed -n 's/^i2p_requests_total{caller="anonymous",code="OK",method="Register"} \([0-9]*\).*/\1/p')
 [ $((after_a - before_a)) -ge 5 ] && [ $((after_b - before_b)) -ge 5 ] \
   || fail "round robin: A got $((after_a - before_a)), B $((after_b - before_b)) of 80 calls"
 echo "shared cache: OK (hit on B through Redis; after Redis died: local service, 1 warning, $ERR errors counted)"

@@ -11,7 +11,7 @@ client="$build/client/i2p-client"
 out="$build/demo"
 mkdir -p "$out"
 
-"$server" --listen 127.0.0.1:0 --metrics-listen 127.0.0.1:0 >"$out/server.log" 2>&1 &
+"$server" --listen 127.0.0.1:0 --metrics-listen 127.0.0.1:0 --drain-grace-s 1 >"$out/server.log" 2>&1 &
 pid=$!
 trap 'kill -9 $pid 2>/dev/null || true' EXIT
 echo "== starting i2p-server (log: $out/server.log)"

@@ -9,7 +9,9 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cctype>
 #include <cmath>
+#include <cstdlib>
 #include <fstream>
 #include <condition_variable>
 #include <mutex>
@@ -71,7 +73,49 @@ void summarise(BenchReport& r, double elapsed_s) {
 
 }  // namespace
 
-std::shared_ptr<grpc::Channel> make_channel(const std::string& address, size_t max_message_bytes, int connection) {
+Result<Security> load_security(const SecurityFiles& f) {
+  auto read = [](const std::string& path, const std::string& flag) -> Result<std::string> {
+    std::ifstream in(path);
+    if (!in) return not_found(flag + " " + path + ": cannot be read");
+    std::ostringstream s;
+    s << in.rdbuf();
+    return s.str();
+  };
+  Security s;
+  s.tls = f.tls || !f.ca.empty() || !f.cert.empty() || !f.key.empty() || !f.server_name.empty();
+  if (f.cert.empty() != f.key.empty()) return invalid_argument("--tls-cert and --tls-key go together");
+  const std::pair<const std::string*, std::string*> pems[] = {
+      {&f.ca, &s.ca_pem}, {&f.cert, &s.cert_pem}, {&f.key, &s.key_pem}};
+  const char* flags[] = {"--tls-ca", "--tls-cert", "--tls-key"};
+  for (size_t i = 0; i < 3; ++i) {
+    if (pems[i].first->empty()) continue;
+    auto text = read(*pems[i].first, flags[i]);
+    if (!text) return text.error();
+    if (text->find("-----BEGIN ") == std::string::npos)
+      return invalid_argument(std::string(flags[i]) + " " + *pems[i].first + ": not a PEM file");
+    *pems[i].second = std::move(*text);
+  }
+  s.server_name = f.server_name;
+  if (!f.token_file.empty()) {
+    auto text = read(f.token_file, "--token-file");
+    if (!text) return text.error();
+    s.token = *text;
+  } else if (const char* env = f.token_from_env ? std::getenv("I2P_TOKEN") : nullptr) {
+    s.token = env;
+  }
+  while (!s.token.empty() && std::isspace(static_cast<unsigned char>(s.token.back()))) s.token.pop_back();
+  while (!s.token.empty() && std::isspace(static_cast<unsigned char>(s.token.front()))) s.token.erase(0, 1);
+  if (s.token.find_first_of(" \t\r\n") != std::string::npos)
+    return invalid_argument("the token holds white space (a token file holds the token alone)");
+  return s;
+}
+
+void authorize(grpc::ClientContext& context, const Security& security) {
+  if (!security.token.empty()) context.AddMetadata("authorization", "Bearer " + security.token);
+}
+
+std::shared_ptr<grpc::Channel> make_channel(const std::string& address, size_t max_message_bytes, int connection,
+                                            const Security& security) {
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(static_cast<int>(max_message_bytes));
   args.SetMaxSendMessageSize(static_cast<int>(max_message_bytes));
@@ -80,7 +124,13 @@ std::shared_ptr<grpc::Channel> make_channel(const std::string& address, size_t m
   // subchannel per address and calls spread round-robin over them, as fleet clients do.
   args.SetLoadBalancingPolicyName("round_robin");
   args.SetInt("i2p.connection", connection);  // distinct arguments: distinct channels, never shared
-  return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
+  if (!security.tls) return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
+  grpc::SslCredentialsOptions tls;
+  tls.pem_root_certs = security.ca_pem;
+  tls.pem_private_key = security.key_pem;
+  tls.pem_cert_chain = security.cert_pem;
+  if (!security.server_name.empty()) args.SetSslTargetNameOverride(security.server_name);
+  return grpc::CreateCustomChannel(address, grpc::SslCredentials(tls), args);
 }
 
 Result<BenchReport> run_bench(const std::vector<v1::RegisterRequest>& requests, const BenchOptions& o,
@@ -97,7 +147,8 @@ Result<BenchReport> run_bench(const std::vector<v1::RegisterRequest>& requests, 
   std::vector<std::unique_ptr<v1::Registration::Stub>> stubs;
   const int channels = std::max(o.connections, static_cast<int>(o.servers.size()));
   for (int k = 0; k < channels; ++k)
-    stubs.push_back(v1::Registration::NewStub(make_channel(o.servers[k % o.servers.size()], o.max_message_bytes, k)));
+    stubs.push_back(
+        v1::Registration::NewStub(make_channel(o.servers[k % o.servers.size()], o.max_message_bytes, k, o.security)));
 
   std::atomic<long> next_index{0};
   std::atomic<bool> stop{false};
@@ -138,6 +189,7 @@ Result<BenchReport> run_bench(const std::vector<v1::RegisterRequest>& requests, 
       req.set_request_id(id);
       grpc::ClientContext ctx;
       ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(o.timeout_ms));
+      authorize(ctx, o.security);
       v1::RegisterResponse resp;
       const auto sent = Clock::now();
       const grpc::Status st = stub.Register(&ctx, req, &resp);

@@ -96,27 +96,34 @@ Result<Eigen::Vector3d> from_proto(const v1::Vector3& v, const std::string& fiel
   return p;
 }
 
-Result<data::ImageRgb8> decode_image(const v1::Image& image) {
+Result<data::ImageRgb8> decode_image(const v1::Image& image, const data::ProtocolSettings& protocol,
+                                     const RequestLimits& limits) {
   switch (image.data_case()) {
     case v1::Image::kEncoded: {
       const std::string& b = image.encoded();
       if (b.empty()) return invalid_argument("image.encoded: empty (expected the bytes of a PNG or JPEG file)");
-      auto img = data::decode_image(std::span(reinterpret_cast<const std::uint8_t*>(b.data()), b.size()));
-      if (!img) {
-        if (img.error().message.rfind("image: the header claims", 0) == 0)
-          return invalid_argument("image.encoded: " + img.error().message.substr(7));
+      const std::span bytes(reinterpret_cast<const std::uint8_t*>(b.data()), b.size());
+      // The size the header claims is checked before decoding: a small file cannot make the decoder allocate.
+      const auto claimed = data::peek_image_size(bytes);
+      if (!claimed)
+        return invalid_argument("image.encoded: " + std::to_string(b.size()) +
+                                " bytes could not be decoded as PNG or JPEG (no PNG header or JPEG frame found)");
+      if (auto st = check_image_size(claimed->first, claimed->second, protocol, limits,
+                                     "image.encoded (from its header)");
+          !st)
+        return st.error();
+      auto img = data::decode_image(bytes, static_cast<long>(limits.max_image_width) * limits.max_image_height);
+      if (!img)
         return invalid_argument("image.encoded: " + std::to_string(b.size()) + " bytes could not be decoded as PNG or JPEG");
-      }
+      if (img->width != claimed->first || img->height != claimed->second)
+        return invalid_argument("image.encoded: decoded to " + size_str(img->width, img->height) +
+                                " pixels, not the header's " +
+                                size_str(static_cast<int>(claimed->first), static_cast<int>(claimed->second)));
       return img;
     }
     case v1::Image::kRaw: {
       const auto& r = image.raw();
-      if (r.width() == 0 || r.height() == 0)
-        return invalid_argument("image.raw: width and height must be positive (got " +
-                                size_str(static_cast<int>(r.width()), static_cast<int>(r.height())) + ")");
-      if (r.width() > 16384 || r.height() > 16384)
-        return invalid_argument("image.raw: " + std::to_string(r.width()) + "x" + std::to_string(r.height()) +
-                                " exceeds 16384 px on a side");
+      if (auto st = check_image_size(r.width(), r.height(), protocol, limits, "image.raw"); !st) return st.error();
       const size_t expected = static_cast<size_t>(r.width()) * r.height() * 3;
       if (r.rgb().size() != expected)
         return invalid_argument("image.raw.rgb: " + std::to_string(r.rgb().size()) + " bytes, expected width * height * 3 = " +
@@ -152,7 +159,7 @@ Result<geometry::PinholeCamera> decode_intrinsics(const v1::Intrinsics& k, int w
   return cam;
 }
 
-Result<data::PointCloud> decode_cloud(const v1::PointCloud& cloud) {
+Result<data::PointCloud> decode_cloud(const v1::PointCloud& cloud, const RequestLimits& limits) {
   int floats = 0;
   switch (cloud.layout()) {
     case v1::POINT_LAYOUT_XYZ: floats = 3; break;
@@ -168,12 +175,20 @@ Result<data::PointCloud> decode_cloud(const v1::PointCloud& cloud) {
     if (m.rfind("points: ", 0) == 0) m = m.substr(8);
     return invalid_argument("cloud.data: " + m);
   }
+  if (pc->size() < limits.min_cloud_points)
+    return invalid_argument("cloud.data: " + std::to_string(pc->size()) + " points; at least " +
+                            std::to_string(limits.min_cloud_points) + " are needed to place the camera");
   // Beyond 100 km a coordinate is garbage for a LiDAR scan (and would overflow the voxel grid's keys).
   const float limit = 1e5f;
   if ((pc->xyz_m.array().abs() > limit).any())
     for (Eigen::Index i = 0; i < pc->size(); ++i)
       if (pc->xyz_m.col(i).cwiseAbs().maxCoeff() > limit)
         return invalid_argument("cloud.data: point " + std::to_string(i) + " lies beyond 100 km of the origin");
+  const Eigen::Vector3f extent = pc->xyz_m.rowwise().maxCoeff() - pc->xyz_m.rowwise().minCoeff();
+  if (static_cast<double>(extent.maxCoeff()) < limits.min_cloud_extent_m)
+    return invalid_argument("cloud.data: the " + std::to_string(pc->size()) + " points span " +
+                            std::to_string(extent.maxCoeff()) + " m at most; a cloud must span at least " +
+                            std::to_string(limits.min_cloud_extent_m) + " m to place the camera");
   return pc;
 }
 

@@ -104,7 +104,8 @@ const std::vector<double>& Metrics::latency_buckets() {
 Metrics::Metrics() : registry_(std::make_shared<prometheus::Registry>()), state_(std::make_shared<StateCollectable>()) {
   requests_ = &prometheus::BuildCounter()
                    .Name("i2p_requests_total")
-                   .Help("Requests answered, by gRPC method and status code")
+                   .Help("Requests answered, by gRPC method, status code and caller (a name from --auth-tokens, "
+                         "anonymous without it, unauthenticated when refused for the token)")
                    .Register(*registry_);
   request_duration_ = &prometheus::BuildHistogram()
                            .Name("i2p_request_duration_seconds")
@@ -170,15 +171,16 @@ void Metrics::result(const std::string& engine, bool confident, std::optional<do
   if (noise_histogram) noise_histogram->Observe(*pixel_noise_log);
 }
 
-void Metrics::request_done(const std::string& method, const std::string& code, double seconds) {
+void Metrics::request_done(const std::string& method, const std::string& code, double seconds,
+                           const std::string& caller) {
   prometheus::Counter* counter;
   prometheus::Histogram* histogram;
   {
     std::lock_guard lock(mutex_);
-    auto key = std::pair{method, code};
+    auto key = std::tuple{method, code, caller};
     auto it = request_counters_.find(key);
     if (it == request_counters_.end())
-      it = request_counters_.emplace(key, &requests_->Add({{"method", method}, {"code", code}})).first;
+      it = request_counters_.emplace(key, &requests_->Add({{"method", method}, {"code", code}, {"caller", caller}})).first;
     counter = it->second;
     auto hit = request_histograms_.find(method);
     if (hit == request_histograms_.end())

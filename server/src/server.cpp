@@ -1,5 +1,6 @@
 #include "i2p/service/server.hpp"
 
+#include "i2p/service/auth.hpp"
 #include "i2p/service/remote_store.hpp"
 
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
@@ -12,13 +13,19 @@
 #include <optional>
 #include <condition_variable>
 #include <deque>
+#include <fstream>
 #include <functional>
+#include <map>
 #include <mutex>
+#include <sstream>
 #include <thread>
 
 #include "i2p/api/convert.hpp"
+#include "i2p/api/limits.hpp"
+#include "i2p/common/text.hpp"
 #include "i2p/data/point_cloud.hpp"
 #include "i2p/data/random.hpp"
+#include "grpc/health/v1/health.grpc.pb.h"
 #include "i2p/v1/registration.grpc.pb.h"
 
 #ifndef I2P_VERSION
@@ -47,6 +54,11 @@ Status ServerOptions::validate() const {
                                                   "use --device cpu"};
     return invalid_argument("device '" + device + "': expected cpu or cuda:N");
   }
+  if (tls_cert.empty() != tls_key.empty()) return invalid_argument("--tls-cert and --tls-key go together");
+  if (!tls_client_ca.empty() && tls_cert.empty())
+    return invalid_argument("--tls-client-ca needs --tls-cert and --tls-key (client certificates need TLS)");
+  if (max_inflight_per_caller < 0) return invalid_argument("max_inflight_per_caller must be >= 0");
+  if (!(drain_grace_s >= 0)) return invalid_argument("drain_grace_s must be >= 0");
   if (!depth_dir.empty() && !std::filesystem::is_directory(depth_dir))
     return not_found("depth_dir '" + depth_dir.string() + "' is not a directory");
   return protocol.validate();
@@ -71,14 +83,14 @@ std::int64_t us_between(Clock::time_point a, Clock::time_point b) {
 }
 double seconds(std::int64_t us) { return static_cast<double>(us) * 1e-6; }
 
-// Keys name files in --depth-dir: letters, digits and . _ - : only, not starting with '.'.
-Status check_key(const std::string& key, const std::string& field) {
+// Keys name files in --depth-dir: letters, digits and . _ - : only, not starting with '.', bounded in length.
+Status check_key(const std::string& key, const std::string& field, const api::RequestLimits& limits) {
   if (key.empty()) return invalid_argument(field + ": empty");
-  if (key.size() > 200) return invalid_argument(field + ": longer than 200 characters");
-  if (key[0] == '.') return invalid_argument(field + " '" + key + "': must not start with '.'");
+  if (auto st = api::check_length(key, limits.max_key_chars, field); !st) return st;
+  if (key[0] == '.') return invalid_argument(field + " " + excerpt(key) + ": must not start with '.'");
   for (char c : key)
     if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '_' || c == '-' || c == ':'))
-      return invalid_argument(field + " '" + key + "': only letters, digits and . _ - : are allowed");
+      return invalid_argument(field + " " + excerpt(key) + ": only letters, digits and . _ - : are allowed");
   return {};
 }
 
@@ -108,6 +120,17 @@ Result<CachedPriorPtr> cached_prior(data::DepthPrior prior, const data::Protocol
   return CachedPriorPtr(e);
 }
 
+// A PEM file's text (`flag` names it in errors).
+Result<std::string> read_pem(const std::filesystem::path& path, const std::string& flag) {
+  std::ifstream f(path);
+  if (!f) return not_found(flag + " " + path.string() + ": cannot be read");
+  std::ostringstream s;
+  s << f.rdbuf();
+  if (s.str().find("-----BEGIN ") == std::string::npos)
+    return invalid_argument(flag + " " + path.string() + ": not a PEM file (no -----BEGIN line)");
+  return s.str();
+}
+
 std::uint64_t id_seed(const std::string& id) {
   std::uint64_t h = 0xcbf29ce484222325ull;
   for (unsigned char c : id) h = (h ^ c) * 0x100000001b3ull;
@@ -130,6 +153,8 @@ struct Job {
   bool admitted = false;  // counted in the queue depth
   bool answered = false;  // done() has run
   std::string prior_key;  // content key of an inline prior, once computed
+  std::string caller = kAnonymousCaller;  // the token's name (TokenTable), never the token
+  bool caller_counted = false;            // counted in the caller's in-flight bound
 };
 using JobPtr = std::shared_ptr<Job>;
 
@@ -186,7 +211,7 @@ class WorkerPool {
 class Server::Impl {
  public:
   Impl(const ServerOptions& o, EngineMap engines, std::shared_ptr<Metrics> metrics)
-      : options_(o), engines_(std::move(engines)), metrics_(std::move(metrics)), cache_(o.depth_cache_bytes) {
+      : options_(o), limits_(api::request_limits(o.protocol)), engines_(std::move(engines)), metrics_(std::move(metrics)), cache_(o.depth_cache_bytes) {
     metrics_->set_state_source([this] { return state(); });
   }
   ~Impl() {
@@ -226,7 +251,17 @@ class Server::Impl {
   void submit(JobPtr job) {
     job->t_arrive = Clock::now();
     ++inflight_;
-    job->id = job->request->request_id().empty() ? "req-" + std::to_string(++anonymous_ids_) : job->request->request_id();
+    if (options_.max_inflight_per_caller > 0) {
+      if (!acquire_caller(job->caller))
+        return finish(job, {grpc::StatusCode::RESOURCE_EXHAUSTED,
+                            "caller " + job->caller + " has " + std::to_string(options_.max_inflight_per_caller) +
+                                " requests in flight already (server --max-inflight-per-caller)"});
+      job->caller_counted = true;
+    }
+    const std::string& rid = job->request->request_id();
+    const bool id_ok = rid.size() <= limits_.max_request_id_chars;
+    job->id = rid.empty() || !id_ok ? "req-" + std::to_string(++anonymous_ids_) : rid;
+    if (!id_ok) return finish(job, to_grpc(api::check_length(rid, limits_.max_request_id_chars, "request_id").error()));
     if (draining_.load()) return finish(job, {grpc::StatusCode::UNAVAILABLE, "the server is shutting down"});
     // Admission: a full queue is answered at once (Triton: "Exceeds maximum queue size").
     if (queued_.fetch_add(1) >= options_.max_queue) {
@@ -266,8 +301,65 @@ class Server::Impl {
   }
 
   Status put_depth_prior(const v1::PutDepthPriorRequest& req, v1::PutDepthPriorResponse* resp);
+
+  // The caller's name for a call's `authorization` metadata (kAnonymousCaller without --auth-tokens), or the
+  // UNAUTHENTICATED status to answer.
+  Result<std::string> authenticate(const grpc::CallbackServerContext& ctx) const {
+    if (!auth_) return std::string(kAnonymousCaller);
+    const auto table = auth_->table();
+    const auto& md = ctx.client_metadata();
+    const auto it = md.find("authorization");
+    std::optional<std::string> name;
+    if (it != md.end())
+      if (auto token = bearer_token(std::string_view(it->second.data(), it->second.size())))
+        name = table->lookup(*token);
+    if (!name)
+      return Error{ErrorCode::kInvalidArgument, it == md.end() ? "this server needs metadata 'authorization: Bearer TOKEN'"
+                                                               : "the bearer token is not valid"};
+    return *name;
+  }
+  Status reload_tokens() {
+    if (!auth_) return invalid_argument("the server was started without --auth-tokens");
+    return auth_->reload();
+  }
+  void begin_drain() {
+    set_serving(false);
+  }
+  // The health of grpc.health.v1 on the main port and, with health_listen, on the plaintext probe port.
+  void set_serving(bool serving) {
+    if (grpc_server_) grpc_server_->GetHealthCheckService()->SetServingStatus(serving);
+    if (health_server_) {
+      health_server_->GetHealthCheckService()->SetServingStatus(serving);
+      health_server_->GetHealthCheckService()->SetServingStatus("i2p.v1.Registration", serving);
+    }
+  }
+  int health_port() const { return health_port_; }
+  // Per-caller in-flight bound (max_inflight_per_caller > 0).
+  bool acquire_caller(const std::string& caller) {
+    std::lock_guard lock(caller_mutex_);
+    int& n = caller_inflight_[caller];
+    if (n >= options_.max_inflight_per_caller) return false;
+    ++n;
+    return true;
+  }
+  void release_caller(const std::string& caller) {
+    std::lock_guard lock(caller_mutex_);
+    --caller_inflight_[caller];
+  }
   // Uploads share the admission bound and the drain with Register.
-  std::optional<grpc::Status> admit_upload() {
+  std::optional<grpc::Status> admit_upload(const std::string& caller) {
+    if (options_.max_inflight_per_caller > 0 && !acquire_caller(caller))
+      return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                          "caller " + caller + " has " + std::to_string(options_.max_inflight_per_caller) +
+                              " requests in flight already (server --max-inflight-per-caller)");
+    const auto refused = admit_upload_queue();
+    if (refused && options_.max_inflight_per_caller > 0) release_caller(caller);
+    return refused;
+  }
+  void upload_done(const std::string& caller) {
+    if (options_.max_inflight_per_caller > 0) release_caller(caller);
+  }
+  std::optional<grpc::Status> admit_upload_queue() {
     if (draining_.load()) return grpc::Status(grpc::StatusCode::UNAVAILABLE, "the server is shutting down");
     if (queued_.fetch_add(1) >= options_.max_queue) {
       --queued_;
@@ -306,11 +398,17 @@ class Server::Impl {
     leave_queue(*job);
     const auto now = Clock::now();
     const double total_s = seconds(us_between(job->t_arrive, now));
-    metrics_->request_done(job->method, api::status_code_name(status.error_code()), total_s);
+    metrics_->request_done(job->method, api::status_code_name(status.error_code()), total_s, job->caller);
+    if (job->caller_counted) {
+      job->caller_counted = false;
+      release_caller(job->caller);
+    }
     if (status.ok()) {
-      spdlog::debug("request {}: OK in {:.1f} ms (batch {})", job->id, total_s * 1e3, job->response->batch_size());
+      spdlog::debug("request {} of {}: OK in {:.1f} ms (batch {})", job->id, job->caller, total_s * 1e3,
+                    job->response->batch_size());
     } else {
-      spdlog::debug("request {}: {} {}", job->id, api::status_code_name(status.error_code()), status.error_message());
+      spdlog::debug("request {} of {}: {} {}", job->id, job->caller, api::status_code_name(status.error_code()),
+                    status.error_message());
     }
     --inflight_;
     job->answered = true;
@@ -334,10 +432,14 @@ class Server::Impl {
   Status warm_up();
 
   ServerOptions options_;
+  api::RequestLimits limits_;
   EngineMap engines_;
   std::shared_ptr<Metrics> metrics_;
   mutable DepthCache cache_;
   std::unique_ptr<RemoteStore> remote_;  // optional shared tier
+  std::unique_ptr<Authenticator> auth_;  // with --auth-tokens
+  std::mutex caller_mutex_;
+  std::map<std::string, int> caller_inflight_;  // keys: names from the token file (bounded)
   std::unique_ptr<WorkerPool> prepare_pool_;
   std::vector<std::thread> lanes_;
 
@@ -355,6 +457,8 @@ class Server::Impl {
   std::unique_ptr<grpc::Service> service_;
   std::unique_ptr<grpc::Server> grpc_server_;
   int port_ = 0;
+  std::unique_ptr<grpc::Server> health_server_;  // the plaintext probe port (health_listen)
+  int health_port_ = 0;
 
   std::mutex shutdown_mutex_;
   std::condition_variable shutdown_cv_;
@@ -380,22 +484,23 @@ Result<CachedPriorPtr> Server::Impl::load_from_dir(const std::string& key) const
 
 Status Server::Impl::decode(Job& job) {
   const v1::RegisterRequest& r = *job.request;
+  if (auto st = api::check_length(r.engine(), limits_.max_engine_name_chars, "engine"); !st) return st;
   job.engine_name = r.engine().empty() ? options_.default_engine : r.engine();
   auto eng = engines_.find(job.engine_name);
   if (eng == engines_.end()) {
     std::string known;
     for (const auto& [name, e] : engines_) known += (known.empty() ? "" : ", ") + name;
-    return not_found("engine '" + job.engine_name + "': unknown; this server runs " + known);
+    return not_found("engine " + excerpt(job.engine_name) + ": unknown; this server runs " + known);
   }
   job.engine = eng->second;
 
-  auto image = api::decode_image(r.image());
+  auto image = api::decode_image(r.image(), options_.protocol, limits_);
   if (!image) return image.error();
   if (!r.has_intrinsics()) return invalid_argument("intrinsics: missing (fx, fy, cx, cy at the image's size)");
   auto camera = api::decode_intrinsics(r.intrinsics(), image->width, image->height);
   if (!camera) return camera.error();
   if (!r.has_cloud()) return invalid_argument("cloud: missing");
-  auto cloud = api::decode_cloud(r.cloud());
+  auto cloud = api::decode_cloud(r.cloud(), limits_);
   if (!cloud) return cloud.error();
   if (r.has_initial_guess()) {
     auto init = api::from_proto(r.initial_guess(), "initial_guess");
@@ -428,8 +533,8 @@ Status Server::Impl::decode(Job& job) {
     if (!got) return got.error();
     prior = *got;
   } else if (r.depth_case() == v1::RegisterRequest::kDepthKey) {
+    if (auto st = check_key(r.depth_key(), "depth_key", limits_); !st) return st;
     field = "depth_key '" + r.depth_key() + "'";
-    if (auto st = check_key(r.depth_key(), "depth_key"); !st) return st;
     bool shared_hit = false;
     auto got = cache_.get_or_load(r.depth_key(), [&]() -> Result<CachedPriorPtr> {
       // Local miss: the shared tier (another replica may have received the map), then the depth folder.
@@ -477,6 +582,11 @@ Status Server::Impl::decode(Job& job) {
   } else {
     data::Rng rng(id_seed(job.id));
     const data::PointCloud vox = s.voxel_m > 0 ? data::voxel_downsample(*cloud, s.voxel_m) : *cloud;
+    if (vox.size() < limits_.min_cloud_voxels)
+      return invalid_argument("cloud.data: the " + std::to_string(cloud->size()) + " points occupy " +
+                              std::to_string(vox.size()) + " voxels of " + std::to_string(s.voxel_m) +
+                              " m; at least " + std::to_string(limits_.min_cloud_voxels) +
+                              " distinct ones are needed to place the camera");
     job.input.cloud = data::sample_points(vox, s.num_points, rng);
   }
   job.t_prepared = Clock::now();
@@ -638,10 +748,10 @@ Status Server::Impl::put_depth_prior(const v1::PutDepthPriorRequest& req, v1::Pu
   std::string key = req.key();
   if (key.empty()) {
     key = api::content_key(req.prior());
-  } else if (auto st = check_key(key, "key"); !st) {
+  } else if (auto st = check_key(key, "key", limits_); !st) {
     return st;
   } else if (key.rfind("h:", 0) == 0) {
-    return invalid_argument("key '" + key + "': keys starting with 'h:' are the server's content hashes (leave key "
+    return invalid_argument("key " + excerpt(key) + ": keys starting with 'h:' are the server's content hashes (leave key "
                             "empty to get one)");
   }
   auto p = api::decode_depth_prior(req.prior(), "prior");
@@ -681,6 +791,14 @@ void Server::Impl::fill_info(v1::ServerInfo* info) const {
   info->set_image_scale(options_.protocol.image_scale);
   info->set_num_points(static_cast<std::uint32_t>(options_.protocol.num_points));
   info->set_voxel_m(options_.protocol.voxel_m);
+  api::to_proto(limits_, info->mutable_limits());
+  auto* sec = info->mutable_security();
+  sec->set_tls(!options_.tls_cert.empty());
+  sec->set_client_certificates(!options_.tls_client_ca.empty());
+  sec->set_tokens(auth_ != nullptr);
+  sec->set_token_names(auth_ ? static_cast<std::uint32_t>(auth_->table()->size()) : 0);
+  sec->set_max_inflight_per_caller(static_cast<std::uint32_t>(options_.max_inflight_per_caller));
+  info->set_drain_grace_s(options_.drain_grace_s);
 }
 
 // ================================================================================================ gRPC
@@ -693,8 +811,8 @@ namespace {
 // finishes when the client has half-closed and every request has been answered (or when the client goes away).
 class StreamReactor final : public grpc::ServerBidiReactor<v1::RegisterRequest, v1::RegisterResponse> {
  public:
-  StreamReactor(grpc::CallbackServerContext* ctx, std::function<void(JobPtr)> submit, size_t limit)
-      : ctx_(ctx), submit_(std::move(submit)), limit_(limit) {
+  StreamReactor(grpc::CallbackServerContext* ctx, std::function<void(JobPtr)> submit, size_t limit, std::string caller)
+      : ctx_(ctx), submit_(std::move(submit)), limit_(limit), caller_(std::move(caller)) {
     StartRead(&incoming_);
   }
 
@@ -717,6 +835,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::RegisterRequest, 
     job->request = request.get();
     job->response = response.get();
     job->context = ctx_;
+    job->caller = caller_;
     job->done = [this, job_id = std::weak_ptr<Job>(job), request, response](const grpc::Status& st) {
       if (!st.ok()) {
         const auto j = job_id.lock();
@@ -801,11 +920,19 @@ class StreamReactor final : public grpc::ServerBidiReactor<v1::RegisterRequest, 
   grpc::CallbackServerContext* ctx_;
   std::function<void(JobPtr)> submit_;
   const size_t limit_;
+  const std::string caller_;
   v1::RegisterRequest incoming_;
   std::mutex mutex_;
   std::deque<std::shared_ptr<v1::RegisterResponse>> writes_;
   size_t outstanding_ = 0;
   bool reads_done_ = false, writing_ = false, finished_ = false, broken_ = false, read_paused_ = false;
+};
+
+// A stream refused before its first read (its caller's token): finished at once with that status.
+class RefusedStream final : public grpc::ServerBidiReactor<v1::RegisterRequest, v1::RegisterResponse> {
+ public:
+  explicit RefusedStream(const grpc::Status& status) { Finish(status); }
+  void OnDone() override { delete this; }
 };
 
 class RegistrationService final : public v1::Registration::CallbackService {
@@ -816,11 +943,17 @@ class RegistrationService final : public v1::Registration::CallbackService {
   grpc::ServerUnaryReactor* Register(grpc::CallbackServerContext* ctx, const v1::RegisterRequest* request,
                                      v1::RegisterResponse* response) override {
     auto* reactor = ctx->DefaultReactor();
+    auto caller = authenticated(*ctx, "Register");
+    if (!caller) {
+      reactor->Finish(unauthenticated(caller.error()));
+      return reactor;
+    }
     auto job = std::make_shared<Job>();
     job->method = "Register";
     job->request = request;
     job->response = response;
     job->context = ctx;
+    job->caller = std::move(*caller);
     job->done = [reactor](const grpc::Status& st) { reactor->Finish(st); };
     submit_(job);
     return reactor;
@@ -828,20 +961,28 @@ class RegistrationService final : public v1::Registration::CallbackService {
 
   grpc::ServerBidiReactor<v1::RegisterRequest, v1::RegisterResponse>* RegisterStream(
       grpc::CallbackServerContext* ctx) override {
-    return new StreamReactor(ctx, submit_, std::max<size_t>(4, 2 * static_cast<size_t>(impl_.options().max_batch)));
+    auto caller = authenticated(*ctx, "RegisterStream");
+    if (!caller) return new RefusedStream(unauthenticated(caller.error()));
+    return new StreamReactor(ctx, submit_, std::max<size_t>(4, 2 * static_cast<size_t>(impl_.options().max_batch)),
+                             std::move(*caller));
   }
 
   grpc::ServerUnaryReactor* PutDepthPrior(grpc::CallbackServerContext* ctx, const v1::PutDepthPriorRequest* request,
                                           v1::PutDepthPriorResponse* response) override {
     auto* reactor = ctx->DefaultReactor();
     const auto t0 = Clock::now();
-    if (auto refused = impl_.admit_upload()) {
-      impl_.metrics().request_done("PutDepthPrior", api::status_code_name(refused->error_code()), 0);
+    auto caller = authenticated(*ctx, "PutDepthPrior");
+    if (!caller) {
+      reactor->Finish(unauthenticated(caller.error()));
+      return reactor;
+    }
+    if (auto refused = impl_.admit_upload(*caller)) {
+      impl_.metrics().request_done("PutDepthPrior", api::status_code_name(refused->error_code()), 0, *caller);
       reactor->Finish(*refused);
       return reactor;
     }
     // Decoding and resizing take milliseconds: off the gRPC thread (and counted in the queue until started).
-    impl_.prepare_pool().post([this, reactor, request, response, t0] {
+    impl_.prepare_pool().post([this, reactor, request, response, t0, name = *caller] {
       impl_.upload_started();
       Status st;
       try {
@@ -851,7 +992,8 @@ class RegistrationService final : public v1::Registration::CallbackService {
       }
       const grpc::Status g = st ? grpc::Status::OK : to_grpc(st.error());
       impl_.metrics().request_done("PutDepthPrior", api::status_code_name(g.error_code()),
-                                   seconds(us_between(t0, Clock::now())));
+                                   seconds(us_between(t0, Clock::now())), name);
+      impl_.upload_done(name);
       reactor->Finish(g);
     });
     return reactor;
@@ -860,14 +1002,30 @@ class RegistrationService final : public v1::Registration::CallbackService {
   grpc::ServerUnaryReactor* GetServerInfo(grpc::CallbackServerContext* ctx, const v1::GetServerInfoRequest*,
                                           v1::ServerInfo* info) override {
     const auto t0 = Clock::now();
-    impl_.fill_info(info);
-    impl_.metrics().request_done("GetServerInfo", "OK", seconds(us_between(t0, Clock::now())));
     auto* reactor = ctx->DefaultReactor();
+    auto caller = authenticated(*ctx, "GetServerInfo");
+    if (!caller) {
+      reactor->Finish(unauthenticated(caller.error()));
+      return reactor;
+    }
+    impl_.fill_info(info);
+    impl_.metrics().request_done("GetServerInfo", "OK", seconds(us_between(t0, Clock::now())), *caller);
     reactor->Finish(grpc::Status::OK);
     return reactor;
   }
 
  private:
+  // The caller's name, or the refusal (counted under caller "unauthenticated" and logged without the token).
+  Result<std::string> authenticated(const grpc::CallbackServerContext& ctx, const char* method) {
+    auto caller = impl_.authenticate(ctx);
+    if (!caller) {
+      impl_.metrics().request_done(method, "UNAUTHENTICATED", 0, kUnauthenticatedCaller);
+      spdlog::debug("{} from {}: UNAUTHENTICATED ({})", method, excerpt(ctx.peer(), 80), caller.error().message);
+    }
+    return caller;
+  }
+  static grpc::Status unauthenticated(const Error& e) { return {grpc::StatusCode::UNAUTHENTICATED, e.message}; }
+
   Server::Impl& impl_;
   std::function<void(JobPtr)> submit_;
 };
@@ -920,6 +1078,27 @@ Status Server::Impl::start() {
     if (!r) return r.error();
     remote_ = std::move(*r);
   }
+  if (!options_.auth_tokens.empty()) {
+    auth_ = std::make_unique<Authenticator>(options_.auth_tokens);
+    if (auto st = auth_->reload(); !st) return st;
+  }
+  std::shared_ptr<grpc::ServerCredentials> credentials = grpc::InsecureServerCredentials();
+  if (!options_.tls_cert.empty()) {
+    auto cert = read_pem(options_.tls_cert, "--tls-cert");
+    if (!cert) return cert.error();
+    auto key = read_pem(options_.tls_key, "--tls-key");
+    if (!key) return key.error();
+    grpc::SslServerCredentialsOptions tls(options_.tls_client_ca.empty()
+                                              ? GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE
+                                              : GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY);
+    if (!options_.tls_client_ca.empty()) {
+      auto ca = read_pem(options_.tls_client_ca, "--tls-client-ca");
+      if (!ca) return ca.error();
+      tls.pem_root_certs = *ca;
+    }
+    tls.pem_key_cert_pairs.push_back({*key, *cert});
+    credentials = grpc::SslServerCredentials(tls);
+  }
   prepare_pool_ = std::make_unique<WorkerPool>(options_.prepare_workers);
   for (int i = 0; i < options_.lanes; ++i) lanes_.emplace_back([this] { lane_loop(); });
 
@@ -927,7 +1106,7 @@ Status Server::Impl::start() {
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   service_ = std::make_unique<RegistrationService>(*this, [this](JobPtr j) { submit(std::move(j)); });
   grpc::ServerBuilder builder;
-  builder.AddListeningPort(options_.listen, grpc::InsecureServerCredentials(), &port_);
+  builder.AddListeningPort(options_.listen, credentials, &port_);
   builder.SetMaxReceiveMessageSize(static_cast<int>(options_.max_message_bytes));
   builder.SetMaxSendMessageSize(static_cast<int>(options_.max_message_bytes));
   builder.RegisterService(service_.get());
@@ -941,13 +1120,22 @@ Status Server::Impl::start() {
     batch_cv_.notify_all();
     for (auto& t : lanes_) t.join();
     lanes_.clear();
-    return Error{ErrorCode::kIoError, "could not listen on " + options_.listen};
+    return Error{ErrorCode::kIoError, "could not listen on " + options_.listen +
+                                          (options_.tls_cert.empty() ? "" : " (or the TLS certificate and key do not match)")};
   }
-  auto* health = grpc_server_->GetHealthCheckService();
-  health->SetServingStatus(false);
+  set_serving(false);
+  if (!options_.health_listen.empty()) {
+    // A server of gRPC's default health service alone (and reflection, which every server here has).
+    grpc::ServerBuilder hb;
+    hb.AddListeningPort(options_.health_listen, grpc::InsecureServerCredentials(), &health_port_);
+    health_server_ = hb.BuildAndStart();
+    if (!health_server_ || health_port_ == 0)
+      return Error{ErrorCode::kIoError, "could not listen on --health-listen " + options_.health_listen};
+  }
+  set_serving(false);  // the probe port too, until warmed up
   if (options_.warm_up)
     if (auto st = warm_up(); !st) return st;
-  health->SetServingStatus(true);
+  set_serving(true);
   return {};
 }
 
@@ -962,7 +1150,7 @@ void Server::Impl::shutdown(std::chrono::milliseconds drain_timeout) {
   }
   draining_ = true;  // frames arriving on open streams from now on are answered UNAVAILABLE
   if (grpc_server_) {
-    grpc_server_->GetHealthCheckService()->SetServingStatus(false);
+    set_serving(false);
     // Stops accepting calls, waits for the pending ones until the deadline, then cancels the rest (queued
     // requests see the cancellation at the batcher and are answered CANCELLED). Returns when all are answered.
     grpc_server_->Shutdown(std::chrono::system_clock::now() + drain_timeout);
@@ -976,6 +1164,10 @@ void Server::Impl::shutdown(std::chrono::milliseconds drain_timeout) {
   for (auto& t : lanes_) t.join();
   lanes_.clear();
   if (grpc_server_) grpc_server_->Wait();
+  if (health_server_) {
+    health_server_->Shutdown(std::chrono::system_clock::now());
+    health_server_->Wait();
+  }
   {
     std::lock_guard lock(shutdown_mutex_);
     shut_down_ = true;
@@ -996,10 +1188,13 @@ Result<std::unique_ptr<Server>> Server::start(const ServerOptions& options, Engi
 }
 
 int Server::port() const { return impl_->port(); }
+int Server::health_port() const { return impl_->health_port(); }
 const ServerOptions& Server::options() const { return impl_->options(); }
 DepthCacheStats Server::cache_stats() const { return impl_->cache_stats(); }
 StateSnapshot Server::state() const { return impl_->state(); }
 void Server::shutdown(std::chrono::milliseconds drain_timeout) { impl_->shutdown(drain_timeout); }
+void Server::begin_drain() { impl_->begin_drain(); }
+Status Server::reload_tokens() { return impl_->reload_tokens(); }
 void Server::wait() { impl_->wait(); }
 
 }  // namespace i2p::service

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -59,6 +60,22 @@ Result<DepthPrior> make_depth_prior(GridF depth_m, GridF confidence_raw, Confide
                               (kind == ConfidenceKind::kUniDepthUncertainty ? ", an uncertainty must be positive and finite"
                                                                             : ", a normalised confidence must lie in [0, 1]"));
   }
+  size_t usable = 0;
+  float lo = std::numeric_limits<float>::max(), hi = 0;
+  for (const float d : depth_m.values)
+    if (d > 0 && d <= kMaxPriorDepthM) {
+      ++usable;
+      lo = std::min(lo, d);
+      hi = std::max(hi, d);
+    }
+  if (static_cast<double>(usable) < kMinPriorUsableFraction * static_cast<double>(depth_m.size()))
+    return invalid_argument(what + ".depth: " + std::to_string(usable) + " of " + std::to_string(depth_m.size()) +
+                            " pixels hold a usable depth in (0, " + std::to_string(static_cast<int>(kMaxPriorDepthM)) +
+                            "] m; at least " + std::to_string(static_cast<int>(kMinPriorUsableFraction * 100)) +
+                            " % must");
+  if (hi - lo <= 1e-6f * hi)
+    return invalid_argument(what + ".depth: every usable pixel holds the same depth (" + std::to_string(hi) +
+                            " m); a map without structure cannot place the camera");
   DepthPrior prior;
   if (kind == ConfidenceKind::kUniDepthUncertainty) {
     prior.confidence = normalize_uncertainty(confidence_raw, depth_m);

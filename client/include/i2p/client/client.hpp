@@ -24,10 +24,31 @@ namespace i2p::client {
 
 namespace v1 = ::i2p::v1;
 
-// An insecure channel to host:port (or any gRPC target, e.g. dns:///name:port) with send/receive limits of
+// How the client reaches a server: plaintext, or TLS (the server verified against ca_pem, or the system's
+// roots when it is empty; a client certificate for mTLS), and a bearer token sent with every call.
+struct Security {
+  bool tls = false;
+  std::string ca_pem, cert_pem, key_pem;  // PEM text
+  std::string server_name;                // expected name in the server's certificate (default: the host)
+  std::string token;                      // sent as `authorization: Bearer TOKEN`; empty = none
+};
+
+// The files and settings as the command line names them.
+struct SecurityFiles {
+  bool tls = false;  // TLS with the system's roots (implied by any of the files below)
+  std::string ca, cert, key, server_name, token_file;
+  bool token_from_env = true;  // I2P_TOKEN, when no token_file is given
+};
+Result<Security> load_security(const SecurityFiles& files);
+
+// Adds the token's metadata to a call (nothing without a token).
+void authorize(grpc::ClientContext& context, const Security& security);
+
+// A channel to host:port (or any gRPC target, e.g. dns:///name:port) with send/receive limits of
 // max_message_bytes and round-robin load balancing over every address the name resolves to. Channels with
 // different `connection` numbers never share a TCP connection (a local subchannel pool each).
-std::shared_ptr<grpc::Channel> make_channel(const std::string& address, size_t max_message_bytes, int connection = 0);
+std::shared_ptr<grpc::Channel> make_channel(const std::string& address, size_t max_message_bytes, int connection = 0,
+                                            const Security& security = {});
 
 enum class Arrival { kConstant, kPoisson };
 
@@ -43,6 +64,7 @@ struct BenchOptions {
   int timeout_ms = 10000;            // deadline of every call
   size_t max_message_bytes = 64ull << 20;
   std::uint64_t seed = 1;            // Poisson arrivals
+  Security security;                 // TLS and token of every channel and call
 };
 
 struct CallRecord {

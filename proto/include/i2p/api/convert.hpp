@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <string>
 
+#include "i2p/api/limits.hpp"
 #include "i2p/common/result.hpp"
 #include "i2p/data/depth_prior.hpp"
 #include "i2p/data/image.hpp"
@@ -30,11 +31,15 @@ Result<geometry::Pose> from_proto(const v1::Pose& pose, const std::string& field
 // A finite point within max_norm_m of the origin; `field` names the message in errors.
 Result<Eigen::Vector3d> from_proto(const v1::Vector3& v, const std::string& field, double max_norm_m);
 
-// PNG/JPEG bytes or raw RGB8 with its size.
-Result<data::ImageRgb8> decode_image(const v1::Image& image);
+// PNG/JPEG bytes or raw RGB8 with its size; the size (from the file's header, before decoding) must be one
+// `limits` accept for `protocol` (check_image_size).
+Result<data::ImageRgb8> decode_image(const v1::Image& image, const data::ProtocolSettings& protocol,
+                                     const RequestLimits& limits);
 // Positive finite focal lengths and a principal point inside the width x height image.
 Result<geometry::PinholeCamera> decode_intrinsics(const v1::Intrinsics& k, int width, int height);
-Result<data::PointCloud> decode_cloud(const v1::PointCloud& cloud);
+// Packed float32 points, every value finite and within 100 km, at least limits.min_cloud_points of them
+// spanning at least limits.min_cloud_extent_m.
+Result<data::PointCloud> decode_cloud(const v1::PointCloud& cloud, const RequestLimits& limits);
 // A raw float32 or .npy map; `field` (e.g. "depth_prior.depth_m") names it in errors.
 Result<data::GridF> decode_map(const v1::FloatMap& map, const std::string& field);
 // Depth + confidence of the stated kind, checked (sizes agree, finite, ranges) and normalised to C-bar.

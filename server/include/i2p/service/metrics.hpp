@@ -1,5 +1,5 @@
 // The service's Prometheus metrics. Names are a contract with the dashboards (deploy/grafana) and must not
-// change: i2p_requests_total{method,code}, i2p_request_duration_seconds{method}, i2p_queue_duration_seconds,
+// change: i2p_requests_total{method,code,caller}, i2p_request_duration_seconds{method}, i2p_queue_duration_seconds,
 // i2p_stage_duration_seconds{stage}, i2p_batch_size, i2p_queue_depth, i2p_inflight_requests,
 // i2p_depth_cache_lookups_total{result}, i2p_depth_cache_evictions_total, i2p_depth_cache_bytes,
 // i2p_depth_cache_capacity_bytes, i2p_results_total{engine,confident}, i2p_prior_agreement{engine},
@@ -15,6 +15,7 @@
 #include <mutex>
 #include <optional>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include <prometheus/counter.h>
@@ -46,7 +47,9 @@ class Metrics {
   // Latency buckets (seconds): fine around milliseconds, with a bucket at the 100 ms objective.
   static const std::vector<double>& latency_buckets();
 
-  void request_done(const std::string& method, const std::string& code, double seconds);
+  // caller: the name the token file gives the caller (auth.hpp's kAnonymousCaller without tokens).
+  void request_done(const std::string& method, const std::string& code, double seconds,
+                    const std::string& caller = "anonymous");
   void queue_time(double seconds) { queue_->Observe(seconds); }
   void stage_time(Stage stage, double seconds) { stages_[static_cast<size_t>(stage)]->Observe(seconds); }
   void batch(size_t size) { batch_->Observe(static_cast<double>(size)); }
@@ -74,7 +77,7 @@ class Metrics {
   std::array<prometheus::Histogram*, 4> stages_{};
   prometheus::Histogram* batch_;
   std::mutex mutex_;  // guards the lazily added label sets below
-  std::map<std::pair<std::string, std::string>, prometheus::Counter*> request_counters_;
+  std::map<std::tuple<std::string, std::string, std::string>, prometheus::Counter*> request_counters_;
   std::map<std::string, prometheus::Histogram*> request_histograms_;
   prometheus::Family<prometheus::Counter>* results_;
   prometheus::Family<prometheus::Histogram>* agreement_;

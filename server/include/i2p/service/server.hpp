@@ -45,6 +45,15 @@ struct ServerOptions {
   size_t max_message_bytes = 64ull << 20;    // gRPC receive and send limit
   bool warm_up = true;                       // run each engine before reporting SERVING
   data::ProtocolSettings protocol;           // input size, points, voxel size the server prepares with
+  // Security (docs/operations.md, "Security"). tls_cert + tls_key (PEM): the port serves TLS only;
+  // tls_client_ca (PEM): clients must present a certificate it signed (mTLS). auth_tokens: a file of
+  // `NAME TOKEN` lines; every i2p.v1.Registration call then needs `authorization: Bearer TOKEN`.
+  std::filesystem::path tls_cert, tls_key, tls_client_ca, auth_tokens;
+  // A plaintext port serving grpc.health.v1 Check alone (host:port; empty = none), for probes that cannot speak
+  // TLS (Kubernetes' gRPC probes); it mirrors the main port's status and serves nothing else.
+  std::string health_listen;
+  int max_inflight_per_caller = 0;           // requests of one caller in flight; beyond -> RESOURCE_EXHAUSTED (0 = off)
+  double drain_grace_s = 5;                  // reported by GetServerInfo; the program waits it (begin_drain)
 
   Status validate() const;
 };
@@ -58,10 +67,17 @@ class Server {
                                                std::shared_ptr<Metrics> metrics);
   ~Server();  // shuts down (drain timeout 0) if shutdown() was not called
 
-  int port() const;  // the bound gRPC port
+  int port() const;         // the bound gRPC port
+  int health_port() const;  // the bound probe port (0 without health_listen)
   const ServerOptions& options() const;
   DepthCacheStats cache_stats() const;
   StateSnapshot state() const;
+
+  // The first step of a drain: health turns NOT_SERVING (load balancers stop sending) while calls are still
+  // accepted and computed as usual; shutdown() follows after the grace period.
+  void begin_drain();
+  // Re-reads the token file (SIGHUP); on an error the old tokens stay in force.
+  Status reload_tokens();
 
   // Graceful: health NOT_SERVING, stop accepting calls, finish queued and running requests; calls still
   // pending after drain_timeout are cancelled (answered CANCELLED). Returns once every call is answered and

@@ -37,8 +37,14 @@ Result<ConfidenceKind> parse_confidence_kind(const std::string& name);  // "unce
 // When l95 - l05 < 1e-6 (a constant map) every valid pixel gets 1. Pixels with invalid depth get 0.
 GridF normalize_uncertainty(const GridF& uncertainty, const GridF& depth_m);
 
+// A usable depth prediction is in (0, kMaxPriorDepthM] metres; a map needs at least kMinPriorUsableFraction
+// of its pixels usable, and not all at one depth, to say anything about the scene.
+inline constexpr double kMaxPriorDepthM = 1000.0;
+inline constexpr double kMinPriorUsableFraction = 0.05;
+
 // Builds a prior from raw maps. Checks: same size, finite non-negative depth, positive finite uncertainty
-// or a normalised confidence within [0, 1]. `what` prefixes error messages (e.g. "depth_prior").
+// or a normalised confidence within [0, 1], enough usable pixels (above) that do not all hold one depth.
+// `what` prefixes error messages (e.g. "depth_prior").
 Result<DepthPrior> make_depth_prior(GridF depth_m, GridF confidence_raw, ConfidenceKind kind, const std::string& what);
 
 // A 2D map from a .npy array of shape (H, W), (1, H, W) or (1, 1, H, W).

@@ -18,7 +18,14 @@ struct NpyArray {
   std::vector<float> values;    // C order, converted to float32
 };
 
-// `what` names the field or file in error messages (e.g. "depth.npy").
+// Bounds checked before anything is allocated: the header dict's length (numpy's own max_header_size for
+// np.load), each dimension, and the number of values; the data must be present in full.
+inline constexpr size_t kMaxNpyHeaderBytes = 10000;
+inline constexpr long kMaxNpyDimension = 1L << 20;
+inline constexpr size_t kMaxNpyValues = size_t{1} << 28;
+
+// `what` names the field or file in error messages (e.g. "depth.npy"). The header is scanned in one pass
+// without recursion; bytes from it are never repeated whole in a message.
 Result<NpyArray> parse_npy(std::span<const std::uint8_t> bytes, const std::string& what);
 Result<NpyArray> read_npy(const std::filesystem::path& path);
 // Writes float32 '<f4', C order.
