@@ -17,6 +17,9 @@ if(CCACHE_PROGRAM)
 endif()
 
 option(I2P_WERROR "Treat warnings as errors in the project's own targets" ON)
+# OFF leaves out LibTorch: the DPA-I2P network, its engine ('dpa' answers UNIMPLEMENTED), i2p-train and their
+# tests. The sanitizer trees (make test-asan / test-tsan) build this way.
+option(I2P_WITH_MODEL "Build the DPA-I2P network (LibTorch)" ON)
 # Warnings (as errors) for our own targets only; third-party headers come in as SYSTEM includes.
 function(i2p_target_warnings target)
   target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor
@@ -36,7 +39,9 @@ find_package(spdlog REQUIRED)
 find_package(MPI COMPONENTS C)
 find_package(PCL 1.13 REQUIRED COMPONENTS common io kdtree search filters features registration)
 # The DPA-I2P network: Debian's LibTorch 1.13 (CPU). Its config also sets TORCH_CXX_FLAGS (the C++11 ABI).
-find_package(Torch REQUIRED)
+if(I2P_WITH_MODEL)
+  find_package(Torch REQUIRED)
+endif()
 # The service: gRPC (callback API, health, reflection), Protobuf, prometheus-cpp.
 find_package(Protobuf REQUIRED)
 find_package(gRPC CONFIG REQUIRED)

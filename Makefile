@@ -5,7 +5,7 @@ JOBS ?= $(shell nproc 2>/dev/null || echo 2)
 KITTI_ROOT ?= $(abspath ../shared/data/kitti)
 GENERATOR := $(shell command -v ninja >/dev/null 2>&1 && echo "-G Ninja")
 
-.PHONY: all deps configure build test demo bench bench-serving bench-model dashboard-snapshot format clean
+.PHONY: all deps configure build test test-asan test-tsan demo bench bench-serving bench-model dashboard-snapshot format clean
 
 all: build
 
@@ -21,6 +21,13 @@ build: configure
 
 test: build
 	ctest --test-dir $(BUILD_DIR) --output-on-failure -j $(JOBS)
+
+# The suites without LibTorch under AddressSanitizer + UBSan, or ThreadSanitizer (own build trees).
+test-asan: deps
+	@tools/sanitize.sh asan $(JOBS)
+
+test-tsan: deps
+	@tools/sanitize.sh tsan $(JOBS)
 
 demo: build
 	@tools/demo.sh $(BUILD_DIR) "$(KITTI_ROOT)"

@@ -43,18 +43,25 @@ i2p_target_warnings(i2p_solvers)
 
 # The DPA-I2P network (LibTorch + Eigen only). <torch/torch.h> costs ~30 s per translation unit on 2 cores: it
 # is precompiled once for the library.
-add_library(i2p_model
-  model/src/config.cpp
-  model/src/point_ops.cpp
-  model/src/modules.cpp
-  model/src/backbones.cpp
-  model/src/network.cpp)
+if(I2P_WITH_MODEL)
+  add_library(i2p_model
+    model/src/config.cpp
+    model/src/point_ops.cpp
+    model/src/modules.cpp
+    model/src/backbones.cpp
+    model/src/network.cpp)
+  target_link_libraries(i2p_model PUBLIC i2p::geometry ${TORCH_LIBRARIES})
+  target_include_directories(i2p_model PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/model/include)
+  target_precompile_headers(i2p_model PRIVATE <torch/torch.h>)
+  i2p_target_warnings(i2p_model)
+  set_source_files_properties(model/src/config.cpp model/src/point_ops.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
+else()
+  # The network's torch-free headers (SampleView) only.
+  add_library(i2p_model INTERFACE)
+  target_link_libraries(i2p_model INTERFACE i2p::geometry)
+  target_include_directories(i2p_model INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/model/include)
+endif()
 add_library(i2p::model ALIAS i2p_model)
-target_include_directories(i2p_model PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/model/include)
-target_link_libraries(i2p_model PUBLIC i2p::geometry ${TORCH_LIBRARIES})
-target_precompile_headers(i2p_model PRIVATE <torch/torch.h>)
-i2p_target_warnings(i2p_model)
-set_source_files_properties(model/src/config.cpp model/src/point_ops.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
 
 add_library(i2p_engines
   engines/src/reference_engines.cpp
@@ -63,8 +70,9 @@ add_library(i2p_engines
   engines/src/geometric_settings.cpp
   engines/src/pcl_fpfh_engine.cpp
   engines/src/verification.cpp
-  engines/src/dpa_engine.cpp)
+  $<$<BOOL:${I2P_WITH_MODEL}>:engines/src/dpa_engine.cpp>)
 add_library(i2p::engines ALIAS i2p_engines)
+target_compile_definitions(i2p_engines PRIVATE I2P_WITH_MODEL=$<BOOL:${I2P_WITH_MODEL}>)
 target_include_directories(i2p_engines PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/engines/include)
 target_link_libraries(i2p_engines PUBLIC i2p::data i2p::model PRIVATE i2p::solvers ${OpenCV_LIBS} ${PCL_LIBRARIES})
 target_include_directories(i2p_engines SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
@@ -92,6 +100,10 @@ target_link_libraries(i2p_eval PUBLIC i2p::engines PRIVATE i2p::synth nlohmann_j
 i2p_target_warnings(i2p_eval)
 # GCC 12 reports false -Warray-bounds positives inside Eigen's SSE loads as PCL instantiates them.
 set_source_files_properties(engines/src/pcl_fpfh_engine.cpp PROPERTIES COMPILE_OPTIONS "-Wno-array-bounds")
-target_precompile_headers(i2p_engines PRIVATE <torch/torch.h>)
-set_source_files_properties(engines/src/reference_engines.cpp engines/src/surface_lifting.cpp engines/src/geometric_engine.cpp
-                            engines/src/geometric_settings.cpp engines/src/pcl_fpfh_engine.cpp engines/src/verification.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
+if(I2P_WITH_MODEL)
+  target_precompile_headers(i2p_engines PRIVATE <torch/torch.h>)
+  set_source_files_properties(engines/src/reference_engines.cpp engines/src/surface_lifting.cpp
+                              engines/src/geometric_engine.cpp engines/src/geometric_settings.cpp
+                              engines/src/pcl_fpfh_engine.cpp engines/src/verification.cpp
+                              PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
+endif()

@@ -4,6 +4,7 @@ add_library(i2p_service
   src/depth_cache.cpp
   src/metrics.cpp
   src/redis_store.cpp
+  src/request_prep.cpp
   src/server.cpp)
 add_library(i2p::service ALIAS i2p_service)
 target_include_directories(i2p_service PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

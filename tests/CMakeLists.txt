@@ -11,7 +11,7 @@ function(i2p_test name)
   add_executable(${name} ${ARGN})
   target_link_libraries(${name} PRIVATE GTest::gtest_main GTest::gmock i2p_test_support)
   i2p_target_warnings(${name})
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 LABELS ${name})
 endfunction()
 
 i2p_test(test_geometry geometry_test.cpp)
@@ -51,12 +51,12 @@ target_compile_options(test_service PRIVATE -Wno-restrict)
 # i2p-server as a process, driven by i2p-client.
 add_test(NAME e2e_server COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/e2e_server.sh $<TARGET_FILE:i2p-server>
                                  $<TARGET_FILE:i2p-client>)
-set_tests_properties(e2e_server PROPERTIES TIMEOUT 300)
+set_tests_properties(e2e_server PROPERTIES TIMEOUT 300 LABELS service_e2e)
 
 # Two i2p-server processes sharing depth priors through Debian's redis-server, then Redis killed mid-run.
 add_test(NAME shared_depth_cache COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/shared_cache.sh
                                          $<TARGET_FILE:i2p-server> $<TARGET_FILE:i2p-client>)
-set_tests_properties(shared_depth_cache PROPERTIES TIMEOUT 300)
+set_tests_properties(shared_depth_cache PROPERTIES TIMEOUT 300 LABELS service_e2e)
 
 # The deployment files against the server: dashboard JSON, compose, Kubernetes, Dockerfile, and a real
 # Prometheus (Debian's) evaluating every dashboard expression while it scrapes a loaded server.
@@ -69,15 +69,20 @@ target_compile_definitions(test_deploy PRIVATE
   I2P_CLIENT_BINARY="$<TARGET_FILE:i2p-client>"
   I2P_NULL_SERVER_BINARY="$<TARGET_FILE:i2p-null-server>"
   I2P_SYNTH_BINARY="$<TARGET_FILE:i2p-synth>"
-  I2P_TRAIN_BINARY="$<TARGET_FILE:i2p-train>")
+  I2P_TRAIN_BINARY="$<$<BOOL:${I2P_WITH_MODEL}>:$<TARGET_FILE_DIR:i2p-eval>/i2p-train>")
 target_compile_options(test_deploy PRIVATE -Wno-restrict)
-add_dependencies(test_deploy i2p-server i2p-client i2p-null-server i2p-synth i2p-eval i2p-train)
+add_dependencies(test_deploy i2p-server i2p-client i2p-null-server i2p-synth i2p-eval)
+if(I2P_WITH_MODEL)
+  add_dependencies(test_deploy i2p-train)
+endif()
 
 # The DPA-I2P network (LibTorch): RMDE, PVL, CQP, pose solver, whole-model shapes, gradients, checkpoints and a
 # short training run.
-i2p_test(test_model model_test.cpp)
-target_link_libraries(test_model PRIVATE i2p::model i2p::engines i2p::eval i2p::synth)
-target_precompile_headers(test_model PRIVATE <torch/torch.h>)
+if(I2P_WITH_MODEL)
+  i2p_test(test_model model_test.cpp)
+  target_link_libraries(test_model PRIVATE i2p::model i2p::engines i2p::eval i2p::synth)
+  target_precompile_headers(test_model PRIVATE <torch/torch.h>)
+endif()
 
 # tools/fit_flag.py reproduces the geometric engine's confident flag from i2p-eval's flag features.
 add_test(NAME fit_flag COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/fit_flag_test.sh $<TARGET_FILE:i2p-eval>
@@ -85,5 +90,7 @@ add_test(NAME fit_flag COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/fit_flag_test.sh
 set_tests_properties(fit_flag PROPERTIES TIMEOUT 300)
 
 # i2p-train as a process: a tiny run, --resume, the checkpoint through i2p-eval --engine dpa, refusals.
-add_test(NAME train_e2e COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/train_e2e.sh $<TARGET_FILE:i2p-train> $<TARGET_FILE:i2p-eval>)
-set_tests_properties(train_e2e PROPERTIES TIMEOUT 600)
+if(I2P_WITH_MODEL)
+  add_test(NAME train_e2e COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/train_e2e.sh $<TARGET_FILE:i2p-train> $<TARGET_FILE:i2p-eval>)
+  set_tests_properties(train_e2e PROPERTIES TIMEOUT 600)
+endif()

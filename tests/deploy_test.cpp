@@ -261,6 +261,8 @@ std::string run(const std::string& cmd) {
 
 TEST(Dockerfile, RuntimePackagesCoverEveryLibraryTheProgramsLoad) {
   if (run("command -v dpkg-query readelf").empty()) GTEST_SKIP() << "needs dpkg-query and readelf (Debian)";
+  if (std::string(I2P_TRAIN_BINARY).empty())
+    GTEST_SKIP() << "built with I2P_WITH_MODEL=OFF: the image's programs are not all built here";
   const std::string dockerfile = slurp(kRepo / "Dockerfile");
   const auto runtime = dockerfile.substr(dockerfile.find("AS runtime"));
   const auto install = runtime.substr(runtime.find("apt-get install"), runtime.find("rm -rf") - runtime.find("apt-get install"));

@@ -17,7 +17,9 @@ target_link_libraries(i2p-promplot PRIVATE i2p_tools_http CLI11::CLI11 nlohmann_
 i2p_target_warnings(i2p-promplot)
 
 # Training of the DPA-I2P network (checkpoints for engine `dpa`).
-add_executable(i2p-train train/main.cpp)
-target_link_libraries(i2p-train PRIVATE i2p_tools_common i2p::eval i2p::model i2p::engines CLI11::CLI11 spdlog::spdlog ${OpenCV_LIBS})
-target_precompile_headers(i2p-train PRIVATE <torch/torch.h>)
-i2p_target_warnings(i2p-train)
+if(I2P_WITH_MODEL)
+  add_executable(i2p-train train/main.cpp)
+  target_link_libraries(i2p-train PRIVATE i2p_tools_common i2p::eval i2p::model i2p::engines CLI11::CLI11 spdlog::spdlog ${OpenCV_LIBS})
+  target_precompile_headers(i2p-train PRIVATE <torch/torch.h>)
+  i2p_target_warnings(i2p-train)
+endif()

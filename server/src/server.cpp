@@ -2,6 +2,7 @@
 
 #include "i2p/service/auth.hpp"
 #include "i2p/service/remote_store.hpp"
+#include "i2p/service/request_prep.hpp"
 
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
@@ -83,43 +84,6 @@ std::int64_t us_between(Clock::time_point a, Clock::time_point b) {
 }
 double seconds(std::int64_t us) { return static_cast<double>(us) * 1e-6; }
 
-// Keys name files in --depth-dir: letters, digits and . _ - : only, not starting with '.', bounded in length.
-Status check_key(const std::string& key, const std::string& field, const api::RequestLimits& limits) {
-  if (key.empty()) return invalid_argument(field + ": empty");
-  if (auto st = api::check_length(key, limits.max_key_chars, field); !st) return st;
-  if (key[0] == '.') return invalid_argument(field + " " + excerpt(key) + ": must not start with '.'");
-  for (char c : key)
-    if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '_' || c == '-' || c == ':'))
-      return invalid_argument(field + " " + excerpt(key) + ": only letters, digits and . _ - : are allowed");
-  return {};
-}
-
-// The protocol's image-side preparation for the server: an image already at the input size is taken as is;
-// any other is resized by image_scale and centre-cropped (data::prepare_view).
-bool at_input_size(int w, int h, const data::ProtocolSettings& s) { return w == s.crop_width && h == s.crop_height; }
-
-Result<data::DepthPrior> prepare_prior(data::DepthPrior prior, const data::ProtocolSettings& s) {
-  if (at_input_size(prior.width(), prior.height(), s)) return prior;
-  data::Rng unused(0);
-  auto win = data::view_window(prior.width(), prior.height(), s, data::CropMode::kCentre, unused);
-  if (!win) return win.error();
-  const bool same = win->resized_width == prior.width() && win->resized_height == prior.height();
-  return data::crop_prior(same ? prior : data::resize_prior(prior, win->resized_width, win->resized_height), win->x0,
-                          win->y0, s.crop_width, s.crop_height);
-}
-
-// A decoded prior as the cache keeps it: its uploaded size, prepared for the engine's input. `field` prefixes
-// errors (e.g. "depth_prior", "depth_key 'k'").
-Result<CachedPriorPtr> cached_prior(data::DepthPrior prior, const data::ProtocolSettings& s, const std::string& field) {
-  auto e = std::make_shared<CachedPrior>();
-  e->source_width = prior.width();
-  e->source_height = prior.height();
-  auto prepared = prepare_prior(std::move(prior), s);
-  if (!prepared) return Error{prepared.error().code, field + ": " + prepared.error().message};
-  e->prior = std::move(*prepared);
-  return CachedPriorPtr(e);
-}
-
 // A PEM file's text (`flag` names it in errors).
 Result<std::string> read_pem(const std::filesystem::path& path, const std::string& flag) {
   std::ifstream f(path);
@@ -129,12 +93,6 @@ Result<std::string> read_pem(const std::filesystem::path& path, const std::strin
   if (s.str().find("-----BEGIN ") == std::string::npos)
     return invalid_argument(flag + " " + path.string() + ": not a PEM file (no -----BEGIN line)");
   return s.str();
-}
-
-std::uint64_t id_seed(const std::string& id) {
-  std::uint64_t h = 0xcbf29ce484222325ull;
-  for (unsigned char c : id) h = (h ^ c) * 0x100000001b3ull;
-  return h;
 }
 
 // One request's trip through the pipeline.
@@ -416,6 +374,7 @@ class Server::Impl {
   }
 
   Status decode(Job& job);
+  Result<CachedPriorPtr> resolve_prior(Job& job, int image_width, int image_height);
   void prepare(const JobPtr& job);
   void prepare_unguarded(const JobPtr& job);
   void enqueue_batch(const JobPtr& job);
@@ -493,36 +452,35 @@ Status Server::Impl::decode(Job& job) {
     return not_found("engine " + excerpt(job.engine_name) + ": unknown; this server runs " + known);
   }
   job.engine = eng->second;
+  auto decoded = decode_request(r, options_.protocol, limits_);
+  if (!decoded) return decoded.error();
+  auto prior = resolve_prior(job, decoded->image.width, decoded->image.height);
+  if (!prior) return prior.error();
+  job.t_decoded = Clock::now();
+  auto input = prepare_input(std::move(*decoded), prior->get(), options_.protocol, limits_, job.id);
+  if (!input) return input.error();
+  job.input = std::move(*input);
+  job.t_prepared = Clock::now();
+  return {};
+}
 
-  auto image = api::decode_image(r.image(), options_.protocol, limits_);
-  if (!image) return image.error();
-  if (!r.has_intrinsics()) return invalid_argument("intrinsics: missing (fx, fy, cx, cy at the image's size)");
-  auto camera = api::decode_intrinsics(r.intrinsics(), image->width, image->height);
-  if (!camera) return camera.error();
-  if (!r.has_cloud()) return invalid_argument("cloud: missing");
-  auto cloud = api::decode_cloud(r.cloud(), limits_);
-  if (!cloud) return cloud.error();
-  if (r.has_initial_guess()) {
-    auto init = api::from_proto(r.initial_guess(), "initial_guess");
-    if (!init) return init.error();
-    job.input.T_cam_cloud_init = *init;
-  }
-  if (r.has_scanner_origin_cam_m()) {
-    auto origin = api::from_proto(r.scanner_origin_cam_m(), "scanner_origin_cam_m", 10.0);
-    if (!origin) return origin.error();
-    job.input.scanner_origin_cam_m = *origin;
-  }
-
-  // Depth prior: inline (cached under its content hash) or by key (cache, then --depth-dir).
+Result<CachedPriorPtr> Server::Impl::resolve_prior(Job& job, int image_width, int image_height) {
+  // Depth prior: inline (cached under its content hash) or by key (cache, then the shared tier, then
+  // --depth-dir); none is a null pointer.
+  const v1::RegisterRequest& r = *job.request;
   std::optional<DepthCache::Lookup> prior;
   std::string field;
+  auto size_error = [&](const std::string& f, long w, long h) {
+    return invalid_argument(f + ": the map is " + std::to_string(w) + "x" + std::to_string(h) + " but the image is " +
+                            std::to_string(image_width) + "x" + std::to_string(image_height) +
+                            " (they must be the same size)");
+  };
   if (r.depth_case() == v1::RegisterRequest::kDepthPrior) {
     field = "depth_prior";  // the size check against this request's image follows the lookup
-    if (const auto& d = r.depth_prior().depth_m(); d.has_raw() &&
-        (static_cast<int>(d.raw().width()) != image->width || static_cast<int>(d.raw().height()) != image->height))
-      return invalid_argument("depth_prior: the map is " + std::to_string(d.raw().width()) + "x" +
-                              std::to_string(d.raw().height()) + " but the image is " + std::to_string(image->width) +
-                              "x" + std::to_string(image->height) + " (they must be the same size)");
+    if (const auto& d = r.depth_prior().depth_m();
+        d.has_raw() && (static_cast<int>(d.raw().width()) != image_width ||
+                        static_cast<int>(d.raw().height()) != image_height))
+      return size_error(field, d.raw().width(), d.raw().height());
     const std::string key = job.prior_key.empty() ? api::content_key(r.depth_prior()) : job.prior_key;
     auto got = cache_.get_or_load(key, [&]() -> Result<CachedPriorPtr> {
       // Nothing request-specific here: concurrent requests with the same map share this load (and its error).
@@ -533,7 +491,7 @@ Status Server::Impl::decode(Job& job) {
     if (!got) return got.error();
     prior = *got;
   } else if (r.depth_case() == v1::RegisterRequest::kDepthKey) {
-    if (auto st = check_key(r.depth_key(), "depth_key", limits_); !st) return st;
+    if (auto st = check_key(r.depth_key(), "depth_key", limits_); !st) return st.error();
     field = "depth_key '" + r.depth_key() + "'";
     bool shared_hit = false;
     auto got = cache_.get_or_load(r.depth_key(), [&]() -> Result<CachedPriorPtr> {
@@ -553,44 +511,12 @@ Status Server::Impl::decode(Job& job) {
     prior = *got;
     prior->hit = prior->hit || shared_hit;  // found decoded in the cache's shared tier: a cache hit as well
   }
-  if (prior) {
-    const CachedPrior& e = *prior->entry;
-    if (e.source_width != image->width || e.source_height != image->height)
-      return invalid_argument(field + ": the map is " + std::to_string(e.source_width) + "x" +
-                              std::to_string(e.source_height) + " but the image is " + std::to_string(image->width) +
-                              "x" + std::to_string(image->height) + " (they must be the same size)");
-    job.depth_from_cache = prior->hit;
-  }
-  job.t_decoded = Clock::now();
-
-  // Prepare: the protocol's resize + centre crop (K follows), points voxelised and sampled.
-  const auto& s = options_.protocol;
-  job.input.id = job.id;
-  if (at_input_size(image->width, image->height, s)) {
-    job.input.image = std::move(*image);
-    job.input.camera = *camera;
-  } else {
-    data::Rng rng(0);
-    auto view = data::prepare_view(*image, *camera, data::DepthPrior{}, s, data::CropMode::kCentre, rng);
-    if (!view) return invalid_argument("image: " + view.error().message);
-    job.input.image = std::move(view->image);
-    job.input.camera = view->camera;
-  }
-  if (prior) job.input.prior = prior->entry->prior;
-  if (cloud->size() == s.num_points) {
-    job.input.cloud = std::move(*cloud);
-  } else {
-    data::Rng rng(id_seed(job.id));
-    const data::PointCloud vox = s.voxel_m > 0 ? data::voxel_downsample(*cloud, s.voxel_m) : *cloud;
-    if (vox.size() < limits_.min_cloud_voxels)
-      return invalid_argument("cloud.data: the " + std::to_string(cloud->size()) + " points occupy " +
-                              std::to_string(vox.size()) + " voxels of " + std::to_string(s.voxel_m) +
-                              " m; at least " + std::to_string(limits_.min_cloud_voxels) +
-                              " distinct ones are needed to place the camera");
-    job.input.cloud = data::sample_points(vox, s.num_points, rng);
-  }
-  job.t_prepared = Clock::now();
-  return {};
+  if (!prior) return CachedPriorPtr{};
+  const CachedPrior& e = *prior->entry;
+  if (e.source_width != image_width || e.source_height != image_height)
+    return size_error(field, e.source_width, e.source_height);
+  job.depth_from_cache = prior->hit;
+  return prior->entry;
 }
 
 void Server::Impl::prepare(const JobPtr& job) {

@@ -1,7 +1,9 @@
 // Engines that prove the harness: identity (returns the identity pose) and oracle (returns the ground truth).
 #include <algorithm>
 
+#if I2P_WITH_MODEL
 #include "i2p/engines/dpa_engine.hpp"
+#endif
 #include "i2p/engines/engine.hpp"
 #include "i2p/engines/geometric_engine.hpp"
 #include "i2p/engines/pcl_fpfh_engine.hpp"
@@ -77,6 +79,9 @@ Result<std::unique_ptr<Engine>> make_engine(const std::string& name, const Engin
     return make_geometric_engine(*gs);
   }
   if (name == "dpa") {
+#if !I2P_WITH_MODEL
+    return Error{ErrorCode::kUnimplemented, "engine 'dpa': this build has no LibTorch (built with I2P_WITH_MODEL=OFF)"};
+#else
     DpaEngineOptions o;
     o.checkpoint = options.checkpoint;
     o.ransac_pnp = options.ransac_pnp;
@@ -87,6 +92,7 @@ Result<std::unique_ptr<Engine>> make_engine(const std::string& name, const Engin
       else return invalid_argument("engine 'dpa' setting '" + kv + "': the only setting is accept=better|always");
     }
     return make_dpa_engine(o);
+#endif
   }
   if (!options.settings.empty())
     return invalid_argument("engine '" + name + "' has no settings (got '" + options.settings.front() + "')");
