@@ -20,6 +20,8 @@ option(I2P_WERROR "Treat warnings as errors in the project's own targets" ON)
 # OFF leaves out LibTorch: the DPA-I2P network, its engine ('dpa' answers UNIMPLEMENTED), i2p-train and their
 # tests. The sanitizer trees (make test-asan / test-tsan) build this way.
 option(I2P_WITH_MODEL "Build the DPA-I2P network (LibTorch)" ON)
+# The libFuzzer targets (tests/fuzz; clang only, a tree of their own: make fuzz).
+option(I2P_FUZZ "Build the libFuzzer targets" OFF)
 # Warnings (as errors) for our own targets only; third-party headers come in as SYSTEM includes.
 function(i2p_target_warnings target)
   target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor
@@ -75,6 +77,10 @@ add_subdirectory(server)
 add_subdirectory(client)
 add_subdirectory(bench)
 add_subdirectory(tools)
+
+if(I2P_FUZZ)
+  add_subdirectory(tests/fuzz)
+endif()
 
 include(CTest)
 if(BUILD_TESTING)

@@ -26,7 +26,7 @@ COPY --from=build /build/server/i2p-server /build/client/i2p-client /build/bench
                   /build/tools/i2p-eval /build/tools/i2p-synth /build/tools/i2p-train /usr/local/bin/
 USER i2p
 # gRPC and Prometheus /metrics.
-EXPOSE 50051 8002
+EXPOSE 50051 8002 8081
 HEALTHCHECK --interval=10s --timeout=3s --start-period=30s \
   CMD ["/usr/local/bin/i2p-client", "health", "--server", "127.0.0.1:50051", "--timeout-ms", "2000"]
 ENTRYPOINT ["/usr/local/bin/i2p-server"]

@@ -5,7 +5,7 @@ JOBS ?= $(shell nproc 2>/dev/null || echo 2)
 KITTI_ROOT ?= $(abspath ../shared/data/kitti)
 GENERATOR := $(shell command -v ninja >/dev/null 2>&1 && echo "-G Ninja")
 
-.PHONY: all deps configure build test test-asan test-tsan demo bench bench-serving bench-model dashboard-snapshot format clean
+.PHONY: all deps configure build test test-asan test-tsan fuzz demo bench bench-serving bench-model dashboard-snapshot format clean
 
 all: build
 
@@ -28,6 +28,11 @@ test-asan: deps
 
 test-tsan: deps
 	@tools/sanitize.sh tsan $(JOBS)
+
+# The libFuzzer targets (own tree, clang), each run FUZZ_SECONDS from the committed seed corpus.
+FUZZ_SECONDS ?= 60
+fuzz:
+	@tools/fuzz.sh $(FUZZ_SECONDS)
 
 demo: build
 	@tools/demo.sh $(BUILD_DIR) "$(KITTI_ROOT)"

@@ -1,5 +1,6 @@
 # The service layer (gRPC handlers, batcher, depth-prior cache, metrics) and the i2p-server program.
 add_library(i2p_service
+  src/admission.cpp
   src/auth.cpp
   src/depth_cache.cpp
   src/metrics.cpp
@@ -14,6 +15,12 @@ target_link_libraries(i2p_service
 target_compile_definitions(i2p_service PRIVATE I2P_VERSION="${I2P_VERSION_STRING}")
 i2p_target_warnings(i2p_service)
 
+# The command line and config file (also fuzzed: tests/fuzz).
+add_library(i2p_server_cli src/command_line.cpp)
+add_library(i2p::server_cli ALIAS i2p_server_cli)
+target_link_libraries(i2p_server_cli PUBLIC i2p::service PRIVATE CLI11::CLI11)
+i2p_target_warnings(i2p_server_cli)
+
 add_executable(i2p-server main.cpp)
-target_link_libraries(i2p-server PRIVATE i2p::service prometheus-cpp::pull CLI11::CLI11 spdlog::spdlog)
+target_link_libraries(i2p-server PRIVATE i2p::server_cli prometheus-cpp::pull spdlog::spdlog)
 i2p_target_warnings(i2p-server)

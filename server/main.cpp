@@ -2,7 +2,6 @@
 // CLI11 reads them: `max-batch = 8`). SIGTERM / SIGINT drain: health NOT_SERVING at once while calls are
 // still accepted for --drain-grace-s (a second signal ends the grace), then no new calls, queued and running
 // requests finished (cancelled after --drain-timeout-s), exit 0. SIGHUP re-reads --auth-tokens.
-#include <CLI/CLI.hpp>
 #include <prometheus/exposer.h>
 #include <spdlog/spdlog.h>
 
@@ -13,96 +12,27 @@
 #include "i2p/api/allocator.hpp"
 #include "i2p/engines/engine.hpp"
 #include "i2p/engines/geometric_engine.hpp"
+#include "i2p/service/command_line.hpp"
 #include "i2p/service/server.hpp"
 
 int main(int argc, char** argv) {
   using namespace i2p;
-  service::ServerOptions o;
-  std::string metrics_listen = "0.0.0.0:8002";  // Triton's metrics port; Prometheus itself uses 9090
-  std::string log_level = "info";
-  std::vector<std::string> engine_list;
-  double depth_cache_mb = static_cast<double>(o.depth_cache_bytes >> 20);
-  double max_message_mb = static_cast<double>(o.max_message_bytes >> 20);
-  std::string depth_dir, depth_dir_kind = "uncertainty";
-  double drain_timeout_s = 30;
-
-  CLI::App app{"i2p-server: image-to-point-cloud registration over gRPC (i2p.v1.Registration)"};
-  app.set_config("--config", "", "Read options from this file (key = value, the long flag names)");
-  app.add_option("--listen", o.listen, "gRPC address (host:port; port 0 picks a free one)")->capture_default_str();
-  app.add_option("--metrics-listen", metrics_listen, "Prometheus /metrics address (empty = off)")->capture_default_str();
-  app.add_option("--engine", o.default_engine, "Default engine")
-      ->capture_default_str();
-  app.add_option("--engines", engine_list,
-                 "Engines requests may name, comma-separated (default: the default engine and identity; oracle "
-                 "needs ground truth and cannot be served)")
-      ->delimiter(',');
-  app.add_option("--checkpoint", o.checkpoint, "Weights for engines that have them");
-  std::vector<std::string> geometric_settings;
-  app.add_option("--geometric-setting", geometric_settings,
-                 "Setting of the geometric engine, key=value (repeatable; the fields of GeometricSettings)");
-  app.add_option("--max-batch", o.max_batch, "Most requests per engine call")->capture_default_str();
-  app.add_option("--max-queue-delay-us", o.max_queue_delay_us, "Longest a request waits for its batch to fill")
-      ->capture_default_str();
-  app.add_option("--max-queue", o.max_queue, "Requests admitted and not yet batched; beyond -> UNAVAILABLE")
-      ->capture_default_str();
-  app.add_option("--lanes", o.lanes, "Execution lanes (CPU workers), one batch each at a time")->capture_default_str();
-  app.add_option("--prepare-workers", o.prepare_workers, "Threads decoding and preparing requests")->capture_default_str();
-  app.add_option("--device", o.device, "cpu (CUDA lanes need a CUDA LibTorch build)")->capture_default_str();
-  app.add_option("--depth-cache-mb", depth_cache_mb, "Byte budget of the depth-prior cache (MiB)")->capture_default_str();
-  app.add_option("--depth-cache", o.depth_cache_remote,
-                 "Shared second tier behind the in-process cache: redis://HOST:PORT[/DB] (empty = in-process only)");
-  double remote_ttl_s = static_cast<double>(o.remote_ttl.count());
-  app.add_option("--depth-cache-ttl-s", remote_ttl_s, "Expiry of entries in the shared tier (0 = never)")
-      ->capture_default_str();
-  app.add_option("--depth-dir", depth_dir, "Folder of <key>.npy + <key>.confidence.npy read on a cache miss");
-  app.add_option("--depth-dir-confidence-kind", depth_dir_kind, "What the folder's confidence maps hold")
-      ->check(CLI::IsMember({"uncertainty", "confidence"}))
-      ->capture_default_str();
-  app.add_option("--max-message-mb", max_message_mb, "gRPC message size limit, both ways (MiB)")->capture_default_str();
-  app.add_option("--drain-timeout-s", drain_timeout_s, "On SIGTERM: how long queued work may still finish")
-      ->capture_default_str();
-  app.add_option("--drain-grace-s", o.drain_grace_s,
-                 "On SIGTERM: NOT_SERVING but still accepting calls this long, so load balancers move away first")
-      ->capture_default_str();
-  std::string tls_cert, tls_key, tls_client_ca, auth_tokens;
-  app.add_option("--tls-cert", tls_cert, "PEM certificate chain: serve TLS only (with --tls-key)");
-  app.add_option("--tls-key", tls_key, "PEM private key of --tls-cert");
-  app.add_option("--tls-client-ca", tls_client_ca, "PEM CA: require client certificates it signed (mTLS)");
-  app.add_option("--auth-tokens", auth_tokens,
-                 "File of `NAME TOKEN` lines: i2p.v1 calls need `authorization: Bearer TOKEN` (SIGHUP re-reads it)");
-  app.add_option("--health-listen", o.health_listen,
-                 "Plaintext port serving grpc.health.v1 Check alone, for probes that cannot speak TLS (empty = off)");
-  app.add_option("--max-inflight-per-caller", o.max_inflight_per_caller,
-                 "Requests one caller may have in flight; beyond -> RESOURCE_EXHAUSTED (0 = no bound)")
-      ->capture_default_str();
-  app.add_option("--log-level", log_level, "trace, debug (every request), info, warn, error")
-      ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error"}))
-      ->capture_default_str();
-  bool no_warm_up = false;
-  app.add_flag("--no-warm-up", no_warm_up, "Report SERVING without running the engines first");
-  CLI11_PARSE(app, argc, argv);
+  auto parsed = service::parse_server_command_line(argc, argv);
+  if (!parsed.config) {
+    (parsed.exit_code == 0 ? std::cout : std::cerr) << parsed.output;
+    return parsed.exit_code;
+  }
+  service::ServerCommandLine& cl = *parsed.config;
+  service::ServerOptions& o = cl.options;
+  const std::string& metrics_listen = cl.metrics_listen;
+  std::vector<std::string>& engine_list = cl.engines;
+  const std::vector<std::string>& geometric_settings = cl.geometric_settings;
+  const double drain_timeout_s = cl.drain_timeout_s;
+  const std::string tls_cert = o.tls_cert.string(), tls_client_ca = o.tls_client_ca.string(),
+                    auth_tokens = o.auth_tokens.string();
   std::signal(SIGPIPE, SIG_IGN);  // a peer (Redis, a client) going away must be an error, not the end
   i2p::api::tune_allocator_for_large_messages();
-
-  spdlog::set_level(spdlog::level::from_str(log_level));
-  if (!(depth_cache_mb >= 0) || !(max_message_mb >= 1 && max_message_mb <= 2047) || !(drain_timeout_s >= 0)) {
-    spdlog::error("configuration: --depth-cache-mb must be >= 0, --max-message-mb in 1..2047, --drain-timeout-s >= 0");
-    return 2;
-  }
-  o.depth_cache_bytes = static_cast<size_t>(depth_cache_mb * 1024 * 1024);
-  o.remote_ttl = std::chrono::seconds(static_cast<long>(std::max(0.0, remote_ttl_s)));
-  o.max_message_bytes = static_cast<size_t>(max_message_mb * 1024 * 1024);
-  o.depth_dir = depth_dir;
-  o.depth_dir_kind = *data::parse_confidence_kind(depth_dir_kind);
-  o.warm_up = !no_warm_up;
-  o.tls_cert = tls_cert;
-  o.tls_key = tls_key;
-  o.tls_client_ca = tls_client_ca;
-  o.auth_tokens = auth_tokens;
-  if (auto st = o.validate(); !st) {
-    spdlog::error("configuration: {}", st.error().message);
-    return 2;
-  }
+  spdlog::set_level(spdlog::level::from_str(cl.log_level));
 
   // Block the shutdown signals in every thread; the main thread waits for them with sigwait.
   sigset_t signals;
@@ -156,8 +86,9 @@ int main(int argc, char** argv) {
       "depth-dir-confidence-kind={} max-message-mb={} drain-timeout-s={} drain-grace-s={} input={}x{} image-scale={} "
       "points={} voxel-m={} tls={} client-certificates={} auth-tokens='{}' max-inflight-per-caller={}",
       service::build_version(), o.listen, metrics_listen, o.default_engine, loaded, o.checkpoint, o.device, o.max_batch,
-      o.max_queue_delay_us, o.max_queue, o.lanes, o.prepare_workers, depth_cache_mb, o.depth_cache_remote, depth_dir, depth_dir_kind,
-      max_message_mb, drain_timeout_s, o.drain_grace_s, o.protocol.crop_width, o.protocol.crop_height,
+      o.max_queue_delay_us, o.max_queue, o.lanes, o.prepare_workers,
+      static_cast<double>(o.depth_cache_bytes) / (1 << 20), o.depth_cache_remote, o.depth_dir.string(),
+      cl.depth_dir_kind, static_cast<double>(o.max_message_bytes) / (1 << 20), drain_timeout_s, o.drain_grace_s, o.protocol.crop_width, o.protocol.crop_height,
       o.protocol.image_scale, o.protocol.num_points, o.protocol.voxel_m, !tls_cert.empty(), !tls_client_ca.empty(),
       auth_tokens, o.max_inflight_per_caller);
 

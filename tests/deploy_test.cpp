@@ -160,7 +160,8 @@ TEST(Compose, ServerRedisPrometheusGrafanaAgreeWithTheServer) {
   EXPECT_THAT(cmd, HasSubstr("--config /etc/i2p/server.ini"));
   EXPECT_THAT(joined(srv["ports"]), HasSubstr("50051:50051"));
   EXPECT_THAT(joined(srv["ports"]), HasSubstr("8002:8002"));
-  EXPECT_GT(std::stod(srv["stop_grace_period"].as<std::string>()), ini_number("drain-timeout-s"));
+  EXPECT_GT(std::stod(srv["stop_grace_period"].as<std::string>()),
+            ini_number("drain-grace-s") + ini_number("drain-timeout-s"));
   // Every mounted file exists in the repository (paths are relative to the compose file).
   for (const auto& svc : c["services"])
     for (const auto& v : svc.second["volumes"]) {
@@ -170,6 +171,21 @@ TEST(Compose, ServerRedisPrometheusGrafanaAgreeWithTheServer) {
   const auto prom = YAML::LoadFile((kDeploy / "compose/prometheus.yml").string());
   EXPECT_EQ(prom["scrape_configs"][0]["static_configs"][0]["targets"][0].as<std::string>(), "i2p-server:8002");
   EXPECT_EQ(prom["scrape_configs"][0]["metrics_path"].as<std::string>(), "/metrics");
+}
+
+// The TLS overlay keeps the base command and adds TLS, tokens and the probe port; its certificates come from
+// tools/dev-certs.sh into a folder git ignores.
+TEST(Compose, TlsOverlayAddsTlsTokensAndTheProbePort) {
+  const auto base = YAML::LoadFile((kDeploy / "compose/docker-compose.yml").string());
+  const auto tls = YAML::LoadFile((kDeploy / "compose/docker-compose.tls.yml").string());
+  const std::string cmd = joined(tls["services"]["i2p-server"]["command"]);
+  EXPECT_EQ(cmd.rfind(joined(base["services"]["i2p-server"]["command"]), 0), 0u) << cmd;
+  for (const char* flag : {"--tls-cert /etc/i2p/tls/server.pem", "--tls-key /etc/i2p/tls/server.key",
+                           "--auth-tokens /etc/i2p/tls/tokens", "--health-listen 0.0.0.0:8081"})
+    EXPECT_THAT(cmd, HasSubstr(flag));
+  EXPECT_EQ(joined(tls["services"]["i2p-server"]["volumes"]), "./certs:/etc/i2p/tls:ro ");
+  EXPECT_THAT(slurp(kRepo / ".gitignore"), HasSubstr("/deploy/compose/certs/"));
+  EXPECT_THAT(slurp(kRepo / "tools/dev-certs.sh"), HasSubstr("server.pem"));
 }
 
 std::vector<YAML::Node> k8s_documents() {
@@ -201,12 +217,26 @@ TEST(Kubernetes, DeploymentsProbesServiceAutoscalerAndMonitorAgree) {
     EXPECT_THAT(args, HasSubstr("--listen 0.0.0.0:50051"));
     EXPECT_THAT(args, HasSubstr("--metrics-listen 0.0.0.0:8002"));
     EXPECT_THAT(args, HasSubstr("--config /etc/i2p/server.ini"));
+    // TLS only with tokens, from Secrets; the probes reach grpc.health.v1 on the plaintext health port.
+    EXPECT_EQ(ports["health"], 8081) << name;
+    EXPECT_THAT(args, HasSubstr("--health-listen 0.0.0.0:8081"));
+    EXPECT_THAT(args, HasSubstr("--tls-cert /etc/i2p/tls/tls.crt --tls-key /etc/i2p/tls/tls.key"));
+    EXPECT_THAT(args, HasSubstr("--auth-tokens /etc/i2p/auth/tokens"));
     for (const char* probe : {"readinessProbe", "livenessProbe", "startupProbe"})
-      EXPECT_EQ(ctr[probe]["grpc"]["port"].as<int>(), 50051) << name << " " << probe;  // grpc.health.v1
+      EXPECT_EQ(ctr[probe]["grpc"]["port"].as<int>(), 8081) << name << " " << probe;  // grpc.health.v1
+    std::map<std::string, std::string> mounts, secrets;
+    for (const auto& m : ctr["volumeMounts"]) mounts[m["name"].as<std::string>()] = m["mountPath"].as<std::string>();
+    for (const auto& v : pod["spec"]["volumes"])
+      if (v["secret"]) secrets[v["name"].as<std::string>()] = v["secret"]["secretName"].as<std::string>();
+    EXPECT_EQ(mounts["tls"], "/etc/i2p/tls");
+    EXPECT_EQ(mounts["auth"], "/etc/i2p/auth");
+    EXPECT_EQ(secrets["tls"], "i2p-server-tls");
+    EXPECT_EQ(secrets["auth"], "i2p-server-tokens");
     EXPECT_EQ(pod["metadata"]["annotations"]["prometheus.io/port"].as<std::string>(), "8002");
     // The grace period covers the preStop pause plus the server's whole drain.
     const double pre_stop = std::stod(ctr["lifecycle"]["preStop"]["exec"]["command"][1].as<std::string>());
-    EXPECT_GE(pod["spec"]["terminationGracePeriodSeconds"].as<double>(), pre_stop + ini_number("drain-timeout-s") + 5);
+    EXPECT_GE(pod["spec"]["terminationGracePeriodSeconds"].as<double>(),
+              pre_stop + ini_number("drain-grace-s") + ini_number("drain-timeout-s") + 5);
     for (const char* r : {"requests", "limits"}) {
       EXPECT_TRUE(ctr["resources"][r]["cpu"]) << name;
       EXPECT_TRUE(ctr["resources"][r]["memory"]) << name;

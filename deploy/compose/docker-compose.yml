@@ -23,7 +23,8 @@ services:
       - "8002:8002"
     depends_on:
       - redis
-    # SIGTERM starts the drain (drain-timeout-s = 30 in server.ini); compose waits this long before SIGKILL.
+    # SIGTERM: NOT_SERVING for drain-grace-s (5), then the drain (drain-timeout-s = 30, both in server.ini);
+    # compose waits this long before SIGKILL.
     stop_grace_period: 40s
     restart: unless-stopped
 

@@ -19,5 +19,6 @@ data:
     depth-cache-mb = 512
     depth-cache-ttl-s = 86400
     max-message-mb = 64
+    drain-grace-s = 5
     drain-timeout-s = 30
     log-level = info

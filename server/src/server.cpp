@@ -1,5 +1,6 @@
 #include "i2p/service/server.hpp"
 
+#include "i2p/service/admission.hpp"
 #include "i2p/service/auth.hpp"
 #include "i2p/service/remote_store.hpp"
 #include "i2p/service/request_prep.hpp"
@@ -209,6 +210,10 @@ class Server::Impl {
   void submit(JobPtr job) {
     job->t_arrive = Clock::now();
     ++inflight_;
+    const std::string& rid = job->request->request_id();
+    const bool id_ok = rid.size() <= limits_.max_request_id_chars;
+    job->id = rid.empty() || !id_ok ? "req-" + std::to_string(++anonymous_ids_) : rid;
+    if (!id_ok) return finish(job, to_grpc(api::check_length(rid, limits_.max_request_id_chars, "request_id").error()));
     if (options_.max_inflight_per_caller > 0) {
       if (!acquire_caller(job->caller))
         return finish(job, {grpc::StatusCode::RESOURCE_EXHAUSTED,
@@ -216,10 +221,6 @@ class Server::Impl {
                                 " requests in flight already (server --max-inflight-per-caller)"});
       job->caller_counted = true;
     }
-    const std::string& rid = job->request->request_id();
-    const bool id_ok = rid.size() <= limits_.max_request_id_chars;
-    job->id = rid.empty() || !id_ok ? "req-" + std::to_string(++anonymous_ids_) : rid;
-    if (!id_ok) return finish(job, to_grpc(api::check_length(rid, limits_.max_request_id_chars, "request_id").error()));
     if (draining_.load()) return finish(job, {grpc::StatusCode::UNAVAILABLE, "the server is shutting down"});
     // Admission: a full queue is answered at once (Triton: "Exceeds maximum queue size").
     if (queued_.fetch_add(1) >= options_.max_queue) {
@@ -228,6 +229,7 @@ class Server::Impl {
                                                              " requests are waiting (server --max-queue)"});
     }
     job->admitted = true;
+    if (auto refused = refuse_by_deadline(*job)) return finish(job, *refused);
     // Requests already at the protocol's sizes (raw image at the input size, exactly num_points points, a
     // cached prior) need only copying and checks, a fraction of a millisecond: done here, saving two thread
     // hand-offs. Anything that decodes a PNG/JPEG or a prior, resizes or voxelises goes to the workers.
@@ -259,6 +261,25 @@ class Server::Impl {
   }
 
   Status put_depth_prior(const v1::PutDepthPriorRequest& req, v1::PutDepthPriorResponse* resp);
+
+  // Admission by deadline (admission.hpp): UNAVAILABLE at once when the queue ahead of the request is
+  // predicted to take longer than its deadline leaves.
+  std::optional<grpc::Status> refuse_by_deadline(const Job& job) const {
+    if (!options_.admit_by_deadline || job.context == nullptr) return std::nullopt;
+    const size_t ahead = static_cast<size_t>(std::max(0, queued_.load() - 1));
+    if (ahead == 0) return std::nullopt;
+    const auto wait_s = wait_.predicted_s(ahead, options_.lanes);
+    if (!wait_s) return std::nullopt;
+    const double left_s =
+        std::chrono::duration<double>(job.context->deadline() - std::chrono::system_clock::now()).count();
+    if (left_s >= *wait_s) return std::nullopt;
+    char text[200];
+    std::snprintf(text, sizeof text,
+                  "the queue predicts %.0f ms (%zu requests ahead at %.1f ms each on %d lanes), more than the %.0f "
+                  "ms left of the deadline",
+                  *wait_s * 1e3, ahead, *wait_.per_request_s() * 1e3, options_.lanes, std::max(0.0, left_s) * 1e3);
+    return grpc::Status(grpc::StatusCode::UNAVAILABLE, text);
+  }
 
   // The caller's name for a call's `authorization` metadata (kAnonymousCaller without --auth-tokens), or the
   // UNAUTHENTICATED status to answer.
@@ -397,6 +418,7 @@ class Server::Impl {
   mutable DepthCache cache_;
   std::unique_ptr<RemoteStore> remote_;  // optional shared tier
   std::unique_ptr<Authenticator> auth_;  // with --auth-tokens
+  WaitEstimator wait_;                   // per-request compute time, for admission by deadline
   std::mutex caller_mutex_;
   std::map<std::string, int> caller_inflight_;  // keys: names from the token file (bounded)
   std::unique_ptr<WorkerPool> prepare_pool_;
@@ -629,6 +651,7 @@ void Server::Impl::run_batch(std::vector<JobPtr>& batch) {
   }
   const auto t1 = Clock::now();
   const std::int64_t compute_us = us_between(t0, t1);
+  wait_.observe(seconds(compute_us), batch.size());
   for (size_t i = 0; i < batch.size(); ++i) {
     Job& j = *batch[i];
     metrics_->stage_time(Stage::kCompute, seconds(compute_us));

@@ -53,6 +53,8 @@ struct ServerOptions {
   // TLS (Kubernetes' gRPC probes); it mirrors the main port's status and serves nothing else.
   std::string health_listen;
   int max_inflight_per_caller = 0;           // requests of one caller in flight; beyond -> RESOURCE_EXHAUSTED (0 = off)
+  // Refuse (UNAVAILABLE) at once a request whose deadline is shorter than the queue's predicted wait.
+  bool admit_by_deadline = true;
   double drain_grace_s = 5;                  // reported by GetServerInfo; the program waits it (begin_drain)
 
   Status validate() const;
