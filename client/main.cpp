@@ -514,6 +514,7 @@ int main(int argc, char** argv) {
   dur->excludes(nreq);
   bench->add_option("--warmup", bo.warmup, "Calls made first and not measured")->capture_default_str();
   bench->add_flag("--depth-by-key", ba.depth_by_key, "Upload the depth priors once, then name them by key");
+  bench->add_flag("--stream", bo.stream, "Each caller sends its calls as frames of one RegisterStream");
   bench->add_option("--engine", ba.engine, "Engine (default: the server's)");
   bench->add_option("--image-format", ba.image_format, "raw or png")->check(CLI::IsMember({"raw", "png"}));
   bench->add_option("--json", ba.json_out, "Write the summary as JSON");

@@ -6,7 +6,8 @@ add_library(i2p_service
   src/metrics.cpp
   src/redis_store.cpp
   src/request_prep.cpp
-  src/server.cpp)
+  src/server.cpp
+  src/server_options.cpp)
 add_library(i2p::service ALIAS i2p_service)
 target_include_directories(i2p_service PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(i2p_service

@@ -42,7 +42,7 @@ target_link_libraries(test_surface_lifting PRIVATE i2p::engines)
 i2p_test(test_solvers solvers_test.cpp)
 target_link_libraries(test_solvers PRIVATE i2p::solvers)
 
-i2p_test(test_service service_test.cpp service_security_test.cpp admission_test.cpp)
+i2p_test(test_service service_test.cpp service_security_test.cpp admission_test.cpp client_bench_test.cpp)
 target_link_libraries(test_service PRIVATE i2p::service i2p::client i2p::eval i2p::synth)
 target_compile_definitions(test_service PRIVATE I2P_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 # GCC 12 reports a false -Wrestrict inside std::string's operator+ at -O3 (GCC bug 105329).

@@ -6,6 +6,7 @@
 #include <fstream>
 
 #include "i2p/data/depth_prior.hpp"
+#include "i2p/data/image.hpp"
 #include "i2p/data/npy.hpp"
 
 using namespace i2p::data;
@@ -148,6 +149,14 @@ TEST(Npy, HostileHeadersAreRefusedWithBoundedMessages) {
     EXPECT_NE(m.find(c.message), std::string::npos) << m.substr(0, 300);
     EXPECT_LT(m.size(), 400u) << m.substr(0, 300);
   }
+  // A zero dimension (found by fuzz_npy: the copy of no values passed a null pointer to memcpy, undefined
+  // behaviour that UBSan reports): no values; a depth map of it is refused.
+  auto empty = parse_npy(npy_bytes("{'descr': '<f4', 'fortran_order': False, 'shape': (0, 3), }", f, 0), "d");
+  ASSERT_TRUE(empty.ok()) << empty.error().message;
+  EXPECT_TRUE(empty->values.empty());
+  EXPECT_FALSE(grid_from_npy(*empty, "d").ok());
+  auto empty16 = parse_npy(npy_bytes("{'descr': '<f2', 'fortran_order': False, 'shape': (3, 0), }", f, 0), "d");
+  ASSERT_TRUE(empty16.ok());
   // Python 2's long suffix and an empty tuple (a scalar) are what numpy can write.
   auto l = parse_npy(npy_bytes("{'descr': '<f4', 'fortran_order': False, 'shape': (1L, 2L), }", f, sizeof f), "d");
   ASSERT_TRUE(l.ok()) << l.error().message;
@@ -192,4 +201,17 @@ TEST(Npy, CorruptedFilesAreParsedOrRefusedNeverCrash) {
   }
   EXPECT_GT(refused, 1000);  // the corruptions do reach the checks
   EXPECT_GT(parsed, 10);     // and harmless ones (padding, data bytes) still parse
+}
+
+// Found by fuzz_image: a PNG header claiming 4e9 x 4e9 pixels overflowed the signed product of its sides.
+TEST(ImageBytes, HeaderSizesAreCheckedWithoutOverflow) {
+  std::vector<std::uint8_t> png = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n', 0, 0, 0, 13, 'I', 'H', 'D', 'R',
+                                   0xee, 0x6b, 0x28, 0x00, 0xee, 0x6b, 0x28, 0x00, 8, 2, 0, 0, 0};
+  const auto size = peek_image_size(png);
+  ASSERT_TRUE(size.has_value());
+  EXPECT_EQ(size->first, 4000000000L);
+  const auto r = decode_image(png, 1L << 20);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.error().message.find("4000000000x4000000000 pixels, more than the limit"), std::string::npos)
+      << r.error().message;
 }

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # tools/soak.sh MINUTES [BUILD_DIR]: one i2p-server (TLS, bearer tokens, the geometric engine) under steady
-# mixed load on loopback for MINUTES: valid registrations (i2p-client bench, open loop), depth-prior uploads,
+# mixed load on loopback for MINUTES: valid registrations (i2p-client bench, open loop, unary and streams),
+# depth-prior uploads,
 # and malformed calls (an unknown engine, an oversize request id, a wrong token, plaintext to the TLS port).
 # Every 10 s it samples the server's RSS and open file descriptors; at the end it prints them over time, the
 # answers by status code (from /metrics) and the verdict: RSS growth after the first quarter < 5 %, no fd
@@ -37,8 +38,12 @@ seconds=$((minutes * 60))
 end=$(( $(date +%s) + seconds ))
 
 # Valid load: 4 calls/s of the geometric engine, Poisson arrivals (about half of one core).
-"$client" bench "${tls[@]}" --count 8 --concurrency 4 --rps 4 --arrival poisson --duration "$seconds" \
+"$client" bench "${tls[@]}" --count 8 --concurrency 4 --rps 3 --arrival poisson --duration "$seconds" \
   --json "$out/bench.json" >"$out/bench.txt" 2>&1 &
+pids+=($!)
+# The same over streams: 2 callers, 1 call/s, frames of one RegisterStream each.
+"$client" bench "${tls[@]}" --count 8 --seed 11 --concurrency 2 --rps 1 --duration "$seconds" --stream \
+  >"$out/bench_stream.txt" 2>&1 &
 pids+=($!)
 # Uploads and malformed calls, one every second or so each.
 (
@@ -81,7 +86,7 @@ column -s, -t "$out/soak.csv" | awk 'NR == 1 || NR % 6 == 2'
 echo "== answers by method and code"
 echo "$metrics" | grep '^i2p_requests_total' | sed 's/^i2p_requests_total//' | sort
 echo "== load"
-grep -E "calls|latency|errors" "$out/bench.txt" | head -n 6 || true
+for f in bench bench_stream; do echo "-- $f"; grep -E "calls|latency|errors" "$out/$f.txt" | head -n 6 || true; done
 awk -F, -v q="$(( $(wc -l <"$out/soak.csv") / 4 + 1 ))" '
   NR == 1 { next }
   NR == q { rss0 = $2; fd0 = $3 }

@@ -133,6 +133,50 @@ std::shared_ptr<grpc::Channel> make_channel(const std::string& address, size_t m
   return grpc::CreateCustomChannel(address, grpc::SslCredentials(tls), args);
 }
 
+namespace {
+
+// One caller's RegisterStream (bench --stream): frames sent one at a time, each answer read before the next
+// frame; a broken stream is finished (its status is the call's) and the next call opens a new one.
+class StreamCaller {
+ public:
+  StreamCaller(v1::Registration::Stub& stub, const BenchOptions& o) : stub_(stub), o_(o) {}
+  ~StreamCaller() { close(); }
+  grpc::Status call(const v1::RegisterRequest& request, v1::RegisterResponse* response) {
+    if (!stream_) {
+      ctx_ = std::make_unique<grpc::ClientContext>();
+      // One deadline for the whole stream: the run's length and a call's timeout on top of it.
+      const double run_s = o_.duration_s > 0 ? o_.duration_s : static_cast<double>(o_.requests + o_.warmup) *
+                                                                   o_.timeout_ms / 1e3 / std::max(1, o_.concurrency);
+      ctx_->set_deadline(std::chrono::system_clock::now() +
+                         std::chrono::milliseconds(static_cast<long>(run_s * 1e3) + 2L * o_.timeout_ms));
+      authorize(*ctx_, o_.security);
+      stream_ = stub_.RegisterStream(ctx_.get());
+    }
+    if (!stream_->Write(request) || !stream_->Read(response)) {
+      grpc::Status st = stream_->Finish();
+      stream_.reset();
+      return st.ok() ? grpc::Status(grpc::StatusCode::UNAVAILABLE, "the stream ended without an answer") : st;
+    }
+    if (response->has_error())
+      return grpc::Status(static_cast<grpc::StatusCode>(response->error().code()), response->error().message());
+    return grpc::Status::OK;
+  }
+
+ private:
+  void close() {
+    if (!stream_) return;
+    stream_->WritesDone();
+    (void)stream_->Finish();
+    stream_.reset();
+  }
+  v1::Registration::Stub& stub_;
+  const BenchOptions& o_;
+  std::unique_ptr<grpc::ClientContext> ctx_;
+  std::unique_ptr<grpc::ClientReaderWriter<v1::RegisterRequest, v1::RegisterResponse>> stream_;
+};
+
+}  // namespace
+
 Result<BenchReport> run_bench(const std::vector<v1::RegisterRequest>& requests, const BenchOptions& o,
                               const std::function<void(const BenchReport&)>& progress) {
   if (requests.empty()) return invalid_argument("bench: no requests to send");
@@ -170,6 +214,7 @@ Result<BenchReport> run_bench(const std::vector<v1::RegisterRequest>& requests, 
 
   auto worker = [&](int w) {
     auto& stub = *stubs[static_cast<size_t>(w) % stubs.size()];
+    StreamCaller streamer(stub, o);
     for (;;) {
       if (stop.load()) return;
       const long i = next_index.fetch_add(1);
@@ -187,12 +232,17 @@ Result<BenchReport> run_bench(const std::vector<v1::RegisterRequest>& requests, 
       v1::RegisterRequest req = requests[static_cast<size_t>(i) % requests.size()];
       const std::string id = req.request_id() + "#" + std::to_string(i);
       req.set_request_id(id);
-      grpc::ClientContext ctx;
-      ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(o.timeout_ms));
-      authorize(ctx, o.security);
       v1::RegisterResponse resp;
       const auto sent = Clock::now();
-      const grpc::Status st = stub.Register(&ctx, req, &resp);
+      grpc::Status st;
+      if (o.stream) {
+        st = streamer.call(req, &resp);
+      } else {
+        grpc::ClientContext ctx;
+        ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(o.timeout_ms));
+        authorize(ctx, o.security);
+        st = stub.Register(&ctx, req, &resp);
+      }
       const auto t1 = Clock::now();
       // Open loop: latency counts from the scheduled send time, so a client or server that falls behind the
       // rate shows up in the figures instead of silently lowering the rate (no coordinated omission).

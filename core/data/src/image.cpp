@@ -78,7 +78,11 @@ Result<ImageRgb8> decode_image(std::span<const std::uint8_t> bytes, long max_pix
   // Check the size the header claims before decoding, so a small file cannot make the decoder allocate gigabytes.
   const auto size = peek_image_size(bytes);
   if (!size) return invalid_argument("image bytes are not a PNG or JPEG file (no PNG header or JPEG frame found)");
-  if (size->first <= 0 || size->second <= 0 || size->first * size->second > max_pixels)
+  // Each side is at most 2^32 (a PNG's 32-bit fields), so the product is checked in unsigned 64-bit arithmetic
+  // (found by fuzz_image: a signed product of two such sides overflows).
+  if (size->first <= 0 || size->second <= 0 ||
+      static_cast<std::uint64_t>(size->first) * static_cast<std::uint64_t>(size->second) >
+          static_cast<std::uint64_t>(std::max(0L, max_pixels)))
     return invalid_argument("image: the header claims " + std::to_string(size->first) + "x" + std::to_string(size->second) +
                             " pixels, more than the limit of " + std::to_string(max_pixels));
   const cv::Mat buf(1, static_cast<int>(bytes.size()), CV_8UC1, const_cast<std::uint8_t*>(bytes.data()));

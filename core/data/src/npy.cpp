@@ -191,6 +191,7 @@ Result<NpyArray> parse_npy(std::span<const std::uint8_t> bytes, const std::strin
                             std::to_string(need) + " expected for shape " + shape + ")");
   out.values.resize(count);
   const std::uint8_t* src = bytes.data() + data_offset;
+  if (count == 0) return out;  // a zero dimension: no values (and no copy from an empty vector's null data)
   if (item == 4) {
     std::memcpy(out.values.data(), src, need);
   } else {

@@ -64,9 +64,11 @@ PointCloud voxel_downsample(const PointCloud& cloud, double voxel_m) {
   const double inv = 1.0 / voxel_m;
   for (Eigen::Index i = 0; i < cloud.size(); ++i) {
     const Eigen::Vector3f p = cloud.xyz_m.col(i);
-    // 21 bits per axis covers +-104 km at 0.1 m.
+    // 21 bits per axis covers +-104 km at 0.1 m; cells beyond are clamped onto the grid's edge (a value outside
+    // the int64 range would make the conversion undefined: found by fuzz_velodyne on a file cloud).
     auto key_of = [&](float v) {
-      return static_cast<std::uint64_t>(static_cast<std::int64_t>(std::floor(v * inv)) + (1 << 20)) & 0x1FFFFF;
+      const double cell = std::clamp(std::floor(static_cast<double>(v) * inv), -double(1 << 20), double(1 << 20) - 1);
+      return static_cast<std::uint64_t>(static_cast<std::int64_t>(cell) + (1 << 20)) & 0x1FFFFF;
     };
     const std::uint64_t key = (key_of(p.x()) << 42) | (key_of(p.y()) << 21) | key_of(p.z());
     auto [it, inserted] = cells.try_emplace(key);

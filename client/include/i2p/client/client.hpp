@@ -65,6 +65,7 @@ struct BenchOptions {
   size_t max_message_bytes = 64ull << 20;
   std::uint64_t seed = 1;            // Poisson arrivals
   Security security;                 // TLS and token of every channel and call
+  bool stream = false;               // each caller sends its calls as frames of one RegisterStream
 };
 
 struct CallRecord {
