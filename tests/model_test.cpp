@@ -268,6 +268,10 @@ TEST(ModelConfig, TextRoundTripsAndBadInputIsNamed) {
   auto bad = ModelConfig::parse("feature_dim = 30\nnum_heads = 4\n");
   ASSERT_FALSE(bad.ok());
   EXPECT_NE(bad.error().message.find("num_heads"), std::string::npos) << bad.error().message;
+  // Found by fuzz_model_config: zero heads divided by zero in the check of feature_dim.
+  auto no_heads = ModelConfig::parse("num_heads = 0\n");
+  ASSERT_FALSE(no_heads.ok());
+  EXPECT_NE(no_heads.error().message.find("num_heads must be >= 1"), std::string::npos) << no_heads.error().message;
   auto unknown = ModelConfig::parse("colour = blue\n");
   ASSERT_FALSE(unknown.ok());
   EXPECT_NE(unknown.error().message.find("colour"), std::string::npos);

@@ -11,7 +11,8 @@
 # latency per pair at batch 1 and 4 and peak resident memory, for the paper and the small config (random
 # protocol-sized inputs; one process per measurement); with DPA_CHECKPOINT=FILE also the dpa engine's row on a
 # held-out synthetic set beside identity.
-# The third argument picks a part: all (default), engines, serving (`make bench-serving`) or model.
+# Then a two-minute soak (tools/soak.sh 2): RSS, open files and answers by code under mixed load.
+# The third argument picks a part: all (default), engines, serving (`make bench-serving`), model or soak.
 set -euo pipefail
 build="${1:-build}"
 kitti="${2:-../shared/data/kitti}"
@@ -134,5 +135,9 @@ if [[ $part == all || $part == serving ]]; then
 fi
 if [[ $part == all || $part == model ]]; then
   model
+fi
+if [[ $part == all || $part == soak ]]; then
+  # Two minutes of mixed load on a TLS + token server (tools/soak.sh; the long run is `tools/soak.sh 30`).
+  "$(dirname "${BASH_SOURCE[0]}")/soak.sh" 2 "$build"
 fi
 echo "per-sample CSV and JSON summaries in $out"

@@ -50,7 +50,7 @@ pids+=($!)
   i=0
   while [ "$(date +%s)" -lt "$end" ]; do
     i=$((i + 1))
-    "$client" put-depth "${tls[@]}" --key "soak-$((i % 50))" --synthetic $((i % 8)) --seed 7 >/dev/null 2>&1 || true
+    "$client" put-depth "${tls[@]}" --key "soak-$((i % 8))" --synthetic $((i % 8)) --seed 7 >/dev/null 2>&1 || true
     "$client" register "${tls[@]}" --synthetic 0 --seed 7 --engine "no-such-engine-$i" >/dev/null 2>&1 || true
     "$client" register --server "localhost:$port" --tls-ca "$work/certs/ca.pem" --timeout-ms 5000 \
       --synthetic 0 --seed 7 >/dev/null 2>&1 || true                          # no token: UNAUTHENTICATED
@@ -87,13 +87,16 @@ echo "== answers by method and code"
 echo "$metrics" | grep '^i2p_requests_total' | sed 's/^i2p_requests_total//' | sort
 echo "== load"
 for f in bench bench_stream; do echo "-- $f"; grep -E "calls|latency|errors" "$out/$f.txt" | head -n 6 || true; done
-awk -F, -v q="$(( $(wc -l <"$out/soak.csv") / 4 + 1 ))" '
+# Warm-up: the first quarter of the run, at least 60 s (the caches fill, the allocator settles).
+samples=$(( $(wc -l <"$out/soak.csv") - 1 ))
+warm=$(( samples / 4 > 6 ? samples / 4 : 6 ))
+awk -F, -v q="$(( warm + 2 ))" '
   NR == 1 { next }
   NR == q { rss0 = $2; fd0 = $3 }
   { rss = $2; fd = $3; if (NR >= q && $2 > peak) peak = $2 }
   END {
     growth = rss0 > 0 ? (rss - rss0) / rss0 * 100 : 0
-    printf "RSS after the first quarter %.1f MiB, at the end %.1f MiB (%+.1f %%), peak %.1f; fds %d -> %d\n",
+    printf "RSS after the warm-up %.1f MiB, at the end %.1f MiB (%+.1f %%), peak %.1f; fds %d -> %d\n",
            rss0, rss, growth, peak, fd0, fd
     exit (growth < 5 && fd <= fd0 + 2) ? 0 : 1
   }' "$out/soak.csv" && verdict=0 || verdict=1

@@ -224,8 +224,9 @@ Status ModelConfig::validate() const {
   if (image_height < 32 || image_width < 32 || image_height % 32 || image_width % 32)
     return bad("image_height and image_width must be positive multiples of 32 (the backbone's stride)");
   if (num_points < 64) return bad("num_points must be >= 64");
-  if (feature_dim < 8 || feature_dim % num_heads) return bad("feature_dim must be >= 8 and divisible by num_heads");
+  // num_heads first: the divisibility test below divides by it (found by fuzz_model_config).
   if (num_heads < 1) return bad("num_heads must be >= 1");
+  if (feature_dim < 8 || feature_dim % num_heads) return bad("feature_dim must be >= 8 and divisible by num_heads");
   if (stem_channels < 1) return bad("stem_channels must be >= 1");
   for (int l = 0; l < kLevels; ++l) {
     if (resnet_channels[l] < 1 || resnet_blocks[l] < 1 || kpconv_channels[l] < 1 || kpconv_blocks[l] < 1)
