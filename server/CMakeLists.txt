@@ -1,11 +1,16 @@
-# The service layer (gRPC handlers, batcher, depth-prior cache, metrics) and the i2p-server program.
+# The service layer and the i2p-server program. Units without gRPC types: admission, auth, batcher (header),
+# depth cache, prior resolver, request preparation, response, the pipeline (server.cpp); the gRPC front end
+# (grpc_frontend.cpp) owns the ports, credentials and reactors.
 add_library(i2p_service
   src/admission.cpp
   src/auth.cpp
   src/depth_cache.cpp
+  src/grpc_frontend.cpp
   src/metrics.cpp
+  src/prior_resolver.cpp
   src/redis_store.cpp
   src/request_prep.cpp
+  src/response.cpp
   src/server.cpp
   src/server_options.cpp)
 add_library(i2p::service ALIAS i2p_service)

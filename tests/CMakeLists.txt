@@ -42,6 +42,10 @@ target_link_libraries(test_surface_lifting PRIVATE i2p::engines)
 i2p_test(test_solvers solvers_test.cpp)
 target_link_libraries(test_solvers PRIVATE i2p::solvers)
 
+# The service's units without gRPC (batcher, admission gates, response, prior resolver).
+i2p_test(test_service_units batcher_test.cpp service_units_test.cpp)
+target_link_libraries(test_service_units PRIVATE i2p::service)
+
 i2p_test(test_service service_test.cpp service_security_test.cpp admission_test.cpp client_bench_test.cpp)
 target_link_libraries(test_service PRIVATE i2p::service i2p::client i2p::eval i2p::synth)
 target_compile_definitions(test_service PRIVATE I2P_SOURCE_DIR="${CMAKE_SOURCE_DIR}")

@@ -29,5 +29,5 @@ if [ ! -f "$build/CMakeCache.txt" ]; then
     -DCMAKE_EXE_LINKER_FLAGS="$flags" -DCMAKE_SHARED_LINKER_FLAGS="$flags"
 fi
 cmake --build "$build" -j "$jobs"
-labels="^(test_geometry|test_data|test_kitti|test_solvers|test_surface_lifting|test_geometric_engine|test_service|test_deploy|service_e2e)$"
+labels="^(test_geometry|test_data|test_kitti|test_solvers|test_surface_lifting|test_geometric_engine|test_service|test_service_units|test_deploy|service_e2e)$"
 ctest --test-dir "$build" -L "$labels" -j "$jobs" --output-on-failure --timeout 1200

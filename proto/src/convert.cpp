@@ -39,6 +39,23 @@ struct Hasher {
 
 }  // namespace
 
+int grpc_code(ErrorCode code) {
+  // The numbers of grpc::StatusCode (grpcpp/impl/codegen/status_code_enum.h), fixed by the gRPC protocol.
+  switch (code) {
+    case ErrorCode::kCancelled: return 1;
+    case ErrorCode::kInvalidArgument: return 3;
+    case ErrorCode::kDeadlineExceeded: return 4;
+    case ErrorCode::kNotFound: return 5;
+    case ErrorCode::kResourceExhausted: return 8;
+    case ErrorCode::kUnimplemented: return 12;
+    case ErrorCode::kIoError:
+    case ErrorCode::kInternal: return 13;
+    case ErrorCode::kUnavailable: return 14;
+    case ErrorCode::kUnauthenticated: return 16;
+  }
+  return 13;
+}
+
 std::string status_code_name(int code) {
   static const char* names[] = {"OK",
                                 "CANCELLED",

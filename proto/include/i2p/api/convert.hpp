@@ -21,6 +21,8 @@ namespace v1 = ::i2p::v1;
 
 // "INVALID_ARGUMENT" etc. for a grpc::StatusCode value.
 std::string status_code_name(int code);
+// The grpc::StatusCode value an error code is answered with (kIoError is INTERNAL: the server's own files).
+int grpc_code(ErrorCode code);
 
 // ------------------------------------------------------------------------------------------- decoding
 

@@ -15,6 +15,12 @@ enum class ErrorCode {
   kIoError,          // a file exists but could not be read
   kUnimplemented,    // the operation is not available in this build or engine
   kInternal,         // a broken invariant inside the library
+  // The service's refusals (the core never returns these):
+  kUnavailable,        // not now: queue full, draining, or the deadline shorter than the queue's wait
+  kResourceExhausted,  // a per-caller bound is reached
+  kDeadlineExceeded,   // the request's deadline passed before it was computed
+  kCancelled,          // the client cancelled the call
+  kUnauthenticated,    // no valid credentials
 };
 
 const char* to_string(ErrorCode code);
@@ -88,6 +94,11 @@ inline const char* to_string(ErrorCode code) {
     case ErrorCode::kIoError: return "IO_ERROR";
     case ErrorCode::kUnimplemented: return "UNIMPLEMENTED";
     case ErrorCode::kInternal: return "INTERNAL";
+    case ErrorCode::kUnavailable: return "UNAVAILABLE";
+    case ErrorCode::kResourceExhausted: return "RESOURCE_EXHAUSTED";
+    case ErrorCode::kDeadlineExceeded: return "DEADLINE_EXCEEDED";
+    case ErrorCode::kCancelled: return "CANCELLED";
+    case ErrorCode::kUnauthenticated: return "UNAUTHENTICATED";
   }
   return "UNKNOWN";
 }
