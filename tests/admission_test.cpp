@@ -32,7 +32,7 @@ TEST(ServiceAdmission, ADeadlineShorterThanThePredictedWaitIsRefusedAtOnce) {
   service::ServerOptions o;
   o.max_batch = 1;
   Harness h(o);
-  h.engine->delay_ms_ = 100;
+  h.engine->delay_ms_ = static_cast<int>(100 * time_scale());  // the test's times scale together
   v1::RegisterResponse resp;
   ASSERT_TRUE(h.call(request("seed"), &resp).ok());  // the estimate: ~100 ms a request
   h.engine->hold();
@@ -42,19 +42,19 @@ TEST(ServiceAdmission, ADeadlineShorterThanThePredictedWaitIsRefusedAtOnce) {
   ASSERT_TRUE(h.engine->wait_batches(2));  // "running" is in the lane
   v1::RegisterResponse r1, r2;
   callers.emplace_back([&] { st[1] = h.call(request("queued"), &r1); });
-  for (int k = 0; k < 200 && h.server->state().queue_depth < 1; ++k)
+  for (int k = 0; k < polls(200) && h.server->state().queue_depth < 1; ++k)
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
   ASSERT_EQ(h.server->state().queue_depth, 1);
   const auto t0 = std::chrono::steady_clock::now();
   v1::RegisterResponse late;
-  const auto refused = h.call(request("short-deadline"), &late, std::chrono::milliseconds(60));
+  const auto refused = h.call(request("short-deadline"), &late, scaled(std::chrono::milliseconds(60)));
   const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   EXPECT_EQ(refused.error_code(), grpc::StatusCode::UNAVAILABLE) << refused.error_message();
   EXPECT_THAT(refused.error_message(), HasSubstr("1 requests ahead"));
   EXPECT_THAT(refused.error_message(), HasSubstr("more than the"));
-  EXPECT_LT(ms, 50);  // answered at once, not at the deadline
-  callers.emplace_back([&] { st[2] = h.call(request("long-deadline"), &r2, std::chrono::seconds(20)); });
-  for (int k = 0; k < 200 && h.server->state().queue_depth < 2; ++k)
+  EXPECT_LT(ms, 50 * time_scale());  // answered at once, not at the deadline
+  callers.emplace_back([&] { st[2] = h.call(request("long-deadline"), &r2, scaled(std::chrono::seconds(20))); });
+  for (int k = 0; k < polls(200) && h.server->state().queue_depth < 2; ++k)
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
   h.engine->release();
   for (auto& t : callers) t.join();
@@ -67,7 +67,7 @@ TEST(ServiceAdmission, CanBeTurnedOff) {
   o.max_batch = 1;
   o.admit_by_deadline = false;
   Harness h(o);
-  h.engine->delay_ms_ = 100;
+  h.engine->delay_ms_ = static_cast<int>(100 * time_scale());  // the test's times scale together
   v1::RegisterResponse resp;
   ASSERT_TRUE(h.call(request("seed"), &resp).ok());
   h.engine->hold();
@@ -75,10 +75,10 @@ TEST(ServiceAdmission, CanBeTurnedOff) {
   ASSERT_TRUE(h.engine->wait_batches(2));
   v1::RegisterResponse r1;
   std::thread queued([&] { (void)h.call(request("queued"), &r1); });
-  for (int k = 0; k < 200 && h.server->state().queue_depth < 1; ++k)
+  for (int k = 0; k < polls(200) && h.server->state().queue_depth < 1; ++k)
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
   v1::RegisterResponse late;
-  const auto st = h.call(request("short-deadline"), &late, std::chrono::milliseconds(60));
+  const auto st = h.call(request("short-deadline"), &late, scaled(std::chrono::milliseconds(60)));
   EXPECT_EQ(st.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED)
       << st.error_message();  // waited, then expired
   h.engine->release();

@@ -10,6 +10,7 @@
 #include <unistd.h>
 
 #include <condition_variable>
+#include <cstdlib>
 #include <mutex>
 #include <set>
 #include <thread>
@@ -23,6 +24,24 @@ namespace i2p_service_test {
 
 using namespace i2p;
 namespace v1 = ::i2p::v1;
+
+// Sanitizer builds run several times slower: I2P_TEST_TIME_SCALE (tools/sanitize.sh sets it, >= 1) stretches
+// the timeouts within which something must happen, never the short deadlines a test expects to expire.
+inline double time_scale() {
+  static const double scale = [] {
+    const char* e = std::getenv("I2P_TEST_TIME_SCALE");
+    const double v = e ? std::atof(e) : 1.0;
+    return v >= 1 ? v : 1.0;
+  }();
+  return scale;
+}
+template <class Rep, class Period>
+std::chrono::milliseconds scaled(std::chrono::duration<Rep, Period> d) {
+  return std::chrono::milliseconds(static_cast<std::int64_t>(
+      std::chrono::duration<double, std::milli>(d).count() * time_scale()));
+}
+// The number of polls of a loop that polls every few milliseconds, stretched alike.
+inline int polls(int n) { return static_cast<int>(n * time_scale()); }
 
 // An engine under the test's control: records what it computed, can hold a batch until released, returns
 // the initial guess (or identity).
@@ -68,7 +87,7 @@ class ControlledEngine final : public engines::Engine {
   }
   bool wait_batches(int n, std::chrono::milliseconds timeout = std::chrono::seconds(10)) {
     std::unique_lock lock(mutex_);
-    return entered_.wait_for(lock, timeout, [&] { return batches_ >= n; });
+    return entered_.wait_for(lock, scaled(timeout), [&] { return batches_ >= n; });
   }
   bool computed(const std::string& id) const {
     std::lock_guard lock(mutex_);
@@ -104,6 +123,8 @@ inline v1::RegisterRequest request(const std::string& id, bool with_prior = true
   return r;
 }
 
+inline constexpr std::chrono::milliseconds kCallTimeout{30'000};
+
 struct Harness {
   std::shared_ptr<ControlledEngine> engine = std::make_shared<ControlledEngine>();
   eval::GroundTruthTable truth;
@@ -130,9 +151,10 @@ struct Harness {
     return client::make_channel("127.0.0.1:" + std::to_string(server->port()), 64 << 20, connection);
   }
   grpc::Status call(const v1::RegisterRequest& req, v1::RegisterResponse* resp,
-                    std::chrono::milliseconds timeout = std::chrono::seconds(30)) const {
+                    std::chrono::milliseconds timeout = kCallTimeout) const {
     grpc::ClientContext ctx;
-    ctx.set_deadline(std::chrono::system_clock::now() + timeout);
+    // The default is a bound on a call that must succeed (scaled); a given timeout is taken as it is.
+    ctx.set_deadline(std::chrono::system_clock::now() + (timeout == kCallTimeout ? scaled(timeout) : timeout));
     return stub->Register(&ctx, req, resp);
   }
 };

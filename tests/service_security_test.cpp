@@ -49,7 +49,7 @@ std::string png_header(std::uint32_t w, std::uint32_t h) {
 
 grpc::Status put(const Harness& h, const v1::PutDepthPriorRequest& req, const std::string& token = "") {
   grpc::ClientContext ctx;
-  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+  ctx.set_deadline(std::chrono::system_clock::now() + scaled(std::chrono::seconds(30)));
   if (!token.empty()) ctx.AddMetadata("authorization", "Bearer " + token);
   v1::PutDepthPriorResponse resp;
   return h.stub->PutDepthPrior(&ctx, req, &resp);
@@ -184,7 +184,7 @@ TEST(ServiceSecurity, UnparseableBytesAreRefusedByGrpcAndTheServerGoesOn) {
   for (const std::string& bytes :
        {std::string("\xff\xff\xff\xff"), std::string("\x0a\xff\xff\xff\xff\x0f", 6)}) {
     grpc::ClientContext ctx;
-    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+    ctx.set_deadline(std::chrono::system_clock::now() + scaled(std::chrono::seconds(10)));
     grpc::Slice slice(bytes.data(), bytes.size());
     const grpc::ByteBuffer request(&slice, 1);
     grpc::ByteBuffer response;
@@ -197,7 +197,7 @@ TEST(ServiceSecurity, UnparseableBytesAreRefusedByGrpcAndTheServerGoesOn) {
       cv.notify_all();
     });
     std::unique_lock lock(m);
-    ASSERT_TRUE(cv.wait_for(lock, std::chrono::seconds(10), [&] { return status.has_value(); }));
+    ASSERT_TRUE(cv.wait_for(lock, scaled(std::chrono::seconds(10)), [&] { return status.has_value(); }));
     EXPECT_EQ(status->error_code(), grpc::StatusCode::UNIMPLEMENTED) << status->error_message();
   }
   v1::RegisterResponse resp;
@@ -248,7 +248,7 @@ struct TokenFile {
 
 grpc::Status info_call(const Harness& h, const std::string& authorization) {
   grpc::ClientContext ctx;
-  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+  ctx.set_deadline(std::chrono::system_clock::now() + scaled(std::chrono::seconds(10)));
   if (!authorization.empty()) ctx.AddMetadata("authorization", authorization);
   v1::ServerInfo info;
   return h.stub->GetServerInfo(&ctx, {}, &info);
@@ -262,7 +262,7 @@ TEST(ServiceSecurity, TokensAreRequiredNamedInMetricsAndReloaded) {
   Harness h(o);
   auto call_as = [&](const std::string& authorization, const std::string& id) {
     grpc::ClientContext ctx;
-    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+    ctx.set_deadline(std::chrono::system_clock::now() + scaled(std::chrono::seconds(30)));
     if (!authorization.empty()) ctx.AddMetadata("authorization", authorization);
     v1::RegisterResponse resp;
     return h.stub->Register(&ctx, request(id), &resp);
@@ -355,7 +355,7 @@ TEST(ServiceSecurity, PerCallerInflightBound) {
   h.engine->hold();
   auto call_as = [&](const std::string& token, const std::string& id) {
     grpc::ClientContext ctx;
-    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+    ctx.set_deadline(std::chrono::system_clock::now() + scaled(std::chrono::seconds(30)));
     ctx.AddMetadata("authorization", "Bearer " + token);
     v1::RegisterResponse resp;
     return h.stub->Register(&ctx, request(id), &resp);
@@ -402,7 +402,7 @@ std::string slurp(const fs::path& p) {
 grpc::Status info_over(const std::shared_ptr<grpc::Channel>& channel) {
   auto stub = v1::Registration::NewStub(channel);
   grpc::ClientContext ctx;
-  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+  ctx.set_deadline(std::chrono::system_clock::now() + scaled(std::chrono::seconds(5)));
   v1::ServerInfo info;
   return stub->GetServerInfo(&ctx, {}, &info);
 }
@@ -454,7 +454,7 @@ TEST(ServiceSecurity, PlaintextProbePortBesideTls) {
   auto check = [&](const std::string& service) {
     auto stub = grpc::health::v1::Health::NewStub(probe);
     grpc::ClientContext ctx;
-    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+    ctx.set_deadline(std::chrono::system_clock::now() + scaled(std::chrono::seconds(5)));
     grpc::health::v1::HealthCheckRequest req;
     req.set_service(service);
     grpc::health::v1::HealthCheckResponse resp;
@@ -503,7 +503,7 @@ TEST(ServiceSecurity, DrainGraceKeepsServingWhileHealthSaysNotServing) {
   EXPECT_EQ(hresp.status(), grpc::health::v1::HealthCheckResponse::NOT_SERVING);
   v1::RegisterResponse resp;
   EXPECT_TRUE(h.call(request("during-grace"), &resp).ok());
-  h.server->shutdown(std::chrono::seconds(5));
+  h.server->shutdown(scaled(std::chrono::seconds(5)));
   EXPECT_FALSE(h.call(request("after-drain"), &resp, std::chrono::milliseconds(500)).ok());
 }
 

@@ -110,7 +110,7 @@ TEST(Service, ConcurrentRequestsAreBatched) {
   std::vector<grpc::Status> st(5);
   for (int i = 0; i < 5; ++i)
     callers.emplace_back([&, i] { st[i] = h.call(request("b" + std::to_string(i), false), &resp[i]); });
-  for (int k = 0; k < 200 && h.server->state().ready_requests < 5; ++k)
+  for (int k = 0; k < polls(200) && h.server->state().ready_requests < 5; ++k)
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   h.engine->release();
   first.join();
@@ -128,7 +128,7 @@ TEST(Service, ConcurrentRequestsAreBatched) {
 TEST(Service, MaxQueueDelayGathersABatch) {
   service::ServerOptions o;
   o.max_batch = 4;
-  o.max_queue_delay_us = 2'000'000;  // the batch fills long before this
+  o.max_queue_delay_us = static_cast<std::int64_t>(2e6 * time_scale());  // the batch fills long before this
   Harness h(o);
   std::vector<std::thread> callers;
   std::vector<v1::RegisterResponse> resp(4);
@@ -150,7 +150,7 @@ TEST(Service, FullQueueAnswersUnavailableAtOnce) {
   ASSERT_TRUE(h.engine->wait_batches(1));  // q0 computing, out of the queue
   callers.emplace_back([&] { st[1] = h.call(request("q1", false), &r1); });
   callers.emplace_back([&] { st[2] = h.call(request("q2", false), &r2); });
-  for (int k = 0; k < 200 && h.server->state().queue_depth < 2; ++k) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  for (int k = 0; k < polls(200) && h.server->state().queue_depth < 2; ++k) std::this_thread::sleep_for(std::chrono::milliseconds(10));
   ASSERT_EQ(h.server->state().queue_depth, 2);
   v1::RegisterResponse r3;
   const auto t0 = std::chrono::steady_clock::now();
@@ -181,7 +181,7 @@ TEST(Service, ExpiredDeadlineIsNeverComputed) {
   first.join();
   EXPECT_TRUE(s0.ok());
   // The lane saw "late" only after its deadline: dropped, not computed, counted as DEADLINE_EXCEEDED.
-  for (int k = 0; k < 100 && h.server->state().inflight_requests > 0; ++k)
+  for (int k = 0; k < polls(100) && h.server->state().inflight_requests > 0; ++k)
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   EXPECT_FALSE(h.engine->computed("late"));
   EXPECT_EQ(metric_value(h.metrics->text(), "i2p_requests_total{caller=\"anonymous\",code=\"DEADLINE_EXCEEDED\",method=\"Register\"}"), 1);
@@ -502,8 +502,8 @@ TEST(Service, ShutdownDrainsQueuedAndRunningWork) {
   std::vector<v1::RegisterResponse> resp(3);
   for (int i = 0; i < 3; ++i) callers.emplace_back([&, i] { st[i] = h.call(request("z" + std::to_string(i), false), &resp[i]); });
   ASSERT_TRUE(h.engine->wait_batches(1));
-  for (int k = 0; k < 100 && h.server->state().inflight_requests < 3; ++k) std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  h.server->shutdown(std::chrono::seconds(10));
+  for (int k = 0; k < polls(100) && h.server->state().inflight_requests < 3; ++k) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  h.server->shutdown(scaled(std::chrono::seconds(10)));
   for (auto& t : callers) t.join();
   for (int i = 0; i < 3; ++i) EXPECT_TRUE(st[i].ok()) << i << ": " << st[i].error_message();
   EXPECT_EQ(h.server->state().inflight_requests, 0);
@@ -518,7 +518,7 @@ TEST(Service, ReflectionListsTheService) {
   grpc::GenericStub generic(h.channel());
   grpc::CompletionQueue cq;
   grpc::ClientContext ctx;
-  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+  ctx.set_deadline(std::chrono::system_clock::now() + scaled(std::chrono::seconds(10)));
   auto call = generic.PrepareCall(&ctx, "/grpc.reflection.v1alpha.ServerReflection/ServerReflectionInfo", &cq);
   auto step = [&](auto&& op) {
     void* tag;
@@ -576,7 +576,7 @@ TEST(Service, HealthIsNotServingUntilWarmedUp) {
   auto stub = grpc::health::v1::Health::NewStub(client::make_channel(o.listen, 4 << 20));
   auto check = [&] {
     grpc::ClientContext ctx;
-    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+    ctx.set_deadline(std::chrono::system_clock::now() + scaled(std::chrono::seconds(5)));
     grpc::health::v1::HealthCheckResponse resp;
     const auto st = stub->Check(&ctx, {}, &resp);
     return st.ok() ? resp.status() : grpc::health::v1::HealthCheckResponse::UNKNOWN;

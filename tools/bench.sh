@@ -6,7 +6,8 @@
 # Prints the table rows, the confident flag's rates, the pcl-fpfh / geometric latency ratio and, as a reference for
 # the machine's speed during each row, the geometric engine's global-search stage median (a fixed cost).
 # Then the serving overhead: i2p-server --engine identity against i2p-null-server (same API, answers at once)
-# under the same i2p-client bench load at KITTI-protocol payloads, concurrency 16; prints the throughput ratio.
+# under the same i2p-client bench load at KITTI-protocol payloads, concurrency 16; prints the throughput ratio,
+# and the same server with TLS and a bearer token (development certificates) beside it: TLS's cost.
 # Then the DPA-I2P network (`make bench-model`): parameters and weight size beside the paper's 179.93 MB, CPU
 # latency per pair at batch 1 and 4 and peak resident memory, for the paper and the small config (random
 # protocol-sized inputs; one process per measurement); with DPA_CHECKPOINT=FILE also the dpa engine's row on a
@@ -14,6 +15,7 @@
 # Then a two-minute soak (tools/soak.sh 2): RSS, open files and answers by code under mixed load.
 # The third argument picks a part: all (default), engines, serving (`make bench-serving`), model or soak.
 set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${1:-build}"
 kitti="${2:-../shared/data/kitti}"
 part="${3:-all}"
@@ -72,33 +74,40 @@ json_number() { sed -n "s/.*\"$2\": \([0-9.e+-]*\).*/\1/p" "$1" | head -n 1; }
 
 serving() {
   local client="$build/client/i2p-client"
-  local p_server p_null
+  local certs="$out/serving_certs" p_server p_null p_tls
+  "$root/tools/dev-certs.sh" "$certs" >/dev/null
+  echo "bench bench-token-0123456789abcdef" > "$certs/tokens"
+  echo "bench-token-0123456789abcdef" > "$certs/token"
   p_server=$(start_and_port "$out/serving_server.log" "$build/server/i2p-server" --listen 127.0.0.1:0 \
     --metrics-listen 127.0.0.1:0 --engine identity --lanes 1 --prepare-workers 2)
+  p_tls=$(start_and_port "$out/serving_tls.log" "$build/server/i2p-server" --listen 127.0.0.1:0 \
+    --metrics-listen 127.0.0.1:0 --engine identity --lanes 1 --prepare-workers 2 \
+    --tls-cert "$certs/server.pem" --tls-key "$certs/server.key" --auth-tokens "$certs/tokens")
   p_null=$(start_and_port "$out/serving_null.log" "$build/bench/i2p-null-server" --listen 127.0.0.1:0)
   local load=(--data synthetic --seed 7 --count 8 --concurrency 16 --duration 10 --warmup 100)
-  # Alternate the two servers, twice each, so drift on this shared machine hits both alike.
-  local sum_server=0 sum_null=0
+  # Alternate the three servers, twice each, so drift on this shared machine hits them alike.
+  declare -A sum=([null]=0 [server]=0 [tls]=0)
   for round in 1 2; do
-    for who in null server; do
-      local port=$p_server
-      [[ $who == null ]] && port=$p_null
-      "$client" bench --server "127.0.0.1:$port" "${load[@]}" --json "$out/serving_${who}_$round.json" \
+    for who in null server tls; do
+      local target=(--server "127.0.0.1:$p_server")
+      [[ $who == null ]] && target=(--server "127.0.0.1:$p_null")
+      [[ $who == tls ]] && target=(--server "localhost:$p_tls" --tls-ca "$certs/ca.pem" --token-file "$certs/token")
+      "$client" bench "${target[@]}" "${load[@]}" --json "$out/serving_${who}_$round.json" \
         >"$out/serving_${who}_$round.txt" 2>/dev/null
       local rps
       rps=$(json_number "$out/serving_${who}_$round.json" throughput_rps)
       awk -v w="$who" -v r="$round" -v x="$rps" -v p="$(json_number "$out/serving_${who}_$round.json" p50)" \
         'BEGIN { printf "== serving overhead, round %s, %s: %.1f calls/s (p50 %.2f ms)\n", r, w, x, p }'
-      if [[ $who == null ]]; then sum_null=$(awk -v a="$sum_null" -v b="$rps" 'BEGIN { print a + b }')
-      else sum_server=$(awk -v a="$sum_server" -v b="$rps" 'BEGIN { print a + b }'); fi
+      sum[$who]=$(awk -v a="${sum[$who]}" -v b="$rps" 'BEGIN { print a + b }')
     done
   done
   cat "$out/serving_server_2.txt"
-  kill -TERM "$(cat "$out/serving_server.log.pid")" "$(cat "$out/serving_null.log.pid")"
+  kill -TERM "$(cat "$out/serving_server.log.pid")" "$(cat "$out/serving_tls.log.pid")" "$(cat "$out/serving_null.log.pid")"
   wait 2>/dev/null || true
-  awk -v s="$sum_server" -v n="$sum_null" 'BEGIN {
-    printf "serving overhead: i2p-server --engine identity %.1f calls/s vs i2p-null-server %.1f calls/s: throughput ratio %.2f (target >= 0.8)\n",
-           s / 2, n / 2, s / n }'
+  awk -v s="${sum[server]}" -v n="${sum[null]}" -v t="${sum[tls]}" 'BEGIN {
+    printf "serving overhead: i2p-server --engine identity %.1f calls/s vs i2p-null-server %.1f calls/s: throughput ratio %.2f (target >= 0.95)\n",
+           s / 2, n / 2, s / n
+    printf "TLS + bearer token: %.1f calls/s, %.2f of plaintext i2p-server (%.2f of i2p-null-server)\n", t / 2, t / s, t / n }'
 }
 
 model() {

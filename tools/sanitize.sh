@@ -15,11 +15,15 @@ case "$kind" in
   asan) flags="-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer"
         export ASAN_OPTIONS="detect_leaks=1:abort_on_error=1:strict_string_checks=1:detect_stack_use_after_return=1"
         export LSAN_OPTIONS="suppressions=$supp/lsan.supp:print_suppressions=0"
-        export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1:suppressions=$supp/ubsan.supp" ;;
+        export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1:suppressions=$supp/ubsan.supp"
+        scale=3 ;;
   tsan) flags="-fsanitize=thread -fno-omit-frame-pointer"
-        export TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1:suppressions=$supp/tsan.supp:report_signal_unsafe=0" ;;
+        export TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1:suppressions=$supp/tsan.supp:report_signal_unsafe=0"
+        scale=10 ;;
   *) echo "sanitize: unknown kind '$kind' (asan or tsan)" >&2; exit 2 ;;
 esac
+# The service tests' timeouts stretch by this factor (tests/service_harness.hpp), as the sanitizers slow them.
+export I2P_TEST_TIME_SCALE="${I2P_TEST_TIME_SCALE:-$scale}"
 build="$root/build-$kind"
 generator=()
 command -v ninja >/dev/null && generator=(-G Ninja)

@@ -5,8 +5,8 @@
 # and malformed calls (an unknown engine, an oversize request id, a wrong token, plaintext to the TLS port).
 # Every 10 s it samples the server's RSS and open file descriptors; at the end it prints them over time, the
 # answers by status code (from /metrics) and the verdict: RSS growth after the first quarter < 5 %, no fd
-# growth, no error code other than the malformed calls' own. Writes out/soak/soak.csv (and soak.png when
-# i2p-promplot's --csv mode is available). Exit 0 when the verdict holds.
+# growth, no error code other than the malformed calls' own. Writes out/soak/soak.csv and its picture
+# out/soak/soak.png (i2p-promplot --csv). Exit 0 when the verdict holds.
 set -euo pipefail
 minutes="${1:?usage: tools/soak.sh MINUTES [BUILD_DIR]}"
 build="${2:-build}"
@@ -87,6 +87,10 @@ echo "== answers by method and code"
 echo "$metrics" | grep '^i2p_requests_total' | sed 's/^i2p_requests_total//' | sort
 echo "== load"
 for f in bench bench_stream; do echo "-- $f"; grep -E "calls|latency|errors" "$out/$f.txt" | head -n 6 || true; done
+if [ -x "$build/tools/i2p-promplot" ]; then
+  "$build/tools/i2p-promplot" --csv "$out/soak.csv" --title "tools/soak.sh $minutes: i2p-server RSS and open files" \
+    --out "$out/soak.png" || true
+fi
 # Warm-up: the first quarter of the run, at least 60 s (the caches fill, the allocator settles).
 samples=$(( $(wc -l <"$out/soak.csv") - 1 ))
 warm=$(( samples / 4 > 6 ? samples / 4 : 6 ))

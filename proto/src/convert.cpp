@@ -1,5 +1,6 @@
 #include "i2p/api/convert.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <span>
@@ -195,13 +196,25 @@ Result<data::PointCloud> decode_cloud(const v1::PointCloud& cloud, const Request
   if (pc->size() < limits.min_cloud_points)
     return invalid_argument("cloud.data: " + std::to_string(pc->size()) + " points; at least " +
                             std::to_string(limits.min_cloud_points) + " are needed to place the camera");
-  // Beyond 100 km a coordinate is garbage for a LiDAR scan (and would overflow the voxel grid's keys).
+  // Beyond 100 km a coordinate is garbage for a LiDAR scan (and would overflow the voxel grid's keys). One
+  // pass over the 3 x N column-major coordinates: the bounds per axis, and the first point beyond the limit.
   const float limit = 1e5f;
-  if ((pc->xyz_m.array().abs() > limit).any())
-    for (Eigen::Index i = 0; i < pc->size(); ++i)
+  const float* xyz = pc->xyz_m.data();
+  const Eigen::Index n = pc->size();
+  float lo[3] = {xyz[0], xyz[1], xyz[2]}, hi[3] = {xyz[0], xyz[1], xyz[2]};
+  bool beyond = false;
+  for (Eigen::Index i = 0; i < n; ++i)
+    for (int a = 0; a < 3; ++a) {
+      const float v = xyz[3 * i + a];
+      lo[a] = std::min(lo[a], v);
+      hi[a] = std::max(hi[a], v);
+      beyond |= !(std::abs(v) <= limit);  // NaN cannot reach here (parse_packed_float32 refuses it)
+    }
+  if (beyond)
+    for (Eigen::Index i = 0; i < n; ++i)
       if (pc->xyz_m.col(i).cwiseAbs().maxCoeff() > limit)
         return invalid_argument("cloud.data: point " + std::to_string(i) + " lies beyond 100 km of the origin");
-  const Eigen::Vector3f extent = pc->xyz_m.rowwise().maxCoeff() - pc->xyz_m.rowwise().minCoeff();
+  const Eigen::Vector3f extent(hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]);
   if (static_cast<double>(extent.maxCoeff()) < limits.min_cloud_extent_m)
     return invalid_argument("cloud.data: the " + std::to_string(pc->size()) + " points span " +
                             std::to_string(extent.maxCoeff()) + " m at most; a cloud must span at least " +

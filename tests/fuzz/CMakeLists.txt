@@ -9,15 +9,16 @@ endfunction()
 
 i2p_fuzz_target(fuzz_npy)
 target_link_libraries(fuzz_npy PRIVATE i2p::data)
-# The server's request preparation, compiled in with the API layer (not the whole service: no engines, no gRPC
-# server, so the targets stay small and fast).
+# The server's request preparation and prior resolution, compiled in with the API layer (not the whole
+# service: no engines, no gRPC server, so the targets stay small and fast).
 set(I2P_FUZZ_SERVER_INCLUDES ${CMAKE_SOURCE_DIR}/server/include ${CMAKE_SOURCE_DIR}/core/engines/include)
-i2p_fuzz_target(fuzz_register_request ${CMAKE_SOURCE_DIR}/server/src/request_prep.cpp)
-target_link_libraries(fuzz_register_request PRIVATE i2p::api)
-target_include_directories(fuzz_register_request PRIVATE ${I2P_FUZZ_SERVER_INCLUDES})
-i2p_fuzz_target(fuzz_put_prior ${CMAKE_SOURCE_DIR}/server/src/request_prep.cpp)
-target_link_libraries(fuzz_put_prior PRIVATE i2p::api)
-target_include_directories(fuzz_put_prior PRIVATE ${I2P_FUZZ_SERVER_INCLUDES})
+set(I2P_FUZZ_PRIOR_SOURCES ${CMAKE_SOURCE_DIR}/server/src/request_prep.cpp ${CMAKE_SOURCE_DIR}/server/src/prior_resolver.cpp
+    ${CMAKE_SOURCE_DIR}/server/src/depth_cache.cpp)
+foreach(target fuzz_register_request fuzz_put_prior)
+  i2p_fuzz_target(${target} ${I2P_FUZZ_PRIOR_SOURCES})
+  target_link_libraries(${target} PRIVATE i2p::api spdlog::spdlog)
+  target_include_directories(${target} PRIVATE ${I2P_FUZZ_SERVER_INCLUDES})
+endforeach()
 i2p_fuzz_target(fuzz_image)
 target_link_libraries(fuzz_image PRIVATE i2p::api)
 i2p_fuzz_target(fuzz_kitti_calib)
