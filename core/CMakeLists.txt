@@ -3,7 +3,7 @@
 #   geometry  poses, pinhole camera, projection, rays, metrics        -> Eigen only
 #   data      KITTI, depth priors, simulated priors, protocol         -> geometry (+ OpenCV inside .cpp files)
 #   synth     procedural street scenes, camera renderer, LiDAR simulator -> data (no OpenCV)
-#   solvers   nearest neighbours (nanoflann k-d tree)                 -> geometry
+#   solvers   nearest neighbours (nanoflann), bird's-eye-view search  -> geometry (+ OpenCV)
 #   engines   the registration engine interface and implementations  -> data, solvers (+ OpenCV, PCL inside)
 #   eval      the evaluation harness behind i2p-eval                  -> engines, synth
 #   model     the DPA-I2P network, losses, checkpoints                -> geometry, LibTorch (no other package)
@@ -35,10 +35,11 @@ target_link_libraries(i2p_data PUBLIC i2p::geometry PRIVATE ${OpenCV_LIBS})
 i2p_target_warnings(i2p_data)
 
 add_library(i2p_solvers
+  solvers/src/bev_search.cpp
   solvers/src/point_index.cpp)
 add_library(i2p::solvers ALIAS i2p_solvers)
 target_include_directories(i2p_solvers PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/solvers/include)
-target_link_libraries(i2p_solvers PUBLIC i2p::geometry)
+target_link_libraries(i2p_solvers PUBLIC i2p::geometry ${OpenCV_LIBS})
 i2p_target_warnings(i2p_solvers)
 
 # The DPA-I2P network (LibTorch + Eigen only). <torch/torch.h> costs ~30 s per translation unit on 2 cores: it
@@ -68,6 +69,11 @@ add_library(i2p_engines
   engines/src/surface_lifting.cpp
   engines/src/geometric_engine.cpp
   engines/src/geometric_settings.cpp
+  engines/src/geometric/confidence.cpp
+  engines/src/geometric/projective_terms.cpp
+  engines/src/geometric/scaled_icp.cpp
+  engines/src/geometric/start_screening.cpp
+  engines/src/geometric/surface.cpp
   engines/src/pcl_fpfh_engine.cpp
   engines/src/verification.cpp
   $<$<BOOL:${I2P_WITH_MODEL}>:engines/src/dpa_engine.cpp>)
@@ -104,6 +110,9 @@ if(I2P_WITH_MODEL)
   target_precompile_headers(i2p_engines PRIVATE <torch/torch.h>)
   set_source_files_properties(engines/src/reference_engines.cpp engines/src/surface_lifting.cpp
                               engines/src/geometric_engine.cpp engines/src/geometric_settings.cpp
+                              engines/src/geometric/confidence.cpp engines/src/geometric/projective_terms.cpp
+                              engines/src/geometric/scaled_icp.cpp engines/src/geometric/start_screening.cpp
+                              engines/src/geometric/surface.cpp
                               engines/src/pcl_fpfh_engine.cpp engines/src/verification.cpp
                               PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
 endif()

@@ -1,7 +1,9 @@
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <random>
 
+#include "i2p/solvers/bev_search.hpp"
 #include "i2p/solvers/point_index.hpp"
 
 using namespace i2p;
@@ -91,4 +93,43 @@ TEST(PointIndex, SeededSearchAndAnyWithinAnswerAsTheExactSearch) {
   const Eigen::Matrix3Xf none(3, 0);
   EXPECT_FALSE(solvers::PointIndex(none).any_within({0, 0, 0}, 4.0f, 0));
   EXPECT_EQ(solvers::PointIndex(none).nearest({0, 0, 0}, 4.0f, 0).first, -1);
+}
+
+// The bird's-eye-view search finds a constructed heading and offset: a template of scattered structure (posts,
+// wall segments), the reference the same structure turned and shifted, plus clutter and dropped points, over
+// many seeds. The strongest peak lies within a heading bin and two cells of the truth.
+TEST(BevSearch, FindsTheHeadingAndOffsetOfAConstructedScene) {
+  const solvers::BevSearchSettings s{128, 1.0, 4.0, 15.0, 1.0, 2.5};
+  int found = 0;
+  const int seeds = 40;
+  for (int seed = 1; seed <= seeds; ++seed) {
+    std::mt19937 rng(static_cast<unsigned>(seed));
+    std::uniform_real_distribution<float> pos(-35.0f, 35.0f), unit(0.0f, 1.0f);
+    std::vector<Eigen::Vector2f> tmpl;
+    for (int k = 0; k < 25; ++k) {  // posts and short walls
+      const Eigen::Vector2f c(pos(rng), pos(rng));
+      const float angle = unit(rng) * 6.283f, length = unit(rng) < 0.5f ? 0.0f : 2.0f + 6.0f * unit(rng);
+      for (float t = 0; t <= length; t += 0.3f) tmpl.emplace_back(c + t * Eigen::Vector2f(std::cos(angle), std::sin(angle)));
+    }
+    // The truth: a bin centre for the heading (bins of 4 degrees from -180), an offset within the radius.
+    const int bin = static_cast<int>(rng() % 90);
+    const double yaw = -M_PI + (bin + 0.5) * 2 * M_PI / 90;
+    const Eigen::Vector2d u(pos(rng) / 3.5, pos(rng) / 3.5);
+    const float c = static_cast<float>(std::cos(yaw)), sn = static_cast<float>(std::sin(yaw));
+    std::vector<Eigen::Vector2f> ref;
+    for (const auto& p : tmpl) {
+      if (unit(rng) < 0.2f) continue;  // dropped: seen by one sensor only
+      ref.emplace_back(c * p.x() - sn * p.y() + static_cast<float>(u.x()), sn * p.x() + c * p.y() + static_cast<float>(u.y()));
+    }
+    for (int k = 0; k < 150; ++k) ref.emplace_back(pos(rng), pos(rng));  // clutter
+    const auto peaks = solvers::bev_search(ref, std::vector<float>(ref.size(), 1.0f), tmpl,
+                                           std::vector<float>(tmpl.size(), 1.0f), s, 6);
+    ASSERT_FALSE(peaks.empty());
+    ASSERT_LE(peaks.size(), 6u);
+    for (size_t i = 1; i < peaks.size(); ++i) EXPECT_LE(peaks[i].score, peaks[i - 1].score);
+    const double dyaw = std::abs(std::remainder(peaks[0].yaw - yaw, 2 * M_PI));
+    if (dyaw < 4.0 * M_PI / 180 && (peaks[0].u - u).norm() <= 2.0) ++found;
+  }
+  // Clutter and dropped points may hide an occasional scene; nearly all are found.
+  EXPECT_GE(found, seeds - 2) << found << " of " << seeds;
 }

@@ -1,0 +1,72 @@
+#include "confidence.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <initializer_list>
+
+#include "pose_moves.hpp"
+
+namespace i2p::engines::geometric {
+
+PriorAgreement fit_agreement(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit, int max_points,
+                             const GeometricSettings& s) {
+  if (fit.log_scale.size() == 0) return prior_agreement(in, fit.T_cam_cloud, max_points, 1.0, cloud_ground_y);
+  if (!s.agreement_uses_field || fit.log_scale.size() == 1)
+    return prior_agreement(in, fit.T_cam_cloud, max_points, std::exp(fit.log_scale[0]), cloud_ground_y);
+  const ScaleGrid grid(s.scale_grid_cols, s.scale_grid_rows, in.camera.width, in.camera.height);
+  if (fit.log_scale.size() != 1 + grid.nodes())
+    return prior_agreement(in, fit.T_cam_cloud, max_points, std::exp(fit.log_scale[0]), cloud_ground_y);
+  return prior_agreement(
+      in, fit.T_cam_cloud, max_points, [&](int col, int row) { return std::exp(field_log_scale(fit.log_scale, grid.taps(col, row))); },
+      cloud_ground_y);
+}
+
+bool flag_says_confident(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit, double share,
+                         const std::vector<std::pair<geometry::Pose, double>>& screened, const GeometricSettings& s,
+                         std::vector<std::pair<std::string, double>>* features) {
+  // A near tie: the best distinct pose among the screened starts (at the screening's 2000 points).
+  double rival = 0;
+  for (const auto& [T, a] : screened) {
+    const auto e = geometry::pose_error(T, fit.T_cam_cloud);
+    if (e.rte_m >= 2.0 || e.rre_geodesic_deg >= 4.0) rival = std::max(rival, a);
+  }
+  // The agreement's peak: the pose turned about the camera's y axis and slid along its optical axis, with the
+  // same scale field (no refinement). Each term w x / share has x in [0, 1]; where the terms not yet computed
+  // cannot move the score across 0, they are skipped (the flag is the same, ~2 ms less).
+  const double log_yaw_vif = std::log(std::max(1.0, fit.yaw_vif));
+  const double known = s.flag_bias + s.flag_w_agreement * share + s.flag_w_rival * rival / share +
+                       s.flag_w_fitness * fit.fitness + s.flag_w_log_yaw_vif * log_yaw_vif;
+  auto lo = [&](double w) { return std::min(0.0, w / share); };
+  auto hi = [&](double w) { return std::max(0.0, w / share); };
+  auto decided = [&](double partial, std::initializer_list<double> left) {
+    double l = partial, h = partial;
+    for (double w : left) l += lo(w), h += hi(w);
+    return h < -1e-9 || l > 1e-9;
+  };
+  auto agreement_at = [&](const geometry::Pose& T) { return fit_agreement(in, cloud_ground_y, IcpResult{T, fit.log_scale}, 4000, s).share; };
+  // The higher agreement of each pair: turned by -+flag_turn_deg, slid by -+flag_slide_m.
+  auto best_turned = [&] {
+    double best = 0;
+    for (double sign : {-1.0, 1.0}) best = std::max(best, agreement_at(turned_about_camera(fit.T_cam_cloud, sign * s.flag_turn_deg)));
+    return best;
+  };
+  auto best_slid = [&] {
+    double best = 0;
+    for (double sign : {-1.0, 1.0}) best = std::max(best, agreement_at(slid_along_axis(fit.T_cam_cloud, sign * s.flag_slide_m)));
+    return best;
+  };
+  if (features) {
+    const double turned = best_turned(), slid = best_slid();
+    features->insert(features->end(), {{"flag_agreement", share}, {"flag_turned", turned}, {"flag_slid", slid},
+                                       {"flag_rival", rival}, {"flag_fitness", fit.fitness}, {"flag_log_yaw_vif", log_yaw_vif}});
+    return known + s.flag_w_turned * turned / share + s.flag_w_slid * slid / share < 0;
+  }
+  if (decided(known, {s.flag_w_turned, s.flag_w_slid})) return known + lo(s.flag_w_turned) + lo(s.flag_w_slid) < 0;
+  const double turned = s.flag_w_turned != 0 ? best_turned() : 0.0;
+  const double with_turned = known + s.flag_w_turned * turned / share;
+  if (decided(with_turned, {s.flag_w_slid})) return with_turned + lo(s.flag_w_slid) < 0;
+  const double slid = s.flag_w_slid != 0 ? best_slid() : 0.0;
+  return with_turned + s.flag_w_slid * slid / share < 0;
+}
+
+}  // namespace i2p::engines::geometric

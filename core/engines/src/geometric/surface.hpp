@@ -1,0 +1,38 @@
+// The geometric engine's first stage (private to the engine): the depth prior lifted to surface points in the
+// camera frame (surface_lifting.hpp), with each point's scale-field taps.
+#pragma once
+
+#include <Eigen/Core>
+#include <vector>
+
+#include "i2p/data/protocol.hpp"
+#include "i2p/engines/geometric_engine.hpp"
+#include "scale_field.hpp"
+
+namespace i2p::engines::geometric {
+
+// Lifted surface points with their weights and a structure mask.
+struct Surface {
+  Eigen::Matrix3Xf points;      // camera frame, m
+  Eigen::VectorXf weights;
+  std::vector<char> structure;  // above the ground by band_low_m or more (set once the ground is known)
+  std::vector<FieldTaps> taps;  // each point's scale-field nodes (from its pixel); empty without smooth_scale
+  int field_nodes = 0;          // 0 without smooth_scale
+  double pixel_noise_log = 0;   // LiftedSurface::pixel_noise_log of the prior
+  bool smoothed = false;        // whether the lifting smoothed the prior (above lift_smooth_above_noise)
+};
+
+Surface lift(const data::RegistrationInput& in, const GeometricSettings& s);
+
+// Marks the points at least band_low_m above the surface's ground (y down: ground_y - y).
+void mark_structure(Surface& surf, double ground_y, double band_low_m);
+
+// log k of surface point i for log_scale = [] (k = 1), [s_0] or [s_0, s_1..s_M].
+inline double log_scale_of(const Surface& surf, const Eigen::VectorXd& log_scale, Eigen::Index i) {
+  if (log_scale.size() == 0) return 0.0;
+  if (surf.field_nodes > 0 && log_scale.size() == 1 + surf.field_nodes)
+    return field_log_scale(log_scale, surf.taps[static_cast<size_t>(i)]);
+  return log_scale[0];
+}
+
+}  // namespace i2p::engines::geometric
