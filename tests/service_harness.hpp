@@ -9,6 +9,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <condition_variable>
 #include <cstdlib>
 #include <mutex>
@@ -63,7 +64,7 @@ class ControlledEngine final : public engines::Engine {
     entered_.notify_all();
     released_cv_.wait(lock, [&] { return !hold_; });
     lock.unlock();
-    if (delay_ms_ > 0) std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms_));
+    if (const int ms = delay_ms_.load(); ms > 0) std::this_thread::sleep_for(std::chrono::milliseconds(ms));
     std::vector<engines::RegistrationResult> out(batch.size());
     for (size_t i = 0; i < batch.size(); ++i) {
       out[i].T_cam_cloud = batch[i]->T_cam_cloud_init.value_or(geometry::Pose{});
@@ -93,7 +94,18 @@ class ControlledEngine final : public engines::Engine {
     std::lock_guard lock(mutex_);
     return computed_.count(id) > 0;
   }
-  int delay_ms_ = 0;
+  // What the last batch's last input looked like (read under the engine's lock: the lanes write it).
+  struct Seen {
+    std::pair<int, int> image, prior;
+    Eigen::Index points = 0;
+    geometry::PinholeCamera camera;
+    std::optional<Eigen::Vector3d> scanner;
+  };
+  Seen last() const {
+    std::lock_guard lock(mutex_);
+    return {last_image_, last_prior_, last_points_, last_camera_, last_scanner_};
+  }
+  std::atomic<int> delay_ms_{0};  // set by the test while lanes may read it
   mutable std::mutex mutex_;
   mutable std::condition_variable entered_, released_cv_;
   mutable std::set<std::string> computed_;

@@ -81,18 +81,18 @@ TEST(Service, FullSizeInputsArePreparedLikeTheProtocol) {
   ASSERT_EQ(resp.diagnostics().size(), 2u);
   EXPECT_DOUBLE_EQ(resp.diagnostics().at("prior_pixel_noise_log"), 0.018);
   EXPECT_DOUBLE_EQ(resp.diagnostics().at("other"), 1.0);
-  ASSERT_TRUE(h.engine->last_scanner_.has_value());  // passed through unchanged (the camera frame is not resized)
-  EXPECT_TRUE(h.engine->last_scanner_->isApprox(frame.T_cam_velo.translation_m(), 1e-12));
+  ASSERT_TRUE(h.engine->last().scanner.has_value());  // passed through unchanged (the camera frame is not resized)
+  EXPECT_TRUE(h.engine->last().scanner->isApprox(frame.T_cam_velo.translation_m(), 1e-12));
   in.scanner_origin_cam_m.reset();
   ASSERT_TRUE(h.call(api::make_request(in, api::ImageEncoding::kPng, true), &resp).ok());
-  EXPECT_FALSE(h.engine->last_scanner_.has_value());
-  EXPECT_EQ(h.engine->last_image_, std::make_pair(512, 160));
-  EXPECT_EQ(h.engine->last_prior_, std::make_pair(512, 160));
-  EXPECT_EQ(h.engine->last_points_, 40960);
+  EXPECT_FALSE(h.engine->last().scanner.has_value());
+  EXPECT_EQ(h.engine->last().image, std::make_pair(512, 160));
+  EXPECT_EQ(h.engine->last().prior, std::make_pair(512, 160));
+  EXPECT_EQ(h.engine->last().points, 40960);
   const auto expected = frame.camera.scaled_to(621, 188).cropped((621 - 512) / 2, (188 - 160) / 2, 512, 160);
-  EXPECT_NEAR(h.engine->last_camera_.fx, expected.fx, 1e-9);
-  EXPECT_NEAR(h.engine->last_camera_.cx, expected.cx, 1e-9);
-  EXPECT_NEAR(h.engine->last_camera_.cy, expected.cy, 1e-9);
+  EXPECT_NEAR(h.engine->last().camera.fx, expected.fx, 1e-9);
+  EXPECT_NEAR(h.engine->last().camera.cx, expected.cx, 1e-9);
+  EXPECT_NEAR(h.engine->last().camera.cy, expected.cy, 1e-9);
 }
 
 TEST(Service, ConcurrentRequestsAreBatched) {
