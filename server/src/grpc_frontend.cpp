@@ -204,18 +204,13 @@ class RegistrationService final : public v1::Registration::CallbackService {
 
   grpc::ServerUnaryReactor* Register(grpc::CallbackServerContext* ctx, const v1::RegisterRequest* request,
                                      v1::RegisterResponse* response) override {
-    auto* reactor = ctx->DefaultReactor();
-    auto caller = authenticated(*ctx, "Register");
-    if (!caller) {
-      reactor->Finish(to_grpc(caller.error()));
-      return reactor;
-    }
-    auto job = make_job("Register", ctx, std::move(*caller));
-    job->request = request;
-    job->response = response;
-    job->done = [reactor](const Status& st) { reactor->Finish(to_grpc(st)); };
-    pipeline_.submit(std::move(job));
-    return reactor;
+    return unary(ctx, "Register", [&](grpc::ServerUnaryReactor* reactor, std::string caller) {
+      auto job = make_job("Register", ctx, std::move(caller));
+      job->request = request;
+      job->response = response;
+      job->done = [reactor](const Status& st) { reactor->Finish(to_grpc(st)); };
+      pipeline_.submit(std::move(job));
+    });
   }
 
   grpc::ServerBidiReactor<v1::RegisterRequest, v1::RegisterResponse>* RegisterStream(
@@ -227,33 +222,36 @@ class RegistrationService final : public v1::Registration::CallbackService {
 
   grpc::ServerUnaryReactor* PutDepthPrior(grpc::CallbackServerContext* ctx, const v1::PutDepthPriorRequest* request,
                                           v1::PutDepthPriorResponse* response) override {
-    auto* reactor = ctx->DefaultReactor();
-    auto caller = authenticated(*ctx, "PutDepthPrior");
-    if (!caller) {
-      reactor->Finish(to_grpc(caller.error()));
-      return reactor;
-    }
-    pipeline_.put_depth_prior(request, response, std::move(*caller),
-                              [reactor](const Status& st) { reactor->Finish(to_grpc(st)); });
-    return reactor;
+    return unary(ctx, "PutDepthPrior", [&](grpc::ServerUnaryReactor* reactor, std::string caller) {
+      pipeline_.put_depth_prior(request, response, std::move(caller),
+                                [reactor](const Status& st) { reactor->Finish(to_grpc(st)); });
+    });
   }
 
   grpc::ServerUnaryReactor* GetServerInfo(grpc::CallbackServerContext* ctx, const v1::GetServerInfoRequest*,
                                           v1::ServerInfo* info) override {
     const auto t0 = Clock::now();
-    auto* reactor = ctx->DefaultReactor();
-    auto caller = authenticated(*ctx, "GetServerInfo");
-    if (!caller) {
-      reactor->Finish(to_grpc(caller.error()));
-      return reactor;
-    }
-    pipeline_.fill_info(info);
-    pipeline_.count("GetServerInfo", {}, std::chrono::duration<double>(Clock::now() - t0).count(), *caller);
-    reactor->Finish(grpc::Status::OK);
-    return reactor;
+    return unary(ctx, "GetServerInfo", [&](grpc::ServerUnaryReactor* reactor, const std::string& caller) {
+      pipeline_.fill_info(info);
+      pipeline_.count("GetServerInfo", {}, std::chrono::duration<double>(Clock::now() - t0).count(), caller);
+      reactor->Finish(grpc::Status::OK);
+    });
   }
 
  private:
+  // A unary call: authenticated first (refused at once), then run(reactor, caller), which finishes the
+  // reactor exactly once, now or later.
+  template <class Run>
+  grpc::ServerUnaryReactor* unary(grpc::CallbackServerContext* ctx, const char* method, Run run) {
+    auto* reactor = ctx->DefaultReactor();
+    auto caller = authenticated(*ctx, method);
+    if (!caller)
+      reactor->Finish(to_grpc(caller.error()));
+    else
+      run(reactor, std::move(*caller));
+    return reactor;
+  }
+
   // The caller's name, or the refusal (counted under caller "unauthenticated" and logged without the token).
   Result<std::string> authenticated(const grpc::CallbackServerContext& ctx, const char* method) {
     const auto& md = ctx.client_metadata();

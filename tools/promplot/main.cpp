@@ -52,6 +52,18 @@ struct Series {
 const cv::Scalar kPalette[] = {{80, 200, 115}, {230, 190, 70}, {70, 120, 235}, {210, 110, 190}, {90, 210, 230},
                                {160, 160, 240}, {120, 230, 200}, {60, 170, 250}};
 
+// Writes the picture (drawn in RGB) as a PNG; the exit status.
+int write_png(const cv::Mat& img, const std::string& out, int panels) {
+  cv::Mat bgr;
+  cv::cvtColor(img, bgr, cv::COLOR_RGB2BGR);
+  if (!cv::imwrite(out, bgr)) {
+    std::cerr << "i2p-promplot: could not write " << out << "\n";
+    return 1;
+  }
+  std::cout << "wrote " << out << " (" << panels << " panels)\n";
+  return 0;
+}
+
 // One panel of pw x ph pixels at (x0, y0): title, three value lines in `unit`, each series as a line over the
 // time window [t0, t0 + range_s].
 void draw_panel(cv::Mat& img, int x0, int y0, int pw, int ph, const std::string& title, const std::string& unit,
@@ -135,14 +147,7 @@ int plot_csv(const std::string& path, const std::string& title, const std::strin
     draw_panel(img, (i % cols) * pw, 40 + (i / cols) * ph, pw, ph, name + " over t_s", mib ? "bytes" : "none",
                {columns[static_cast<size_t>(i)]}, 0, std::max(t_max, 1.0));
   }
-  cv::Mat bgr;
-  cv::cvtColor(img, bgr, cv::COLOR_RGB2BGR);
-  if (!cv::imwrite(out, bgr)) {
-    std::cerr << "i2p-promplot: could not write " << out << "\n";
-    return 1;
-  }
-  std::cout << "wrote " << out << " (" << n << " panels)\n";
-  return 0;
+  return write_png(img, out, n);
 }
 
 }  // namespace
@@ -205,12 +210,5 @@ int main(int argc, char** argv) {
     }
     draw_panel(img, x0, y0, pw, ph, panel["title"].get<std::string>(), unit, series, now - range_s, range_s);
   }
-  cv::Mat bgr;
-  cv::cvtColor(img, bgr, cv::COLOR_RGB2BGR);
-  if (!cv::imwrite(out, bgr)) {
-    std::cerr << "i2p-promplot: could not write " << out << "\n";
-    return 1;
-  }
-  std::cout << "wrote " << out << " (" << n << " panels)\n";
-  return 0;
+  return write_png(img, out, n);
 }
