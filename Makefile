@@ -5,7 +5,7 @@ JOBS ?= $(shell nproc 2>/dev/null || echo 2)
 KITTI_ROOT ?= $(abspath ../shared/data/kitti)
 GENERATOR := $(shell command -v ninja >/dev/null 2>&1 && echo "-G Ninja")
 
-.PHONY: all deps configure build test test-asan test-tsan fuzz demo bench bench-serving bench-model dashboard-snapshot format clean
+.PHONY: all deps configure build test test-asan test-tsan fuzz demo bench bench-serving bench-nuscenes bench-model dashboard-snapshot format clean
 
 all: build
 
@@ -43,6 +43,10 @@ bench: build
 # Only the serving-overhead figure of `make bench` (about 1 minute).
 bench-serving: build
 	@tools/bench.sh $(BUILD_DIR) "$(KITTI_ROOT)" serving
+
+# Only the nuScenes rows of `make bench` (a synthetic devkit layout; a few minutes).
+bench-nuscenes: build
+	@tools/bench.sh $(BUILD_DIR) "$(KITTI_ROOT)" nuscenes
 
 # Only the DPA-I2P network's size, latency and memory (a few minutes); DPA_CHECKPOINT=FILE adds its accuracy row.
 bench-model: build

@@ -75,9 +75,11 @@ struct Common {
   }
 };
 
-// Where a sample comes from: the shared KITTI frames, a synthetic scene, or files.
+// Where a sample comes from: KITTI frames, a nuScenes sample, a synthetic scene, or files.
 struct SampleArgs {
   std::string kitti_root, frame;
+  std::string nuscenes_root, nuscenes_version = "v1.0-mini", nuscenes_sample;
+  std::string prior = "simulated";
   std::uint64_t perturb_seed = 0;
   long synthetic = -1;  // index of a synthetic scene
   std::uint64_t seed = 0;
@@ -87,14 +89,29 @@ struct SampleArgs {
 Result<std::unique_ptr<eval::SampleSource>> open_source(const SampleArgs& a, int count) {
   auto level = data::parse_prior_level(a.prior_level);
   if (!level) return level.error();
+  auto prior = eval::parse_prior_source(a.prior);
+  if (!prior) return prior.error();
+  if (!a.nuscenes_root.empty()) {
+    // The devkit sample in the paper's nuScenes protocol (the server must run --protocol nuscenes).
+    eval::NuscenesSourceOptions n;
+    n.root = a.nuscenes_root;
+    n.dataset.version = a.nuscenes_version;
+    if (!a.nuscenes_sample.empty()) n.frames = {a.nuscenes_sample};
+    n.seed = a.perturb_seed;
+    n.prior = *prior;
+    n.prior_level = *level;
+    return eval::make_nuscenes_source(n);
+  }
   if (!a.kitti_root.empty()) {
     eval::KittiSourceOptions k;
     k.root = a.kitti_root;
     if (!a.frame.empty()) k.frames = {a.frame};
     k.seed = a.perturb_seed;
+    k.prior = *prior;
     k.prior_level = *level;
     return eval::make_kitti_source(k);
   }
+  if (*prior == eval::PriorSource::kNpy) return invalid_argument("--prior npy needs --kitti-root or --nuscenes-root");
   eval::SyntheticSourceOptions s;
   s.count = count;
   s.seed = a.seed;
@@ -124,7 +141,7 @@ Status npy_prior(const std::string& depth, const std::string& confidence, const 
 
 // One protocol sample: the KITTI frame (--kitti-root, --frame) or synthetic scene --synthetic of --seed.
 Result<data::Sample> load_sample(const SampleArgs& a) {
-  const long index = a.kitti_root.empty() ? std::max(0L, a.synthetic) : 0;
+  const long index = a.kitti_root.empty() && a.nuscenes_root.empty() ? std::max(0L, a.synthetic) : 0;
   auto src = open_source(a, static_cast<int>(index + 1));
   if (!src) return src.error();
   return (*src)->sample(static_cast<size_t>(index));
@@ -243,7 +260,7 @@ int cmd_register(const Common& c, const RegisterArgs& a) {
       if (auto st = npy_prior(a.depth, a.confidence, a.confidence_kind, req.mutable_depth_prior()); !st)
         return fail(st.error().message);
   } else {
-    // A protocol sample: a shared KITTI frame or a synthetic scene, perturbed; the ground truth is known.
+    // A protocol sample: a KITTI frame, a nuScenes sample or a synthetic scene, perturbed; the ground truth is known.
     auto s = load_sample(a.sample);
     if (!s) return fail(s.error().message);
     req = api::make_request(s->input, encoding, a.depth_key.empty());
@@ -372,7 +389,10 @@ int cmd_bench(const Common& c, const BenchArgs& a, client::BenchOptions o) {
   o.arrival = a.arrival == "poisson" ? client::Arrival::kPoisson : client::Arrival::kConstant;
   SampleArgs sa = a.sample;
   if (a.data == "kitti" && sa.kitti_root.empty()) return fail("--data kitti needs --kitti-root");
-  if (a.data == "synthetic") sa.kitti_root.clear();
+  if (a.data == "nuscenes" && sa.nuscenes_root.empty()) return fail("--data nuscenes needs --nuscenes-root");
+  if (a.data != "kitti") sa.kitti_root.clear();
+  if (a.data != "nuscenes") sa.nuscenes_root.clear();
+  if (a.data == "nuscenes") sa.nuscenes_sample.clear();  // every sample, cycled
   auto src = open_source(sa, a.count);
   if (!src) return fail(src.error().message);
   const size_t n = std::min<size_t>((*src)->size(), static_cast<size_t>(std::max(1, a.count)));
@@ -446,7 +466,13 @@ int main(int argc, char** argv) {
   auto add_sample = [](CLI::App* sub, SampleArgs& s) {
     sub->add_option("--kitti-root", s.kitti_root, "KITTI root (training/ or sequences/)");
     sub->add_option("--frame", s.frame, "KITTI frame id (e.g. 000010)");
-    sub->add_option("--perturb-seed", s.perturb_seed, "Seed of the protocol's perturbation (KITTI)");
+    sub->add_option("--nuscenes-root", s.nuscenes_root, "nuScenes devkit root (<version>/, samples/, sweeps/)");
+    sub->add_option("--version", s.nuscenes_version, "nuScenes tables' folder")->capture_default_str();
+    sub->add_option("--sample", s.nuscenes_sample, "nuScenes sample token (default: the first sample)");
+    sub->add_option("--prior", s.prior, "simulated (from the LiDAR) or npy (depth/ID.npy beside the data)")
+        ->check(CLI::IsMember({"simulated", "npy"}))
+        ->capture_default_str();
+    sub->add_option("--perturb-seed", s.perturb_seed, "Seed of the protocol's perturbation (KITTI, nuScenes)");
     sub->add_option("--seed", s.seed, "Synthetic scene seed (as i2p-synth --seed)");
     sub->add_option("--prior-level", s.prior_level, "Simulated prior: default or poor")->capture_default_str();
   };
@@ -501,7 +527,9 @@ int main(int argc, char** argv) {
   auto* bench = app.add_subcommand("bench", "Load test: many Register calls, latency and throughput");
   add_common(bench);
   add_sample(bench, ba.sample);
-  bench->add_option("--data", ba.data, "synthetic or kitti")->check(CLI::IsMember({"synthetic", "kitti"}))->capture_default_str();
+  bench->add_option("--data", ba.data, "synthetic, kitti (--kitti-root) or nuscenes (--nuscenes-root)")
+      ->check(CLI::IsMember({"synthetic", "kitti", "nuscenes"}))
+      ->capture_default_str();
   bench->add_option("--count", ba.count, "Distinct samples (cycled)")->capture_default_str();
   bench->add_option("--concurrency,-c", bo.concurrency, "Callers, one call in flight each")->capture_default_str();
   bench->add_option("--connections", bo.connections, "gRPC channels (TCP connections)")->capture_default_str();

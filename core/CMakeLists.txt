@@ -28,10 +28,12 @@ add_library(i2p_data
   data/src/depth_prior.cpp
   data/src/simulated_prior.cpp
   data/src/kitti.cpp
+  data/src/json_table.cpp
+  data/src/nuscenes.cpp
   data/src/protocol.cpp)
 add_library(i2p::data ALIAS i2p_data)
 target_include_directories(i2p_data PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/data/include)
-target_link_libraries(i2p_data PUBLIC i2p::geometry PRIVATE ${OpenCV_LIBS})
+target_link_libraries(i2p_data PUBLIC i2p::geometry PRIVATE ${OpenCV_LIBS} nlohmann_json::nlohmann_json)
 i2p_target_warnings(i2p_data)
 
 add_library(i2p_solvers
@@ -91,10 +93,11 @@ add_library(i2p_synth
   synth/src/generator.cpp
   synth/src/render.cpp
   synth/src/synthetic_frame.cpp
-  synth/src/dataset_writer.cpp)
+  synth/src/dataset_writer.cpp
+  synth/src/nuscenes_writer.cpp)
 add_library(i2p::synth ALIAS i2p_synth)
 target_include_directories(i2p_synth PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/synth/include)
-target_link_libraries(i2p_synth PUBLIC i2p::data)
+target_link_libraries(i2p_synth PUBLIC i2p::data PRIVATE nlohmann_json::nlohmann_json Threads::Threads)
 i2p_target_warnings(i2p_synth)
 
 add_library(i2p_eval

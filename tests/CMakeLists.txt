@@ -30,6 +30,9 @@ i2p_test(test_eval eval_test.cpp)
 target_link_libraries(test_eval PRIVATE i2p::eval nlohmann_json::nlohmann_json)
 add_dependencies(test_eval i2p-eval)
 
+i2p_test(test_nuscenes nuscenes_test.cpp)
+target_link_libraries(test_nuscenes PRIVATE i2p::synth i2p::eval nlohmann_json::nlohmann_json)
+
 i2p_test(test_synth synth_test.cpp)
 target_link_libraries(test_synth PRIVATE i2p::synth i2p::eval)
 
@@ -46,8 +49,8 @@ target_link_libraries(test_solvers PRIVATE i2p::solvers)
 i2p_test(test_service_units batcher_test.cpp service_units_test.cpp)
 target_link_libraries(test_service_units PRIVATE i2p::service)
 
-i2p_test(test_service service_test.cpp service_security_test.cpp admission_test.cpp client_bench_test.cpp)
-target_link_libraries(test_service PRIVATE i2p::service i2p::client i2p::eval i2p::synth)
+i2p_test(test_service service_test.cpp service_security_test.cpp service_protocol_test.cpp admission_test.cpp client_bench_test.cpp)
+target_link_libraries(test_service PRIVATE i2p::service i2p::server_cli i2p::client i2p::eval i2p::synth)
 target_compile_definitions(test_service PRIVATE I2P_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 # GCC 12 reports a false -Wrestrict inside std::string's operator+ at -O3 (GCC bug 105329).
 target_compile_options(test_service PRIVATE -Wno-restrict)

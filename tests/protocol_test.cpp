@@ -105,8 +105,21 @@ TEST(Protocol, PerturbationRangesAndDeterminism) {
   EXPECT_FALSE(a->T_cam_cloud_gt.is_approx(c->T_cam_cloud_gt, 1e-3));
 }
 
+TEST(Protocol, NuscenesWindowIsThePapersInput) {
+  // 1600x900 -> scale 0.2 -> 320x180 -> centre crop 320x160.
+  Rng rng(1);
+  auto w = view_window(1600, 900, ProtocolSettings::nuscenes(), CropMode::kCentre, rng);
+  ASSERT_TRUE(w.ok()) << w.error().message;
+  EXPECT_EQ(w->resized_width, 320);
+  EXPECT_EQ(w->resized_height, 180);
+  EXPECT_EQ(w->x0, 0);
+  EXPECT_EQ(w->y0, 10);
+  EXPECT_EQ(ProtocolSettings::nuscenes().num_points, 40960);
+}
+
 TEST(Protocol, SettingsAreParameters) {
-  auto s = ProtocolSettings::nuscenes();
+  auto s = ProtocolSettings::kitti();
+  s.crop_width = 320;
   s.num_points = 1000;
   const ProtocolFrame f = test_frame(500, false);
   auto sample = make_sample(f, s, CropMode::kCentre, 1);

@@ -2,7 +2,9 @@
 # `make bench`: the heavy measurements, kept out of the tests. Every registration engine of this build on the
 # issue's benchmark sets, one thread each (latency is per pair on one core), side by side:
 #   synthetic --seed 7 --count 200 at the default and the poor simulated prior, and the shared KITTI frames
-#   x 50 perturbations with the simulated prior from the LiDAR (when ../shared/data/kitti exists).
+#   x 50 perturbations with the simulated prior from the LiDAR (when ../shared/data/kitti exists); and nuScenes:
+#   a synthetic devkit layout (i2p-synth --layout nuscenes --count 100 --seed 2027, a seed nothing was tuned on)
+#   x 2 perturbations, with its npy prior at 10 sweeps and 1 sweep, and with the prior simulated from the LiDAR.
 # Prints the table rows, the confident flag's rates, the pcl-fpfh / geometric latency ratio and, as a reference for
 # the machine's speed during each row, the geometric engine's global-search stage median (a fixed cost).
 # Then the serving overhead: i2p-server --engine identity against i2p-null-server (same API, answers at once)
@@ -13,7 +15,7 @@
 # protocol-sized inputs; one process per measurement); with DPA_CHECKPOINT=FILE also the dpa engine's row on a
 # held-out synthetic set beside identity.
 # Then a two-minute soak (tools/soak.sh 2): RSS, open files and answers by code under mixed load.
-# The third argument picks a part: all (default), engines, serving (`make bench-serving`), model or soak.
+# The third argument picks a part: all (default), engines, nuscenes, serving (`make bench-serving`), model or soak.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${1:-build}"
@@ -138,6 +140,16 @@ if [[ $part == all || $part == engines ]]; then
   else
     echo "bench: no KITTI frames at $kitti; the KITTI row is skipped"
   fi
+fi
+if [[ $part == all || $part == engines || $part == nuscenes ]]; then
+  nus="$out/nuscenes_synthetic"
+  if [[ ! -f "$nus/v1.0-mini/sample.json" ]]; then
+    "$build/tools/i2p-synth" --layout nuscenes --out "$nus" --count 100 --seed 2027 --threads 2 2>/dev/null
+  fi
+  run nuscenes_npy_10sweeps --data nuscenes --root "$nus" --prior npy --perturbations 2 --seed 7
+  run nuscenes_npy_1sweep --data nuscenes --root "$nus" --prior npy --perturbations 2 --seed 7 --sweeps 1
+  run nuscenes_lidarprior_10sweeps --data nuscenes --root "$nus" --prior simulated --perturbations 2 --seed 7
+  echo "paper, nuScenes: DPA-I2P RTE 0.54 m, RRE 1.92 deg, Acc 92.02 %; RayI2P 0.39 m / 1.48 deg / 96.61 %; GraphI2P Acc 99.48 %"
 fi
 if [[ $part == all || $part == serving ]]; then
   serving

@@ -11,6 +11,7 @@ data:
     # deploy/k8s/configmap.yaml; a test checks they agree). Keys are the long flag names. Addresses and the shared
     # cache are given on the command line, where each deployment knows them.
     engine = geometric
+    protocol = kitti
     max-batch = 8
     max-queue-delay-us = 0
     max-queue = 128

@@ -33,6 +33,10 @@ ParsedCommandLine parse_server_command_line(int argc, const char* const* argv) {
   std::vector<std::string>& geometric_settings = c.geometric_settings;
   app.add_option("--geometric-setting", geometric_settings,
                  "Setting of the geometric engine, key=value (repeatable; the fields of GeometricSettings)");
+  app.add_option("--protocol", o.protocol_name,
+                 "Input geometry: kitti (scale 0.5, 512x160) or nuscenes (scale 0.2, 320x160); 40,960 points, 0.1 m voxels")
+      ->check(CLI::IsMember({"kitti", "nuscenes"}))
+      ->capture_default_str();
   app.add_option("--max-batch", o.max_batch, "Most requests per engine call")->capture_default_str();
   app.add_option("--max-queue-delay-us", o.max_queue_delay_us, "Longest a request waits for its batch to fill")
       ->capture_default_str();
@@ -91,6 +95,7 @@ ParsedCommandLine parse_server_command_line(int argc, const char* const* argv) {
                     "--drain-timeout-s >= 0, --depth-cache-ttl-s in 0..1e9\n";
     return result;
   }
+  o.protocol = *data::protocol_by_name(o.protocol_name);  // checked by IsMember above
   o.depth_cache_bytes = static_cast<size_t>(depth_cache_mb * 1024 * 1024);
   o.remote_ttl = std::chrono::seconds(static_cast<long>(remote_ttl_s));
   o.max_message_bytes = static_cast<size_t>(max_message_mb * 1024 * 1024);

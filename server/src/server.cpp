@@ -470,6 +470,7 @@ void Server::Impl::fill_info(v1::ServerInfo* info) const {
   sec->set_token_names(auth_ ? static_cast<std::uint32_t>(auth_->table()->size()) : 0);
   sec->set_max_inflight_per_caller(static_cast<std::uint32_t>(options_.max_inflight_per_caller));
   info->set_drain_grace_s(options_.drain_grace_s);
+  info->set_protocol(options_.protocol_name);
 }
 
 // ----------------------------------------------------------------------------------------------- life cycle

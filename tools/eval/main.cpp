@@ -27,7 +27,9 @@ int main(int argc, char** argv) {
   std::uint64_t seed = 0;
   int count = 0, perturbations = 1, threads = 1, batch = 1;
   bool no_progress = false;
-  i2p::data::ProtocolSettings protocol;
+  i2p::data::ProtocolSettings protocol;  // the options below write here; the dataset's defaults fill the rest
+  i2p::data::NuscenesOptions nuscenes;
+  std::string scenes;
   std::string names;
   for (const auto& n : i2p::engines::engine_names()) names += (names.empty() ? "" : ", ") + n;
 
@@ -40,14 +42,21 @@ int main(int argc, char** argv) {
                "diagnostic: give the engine the true pose as its initial guess (measures refinement bias, not the protocol)");
   app.add_option("--set", engine_settings, "engine setting key=value (repeatable; geometric: a GeometricSettings field; dpa: accept=better|always)");
   app.add_flag("--ransac-pnp", ransac_pnp, "dpa: final pose by OpenCV solvePnPRansac (EPnP) on the network's correspondences");
-  app.add_option("--data", data, "dataset kind: kitti (object or odometry layout) or synthetic")->capture_default_str();
-  app.add_option("--root", root, "folder holding training/ (object layout) or sequences/ (odometry layout)");
-  app.add_option("--frames", frames, "comma-separated frame ids (default: every frame found; synthetic: scene ids such as 000098)");
+  app.add_option("--data", data, "dataset kind: kitti (object or odometry layout), nuscenes (the devkit layout) or synthetic")
+      ->capture_default_str();
+  app.add_option("--root", root, "kitti: folder holding training/ or sequences/; nuscenes: folder holding <version>/, samples/, sweeps/");
+  app.add_option("--version", nuscenes.version, "nuscenes: the tables' folder (v1.0-mini, v1.0-trainval, v1.0-test)")->capture_default_str();
+  app.add_option("--scenes", scenes, "nuscenes: comma-separated scene names (default: all)");
+  app.add_option("--camera", nuscenes.camera, "nuscenes: camera channel")->capture_default_str();
+  app.add_option("--sweeps", nuscenes.sweeps, "nuscenes: LiDAR sweeps merged per sample (1 = the key frame only)")->capture_default_str();
+  app.add_option("--frames", frames,
+                 "comma-separated frame ids (default: every frame found; synthetic: scene ids such as 000098; nuscenes: sample tokens)");
   app.add_option("--sequences", sequences, "odometry layout: comma-separated sequences, e.g. 09,10 (default: all)");
   app.add_option("--perturbations", perturbations, "random perturbations per frame (n = frames x P)")->capture_default_str();
   app.add_option("--count", count, "synthetic: number of scenes (n = count x perturbations)");
   app.add_option("--seed", seed, "seed of perturbations, point sampling and simulated priors")->capture_default_str();
-  app.add_option("--prior", prior, "depth prior: simulated (from the LiDAR), npy (depth/ID.npy + confidence/ID.npy), none")
+  app.add_option("--prior", prior,
+                 "depth prior: simulated (from the LiDAR), npy (depth/ID.npy + confidence/ID.npy; nuscenes: ID = the camera's sample_data token), none")
       ->capture_default_str();
   app.add_option("--prior-level", prior_level, "simulated prior level: default or poor")->capture_default_str();
   app.add_option("--confidence-kind", confidence_kind,
@@ -73,6 +82,18 @@ int main(int argc, char** argv) {
   app.add_flag("--print-settings", print_settings,
                "print the geometric engine's effective settings (the defaults with --set applied) as key = value lines and exit");
   CLI11_PARSE(app, argc, argv);
+  // The protocol options default to the dataset's protocol (nuScenes: 0.2 scale, 320x160); given ones win.
+  if (data == "nuscenes") {
+    auto given = i2p::data::ProtocolSettings::nuscenes();
+    if (app.count("--image-scale")) given.image_scale = protocol.image_scale;
+    if (app.count("--crop-width")) given.crop_width = protocol.crop_width;
+    if (app.count("--crop-height")) given.crop_height = protocol.crop_height;
+    if (app.count("--voxel")) given.voxel_m = protocol.voxel_m;
+    if (app.count("--points")) given.num_points = protocol.num_points;
+    if (app.count("--max-translation")) given.max_translation_m = protocol.max_translation_m;
+    if (app.count("--max-yaw-deg")) given.max_yaw_rad = protocol.max_yaw_rad;
+    protocol = given;
+  }
   if (print_settings) {
     auto gs = i2p::engines::parse_geometric_settings(engine_settings);
     if (!gs) return fail(gs.error());
@@ -116,8 +137,25 @@ int main(int argc, char** argv) {
     so.npy_confidence_kind = *kind;
     so.crop = crop_mode;
     source = i2p::eval::make_kitti_source(so);
+  } else if (data == "nuscenes") {
+    if (root.empty()) return fail(i2p::invalid_argument("--root is required with --data nuscenes"));
+    i2p::eval::NuscenesSourceOptions so;
+    so.root = root;
+    so.dataset = nuscenes;
+    so.dataset.scenes = i2p::tools::split_csv(scenes);
+    so.frames = i2p::tools::split_csv(frames);
+    so.perturbations = perturbations;
+    so.seed = seed;
+    so.protocol = protocol;
+    so.prior = *prior_source;
+    so.prior_level = *level;
+    auto kind = i2p::data::parse_confidence_kind(confidence_kind);
+    if (!kind) return fail(kind.error());
+    so.npy_confidence_kind = *kind;
+    so.crop = crop_mode;
+    source = i2p::eval::make_nuscenes_source(so);
   } else {
-    return fail(i2p::invalid_argument("--data '" + data + "' is unknown (expected kitti or synthetic)"));
+    return fail(i2p::invalid_argument("--data '" + data + "' is unknown (expected kitti, nuscenes or synthetic)"));
   }
   if (!source) return fail(source.error());
 

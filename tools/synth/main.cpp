@@ -11,6 +11,7 @@
 #include "i2p/data/kitti.hpp"
 #include "i2p/data/random.hpp"
 #include "i2p/synth/dataset_writer.hpp"
+#include "i2p/synth/nuscenes_writer.hpp"
 
 namespace fs = std::filesystem;
 using namespace i2p;
@@ -42,7 +43,13 @@ int main(int argc, char** argv) {
   int count = 10, threads = 1, first = 0;
   double figure_scale = 1.0;
   std::uint64_t seed = 0;
-  app.add_option("--out", out, "dataset root to write (ROOT/training/...)");
+  std::string layout = "kitti";
+  i2p::synth::NuscenesSynthSettings nus;
+  app.add_option("--out", out, "dataset root to write (kitti: ROOT/training/...; nuscenes: ROOT/<version>/*.json, samples/, sweeps/)");
+  app.add_option("--layout", layout, "kitti (the object layout, one frame per scene) or nuscenes (the devkit layout, --count key-frame samples)")
+      ->capture_default_str();
+  app.add_option("--version", nus.version, "nuscenes: the tables' folder name")->capture_default_str();
+  app.add_option("--samples-per-scene", nus.samples_per_scene, "nuscenes: key frames per scene (0.5 s apart)")->capture_default_str();
   app.add_option("--count", count, "number of scenes")->capture_default_str();
   app.add_option("--first", first, "index of the first scene (scene i uses seed derive(S, i))")->capture_default_str();
   app.add_option("--seed", seed, "dataset seed")->capture_default_str();
@@ -55,6 +62,21 @@ int main(int argc, char** argv) {
 
   auto level = data::parse_prior_level(prior);
   if (!level) return fail(level.error());
+  if (layout != "kitti" && layout != "nuscenes") return fail(invalid_argument("--layout must be kitti or nuscenes"));
+  if (layout == "nuscenes") {
+    if (out.empty() || !figures.empty() || !stats_root.empty())
+      return fail(invalid_argument("--layout nuscenes writes a dataset: give --out (and no --figures or --stats)"));
+    nus.prior_level = *level;
+    const auto t0 = std::chrono::steady_clock::now();
+    auto st = synth::write_nuscenes_dataset(out, count, seed, nus, threads, [&](int k, const synth::SceneInfo& info) {
+      std::fprintf(stderr, "i2p-synth: %s (%s%s%s)\n", synth::nuscenes_scene_name(k).c_str(), info.style.c_str(),
+                   info.repetitive ? ", repetitive" : "", info.junction ? ", junction" : "");
+    });
+    if (!st) return fail(st.error());
+    std::fprintf(stderr, "i2p-synth: %d sample(s) in the nuScenes layout (%s) in %.1f s, written to %s\n", count, nus.version.c_str(),
+                 std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), out.c_str());
+    return 0;
+  }
   if (count < 0 || threads < 1) return fail(invalid_argument("--count must be >= 0 and --threads >= 1"));
   auto save_figure = [&](const std::string& name, const data::ImageRgb8& img) {
     fs::create_directories(figures);

@@ -96,6 +96,14 @@ Status write_png(const std::filesystem::path& path, const ImageRgb8& image) {
   return {};
 }
 
+Status write_jpeg(const std::filesystem::path& path, const ImageRgb8& image, int quality) {
+  cv::Mat bgr;
+  cv::cvtColor(view(image), bgr, cv::COLOR_RGB2BGR);
+  if (!cv::imwrite(path.string(), bgr, {cv::IMWRITE_JPEG_QUALITY, std::clamp(quality, 1, 100)}))
+    return io_error("could not write " + path.string());
+  return {};
+}
+
 std::vector<std::uint8_t> encode_png(const ImageRgb8& image) {
   cv::Mat bgr;
   cv::cvtColor(view(image), bgr, cv::COLOR_RGB2BGR);

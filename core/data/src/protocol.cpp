@@ -11,6 +11,12 @@ Status ProtocolSettings::validate() const {
   return {};
 }
 
+Result<ProtocolSettings> protocol_by_name(const std::string& name) {
+  if (name == "kitti") return ProtocolSettings::kitti();
+  if (name == "nuscenes") return ProtocolSettings::nuscenes();
+  return invalid_argument("protocol '" + name.substr(0, 32) + "' is unknown (expected kitti or nuscenes)");
+}
+
 ProtocolFrame make_protocol_frame(std::string id, ImageRgb8 image, const geometry::PinholeCamera& camera,
                                   DepthPrior prior, const PointCloud& cloud_cam, const ProtocolSettings& settings) {
   ProtocolFrame f;
@@ -84,6 +90,7 @@ Result<Sample> make_sample(const ProtocolFrame& frame, const ProtocolSettings& s
   s.input.cloud.xyz_m = P.apply(cloud_cam.xyz_m);
   s.input.cloud.intensity = cloud_cam.intensity;
   s.input.scanner_origin_cam_m = frame.scanner_origin_cam_m;
+  s.diagnostics = frame.diagnostics;
   s.T_cam_cloud_gt = P.inverse();
   return s;
 }

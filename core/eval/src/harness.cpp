@@ -113,6 +113,7 @@ Result<EvalReport> evaluate(const engines::Engine& engine, const SampleSource& s
         r.id = samples[k].input.id;
         r.frame_id = samples[k].frame_id;
         r.result = std::move(results[k]);
+        for (const auto& d : samples[k].diagnostics) r.result.diagnostics.push_back(d);
         const geometry::Pose pred = r.result.status.ok() ? r.result.T_cam_cloud : geometry::Pose{};
         r.error = geometry::pose_error(pred, samples[k].T_cam_cloud_gt, options.thresholds);
         // A camera centre in the cloud frame is T^-1 (0); mapped by the true pose into the true camera frame.

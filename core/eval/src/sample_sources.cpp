@@ -100,6 +100,33 @@ class FrameSampleSource : public SampleSource {
 
 std::string level_name(data::PriorLevel level) { return level == data::PriorLevel::kPoor ? "poor" : "default"; }
 
+// A prior for a frame: simulated from its LiDAR (camera frame), or read from the files beside the data.
+Result<data::DepthPrior> frame_prior(PriorSource kind, const data::PointCloud& cloud_cam, const data::ImageRgb8& image,
+                                     const geometry::PinholeCamera& camera, data::PriorLevel level, data::ConfidenceKind npy_kind,
+                                     const std::filesystem::path& depth_npy, const std::filesystem::path& confidence_npy,
+                                     const std::string& id, std::uint64_t seed) {
+  if (kind == PriorSource::kNone) return data::DepthPrior{};
+  if (kind == PriorSource::kSimulated)
+    return data::simulate_prior_from_lidar(cloud_cam, camera, data::SimulatedPriorSettings::for_level(level), seed).prior;
+  auto loaded = data::load_depth_prior_npy(depth_npy, confidence_npy, npy_kind);
+  if (!loaded) return Error{loaded.error().code, "--prior npy, frame " + id + ": " + loaded.error().message};
+  if (loaded->width() != image.width || loaded->height() != image.height)
+    return invalid_argument("--prior npy, frame " + id + ": depth map is " + std::to_string(loaded->width()) + "x" +
+                            std::to_string(loaded->height()) + ", image is " + std::to_string(image.width) + "x" +
+                            std::to_string(image.height));
+  return std::move(*loaded);
+}
+
+std::string prior_text(PriorSource kind, data::PriorLevel level, data::ConfidenceKind npy_kind) {
+  switch (kind) {
+    case PriorSource::kSimulated: return "simulated (" + level_name(level) + ") from LiDAR";
+    case PriorSource::kNpy:
+      return npy_kind == data::ConfidenceKind::kUniDepthUncertainty ? "npy (uncertainty)" : "npy (confidence)";
+    case PriorSource::kNone: return "none";
+  }
+  return "";
+}
+
 class KittiSource final : public FrameSampleSource {
  public:
   KittiSource(data::KittiDataset ds, KittiSourceOptions o)
@@ -108,16 +135,7 @@ class KittiSource final : public FrameSampleSource {
   std::string data_name() const override {
     return ds_.layout() == data::KittiLayout::kObject ? "kitti" : "kitti-odometry";
   }
-  std::string prior_label() const override {
-    switch (o_.prior) {
-      case PriorSource::kSimulated: return "simulated (" + level_name(o_.prior_level) + ") from LiDAR";
-      case PriorSource::kNpy:
-        return o_.npy_confidence_kind == data::ConfidenceKind::kUniDepthUncertainty ? "npy (uncertainty)"
-                                                                                    : "npy (confidence)";
-      case PriorSource::kNone: return "none";
-    }
-    return "";
-  }
+  std::string prior_label() const override { return prior_text(o_.prior, o_.prior_level, o_.npy_confidence_kind); }
 
  protected:
   size_t frame_count() const override { return ds_.frames().size(); }
@@ -127,27 +145,45 @@ class KittiSource final : public FrameSampleSource {
     auto kf = data::KittiDataset::load(ref);
     if (!kf) return kf.error();
     const data::PointCloud cloud_cam{kf->T_cam_velo.apply(kf->cloud_velo.xyz_m), kf->cloud_velo.intensity};
-    data::DepthPrior prior;
-    if (o_.prior == PriorSource::kSimulated) {
-      prior = data::simulate_prior_from_lidar(cloud_cam, kf->camera, data::SimulatedPriorSettings::for_level(o_.prior_level),
-                                              data::derive_seed(seed(), {hash_id(ref.id), 0xD397Full}))
-                  .prior;
-    } else if (o_.prior == PriorSource::kNpy) {
-      auto loaded = data::load_depth_prior_npy(ref.depth_npy, ref.confidence_npy, o_.npy_confidence_kind);
-      if (!loaded) return Error{loaded.error().code, "--prior npy, frame " + ref.id + ": " + loaded.error().message};
-      prior = std::move(*loaded);
-      if (prior.width() != kf->image.width || prior.height() != kf->image.height)
-        return invalid_argument("--prior npy, frame " + ref.id + ": depth map is " + std::to_string(prior.width()) + "x" +
-                                std::to_string(prior.height()) + ", image is " + std::to_string(kf->image.width) + "x" +
-                                std::to_string(kf->image.height));
-    }
-    return rig_frame(data::make_protocol_frame(ref.id, std::move(kf->image), kf->camera, std::move(prior), cloud_cam, protocol()),
+    auto prior = frame_prior(o_.prior, cloud_cam, kf->image, kf->camera, o_.prior_level, o_.npy_confidence_kind, ref.depth_npy,
+                             ref.confidence_npy, ref.id, data::derive_seed(seed(), {hash_id(ref.id), 0xD397Full}));
+    if (!prior) return prior.error();
+    return rig_frame(data::make_protocol_frame(ref.id, std::move(kf->image), kf->camera, std::move(*prior), cloud_cam, protocol()),
                      kf->T_cam_velo);
   }
 
  private:
   data::KittiDataset ds_;
   KittiSourceOptions o_;
+};
+
+class NuscenesSource final : public FrameSampleSource {
+ public:
+  NuscenesSource(data::NuscenesDataset ds, NuscenesSourceOptions o)
+      : FrameSampleSource(o.perturbations, o.seed, o.protocol, o.crop), ds_(std::move(ds)), o_(std::move(o)) {}
+  std::string data_name() const override { return "nuscenes"; }
+  std::string prior_label() const override { return prior_text(o_.prior, o_.prior_level, o_.npy_confidence_kind); }
+
+ protected:
+  size_t frame_count() const override { return ds_.samples().size(); }
+  Result<FramePtr> load_frame(size_t f) const override {
+    const auto& ref = ds_.samples()[f];
+    auto nf = ds_.load(ref);
+    if (!nf) return nf.error();
+    const data::PointCloud cloud_cam{nf->T_cam_lidar.apply(nf->cloud_lidar.xyz_m), nf->cloud_lidar.intensity};
+    auto prior = frame_prior(o_.prior, cloud_cam, nf->image, nf->camera, o_.prior_level, o_.npy_confidence_kind, ref.depth_npy,
+                             ref.confidence_npy, ref.sample_token, data::derive_seed(seed(), {hash_id(ref.sample_token), 0xD397Full}));
+    if (!prior) return prior.error();
+    auto frame = data::make_protocol_frame(ref.sample_token, std::move(nf->image), nf->camera, std::move(*prior), cloud_cam, protocol());
+    frame.diagnostics = {{"sweeps", nf->sweeps_used}, {"sweeps_requested", nf->sweeps_requested}};
+    // A merged cloud was taken from several places along the drive: it has no one scanner origin.
+    if (nf->sweeps_used > 1) return std::make_shared<const data::ProtocolFrame>(std::move(frame));
+    return rig_frame(std::move(frame), nf->T_cam_lidar);
+  }
+
+ private:
+  data::NuscenesDataset ds_;
+  NuscenesSourceOptions o_;
 };
 
 class SyntheticSource final : public FrameSampleSource {
@@ -196,6 +232,16 @@ Result<std::unique_ptr<SampleSource>> make_kitti_source(const KittiSourceOptions
   return std::unique_ptr<SampleSource>(std::make_unique<KittiSource>(std::move(*ds), o));
 }
 
+
+Result<std::unique_ptr<SampleSource>> make_nuscenes_source(const NuscenesSourceOptions& o) {
+  if (o.perturbations < 1) return invalid_argument("--perturbations must be at least 1");
+  if (auto st = o.protocol.validate(); !st) return st.error();
+  auto ds = data::NuscenesDataset::open(o.root, o.dataset);
+  if (!ds) return ds.error();
+  if (!o.frames.empty())
+    if (auto st = ds->select(o.frames); !st) return st.error();
+  return std::unique_ptr<SampleSource>(std::make_unique<NuscenesSource>(std::move(*ds), o));
+}
 
 std::string synthetic_frame_id(size_t index) {
   char buf[16];

@@ -263,4 +263,17 @@ Scene generate_scene(std::uint64_t seed, SceneInfo* info_out) {
   return scene;
 }
 
+void clear_corridor(Scene& scene, float x0, float x1, float yc, float half_width) {
+  auto meets = [&](const Primitive& p) {
+    float ex = p.half.x(), ey = p.half.y();
+    if (p.kind == Primitive::Kind::kBox) {  // xy bounding box of the yawed rectangle
+      ex = std::abs(p.cos_yaw) * p.half.x() + std::abs(p.sin_yaw) * p.half.y();
+      ey = std::abs(p.sin_yaw) * p.half.x() + std::abs(p.cos_yaw) * p.half.y();
+    }
+    return p.center.x() + ex >= x0 && p.center.x() - ex <= x1 && std::abs(p.center.y() - yc) - ey <= half_width;
+  };
+  scene.primitives.erase(std::remove_if(scene.primitives.begin(), scene.primitives.end(), meets), scene.primitives.end());
+  scene.build();
+}
+
 }  // namespace i2p::synth

@@ -108,31 +108,57 @@ void render_camera(const Scene& scene, const geometry::PinholeCamera& camera, co
     }
 }
 
+LidarSettings LidarSettings::hdl32e() {
+  LidarSettings s;
+  s.upper_top_deg = 10.67;
+  s.upper_bottom_deg = -30.67;
+  s.upper_beams = 32;
+  s.lower_beams = 0;
+  s.azimuth_step_deg = 0.33;
+  s.max_range_m = 80.0;
+  s.min_range_m = 1.0;
+  s.mount_height_m = 1.84;
+  return s;
+}
+
+std::vector<double> LidarSettings::beam_elevations_deg() const {
+  std::vector<double> e;
+  auto block = [&](double top, double bottom, int n) {
+    for (int k = 0; k < n; ++k) e.push_back(n == 1 ? top : top + (bottom - top) * k / (n - 1));
+  };
+  block(upper_top_deg, upper_bottom_deg, upper_beams);
+  block(lower_top_deg, lower_bottom_deg, lower_beams);
+  return e;
+}
+
 data::PointCloud simulate_scan(const Scene& scene, const LidarSettings& s, std::uint64_t seed) {
-  std::vector<double> elevations;
-  for (int k = 0; k < s.beams_per_block; ++k)
-    elevations.push_back(s.upper_top_deg + (s.upper_bottom_deg - s.upper_top_deg) * k / (s.beams_per_block - 1));
-  for (int k = 0; k < s.beams_per_block; ++k)
-    elevations.push_back(s.lower_top_deg + (s.lower_bottom_deg - s.lower_top_deg) * k / (s.beams_per_block - 1));
+  return simulate_scan(scene, s, geometry::Pose::from_translation({0, 0, s.mount_height_m}), seed);
+}
+
+data::PointCloud simulate_scan(const Scene& scene, const LidarSettings& s, const geometry::Pose& T_world_lidar,
+                               std::uint64_t seed) {
+  const std::vector<double> elevations = s.beam_elevations_deg();
   const int steps = static_cast<int>(std::lround(360.0 / s.azimuth_step_deg));
   data::Rng rng(seed);
   std::vector<float> xyzi;
   xyzi.reserve(static_cast<size_t>(steps) * elevations.size() * 2);
-  const Eigen::Vector3f origin(0, 0, static_cast<float>(s.mount_height_m));
+  const Eigen::Vector3f origin = T_world_lidar.translation_m().cast<float>();
+  const Eigen::Matrix3f R_world_lidar = T_world_lidar.rotation().cast<float>();
   for (double el_deg : elevations) {
     const double el = el_deg * M_PI / 180.0;
     for (int a = 0; a < steps; ++a) {
       const double az = -M_PI + (a + 0.5) * 2 * M_PI / steps;
       const Eigen::Vector3f d(static_cast<float>(std::cos(el) * std::cos(az)), static_cast<float>(std::cos(el) * std::sin(az)),
                               static_cast<float>(std::sin(el)));
+      const Eigen::Vector3f d_world = R_world_lidar * d;
       Hit h;
-      if (!scene.intersect({origin, d}, static_cast<float>(s.max_range_m), h)) continue;
+      if (!scene.intersect({origin, d_world}, static_cast<float>(s.max_range_m), h)) continue;
       const Material& m = scene.material(h.material);
       const double range = h.t + s.range_noise_m * rng.normal();
       // Returns fade with range on dark surfaces; a few vanish at random.
       const double p_drop = s.dropout + 0.5 * std::pow(range / s.max_range_m, 2) * (1.0 - m.reflectance);
       if (rng.uniform() < p_drop || range < s.min_range_m) continue;
-      const double incidence = std::abs(static_cast<double>(h.normal.dot(d)));
+      const double incidence = std::abs(static_cast<double>(h.normal.dot(d_world)));
       const double intensity = std::clamp(m.reflectance * (0.55 + 0.45 * incidence) + 0.03 * rng.normal(), 0.0, 1.0);
       const Eigen::Vector3f p = d * static_cast<float>(range);  // LiDAR frame: origin at the sensor
       xyzi.insert(xyzi.end(), {p.x(), p.y(), p.z(), static_cast<float>(intensity)});

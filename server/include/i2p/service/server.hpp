@@ -45,6 +45,7 @@ struct ServerOptions {
   size_t max_message_bytes = 64ull << 20;    // gRPC receive and send limit
   bool warm_up = true;                       // run each engine before reporting SERVING
   data::ProtocolSettings protocol;           // input size, points, voxel size the server prepares with
+  std::string protocol_name = "kitti";       // the preset `protocol` came from (GetServerInfo reports it)
   // Security (docs/operations.md, "Security"). tls_cert + tls_key (PEM): the port serves TLS only;
   // tls_client_ca (PEM): clients must present a certificate it signed (mTLS). auth_tokens: a file of
   // `NAME TOKEN` lines; every i2p.v1.Registration call then needs `authorization: Bearer TOKEN`.

@@ -10,6 +10,8 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "i2p/common/result.hpp"
 #include "i2p/data/depth_prior.hpp"
@@ -30,13 +32,18 @@ struct ProtocolSettings {
   double max_yaw_rad = M_PI;
 
   static ProtocolSettings kitti() { return {}; }
+  // The paper's nuScenes input: 1600x900 scaled by 0.2 to 320x180, centre-cropped to 320x160; 40,960 points.
   static ProtocolSettings nuscenes() {
     ProtocolSettings s;
+    s.image_scale = 0.2;
     s.crop_width = 320;
     return s;
   }
   Status validate() const;
 };
+
+// The named presets: "kitti" or "nuscenes" (INVALID_ARGUMENT naming the choices otherwise).
+Result<ProtocolSettings> protocol_by_name(const std::string& name);
 
 enum class CropMode { kCentre, kRandom };
 
@@ -54,10 +61,15 @@ struct RegistrationInput {
   std::optional<Eigen::Vector3d> scanner_origin_cam_m;
 };
 
+// Named figures about the data behind a sample (e.g. {"sweeps", 3} when fewer LiDAR sweeps than asked were
+// merged); reported beside the engine's diagnostics.
+using DataDiagnostics = std::vector<std::pair<std::string, double>>;
+
 struct Sample {
   RegistrationInput input;
   std::string frame_id;
   geometry::Pose T_cam_cloud_gt;  // = P^-1
+  DataDiagnostics diagnostics;
 };
 
 // One frame before perturbation: full-size image, its camera and depth prior, and the cloud in the camera
@@ -69,6 +81,7 @@ struct ProtocolFrame {
   DepthPrior prior;
   PointCloud cloud_cam_voxelised;
   std::optional<Eigen::Vector3d> scanner_origin_cam_m;  // copied to every sample (RegistrationInput's field)
+  DataDiagnostics diagnostics;                           // copied to every sample
 };
 
 ProtocolFrame make_protocol_frame(std::string id, ImageRgb8 image, const geometry::PinholeCamera& camera,

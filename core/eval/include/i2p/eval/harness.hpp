@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "i2p/common/result.hpp"
+#include "i2p/data/nuscenes.hpp"
 #include "i2p/data/protocol.hpp"
 #include "i2p/data/simulated_prior.hpp"
 #include "i2p/engines/engine.hpp"
@@ -24,7 +25,7 @@ class SampleSource {
   virtual ~SampleSource() = default;
   virtual size_t size() const = 0;
   virtual Result<data::Sample> sample(size_t index) const = 0;
-  virtual std::string data_name() const = 0;    // "kitti", "kitti-odometry", "synthetic"
+  virtual std::string data_name() const = 0;    // "kitti", "kitti-odometry", "nuscenes", "synthetic"
   virtual std::string prior_label() const = 0;  // e.g. "simulated (default) from LiDAR", "npy (uncertainty)"
 };
 
@@ -44,6 +45,22 @@ struct KittiSourceOptions {
   data::CropMode crop = data::CropMode::kCentre;
 };
 Result<std::unique_ptr<SampleSource>> make_kitti_source(const KittiSourceOptions& options);
+
+// nuScenes samples (data/nuscenes.hpp), one per key frame; the frame id is the sample token. Each sample's
+// diagnostics carry {"sweeps", merged} and {"sweeps_requested", asked}.
+struct NuscenesSourceOptions {
+  std::filesystem::path root;          // holds <version>/, samples/, sweeps/
+  data::NuscenesOptions dataset;       // version, camera, scenes, sweeps
+  std::vector<std::string> frames;     // sample tokens; empty = every sample
+  int perturbations = 1;
+  std::uint64_t seed = 0;
+  PriorSource prior = PriorSource::kSimulated;  // simulated: from the merged LiDAR; npy: ROOT/depth/<camera token>.npy
+  data::PriorLevel prior_level = data::PriorLevel::kDefault;
+  data::ConfidenceKind npy_confidence_kind = data::ConfidenceKind::kUniDepthUncertainty;
+  data::ProtocolSettings protocol = data::ProtocolSettings::nuscenes();
+  data::CropMode crop = data::CropMode::kCentre;
+};
+Result<std::unique_ptr<SampleSource>> make_nuscenes_source(const NuscenesSourceOptions& options);
 
 // Synthetic scenes generated on the fly: scene f is scene f of `i2p-synth --seed S` (id "%06d"), perturbed
 // like a KITTI frame with the same id, so `--data synthetic --seed S` and `--data kitti --root DIR --prior npy`

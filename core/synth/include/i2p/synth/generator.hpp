@@ -4,6 +4,7 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "i2p/data/image.hpp"
 #include "i2p/data/point_cloud.hpp"
@@ -15,10 +16,10 @@
 namespace i2p::synth {
 
 struct LidarSettings {
-  // HDL-64E: an upper block of 32 beams from +2.0 to -8.33 deg (1/3 deg apart) and a lower block of 32 from
-  // -8.83 to -24.8 deg (about 1/2 deg apart).
+  // Beams in two evenly spaced blocks. HDL-64E (KITTI): an upper block of 32 beams from +2.0 to -8.33 deg
+  // (1/3 deg apart) and a lower block of 32 from -8.83 to -24.8 deg (about 1/2 deg apart).
   double upper_top_deg = 2.0, upper_bottom_deg = -8.33, lower_top_deg = -8.83, lower_bottom_deg = -24.8;
-  int beams_per_block = 32;
+  int upper_beams = 32, lower_beams = 32;
   // Azimuth step: 0.17 deg gives KITTI's 100-130k points per scan (the shared KITTI scans measure 0.18 deg
   // between ring neighbours).
   double azimuth_step_deg = 0.17;
@@ -26,6 +27,11 @@ struct LidarSettings {
   double range_noise_m = 0.02;
   double dropout = 0.04;          // random loss of returns
   double mount_height_m = 1.73;   // above the road, as KITTI's Velodyne
+
+  // nuScenes' LIDAR_TOP, an HDL-32E: 32 beams from +10.67 to -30.67 deg (1.33 deg apart), 20 Hz, so about
+  // 1,090 firings per turn (0.33 deg) and ~35k points per sweep; 1.84 m above the road.
+  static LidarSettings hdl32e();
+  std::vector<double> beam_elevations_deg() const;
 };
 
 struct SynthSettings {
@@ -53,8 +59,14 @@ struct SyntheticFrame {
 };
 
 Scene generate_scene(std::uint64_t seed, SceneInfo* info = nullptr);
+// Removes the primitives whose ground footprint meets the corridor x0 <= x <= x1, |y - y_centre| <= half_width
+// and rebuilds the scene's grid: a free path for a vehicle driving along the street.
+void clear_corridor(Scene& scene, float x0_m, float x1_m, float y_centre_m, float half_width_m);
 // The scan of `scene` from a LiDAR at (0, 0, mount_height_m), points in the LiDAR frame, ring-major order.
 data::PointCloud simulate_scan(const Scene& scene, const LidarSettings& settings, std::uint64_t seed);
+// The same from a LiDAR at T_world_lidar (mount_height_m unused): one instantaneous sweep.
+data::PointCloud simulate_scan(const Scene& scene, const LidarSettings& settings, const geometry::Pose& T_world_lidar,
+                               std::uint64_t seed);
 // Camera image and exact depth of `scene` seen from T_world_cam.
 void render_camera(const Scene& scene, const geometry::PinholeCamera& camera, const geometry::Pose& T_world_cam,
                    const Eigen::Vector3f& sun_dir_world, double pixel_noise, std::uint64_t seed, data::ImageRgb8& image,
