@@ -24,7 +24,7 @@ i2p_test(test_kitti kitti_test.cpp)
 target_link_libraries(test_kitti PRIVATE i2p::data ${OpenCV_LIBS})
 
 i2p_test(test_prior_statistics simulated_prior_test.cpp)
-target_link_libraries(test_prior_statistics PRIVATE i2p::data)
+target_link_libraries(test_prior_statistics PRIVATE i2p::engines i2p::synth)
 
 i2p_test(test_eval eval_test.cpp)
 target_link_libraries(test_eval PRIVATE i2p::eval nlohmann_json::nlohmann_json)

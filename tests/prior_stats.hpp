@@ -73,13 +73,14 @@ inline PriorStats measure_prior(const std::vector<GridF>& inputs, const std::vec
   return s;
 }
 
-inline void check_prior_levels(const std::vector<GridF>& inputs, const std::vector<GridF>& truths, const std::string& what) {
+inline void check_prior_levels(const std::vector<GridF>& inputs, const std::vector<GridF>& truths, const std::string& what,
+                               double max_abs_rel = 0.07) {
   const PriorStats d = measure_prior(inputs, truths, PriorLevel::kDefault);
   const PriorStats p = measure_prior(inputs, truths, PriorLevel::kPoor);
   std::printf("%s: AbsRel default %.4f poor %.4f (x%.2f), log-scale std %.4f, uncertainty rank corr %.3f\n", what.c_str(),
               d.abs_rel, p.abs_rel, p.abs_rel / d.abs_rel, d.log_scale_std, d.uncertainty_rank_corr);
   EXPECT_GE(d.abs_rel, 0.05) << what;
-  EXPECT_LE(d.abs_rel, 0.07) << what;
+  EXPECT_LE(d.abs_rel, max_abs_rel) << what;
   EXPECT_GE(d.log_scale_std, 0.03) << what;
   EXPECT_GE(p.abs_rel / d.abs_rel, 1.8) << what;
   EXPECT_LE(p.abs_rel / d.abs_rel, 2.2) << what;

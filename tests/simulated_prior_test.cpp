@@ -9,6 +9,8 @@
 #include "i2p/data/kitti.hpp"
 #include "i2p/data/random.hpp"
 #include "i2p/data/simulated_prior.hpp"
+#include "i2p/engines/surface_lifting.hpp"
+#include "i2p/synth/generator.hpp"
 #include "prior_stats.hpp"
 #include "test_support.hpp"
 
@@ -80,6 +82,7 @@ TEST(SimulatedPrior, StatisticsOnKittiLidar) {
     ASSERT_TRUE(f.ok());
     const PointCloud cam{f->T_cam_velo.apply(f->cloud_velo.xyz_m), {}};
     const GridF s = sparse_lidar_depth(cam, f->camera);
+    EXPECT_LE(median_gap_px(s, true), kSparseRowGapPx) << ref.id;  // KITTI's scans take the dense path
     const GridF d = densify_depth(s);
     // The densified map agrees with the LiDAR it came from.
     EXPECT_LT(abs_rel(d, s), 0.03) << ref.id;
@@ -119,4 +122,61 @@ TEST(SimulatedPrior, DeterministicValidAndLabelled) {
   EXPECT_LT(sky / ns, 0.5 * ground / ng);
   EXPECT_TRUE(parse_prior_level("poor").ok());
   EXPECT_FALSE(parse_prior_level("bad").ok());
+}
+
+namespace {
+
+// The prior's pixel noise as the geometric engine measures it (LiftedSurface::pixel_noise_log) at the paper's
+// nuScenes input: the full-size prior scaled by 0.2 and centre-cropped to 320x160.
+double protocol_pixel_noise(const DepthPrior& full, const PinholeCamera& cam) {
+  RegistrationInput in;
+  in.prior = crop_prior(resize_prior(full, 320, 180), 0, 10, 320, 160);
+  in.camera = cam.scaled_to(320, 180).cropped(0, 10, 320, 160);
+  in.image = ImageRgb8{320, 160, std::vector<std::uint8_t>(320 * 160 * 3, 128)};
+  return i2p::engines::lift_surface(in, {}).pixel_noise_log;
+}
+
+}  // namespace
+
+// A 32-beam scan (nuScenes' HDL-32E) seen by a 1600x900 camera: its rows lie far apart in the image. The densified
+// map must agree with the rendered truth, the prior simulated from it must be about as smooth as one simulated
+// from the truth (a network's maps are smooth on surfaces; a nearest-filled sparse scan is a staircase), and it
+// must keep the statistics above.
+TEST(SimulatedPrior, StatisticsOnSparse32BeamScans) {
+  const PinholeCamera cam{1266.417, 1266.417, 816.267, 491.507, 1600, 900};
+  Eigen::Matrix3d R;  // camera x right, y down, z forward in the world's x forward, y left, z up
+  R << 0, 0, 1, -1, 0, 0, 0, -1, 0;
+  const i2p::geometry::Pose T_world_cam(R, Eigen::Vector3d(1.7, 0, 1.51));
+  const i2p::geometry::Pose T_world_lidar(Eigen::Quaterniond(Eigen::AngleAxisd(-M_PI / 2, Eigen::Vector3d::UnitZ())),
+                                          Eigen::Vector3d(0.99, 0, 1.84));
+  const auto settings = SimulatedPriorSettings::for_level(PriorLevel::kDefault);
+  std::vector<GridF> dense, sparse;
+  double rel_sum = 0;
+  for (std::uint64_t seed = 300; seed < 306; ++seed) {
+    const auto scene = i2p::synth::generate_scene(seed);
+    ImageRgb8 image;
+    GridF truth;
+    i2p::synth::render_camera(scene, cam, T_world_cam, {0.3f, 0.2f, 0.9f}, 0, seed, image, truth);
+    const auto scan = i2p::synth::simulate_scan(scene, i2p::synth::LidarSettings::hdl32e(), T_world_lidar, seed);
+    const PointCloud cloud_cam{(T_world_cam.inverse() * T_world_lidar).apply(scan.xyz_m), {}};
+    const GridF s = sparse_lidar_depth(cloud_cam, cam);
+    EXPECT_GT(median_gap_px(s, true), kSparseRowGapPx) << "seed " << seed;
+    const GridF d = densify_depth(s);
+    const double rel = abs_rel(d, truth);
+    const double noise = protocol_pixel_noise(simulate_prior(d, settings, seed).prior, cam);
+    const double noise_truth = protocol_pixel_noise(simulate_prior(truth, settings, seed).prior, cam);
+    std::printf("seed %llu: row gap %d px, densified AbsRel %.4f against the rendered depth, prior pixel noise %.4f (from the "
+                "truth %.4f)\n",
+                static_cast<unsigned long long>(seed), median_gap_px(s, true), rel, noise, noise_truth);
+    rel_sum += rel;
+    EXPECT_LT(noise, 1.2 * noise_truth) << "seed " << seed;
+    for (int k = 0; k < 5; ++k) {
+      dense.push_back(d);
+      sparse.push_back(s);
+    }
+  }
+  EXPECT_LT(rel_sum / 6, 0.06);
+  // The 32-beam scans reach farther than KITTI's (beams up to +10.7 deg see facades 40-80 m away) and the error
+  // model grows with depth, so the default level's AbsRel against them may run above KITTI's 0.07.
+  i2p::test::check_prior_levels(dense, sparse, "32-beam LiDAR", 0.09);
 }

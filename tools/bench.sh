@@ -4,7 +4,7 @@
 #   synthetic --seed 7 --count 200 at the default and the poor simulated prior, and the shared KITTI frames
 #   x 50 perturbations with the simulated prior from the LiDAR (when ../shared/data/kitti exists); and nuScenes:
 #   a synthetic devkit layout (i2p-synth --layout nuscenes --count 100 --seed 2027, a seed nothing was tuned on)
-#   x 2 perturbations, with its npy prior at 10 sweeps and 1 sweep, and with the prior simulated from the LiDAR.
+#   x 2 perturbations, with its npy prior and with the prior simulated from the LiDAR, each at 10 sweeps and 1.
 # Prints the table rows, the confident flag's rates, the pcl-fpfh / geometric latency ratio and, as a reference for
 # the machine's speed during each row, the geometric engine's global-search stage median (a fixed cost).
 # Then the serving overhead: i2p-server --engine identity against i2p-null-server (same API, answers at once)
@@ -52,6 +52,7 @@ run() {  # name, then i2p-eval arguments
     flag_rates "$out/${name}_$engine.csv"
     if [[ $engine == geometric ]]; then stage_median "$out/${name}_$engine.csv" global_search; fi
   done
+  [[ " ${engines[*]} " == *" pcl-fpfh "* ]] || return 0
   awk -v a="$out/${name}_geometric.json" -v b="$out/${name}_pcl-fpfh.json" 'BEGIN {
       while ((getline l < a) > 0) if (l ~ /latency_ms_median/) { gsub(/[^0-9.]/, "", l); ga = l }
       while ((getline l < b) > 0) if (l ~ /latency_ms_median/) { gsub(/[^0-9.]/, "", l); gb = l }
@@ -147,8 +148,11 @@ if [[ $part == all || $part == engines || $part == nuscenes ]]; then
     "$build/tools/i2p-synth" --layout nuscenes --out "$nus" --count 100 --seed 2027 --threads 2 2>/dev/null
   fi
   run nuscenes_npy_10sweeps --data nuscenes --root "$nus" --prior npy --perturbations 2 --seed 7
+  engines=(geometric)  # pcl-fpfh is slow on these clouds: it runs on the first row only
   run nuscenes_npy_1sweep --data nuscenes --root "$nus" --prior npy --perturbations 2 --seed 7 --sweeps 1
   run nuscenes_lidarprior_10sweeps --data nuscenes --root "$nus" --prior simulated --perturbations 2 --seed 7
+  run nuscenes_lidarprior_1sweep --data nuscenes --root "$nus" --prior simulated --perturbations 2 --seed 7 --sweeps 1
+  engines=(geometric pcl-fpfh)
   echo "paper, nuScenes: DPA-I2P RTE 0.54 m, RRE 1.92 deg, Acc 92.02 %; RayI2P 0.39 m / 1.48 deg / 96.61 %; GraphI2P Acc 99.48 %"
 fi
 if [[ $part == all || $part == serving ]]; then

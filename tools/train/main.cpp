@@ -177,13 +177,25 @@ int main(int argc, char** argv) {
   std::uint64_t seed = 1, val_seed = 1000;
   bool no_progress = false, external_coarse = false;
   double reproj = -1;
-  app.add_option("--data", data, "synthetic or kitti-odometry")->capture_default_str();
+  std::string prior = "simulated", version = "v1.0-mini", scenes, val_scenes, camera = "CAM_FRONT";
+  int sweeps = data::kNuscenesDefaultSweeps;
+  app.add_option("--data", data, "synthetic, kitti-odometry or nuscenes")->capture_default_str();
+  app.add_option("--prior", prior,
+                 "depth prior: simulated (synthetic: from the rendered depth; kitti-odometry, nuscenes: from the LiDAR) or npy "
+                 "(the dataset's depth/ and confidence/ files, UniDepthV2's uncertainty)")
+      ->check(CLI::IsMember({"simulated", "npy"}))
+      ->capture_default_str();
+  app.add_option("--version", version, "nuscenes: the tables' folder")->capture_default_str();
+  app.add_option("--scenes", scenes, "nuscenes: training scenes, comma-separated (default: every scene not in --val-scenes)");
+  app.add_option("--val-scenes", val_scenes, "nuscenes: validation scenes, comma-separated (required)");
+  app.add_option("--camera", camera, "nuscenes: camera channel")->capture_default_str();
+  app.add_option("--sweeps", sweeps, "nuscenes: LiDAR sweeps merged per sample")->capture_default_str();
   app.add_option("--count", count, "synthetic: training scenes")->capture_default_str();
   app.add_option("--seed", seed, "synthetic: scene seed of the training set (and of every random choice)")->capture_default_str();
   app.add_option("--val-count", val_count, "synthetic: validation scenes")->capture_default_str();
   app.add_option("--val-seed", val_seed, "synthetic: scene seed of the validation set (keep it apart from --seed)")
       ->capture_default_str();
-  app.add_option("--root", root, "kitti-odometry: folder holding sequences/");
+  app.add_option("--root", root, "kitti-odometry: folder holding sequences/; nuscenes: the devkit root");
   app.add_option("--sequences", sequences, "kitti-odometry: training sequences")->capture_default_str();
   app.add_option("--val-sequences", val_sequences, "kitti-odometry: validation sequences")->capture_default_str();
   app.add_option("--preset", preset, "model preset: small (2 CPU cores) or paper")->capture_default_str();
@@ -226,7 +238,13 @@ int main(int argc, char** argv) {
     if (coarse_epochs < 0) c.coarse_only_epochs = 0;
   }
   if (reproj >= 0) c.lambda_reproj = reproj;
+  // The network's input is the dataset's protocol crop (nuScenes: 320x160).
+  const auto protocol = data == "nuscenes" ? data::ProtocolSettings::nuscenes() : data::ProtocolSettings::kitti();
+  c.image_width = protocol.crop_width;
+  c.image_height = protocol.crop_height;
   if (auto st = c.validate(); !st) return fail(st.error().message);
+  auto prior_source = eval::parse_prior_source(prior);
+  if (!prior_source) return fail(prior_source.error().message);
   torch::set_num_threads(threads);
   torch::manual_seed(seed);
 
@@ -236,6 +254,8 @@ int main(int argc, char** argv) {
   std::unique_ptr<eval::SampleSource> train_src, val_src;
   std::string data_label;
   if (data == "synthetic") {
+    if (*prior_source != eval::PriorSource::kSimulated)
+      return fail("--data synthetic simulates its prior; for files write them with i2p-synth and train on that layout");
     eval::SyntheticSourceOptions o;
     o.count = count;
     o.seed = seed;
@@ -258,6 +278,7 @@ int main(int argc, char** argv) {
     o.root = root;
     o.sequences = i2p::tools::split_csv(sequences);
     o.seed = seed;
+    o.prior = *prior_source;
     o.perturbations = P;
     o.crop = data::CropMode::kRandom;
     auto s = eval::make_kitti_source(o);
@@ -269,9 +290,46 @@ int main(int argc, char** argv) {
     auto v = eval::make_kitti_source(o);
     if (!v) return fail(v.error().message);
     val_src = std::move(*v);
-    data_label = "kitti-odometry " + root + " sequences " + sequences;
+    data_label = "kitti-odometry " + root + " sequences " + sequences + " (" + train_src->prior_label() + " prior)";
+  } else if (data == "nuscenes") {
+    if (root.empty()) return fail("--data nuscenes needs --root DIR (the devkit root)");
+    if (val_scenes.empty()) return fail("--data nuscenes needs --val-scenes (scenes kept apart for validation)");
+    eval::NuscenesSourceOptions o;
+    o.root = root;
+    o.dataset.version = version;
+    o.dataset.camera = camera;
+    o.dataset.sweeps = sweeps;
+    o.seed = seed;
+    o.prior = *prior_source;
+    const auto val = i2p::tools::split_csv(val_scenes);
+    auto all = data::NuscenesDataset::open(root, o.dataset);
+    if (!all) return fail(all.error().message);
+    std::vector<std::string> train_scenes = i2p::tools::split_csv(scenes);
+    if (train_scenes.empty())
+      for (const auto& ref : all->samples())
+        if (std::find(val.begin(), val.end(), ref.scene_name) == val.end() &&
+            std::find(train_scenes.begin(), train_scenes.end(), ref.scene_name) == train_scenes.end())
+          train_scenes.push_back(ref.scene_name);
+    for (const auto& v : val)
+      if (std::find(train_scenes.begin(), train_scenes.end(), v) != train_scenes.end())
+        return fail("--scenes and --val-scenes share " + v + ": keep validation apart");
+    if (train_scenes.empty()) return fail("--data nuscenes: no training scene is left besides --val-scenes");
+    o.dataset.scenes = train_scenes;
+    o.perturbations = P;
+    o.crop = data::CropMode::kRandom;
+    auto s = eval::make_nuscenes_source(o);
+    if (!s) return fail(s.error().message);
+    train_src = std::move(*s);
+    o.dataset.scenes = val;
+    o.perturbations = 1;
+    o.crop = data::CropMode::kCentre;
+    auto v = eval::make_nuscenes_source(o);
+    if (!v) return fail(v.error().message);
+    val_src = std::move(*v);
+    data_label = "nuscenes " + root + " " + version + ", " + std::to_string(train_scenes.size()) + " training scene(s) (" +
+                 train_src->prior_label() + " prior, " + std::to_string(sweeps) + " sweeps)";
   } else {
-    return fail("--data: '" + data + "' is not one of synthetic, kitti-odometry");
+    return fail("--data: '" + data + "' is not one of synthetic, kitti-odometry, nuscenes");
   }
   const size_t frames = train_src->size() / static_cast<size_t>(P);
 

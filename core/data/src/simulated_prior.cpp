@@ -188,21 +188,96 @@ GridF sparse_lidar_depth(const PointCloud& cloud_cam, const geometry::PinholeCam
   return d;
 }
 
-GridF densify_depth(const GridF& sparse) {
+int median_gap_px(const GridF& d, bool vertical) {
+  std::vector<int> gaps;
+  const int outer = vertical ? d.width : d.height, inner = vertical ? d.height : d.width;
+  for (int o = 0; o < outer; o += vertical ? 3 : 2) {
+    int last = -1;
+    for (int i = 0; i < inner; ++i) {
+      if ((vertical ? d.at(o, i) : d.at(i, o)) <= 0) continue;
+      if (last >= 0 && i - last > 1) gaps.push_back(i - last);
+      last = i;
+    }
+  }
+  if (gaps.size() < 50) return 0;
+  std::nth_element(gaps.begin(), gaps.begin() + static_cast<long>(gaps.size() / 2), gaps.end());
+  return gaps[gaps.size() / 2];
+}
+
+namespace {
+
+// Fills the gaps of at most max_gap px between two measured pixels of a line (a row or a column) that lie on one
+// surface, linearly in inverse depth: exact on a plane, whose inverse depth is affine in the image coordinates.
+// One surface: depths within kSameSurface of each other, or a straight continuation of the neighbouring gap's
+// inverse-depth slope (the ground seen at a grazing angle, where consecutive beams differ by 20-40 % in depth).
+// Gaps across a depth edge stay empty for the morphological fill.
+void interpolate_lines(GridF& d, bool vertical, int max_gap) {
+  constexpr float kSameSurface = 0.12f;  // |d1 - d0| / min(d0, d1)
+  constexpr float kOnTheLine = 0.1f;     // |w_predicted - w| / w for a straight continuation
+  const int outer = vertical ? d.width : d.height, inner = vertical ? d.height : d.width;
+  auto at = [&](int o, int i) -> float& { return vertical ? d.at(o, i) : d.at(i, o); };
+  std::vector<int> idx;
+  std::vector<float> w;
+  for (int o = 0; o < outer; ++o) {
+    idx.clear();
+    w.clear();
+    for (int i = 0; i < inner; ++i)
+      if (at(o, i) > 0) {
+        idx.push_back(i);
+        w.push_back(1.0f / at(o, i));
+      }
+    // Whether sample k, extrapolated along the segment (j, k), predicts sample m's inverse depth.
+    auto predicts = [&](size_t j, size_t k, size_t m) {
+      const float slope = (w[k] - w[j]) / static_cast<float>(idx[k] - idx[j]);
+      const float pred = w[k] + slope * static_cast<float>(idx[m] - idx[k]);
+      return std::abs(pred - w[m]) <= kOnTheLine * w[m];
+    };
+    for (size_t k = 0; k + 1 < idx.size(); ++k) {
+      const int gap = idx[k + 1] - idx[k];
+      if (gap <= 1 || gap > max_gap) continue;
+      const float z0 = 1.0f / w[k], z1 = 1.0f / w[k + 1];
+      const bool same = std::abs(z1 - z0) <= kSameSurface * std::min(z0, z1) ||
+                        (k > 0 && idx[k] - idx[k - 1] > 1 && predicts(k - 1, k, k + 1)) ||
+                        (k + 2 < idx.size() && idx[k + 2] - idx[k + 1] > 1 && predicts(k + 2, k + 1, k));
+      if (!same) continue;
+      for (int i = idx[k] + 1; i < idx[k + 1]; ++i) {
+        const float t = static_cast<float>(i - idx[k]) / static_cast<float>(gap);
+        at(o, i) = 1.0f / (w[k] + t * (w[k + 1] - w[k]));
+      }
+    }
+  }
+}
+
+}  // namespace
+
+GridF densify_depth(const GridF& sparse_in) {
   constexpr float kMax = 200.0f;  // depth is inverted as kMax - d so that max-filters prefer near points
+  GridF sparse = sparse_in;
+  const int gap_v = median_gap_px(sparse, true);
+  const bool sparse_scan = gap_v > kSparseRowGapPx;
+  if (sparse_scan) {
+    const int gap_h = std::max(2, median_gap_px(sparse, false));
+    interpolate_lines(sparse, false, 3 * gap_h);  // along each beam's row first, then between the rows
+    interpolate_lines(sparse, true, 2 * gap_v);
+  }
   GridF work = sparse;
   cv::Mat inv = as_mat(work);
   for (float& v : work.values) v = v > 0.1f ? kMax - std::min(v, kMax - 1.0f) : 0.0f;
-  const cv::Mat diamond = (cv::Mat_<uchar>(5, 5) << 0, 0, 1, 0, 0, 0, 1, 1, 1, 0, 1, 1, 1, 1, 1, 0, 1, 1, 1, 0, 0, 0, 1, 0, 0);
-  cv::dilate(inv, inv, diamond);
-  cv::morphologyEx(inv, inv, cv::MORPH_CLOSE, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(5, 5)));
-  for (int ksize : {7, 15, 31}) {
+  if (!sparse_scan) {  // a dense scan's neighbouring returns are joined; an interpolated one is already joined
+    const cv::Mat diamond = (cv::Mat_<uchar>(5, 5) << 0, 0, 1, 0, 0, 0, 1, 1, 1, 0, 1, 1, 1, 1, 1, 0, 1, 1, 1, 0, 0, 0, 1, 0, 0);
+    cv::dilate(inv, inv, diamond);
+    cv::morphologyEx(inv, inv, cv::MORPH_CLOSE, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(5, 5)));
+  }
+  // Holes left (edges, gaps too wide) take the nearest surface around them, in growing windows.
+  std::vector<int> windows = {7, 15, 31};
+  if (sparse_scan) windows.push_back(2 * gap_v + 1);
+  for (int ksize : windows) {
     cv::Mat dil;
     cv::dilate(inv, dil, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(ksize, ksize)));
     cv::Mat empty = inv < 0.1f;
     dil.copyTo(inv, empty);
   }
-  cv::medianBlur(inv, inv, 5);
+  if (!sparse_scan) cv::medianBlur(inv, inv, 5);
   // Above the top LiDAR return of each column there is no measurement: leave it unknown.
   GridF out(sparse.width, sparse.height, 0.0f);
   for (int c = 0; c < sparse.width; ++c) {

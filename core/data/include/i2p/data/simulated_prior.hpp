@@ -54,8 +54,17 @@ SimulatedPrior simulate_prior(const GridF& true_depth_m, const SimulatedPriorSet
 
 // LiDAR points (camera frame) z-buffered into a sparse depth image of the camera's size (0 = no point).
 GridF sparse_lidar_depth(const PointCloud& cloud_cam, const geometry::PinholeCamera& camera);
-// Dense depth from a sparse one by nearest-preferring morphological filling (in the spirit of Ku et al.,
-// "In Defense of Classical Image Processing", 2018). Pixels above the top LiDAR return of their column stay 0.
+// Median gap (px) between consecutive measured pixels of a sparse depth image along its columns (vertical:
+// the spacing of the scan's rows) or rows; 0 when fewer than 50 gaps exist.
+int median_gap_px(const GridF& sparse_depth_m, bool vertical);
+// Scans whose rows lie more than this far apart along a column are first interpolated along rows and columns
+// (a 32-beam LiDAR in a 1600x900 camera); KITTI's 64 beams in its 1242x375 camera (10 px along a column, where
+// neighbouring beams fall into alternate columns) are not.
+inline constexpr int kSparseRowGapPx = 16;
+// Dense depth from a sparse one: for sparse scans (above) first linear interpolation in inverse depth between
+// neighbouring returns of one surface along rows, then columns (exact on planes), then nearest-preferring
+// morphological filling (in the spirit of Ku et al., "In Defense of Classical Image Processing", 2018).
+// Pixels above the top LiDAR return of their column stay 0.
 GridF densify_depth(const GridF& sparse_depth_m);
 // The KITTI stand-in: densify the LiDAR, then simulate_prior on it.
 SimulatedPrior simulate_prior_from_lidar(const PointCloud& cloud_cam, const geometry::PinholeCamera& camera,
