@@ -1,7 +1,7 @@
 # One library per layer; each depends only on the layers above it (see README "Layout").
 #   common    Result/Error (header-only)
 #   geometry  poses, pinhole camera, projection, rays, metrics        -> Eigen only
-#   data      KITTI, depth priors, simulated priors, protocol         -> geometry (+ OpenCV inside .cpp files)
+#   data      KITTI, nuScenes, depth priors, simulated priors, protocol -> geometry (+ OpenCV, nlohmann_json inside .cpp files)
 #   synth     procedural street scenes, camera renderer, LiDAR simulator -> data (no OpenCV)
 #   solvers   nearest neighbours (nanoflann), bird's-eye-view search  -> geometry (+ OpenCV)
 #   engines   the registration engine interface and implementations  -> data, solvers (+ OpenCV, PCL inside)

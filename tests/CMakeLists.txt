@@ -98,6 +98,7 @@ set_tests_properties(fit_flag PROPERTIES TIMEOUT 300)
 
 # i2p-train as a process: a tiny run, --resume, the checkpoint through i2p-eval --engine dpa, refusals.
 if(I2P_WITH_MODEL)
-  add_test(NAME train_e2e COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/train_e2e.sh $<TARGET_FILE:i2p-train> $<TARGET_FILE:i2p-eval>)
+  add_test(NAME train_e2e COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/train_e2e.sh $<TARGET_FILE:i2p-train> $<TARGET_FILE:i2p-eval>
+           $<TARGET_FILE:i2p-synth>)
   set_tests_properties(train_e2e PROPERTIES TIMEOUT 600)
 endif()

@@ -5,6 +5,7 @@
 set -euo pipefail
 train="$1"
 eval_bin="$2"
+synth="$3"
 dir="$(mktemp -d)"
 trap 'rm -rf "$dir"' EXIT
 
@@ -53,6 +54,21 @@ if "$train" --data synthetic --count 4 --external-coarse --coarse-epochs 1 --out
   echo "accepted coarse-only epochs with --external-coarse"; exit 1
 fi
 grep -q "coarse_only_epochs" "$dir/bad.txt" || { cat "$dir/bad.txt"; exit 1; }
+
+# nuScenes: a synthetic devkit layout, training on one scene and validating on the other, the prior from files;
+# the network's input is the nuScenes crop, and the checkpoint evaluates on that layout.
+"$synth" --layout nuscenes --out "$dir/nus" --count 2 --samples-per-scene 1 --seed 5 >/dev/null 2>&1
+"$train" --data nuscenes --root "$dir/nus" --val-scenes scene-0001 --prior npy --epochs 1 --batch 1 --out "$dir/nusrun" \
+  --no-progress >"$dir/nus.log" 2>&1 || { cat "$dir/nus.log"; exit 1; }
+grep -q "1 training scene(s) (npy (uncertainty) prior, 10 sweeps)" "$dir/nus.log" || { cat "$dir/nus.log"; exit 1; }
+grep -q "^image_width = 320" "$dir/nusrun/config.txt" || { cat "$dir/nusrun/config.txt"; exit 1; }
+"$eval_bin" --no-progress --engine dpa --checkpoint "$dir/nusrun/last.pt" --data nuscenes --root "$dir/nus" --prior npy \
+  >"$dir/nus_eval.txt" 2>&1 || { cat "$dir/nus_eval.txt"; exit 1; }
+grep -q "^| dpa | nuscenes | npy (uncertainty) | 2 |" "$dir/nus_eval.txt" || { cat "$dir/nus_eval.txt"; exit 1; }
+if "$train" --data nuscenes --root "$dir/nus" --scenes scene-0001 --val-scenes scene-0001 --out "$dir/x" >"$dir/bad.txt" 2>&1; then
+  echo "accepted a validation scene among the training scenes"; exit 1
+fi
+grep -q "keep validation apart" "$dir/bad.txt" || { cat "$dir/bad.txt"; exit 1; }
 
 # Refusals name the problem.
 if "$train" --data kitti-odometry --out "$dir/x" >"$dir/bad.txt" 2>&1; then echo "accepted kitti-odometry without --root"; exit 1; fi
