@@ -5,7 +5,7 @@ JOBS ?= $(shell nproc 2>/dev/null || echo 2)
 KITTI_ROOT ?= $(abspath ../shared/data/kitti)
 GENERATOR := $(shell command -v ninja >/dev/null 2>&1 && echo "-G Ninja")
 
-.PHONY: all deps configure build test test-asan test-tsan fuzz demo bench bench-serving bench-nuscenes bench-model dashboard-snapshot format clean
+.PHONY: all deps configure build test test-asan test-tsan fuzz demo bench bench-serving bench-nuscenes bench-model dashboard-snapshot format format-check clean
 
 all: build
 
@@ -56,8 +56,14 @@ bench-model: build
 dashboard-snapshot: build
 	@tools/dashboard-snapshot.sh $(BUILD_DIR) docs/figures/dashboard.png
 
-format:
-	find core proto server client bench tools tests -name '*.cpp' -o -name '*.hpp' | xargs clang-format -i
+# The C++ sources in the repository's .clang-format (clang-format 14, Debian 12's): `format` rewrites them,
+# `format-check` (run by .ci/run) fails on any difference.
+FORMAT_FILES = find core proto server client bench tools tests \( -name '*.cpp' -o -name '*.hpp' \) -print0
+format: deps
+	$(FORMAT_FILES) | xargs -0 clang-format -i
+
+format-check: deps
+	@$(FORMAT_FILES) | xargs -0 clang-format --dry-run --Werror && echo "format-check: clean"
 
 clean:
 	rm -rf $(BUILD_DIR)

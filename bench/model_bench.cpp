@@ -30,14 +30,22 @@ int main(int argc, char** argv) {
   int batch = 1, iterations = 3, threads = 2, streams = 1;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string k = argv[i], v = argv[i + 1];
-    if (k == "--preset") preset = v;
-    else if (k == "--batch") batch = std::atoi(v.c_str());
-    else if (k == "--iterations") iterations = std::atoi(v.c_str());
-    else if (k == "--threads") threads = std::atoi(v.c_str());
-    else if (k == "--device") device_name = v;
-    else if (k == "--streams") streams = std::atoi(v.c_str());
+    if (k == "--preset")
+      preset = v;
+    else if (k == "--batch")
+      batch = std::atoi(v.c_str());
+    else if (k == "--iterations")
+      iterations = std::atoi(v.c_str());
+    else if (k == "--threads")
+      threads = std::atoi(v.c_str());
+    else if (k == "--device")
+      device_name = v;
+    else if (k == "--streams")
+      streams = std::atoi(v.c_str());
     else {
-      std::fprintf(stderr, "usage: i2p-model-bench [--preset small|paper] [--batch N] [--iterations N] [--threads N] [--device cpu|cuda] [--streams N]\n");
+      std::fprintf(stderr,
+                   "usage: i2p-model-bench [--preset small|paper] [--batch N] [--iterations N] [--threads N] "
+                   "[--device cpu|cuda] [--streams N]\n");
       return 2;
     }
   }
@@ -102,21 +110,25 @@ int main(int argc, char** argv) {
     // Concurrent batches: inputs prepared once per stream, then `iterations` forward passes per stream.
     std::vector<i2p::model::NetworkInputs> per_stream;
     for (int s = 0; s < streams; ++s)
-      per_stream.push_back(i2p::model::make_inputs(views, c, static_cast<std::uint64_t>(100 + s)).value().to(device));
+      per_stream.push_back(
+          i2p::model::make_inputs(views, c, static_cast<std::uint64_t>(100 + s)).value().to(device));
     torch::cuda::synchronize();
     const auto t0 = Clock::now();
     std::vector<std::thread> workers;
     for (int s = 0; s < streams; ++s) {
       workers.emplace_back([&, s] {
         c10::InferenceMode g;
-        c10::cuda::CUDAStreamGuard sg(c10::cuda::getStreamFromPool(false, device.index() < 0 ? 0 : device.index()));
+        c10::cuda::CUDAStreamGuard sg(
+            c10::cuda::getStreamFromPool(false, device.index() < 0 ? 0 : device.index()));
         for (int it = 0; it < iterations; ++it) net->forward(per_stream[static_cast<size_t>(s)]);
         c10::cuda::getCurrentCUDAStream().synchronize();
       });
     }
     for (auto& w : workers) w.join();
-    streams_ms_per_pair = std::chrono::duration<double, std::milli>(Clock::now() - t0).count() / (streams * iterations * batch);
-    const auto stats = c10::cuda::CUDACachingAllocator::getDeviceStats(device.index() < 0 ? 0 : device.index());
+    streams_ms_per_pair =
+        std::chrono::duration<double, std::milli>(Clock::now() - t0).count() / (streams * iterations * batch);
+    const auto stats =
+        c10::cuda::CUDACachingAllocator::getDeviceStats(device.index() < 0 ? 0 : device.index());
     gpu_peak_mb = static_cast<double>(stats.reserved_bytes[0].peak) / (1024.0 * 1024.0);
   }
 #endif
@@ -124,10 +136,14 @@ int main(int argc, char** argv) {
   getrusage(RUSAGE_SELF, &ru);
   const double params = static_cast<double>(net->parameter_count());
   const double prep = prepare_ms[prepare_ms.size() / 2], fwd = forward_ms[forward_ms.size() / 2];
-  std::printf("{\"preset\": \"%s\", \"device\": \"%s\", \"threads\": %d, \"batch\": %d, \"parameters\": %.0f, \"weights_mb\": %.2f, "
-              "\"prepare_ms_per_pair\": %.1f, \"forward_ms_per_pair\": %.1f, \"total_ms_per_pair\": %.1f, \"peak_rss_mb\": %.0f, "
-              "\"streams\": %d, \"streams_ms_per_pair\": %.2f, \"gpu_reserved_peak_mb\": %.0f}\n",
-              preset.c_str(), device_name.c_str(), threads, batch, params, params * 4.0 / 1e6, prep / batch, fwd / batch,
-              (prep + fwd) / batch, static_cast<double>(ru.ru_maxrss) / 1024.0, streams, streams_ms_per_pair, gpu_peak_mb);
+  std::printf(
+      "{\"preset\": \"%s\", \"device\": \"%s\", \"threads\": %d, \"batch\": %d, \"parameters\": %.0f, "
+      "\"weights_mb\": %.2f, "
+      "\"prepare_ms_per_pair\": %.1f, \"forward_ms_per_pair\": %.1f, \"total_ms_per_pair\": %.1f, "
+      "\"peak_rss_mb\": %.0f, "
+      "\"streams\": %d, \"streams_ms_per_pair\": %.2f, \"gpu_reserved_peak_mb\": %.0f}\n",
+      preset.c_str(), device_name.c_str(), threads, batch, params, params * 4.0 / 1e6, prep / batch,
+      fwd / batch, (prep + fwd) / batch, static_cast<double>(ru.ru_maxrss) / 1024.0, streams,
+      streams_ms_per_pair, gpu_peak_mb);
   return 0;
 }

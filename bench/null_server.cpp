@@ -1,10 +1,10 @@
 // i2p-null-server: the serving-overhead baseline of `make bench`. Same API (i2p.v1.Registration) and the same
-// message limits as i2p-server, but Register answers at once with the identity pose: no decoding, no queue, no
-// engine. i2p-server --engine identity against this, under the same i2p-client bench load, measures what the
-// service's own machinery (validation, decoding, preparation, batching, metrics) costs.
-#include <CLI/CLI.hpp>
+// message limits as i2p-server, but Register answers at once with the identity pose: no decoding, no queue,
+// no engine. i2p-server --engine identity against this, under the same i2p-client bench load, measures what
+// the service's own machinery (validation, decoding, preparation, batching, metrics) costs.
 #include <grpcpp/grpcpp.h>
 
+#include <CLI/CLI.hpp>
 #include <csignal>
 #include <cstdio>
 
@@ -26,7 +26,8 @@ class NullService final : public i2p::v1::Registration::CallbackService {
     reactor->Finish(grpc::Status::OK);
     return reactor;
   }
-  grpc::ServerUnaryReactor* PutDepthPrior(grpc::CallbackServerContext* ctx, const i2p::v1::PutDepthPriorRequest* req,
+  grpc::ServerUnaryReactor* PutDepthPrior(grpc::CallbackServerContext* ctx,
+                                          const i2p::v1::PutDepthPriorRequest* req,
                                           i2p::v1::PutDepthPriorResponse* resp) override {
     resp->set_key(req->key());
     auto* reactor = ctx->DefaultReactor();

@@ -1,29 +1,28 @@
 // i2p-client: health checks, single registrations (with overlay pictures) and load tests against i2p-server.
-#include <CLI/CLI.hpp>
-#include <nlohmann/json.hpp>
 #include <google/protobuf/text_format.h>
 #include <google/protobuf/util/json_util.h>
 #include <pcl/io/pcd_io.h>
 #include <pcl/point_types.h>
-
 #include <unistd.h>
 
+#include <CLI/CLI.hpp>
 #include <csignal>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <sstream>
 
+#include "grpc/health/v1/health.grpc.pb.h"
 #include "i2p/api/allocator.hpp"
 #include "i2p/api/convert.hpp"
 #include "i2p/client/client.hpp"
 #include "i2p/data/kitti.hpp"
 #include "i2p/eval/harness.hpp"
 #include "i2p/geometry/metrics.hpp"
-#include "grpc/health/v1/health.grpc.pb.h"
 
 namespace {
 
@@ -64,7 +63,9 @@ struct Common {
   double max_message_mb = 64;
   client::SecurityFiles security_files;
   client::Security security;  // loaded from security_files before a subcommand runs
-  size_t max_bytes() const { return static_cast<size_t>(std::clamp(max_message_mb, 1.0, 2047.0) * 1024 * 1024); }
+  size_t max_bytes() const {
+    return static_cast<size_t>(std::clamp(max_message_mb, 1.0, 2047.0) * 1024 * 1024);
+  }
   std::shared_ptr<grpc::Channel> channel(const std::string& server) const {
     return client::make_channel(server, max_bytes(), 0, security);
   }
@@ -111,7 +112,8 @@ Result<std::unique_ptr<eval::SampleSource>> open_source(const SampleArgs& a, int
     k.prior_level = *level;
     return eval::make_kitti_source(k);
   }
-  if (*prior == eval::PriorSource::kNpy) return invalid_argument("--prior npy needs --kitti-root or --nuscenes-root");
+  if (*prior == eval::PriorSource::kNpy)
+    return invalid_argument("--prior npy needs --kitti-root or --nuscenes-root");
   eval::SyntheticSourceOptions s;
   s.count = count;
   s.seed = a.seed;
@@ -128,7 +130,8 @@ std::string fmt_number(double v) {
 double ms_of(std::int64_t us) { return static_cast<double>(us) / 1e3; }
 
 // The prior from .npy files as np.save wrote them (sent as they are; the server checks and normalises them).
-Status npy_prior(const std::string& depth, const std::string& confidence, const std::string& kind, v1::DepthPrior* p) {
+Status npy_prior(const std::string& depth, const std::string& confidence, const std::string& kind,
+                 v1::DepthPrior* p) {
   if (confidence.empty()) return invalid_argument("--confidence is required with --depth");
   for (const auto& f : {depth, confidence})
     if (!std::filesystem::is_regular_file(f)) return not_found(f + ": no such file");
@@ -150,10 +153,11 @@ Result<data::Sample> load_sample(const SampleArgs& a) {
 void print_pose(const geometry::Pose& T) {
   const auto& q = T.quaternion();
   const auto& t = T.translation_m();
-  std::printf("T_cam_cloud  q (w x y z) = %.6f %.6f %.6f %.6f   t = %.3f %.3f %.3f m\n", q.w(), q.x(), q.y(), q.z(), t.x(),
-              t.y(), t.z());
+  std::printf("T_cam_cloud  q (w x y z) = %.6f %.6f %.6f %.6f   t = %.3f %.3f %.3f m\n", q.w(), q.x(), q.y(),
+              q.z(), t.x(), t.y(), t.z());
   const Eigen::Matrix4d M = T.matrix();
-  for (int r = 0; r < 4; ++r) std::printf("  [% .6f % .6f % .6f % .4f]\n", M(r, 0), M(r, 1), M(r, 2), M(r, 3));
+  for (int r = 0; r < 4; ++r)
+    std::printf("  [% .6f % .6f % .6f % .4f]\n", M(r, 0), M(r, 1), M(r, 2), M(r, 3));
 }
 
 int cmd_health(const Common& c) {
@@ -171,7 +175,8 @@ int cmd_health(const Common& c) {
       continue;
     }
     const bool serving = resp.status() == grpc::health::v1::HealthCheckResponse::SERVING;
-    std::printf("%s: %s\n", server.c_str(), grpc::health::v1::HealthCheckResponse::ServingStatus_Name(resp.status()).c_str());
+    std::printf("%s: %s\n", server.c_str(),
+                grpc::health::v1::HealthCheckResponse::ServingStatus_Name(resp.status()).c_str());
     if (!serving) worst = std::max(worst, 1);
   }
   return worst;  // 0 = all serving, 1 = some not serving, 2 = some unreachable
@@ -260,7 +265,8 @@ int cmd_register(const Common& c, const RegisterArgs& a) {
       if (auto st = npy_prior(a.depth, a.confidence, a.confidence_kind, req.mutable_depth_prior()); !st)
         return fail(st.error().message);
   } else {
-    // A protocol sample: a KITTI frame, a nuScenes sample or a synthetic scene, perturbed; the ground truth is known.
+    // A protocol sample: a KITTI frame, a nuScenes sample or a synthetic scene, perturbed; the ground truth
+    // is known.
     auto s = load_sample(a.sample);
     if (!s) return fail(s.error().message);
     req = api::make_request(s->input, encoding, a.depth_key.empty());
@@ -272,7 +278,8 @@ int cmd_register(const Common& c, const RegisterArgs& a) {
   }
   if (!a.depth_key.empty()) req.set_depth_key(a.depth_key);
   if (!a.engine.empty()) req.set_engine(a.engine);
-  if (req.request_id().empty() || req.request_id() == "cli") req.set_request_id("cli-" + std::to_string(getpid()));
+  if (req.request_id().empty() || req.request_id() == "cli")
+    req.set_request_id("cli-" + std::to_string(getpid()));
 
   auto stub = v1::Registration::NewStub(c.channel(c.servers.front()));
   grpc::ClientContext ctx;
@@ -282,8 +289,8 @@ int cmd_register(const Common& c, const RegisterArgs& a) {
   const auto st = stub->Register(&ctx, req, &resp);
   const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   if (!st.ok()) {
-    std::cerr << "i2p-client: Register failed: " << api::status_code_name(static_cast<int>(st.error_code())) << ": "
-              << st.error_message() << "\n";
+    std::cerr << "i2p-client: Register failed: " << api::status_code_name(static_cast<int>(st.error_code()))
+              << ": " << st.error_message() << "\n";
     return 3;
   }
   auto T = api::from_proto(resp.t_cam_cloud(), "T_cam_cloud");
@@ -308,12 +315,13 @@ int cmd_register(const Common& c, const RegisterArgs& a) {
     if (err) j["error"] = {{"rte_m", err->rte_m}, {"rre_deg", err->rre_deg}};
     std::cout << j.dump(2) << "\n";
   } else {
-    std::printf("request %s: engine %s, batch %u, depth prior %s, %.1f ms (server %.1f ms: queue %.1f, decode %.1f, "
-                "prepare %.1f, compute %.1f)\n",
-                resp.request_id().c_str(), resp.engine().c_str(), resp.batch_size(),
-                resp.depth_from_cache() ? "from cache" : "decoded", ms, ms_of(resp.timings().total_us()),
-                ms_of(resp.timings().queue_us()), ms_of(resp.timings().decode_us()), ms_of(resp.timings().prepare_us()),
-                ms_of(resp.timings().compute_us()));
+    std::printf(
+        "request %s: engine %s, batch %u, depth prior %s, %.1f ms (server %.1f ms: queue %.1f, decode %.1f, "
+        "prepare %.1f, compute %.1f)\n",
+        resp.request_id().c_str(), resp.engine().c_str(), resp.batch_size(),
+        resp.depth_from_cache() ? "from cache" : "decoded", ms, ms_of(resp.timings().total_us()),
+        ms_of(resp.timings().queue_us()), ms_of(resp.timings().decode_us()),
+        ms_of(resp.timings().prepare_us()), ms_of(resp.timings().compute_us()));
     print_pose(*T);
     std::printf("fitness %.3f, confident %s", resp.fitness(), resp.confident() ? "yes" : "no");
     if (resp.has_agreement()) std::printf(" (prior agreement %.3f)", resp.agreement());
@@ -324,7 +332,8 @@ int cmd_register(const Common& c, const RegisterArgs& a) {
       for (const auto& [name, value] : sorted) std::printf(" %s=%.4g", name.c_str(), value);
       std::printf("\n");
     }
-    if (err) std::printf("error against the ground truth: RTE %.3f m, RRE %.3f deg\n", err->rte_m, err->rre_deg);
+    if (err)
+      std::printf("error against the ground truth: RTE %.3f m, RRE %.3f deg\n", err->rte_m, err->rre_deg);
   }
   if (!a.overlay.empty()) {
     const auto pic = client::overlay(image, camera, cloud, *T, gt);
@@ -339,7 +348,8 @@ struct PutArgs {
   std::string key, depth, confidence, confidence_kind = "uncertainty";
 };
 
-// Uploads a depth prior under a key: from .npy files, or the prior of a protocol sample (as register sends it).
+// Uploads a depth prior under a key: from .npy files, or the prior of a protocol sample (as register sends
+// it).
 int cmd_put_depth(const Common& c, const PutArgs& a) {
   v1::PutDepthPriorRequest put;
   put.set_key(a.key);
@@ -361,12 +371,13 @@ int cmd_put_depth(const Common& c, const PutArgs& a) {
     const auto st = stub->PutDepthPrior(&ctx, put, &resp);
     if (!st.ok()) {
       std::fprintf(stderr, "i2p-client: PutDepthPrior to %s failed: %s: %s\n", server.c_str(),
-                   api::status_code_name(static_cast<int>(st.error_code())).c_str(), st.error_message().c_str());
+                   api::status_code_name(static_cast<int>(st.error_code())).c_str(),
+                   st.error_message().c_str());
       worst = 3;
       continue;
     }
-    std::printf("%s: stored '%s' (%ux%u, %llu bytes in the cache)\n", server.c_str(), resp.key().c_str(), resp.width(),
-                resp.height(), static_cast<unsigned long long>(resp.cached_bytes()));
+    std::printf("%s: stored '%s' (%ux%u, %llu bytes in the cache)\n", server.c_str(), resp.key().c_str(),
+                resp.width(), resp.height(), static_cast<unsigned long long>(resp.cached_bytes()));
   }
   return worst;
 }
@@ -408,7 +419,8 @@ int cmd_bench(const Common& c, const BenchArgs& a, client::BenchOptions o) {
     if (a.depth_by_key && !s->input.prior.empty()) {
       // Upload the map once to every server; the requests then name it.
       v1::PutDepthPriorRequest put;
-      put.set_key("bench-" + (*src)->data_name() + "-" + std::to_string(a.sample.seed) + "-" + std::to_string(i));
+      put.set_key("bench-" + (*src)->data_name() + "-" + std::to_string(a.sample.seed) + "-" +
+                  std::to_string(i));
       api::encode_depth_prior(s->input.prior, put.mutable_prior());
       for (const auto& server : c.servers) {
         auto s2 = v1::Registration::NewStub(c.channel(server));
@@ -425,7 +437,8 @@ int cmd_bench(const Common& c, const BenchArgs& a, client::BenchOptions o) {
   if (requests.empty()) return fail("bench: the data source has no samples");
   const size_t bytes = requests.front().ByteSizeLong();
   std::fprintf(stderr, "bench: %zu distinct %s requests of %.2f MiB, concurrency %d, connections %d, %s\n",
-               requests.size(), a.data.c_str(), static_cast<double>(bytes) / (1 << 20), o.concurrency, o.connections,
+               requests.size(), a.data.c_str(), static_cast<double>(bytes) / (1 << 20), o.concurrency,
+               o.connections,
                o.duration_s > 0 ? ("for " + fmt_number(o.duration_s) + " s").c_str()
                                 : (std::to_string(o.requests) + " calls").c_str());
   const bool tty = isatty(STDERR_FILENO);
@@ -452,32 +465,40 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   Common common;
   auto add_common = [&](CLI::App* sub) {
-    sub->add_option("--server", common.servers, "host:port (repeat for several servers)")->capture_default_str();
+    sub->add_option("--server", common.servers, "host:port (repeat for several servers)")
+        ->capture_default_str();
     sub->add_option("--timeout-ms", common.timeout_ms, "Deadline of every call")->capture_default_str();
-    sub->add_option("--max-message-mb", common.max_message_mb, "Message size limit (MiB)")->capture_default_str();
+    sub->add_option("--max-message-mb", common.max_message_mb, "Message size limit (MiB)")
+        ->capture_default_str();
     auto& f = common.security_files;
     sub->add_flag("--tls", f.tls, "TLS, the server verified against the system's roots");
     sub->add_option("--tls-ca", f.ca, "TLS, the server's certificate verified against this PEM CA");
     sub->add_option("--tls-cert", f.cert, "PEM client certificate (mTLS, with --tls-key)");
     sub->add_option("--tls-key", f.key, "PEM private key of --tls-cert");
-    sub->add_option("--tls-server-name", f.server_name, "Name expected in the server's certificate (default: the host)");
-    sub->add_option("--token-file", f.token_file, "File holding the bearer token (default: $I2P_TOKEN when set)");
+    sub->add_option("--tls-server-name", f.server_name,
+                    "Name expected in the server's certificate (default: the host)");
+    sub->add_option("--token-file", f.token_file,
+                    "File holding the bearer token (default: $I2P_TOKEN when set)");
   };
   auto add_sample = [](CLI::App* sub, SampleArgs& s) {
     sub->add_option("--kitti-root", s.kitti_root, "KITTI root (training/ or sequences/)");
     sub->add_option("--frame", s.frame, "KITTI frame id (e.g. 000010)");
-    sub->add_option("--nuscenes-root", s.nuscenes_root, "nuScenes devkit root (<version>/, samples/, sweeps/)");
+    sub->add_option("--nuscenes-root", s.nuscenes_root,
+                    "nuScenes devkit root (<version>/, samples/, sweeps/)");
     sub->add_option("--version", s.nuscenes_version, "nuScenes tables' folder")->capture_default_str();
     sub->add_option("--sample", s.nuscenes_sample, "nuScenes sample token (default: the first sample)");
     sub->add_option("--prior", s.prior, "simulated (from the LiDAR) or npy (depth/ID.npy beside the data)")
         ->check(CLI::IsMember({"simulated", "npy"}))
         ->capture_default_str();
-    sub->add_option("--perturb-seed", s.perturb_seed, "Seed of the protocol's perturbation (KITTI, nuScenes)");
+    sub->add_option("--perturb-seed", s.perturb_seed,
+                    "Seed of the protocol's perturbation (KITTI, nuScenes)");
     sub->add_option("--seed", s.seed, "Synthetic scene seed (as i2p-synth --seed)");
-    sub->add_option("--prior-level", s.prior_level, "Simulated prior: default or poor")->capture_default_str();
+    sub->add_option("--prior-level", s.prior_level, "Simulated prior: default or poor")
+        ->capture_default_str();
   };
 
-  auto* health = app.add_subcommand("health", "grpc.health.v1 Check of every --server (exit 0 when all SERVING)");
+  auto* health =
+      app.add_subcommand("health", "grpc.health.v1 Check of every --server (exit 0 when all SERVING)");
   add_common(health);
   auto* info = app.add_subcommand("info", "GetServerInfo: engines, batching, limits");
   add_common(info);
@@ -490,15 +511,17 @@ int main(int argc, char** argv) {
   reg->add_option("--image", ra.image, "Image file (PNG/JPEG)");
   reg->add_option("--cloud", ra.cloud, "Point cloud (.bin KITTI float32 xyzi, or .pcd)");
   reg->add_option("--calib", ra.calib, "KITTI calibration file (intrinsics from P2)");
-  reg->add_option("--cloud-axes", ra.cloud_axes,
-                  "Axes of the --cloud file: camera (x right, y down; sent as is) or lidar (x forward, y left, "
-                  "z up; turned into camera axes for the engines, the pose composed back)")
+  reg->add_option(
+         "--cloud-axes", ra.cloud_axes,
+         "Axes of the --cloud file: camera (x right, y down; sent as is) or lidar (x forward, y left, "
+         "z up; turned into camera axes for the engines, the pose composed back)")
       ->check(CLI::IsMember({"camera", "lidar"}))
       ->capture_default_str();
   reg->add_option("--intrinsics", ra.intrinsics, "fx,fy,cx,cy at the image's size");
-  reg->add_option("--scanner-origin", ra.scanner_origin,
-                  "Where the scanner of --cloud sat, in the camera frame: x,y,z in metres, or calib (from the "
-                  "--calib file's LiDAR-to-camera-2 transform). For one scan; omit it for maps");
+  reg->add_option(
+      "--scanner-origin", ra.scanner_origin,
+      "Where the scanner of --cloud sat, in the camera frame: x,y,z in metres, or calib (from the "
+      "--calib file's LiDAR-to-camera-2 transform). For one scan; omit it for maps");
   reg->add_option("--depth", ra.depth, "Depth prior .npy (metres)");
   reg->add_option("--confidence", ra.confidence, "Confidence .npy of --confidence-kind");
   reg->add_option("--confidence-kind", ra.confidence_kind, "uncertainty (UniDepthV2) or confidence ([0, 1])")
@@ -508,14 +531,17 @@ int main(int argc, char** argv) {
   reg->add_option("--engine", ra.engine, "Engine (default: the server's)");
   reg->add_option("--image-format", ra.image_format, "raw or png")->check(CLI::IsMember({"raw", "png"}));
   reg->add_flag("--json", ra.json, "Print the response as JSON");
-  reg->add_option("--overlay", ra.overlay, "Write the cloud projected with the estimated pose (and the truth) as PNG");
+  reg->add_option("--overlay", ra.overlay,
+                  "Write the cloud projected with the estimated pose (and the truth) as PNG");
 
   PutArgs pa;
-  auto* put = app.add_subcommand("put-depth", "Upload a depth prior under a key (PutDepthPrior) to every --server");
+  auto* put =
+      app.add_subcommand("put-depth", "Upload a depth prior under a key (PutDepthPrior) to every --server");
   add_common(put);
   add_sample(put, pa.sample);
   put->add_option("--key", pa.key, "Key (empty: the server names it by content and prints the key)");
-  put->add_option("--synthetic", pa.sample.synthetic, "Upload the prior of this synthetic scene (with --seed)");
+  put->add_option("--synthetic", pa.sample.synthetic,
+                  "Upload the prior of this synthetic scene (with --seed)");
   put->add_option("--depth", pa.depth, "Depth prior .npy (metres)");
   put->add_option("--confidence", pa.confidence, "Confidence .npy of --confidence-kind");
   put->add_option("--confidence-kind", pa.confidence_kind, "uncertainty (UniDepthV2) or confidence ([0, 1])")
@@ -531,8 +557,10 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"synthetic", "kitti", "nuscenes"}))
       ->capture_default_str();
   bench->add_option("--count", ba.count, "Distinct samples (cycled)")->capture_default_str();
-  bench->add_option("--concurrency,-c", bo.concurrency, "Callers, one call in flight each")->capture_default_str();
-  bench->add_option("--connections", bo.connections, "gRPC channels (TCP connections)")->capture_default_str();
+  bench->add_option("--concurrency,-c", bo.concurrency, "Callers, one call in flight each")
+      ->capture_default_str();
+  bench->add_option("--connections", bo.connections, "gRPC channels (TCP connections)")
+      ->capture_default_str();
   bench->add_option("--rps", bo.rps, "Open-loop request rate (0 = closed loop)")->capture_default_str();
   bench->add_option("--arrival", ba.arrival, "constant or poisson (with --rps)")
       ->check(CLI::IsMember({"constant", "poisson"}))

@@ -48,11 +48,14 @@ int main(int argc, char** argv) {
   } else if (std::find(engine_list.begin(), engine_list.end(), o.default_engine) == engine_list.end()) {
     engine_list.push_back(o.default_engine);
   }
-  const bool serves_geometric = std::find(engine_list.begin(), engine_list.end(), "geometric") != engine_list.end();
+  const bool serves_geometric =
+      std::find(engine_list.begin(), engine_list.end(), "geometric") != engine_list.end();
   if (!geometric_settings.empty() && !serves_geometric) {
     std::string served;
     for (const auto& n : engine_list) served += (served.empty() ? "" : ",") + n;
-    spdlog::error("configuration: --geometric-setting given, but the geometric engine is not served (engines: {})", served);
+    spdlog::error(
+        "configuration: --geometric-setting given, but the geometric engine is not served (engines: {})",
+        served);
     return 2;
   }
   service::EngineMap engines;
@@ -73,7 +76,8 @@ int main(int argc, char** argv) {
   }
   if (!geometric_settings.empty()) {
     // make_engine accepted them, so they parse here too; the log shows every field, not only the overrides.
-    std::string text = engines::geometric_settings_text(engines::parse_geometric_settings(geometric_settings).value());
+    std::string text =
+        engines::geometric_settings_text(engines::parse_geometric_settings(geometric_settings).value());
     std::replace(text.begin(), text.end(), '\n', ';');
     spdlog::info("geometric engine settings (effective, {} overridden): {}", geometric_settings.size(), text);
   }
@@ -81,16 +85,20 @@ int main(int argc, char** argv) {
   std::string loaded;
   for (const auto& [name, e] : engines) loaded += (loaded.empty() ? "" : ",") + name;
   spdlog::info(
-      "i2p-server {} configuration: listen={} metrics-listen={} engine={} engines={} checkpoint='{}' device={} "
-      "max-batch={} max-queue-delay-us={} max-queue={} lanes={} prepare-workers={} depth-cache-mb={} depth-cache='{}' depth-dir='{}' "
-      "depth-dir-confidence-kind={} max-message-mb={} drain-timeout-s={} drain-grace-s={} input={}x{} image-scale={} "
+      "i2p-server {} configuration: listen={} metrics-listen={} engine={} engines={} checkpoint='{}' "
+      "device={} "
+      "max-batch={} max-queue-delay-us={} max-queue={} lanes={} prepare-workers={} depth-cache-mb={} "
+      "depth-cache='{}' depth-dir='{}' "
+      "depth-dir-confidence-kind={} max-message-mb={} drain-timeout-s={} drain-grace-s={} input={}x{} "
+      "image-scale={} "
       "points={} voxel-m={} tls={} client-certificates={} auth-tokens='{}' max-inflight-per-caller={}",
-      service::build_version(), o.listen, metrics_listen, o.default_engine, loaded, o.checkpoint, o.device, o.max_batch,
-      o.max_queue_delay_us, o.max_queue, o.lanes, o.prepare_workers,
+      service::build_version(), o.listen, metrics_listen, o.default_engine, loaded, o.checkpoint, o.device,
+      o.max_batch, o.max_queue_delay_us, o.max_queue, o.lanes, o.prepare_workers,
       static_cast<double>(o.depth_cache_bytes) / (1 << 20), o.depth_cache_remote, o.depth_dir.string(),
-      cl.depth_dir_kind, static_cast<double>(o.max_message_bytes) / (1 << 20), drain_timeout_s, o.drain_grace_s, o.protocol.crop_width, o.protocol.crop_height,
-      o.protocol.image_scale, o.protocol.num_points, o.protocol.voxel_m, !tls_cert.empty(), !tls_client_ca.empty(),
-      auth_tokens, o.max_inflight_per_caller);
+      cl.depth_dir_kind, static_cast<double>(o.max_message_bytes) / (1 << 20), drain_timeout_s,
+      o.drain_grace_s, o.protocol.crop_width, o.protocol.crop_height, o.protocol.image_scale,
+      o.protocol.num_points, o.protocol.voxel_m, !tls_cert.empty(), !tls_client_ca.empty(), auth_tokens,
+      o.max_inflight_per_caller);
 
   auto metrics = std::make_shared<service::Metrics>();
   std::unique_ptr<prometheus::Exposer> exposer;
@@ -103,7 +111,8 @@ int main(int argc, char** argv) {
     }
     exposer->RegisterCollectable(metrics->registry());
     exposer->RegisterCollectable(metrics->state_collectable());
-    spdlog::info("metrics on {} (port {}), path /metrics", metrics_listen, exposer->GetListeningPorts().at(0));
+    spdlog::info("metrics on {} (port {}), path /metrics", metrics_listen,
+                 exposer->GetListeningPorts().at(0));
   }
 
   auto server = service::Server::start(o, std::move(engines), metrics);
@@ -112,13 +121,17 @@ int main(int argc, char** argv) {
     return 1;
   }
   spdlog::info("serving i2p.v1.Registration on port {} (health SERVING), {}{}", (*server)->port(),
-               tls_cert.empty() ? "plaintext" : tls_client_ca.empty() ? "TLS" : "TLS with client certificates",
+               tls_cert.empty()        ? "plaintext"
+               : tls_client_ca.empty() ? "TLS"
+                                       : "TLS with client certificates",
                auth_tokens.empty() ? "" : ", bearer tokens");
   if ((*server)->health_port() != 0)
     spdlog::info("health probes (plaintext, grpc.health.v1 Check only) on port {}", (*server)->health_port());
   if (tls_cert.empty() && o.listen.rfind("127.", 0) != 0 && o.listen.rfind("localhost", 0) != 0)
-    spdlog::warn("listening on {} in plaintext: anyone who reaches the port can use it (see --tls-cert, --auth-tokens)",
-                 o.listen);
+    spdlog::warn(
+        "listening on {} in plaintext: anyone who reaches the port can use it (see --tls-cert, "
+        "--auth-tokens)",
+        o.listen);
 
   int sig = 0;
   for (;;) {
@@ -132,10 +145,11 @@ int main(int argc, char** argv) {
   const char* name = sig == SIGTERM ? "SIGTERM" : "SIGINT";
   (*server)->begin_drain();
   if (o.drain_grace_s > 0) {
-    spdlog::info("{} received: health NOT_SERVING, still accepting calls for {} s (a second signal skips it)", name,
-                 o.drain_grace_s);
+    spdlog::info("{} received: health NOT_SERVING, still accepting calls for {} s (a second signal skips it)",
+                 name, o.drain_grace_s);
     const auto grace = std::chrono::duration<double>(o.drain_grace_s);
-    const auto until = std::chrono::steady_clock::now() + std::chrono::duration_cast<std::chrono::nanoseconds>(grace);
+    const auto until =
+        std::chrono::steady_clock::now() + std::chrono::duration_cast<std::chrono::nanoseconds>(grace);
     for (;;) {
       const auto left = until - std::chrono::steady_clock::now();
       if (left <= std::chrono::nanoseconds(0)) break;

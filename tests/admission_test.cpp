@@ -53,7 +53,8 @@ TEST(ServiceAdmission, ADeadlineShorterThanThePredictedWaitIsRefusedAtOnce) {
   EXPECT_THAT(refused.error_message(), HasSubstr("1 requests ahead"));
   EXPECT_THAT(refused.error_message(), HasSubstr("more than the"));
   EXPECT_LT(ms, 50 * time_scale());  // answered at once, not at the deadline
-  callers.emplace_back([&] { st[2] = h.call(request("long-deadline"), &r2, scaled(std::chrono::seconds(20))); });
+  callers.emplace_back(
+      [&] { st[2] = h.call(request("long-deadline"), &r2, scaled(std::chrono::seconds(20))); });
   for (int k = 0; k < polls(200) && h.server->state().queue_depth < 2; ++k)
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
   h.engine->release();

@@ -1,6 +1,6 @@
 // The dynamic batcher alone, on a manual clock: constructed cases for each rule, a property test over many
-// seeds (every request is answered exactly once, batches are one group and at most max_batch, nothing is taken
-// early, nothing live is dropped, order is kept), and lanes on threads draining it. No sleeps.
+// seeds (every request is answered exactly once, batches are one group and at most max_batch, nothing is
+// taken early, nothing live is dropped, order is kept), and lanes on threads draining it. No sleeps.
 #include "i2p/service/batcher.hpp"
 
 #include <gtest/gtest.h>
@@ -74,9 +74,9 @@ TEST(Batcher, BatchesHoldOneGroupTheOldestFirst) {
 
 TEST(Batcher, ExpiredAndCancelledRequestsAreDroppedNotComputed) {
   Batcher b(BatcherOptions{2, us(0)});
-  b.push(ticket(&group_a, t0, t0 + us(10)), 1);                      // deadline passed at t0 + 20 us
+  b.push(ticket(&group_a, t0, t0 + us(10)), 1);                             // deadline passed at t0 + 20 us
   b.push(ticket(&group_a, t0, SteadyTime::max(), [] { return true; }), 2);  // cancelled
-  b.push(ticket(&group_a, t0, t0 + us(10), [] { return true; }), 3);  // both: the deadline is reported
+  b.push(ticket(&group_a, t0, t0 + us(10), [] { return true; }), 3);        // both: the deadline is reported
   b.push(ticket(&group_a, t0), 4);
   b.push(ticket(&group_a, t0, t0 + us(1000), [] { return false; }), 5);
   b.push(ticket(&group_a, t0), 6);
@@ -91,8 +91,8 @@ TEST(Batcher, ExpiredAndCancelledRequestsAreDroppedNotComputed) {
   EXPECT_EQ(b.decide(t0 + us(20)).batch, std::vector<int>{6});
 }
 
-// Random arrivals of two groups with deadlines and cancellations; a lane decides at random times. Checks every
-// rule on every decision against a model of the queue.
+// Random arrivals of two groups with deadlines and cancellations; a lane decides at random times. Checks
+// every rule on every decision against a model of the queue.
 TEST(Batcher, PropertiesHoldOverManySeeds) {
   for (unsigned seed = 1; seed <= 300; ++seed) {
     std::mt19937 rng(seed);
@@ -138,14 +138,16 @@ TEST(Batcher, PropertiesHoldOverManySeeds) {
       for (int id : d.batch) {
         const Item& it = queued.at(id);
         ASSERT_EQ(it.group, group) << "seed " << seed;
-        ASSERT_TRUE(now < it.deadline && !it.cancelled) << "seed " << seed << ": a live request was computed late";
+        ASSERT_TRUE(now < it.deadline && !it.cancelled)
+            << "seed " << seed << ": a live request was computed late";
         ASSERT_GT(id, last) << "seed " << seed << ": order";
         last = id;
       }
       for (const auto& [id, why] : d.dropped) {
         const Item& it = queued.at(id);
         ASSERT_EQ(it.group, group) << "seed " << seed;
-        ASSERT_EQ(why, now >= it.deadline ? DropReason::kDeadline : DropReason::kCancelled) << "seed " << seed;
+        ASSERT_EQ(why, now >= it.deadline ? DropReason::kDeadline : DropReason::kCancelled)
+            << "seed " << seed;
         ASSERT_TRUE(now >= it.deadline || it.cancelled) << "seed " << seed << ": a live request was dropped";
       }
       // The batch is the group's oldest: no live request of the group older than its last one stays queued.

@@ -41,7 +41,8 @@ TEST(ClientBench, UnaryAndStreamCallsAreAllAnsweredAndCounted) {
   }
   const std::string text = h.metrics->text();
   EXPECT_GE(metric_value(text, "i2p_requests_total{caller=\"bench\",code=\"OK\",method=\"Register\"}"), 30);
-  EXPECT_GE(metric_value(text, "i2p_requests_total{caller=\"bench\",code=\"OK\",method=\"RegisterStream\"}"), 30);
+  EXPECT_GE(metric_value(text, "i2p_requests_total{caller=\"bench\",code=\"OK\",method=\"RegisterStream\"}"),
+            30);
   fs::remove(tokens);
 }
 

@@ -2,30 +2,29 @@
 // whose expressions use only metrics the server exports (and Prometheus, scraping a real server under load,
 // returns data for every one of them); compose, Kubernetes, the ConfigMap and the Dockerfile agree on ports,
 // probes, config and runtime packages.
+#include <arpa/inet.h>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
-#include <nlohmann/json.hpp>
-#include <yaml-cpp/yaml.h>
-
-#include <arpa/inet.h>
 #include <netinet/in.h>
 #include <signal.h>
 #include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
+#include <yaml-cpp/yaml.h>
 
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <regex>
 #include <set>
 #include <sstream>
 #include <thread>
 
 #include "i2p/engines/engine.hpp"
-#include "i2p/tools/http.hpp"
 #include "i2p/service/server.hpp"
+#include "i2p/tools/http.hpp"
 
 namespace {
 
@@ -42,7 +41,9 @@ std::string slurp(const fs::path& p) {
   return s.str();
 }
 
-nlohmann::json dashboard() { return nlohmann::json::parse(slurp(kDeploy / "grafana" / "i2p-dashboard.json")); }
+nlohmann::json dashboard() {
+  return nlohmann::json::parse(slurp(kDeploy / "grafana" / "i2p-dashboard.json"));
+}
 
 std::vector<std::string> expressions(const nlohmann::json& d) {
   std::vector<std::string> out;
@@ -58,7 +59,8 @@ std::set<std::string> metric_names(const std::string& expr) {
   for (auto it = std::sregex_iterator(expr.begin(), expr.end(), re); it != std::sregex_iterator(); ++it) {
     std::string n = (*it)[1];
     for (const char* suffix : {"_bucket", "_sum", "_count"})
-      if (n.size() > std::strlen(suffix) && n.compare(n.size() - std::strlen(suffix), std::string::npos, suffix) == 0 &&
+      if (n.size() > std::strlen(suffix) &&
+          n.compare(n.size() - std::strlen(suffix), std::string::npos, suffix) == 0 &&
           n.find("_total") == std::string::npos)
         n.resize(n.size() - std::strlen(suffix));
     out.insert(n);
@@ -78,7 +80,8 @@ std::set<std::string> exported_names() {
   o.depth_cache_remote = "redis://127.0.0.1:1";  // unreachable: the metrics exist all the same
   auto metrics = std::make_shared<i2p::service::Metrics>();
   i2p::service::EngineMap engines;
-  engines["identity"] = std::shared_ptr<const i2p::engines::Engine>(i2p::engines::make_engine("identity", {}).value());
+  engines["identity"] =
+      std::shared_ptr<const i2p::engines::Engine>(i2p::engines::make_engine("identity", {}).value());
   auto server = i2p::service::Server::start(o, engines, metrics);
   EXPECT_TRUE(server.ok());
   // Every method/stage/histogram family is registered up front; request counters appear with the first call.
@@ -93,11 +96,13 @@ std::set<std::string> exported_names() {
 
 TEST(Dashboard, IsGrafanaDashboardJsonWithTheSchemaFields) {
   const auto d = dashboard();
-  for (const char* k : {"uid", "title", "schemaVersion", "panels", "time", "templating"}) EXPECT_TRUE(d.contains(k)) << k;
+  for (const char* k : {"uid", "title", "schemaVersion", "panels", "time", "templating"})
+    EXPECT_TRUE(d.contains(k)) << k;
   EXPECT_GE(d["schemaVersion"].get<int>(), 30);
   std::set<int> ids;
   for (const auto& p : d["panels"]) {
-    for (const char* k : {"id", "type", "title", "gridPos", "datasource", "targets"}) EXPECT_TRUE(p.contains(k)) << k;
+    for (const char* k : {"id", "type", "title", "gridPos", "datasource", "targets"})
+      EXPECT_TRUE(p.contains(k)) << k;
     EXPECT_TRUE(ids.insert(p["id"].get<int>()).second) << "duplicate panel id";
     for (const char* k : {"x", "y", "w", "h"}) EXPECT_TRUE(p["gridPos"].contains(k));
     EXPECT_LE(p["gridPos"]["x"].get<int>() + p["gridPos"]["w"].get<int>(), 24);
@@ -109,7 +114,8 @@ TEST(Dashboard, IsGrafanaDashboardJsonWithTheSchemaFields) {
   }
   // The datasource variable defaults to the provisioned datasource's uid.
   const auto ds = YAML::LoadFile((kDeploy / "grafana/provisioning/datasources/prometheus.yml").string());
-  EXPECT_EQ(d["templating"]["list"][0]["current"]["value"].get<std::string>(), ds["datasources"][0]["uid"].as<std::string>());
+  EXPECT_EQ(d["templating"]["list"][0]["current"]["value"].get<std::string>(),
+            ds["datasources"][0]["uid"].as<std::string>());
 }
 
 TEST(Dashboard, UsesOnlyExportedMetricsAndCoversTheOperatorsList) {
@@ -123,12 +129,13 @@ TEST(Dashboard, UsesOnlyExportedMetricsAndCoversTheOperatorsList) {
         EXPECT_TRUE(exported.count(n)) << n << " in " << e << " is not exported by the server";
       }
     }
-  for (const char* n : {"i2p_requests_total", "i2p_request_duration_seconds", "i2p_queue_duration_seconds",
-                        "i2p_stage_duration_seconds", "i2p_batch_size", "i2p_queue_depth", "i2p_inflight_requests",
-                        "i2p_depth_cache_lookups_total", "i2p_depth_cache_evictions_total", "i2p_depth_cache_bytes",
-                        "i2p_depth_cache_capacity_bytes", "process_resident_memory_bytes", "i2p_gpu_memory_used_bytes",
-                        "i2p_depth_cache_remote_lookups_total", "i2p_depth_cache_remote_errors_total",
-                        "i2p_depth_cache_remote_up", "i2p_results_total", "i2p_prior_agreement", "i2p_prior_pixel_noise"})
+  for (const char* n :
+       {"i2p_requests_total", "i2p_request_duration_seconds", "i2p_queue_duration_seconds",
+        "i2p_stage_duration_seconds", "i2p_batch_size", "i2p_queue_depth", "i2p_inflight_requests",
+        "i2p_depth_cache_lookups_total", "i2p_depth_cache_evictions_total", "i2p_depth_cache_bytes",
+        "i2p_depth_cache_capacity_bytes", "process_resident_memory_bytes", "i2p_gpu_memory_used_bytes",
+        "i2p_depth_cache_remote_lookups_total", "i2p_depth_cache_remote_errors_total",
+        "i2p_depth_cache_remote_up", "i2p_results_total", "i2p_prior_agreement", "i2p_prior_pixel_noise"})
     EXPECT_TRUE(used.count(n)) << "no panel shows " << n;
 }
 
@@ -169,7 +176,8 @@ TEST(Compose, ServerRedisPrometheusGrafanaAgreeWithTheServer) {
       EXPECT_TRUE(fs::exists(kDeploy / "compose" / src)) << src;
     }
   const auto prom = YAML::LoadFile((kDeploy / "compose/prometheus.yml").string());
-  EXPECT_EQ(prom["scrape_configs"][0]["static_configs"][0]["targets"][0].as<std::string>(), "i2p-server:8002");
+  EXPECT_EQ(prom["scrape_configs"][0]["static_configs"][0]["targets"][0].as<std::string>(),
+            "i2p-server:8002");
   EXPECT_EQ(prom["scrape_configs"][0]["metrics_path"].as<std::string>(), "/metrics");
 }
 
@@ -225,7 +233,8 @@ TEST(Kubernetes, DeploymentsProbesServiceAutoscalerAndMonitorAgree) {
     for (const char* probe : {"readinessProbe", "livenessProbe", "startupProbe"})
       EXPECT_EQ(ctr[probe]["grpc"]["port"].as<int>(), 8081) << name << " " << probe;  // grpc.health.v1
     std::map<std::string, std::string> mounts, secrets;
-    for (const auto& m : ctr["volumeMounts"]) mounts[m["name"].as<std::string>()] = m["mountPath"].as<std::string>();
+    for (const auto& m : ctr["volumeMounts"])
+      mounts[m["name"].as<std::string>()] = m["mountPath"].as<std::string>();
     for (const auto& v : pod["spec"]["volumes"])
       if (v["secret"]) secrets[v["name"].as<std::string>()] = v["secret"]["secretName"].as<std::string>();
     EXPECT_EQ(mounts["tls"], "/etc/i2p/tls");
@@ -295,11 +304,13 @@ TEST(Dockerfile, RuntimePackagesCoverEveryLibraryTheProgramsLoad) {
     GTEST_SKIP() << "built with I2P_WITH_MODEL=OFF: the image's programs are not all built here";
   const std::string dockerfile = slurp(kRepo / "Dockerfile");
   const auto runtime = dockerfile.substr(dockerfile.find("AS runtime"));
-  const auto install = runtime.substr(runtime.find("apt-get install"), runtime.find("rm -rf") - runtime.find("apt-get install"));
+  const auto install = runtime.substr(runtime.find("apt-get install"),
+                                      runtime.find("rm -rf") - runtime.find("apt-get install"));
   std::set<std::string> listed;
   {
     static const std::regex pkg(R"(\b(lib[a-z0-9.+-]+))");
-    for (auto it = std::sregex_iterator(install.begin(), install.end(), pkg); it != std::sregex_iterator(); ++it)
+    for (auto it = std::sregex_iterator(install.begin(), install.end(), pkg); it != std::sregex_iterator();
+         ++it)
       listed.insert((*it)[1]);
   }
   // Everything apt installs with them: the listed packages and their Depends, recursively (one dpkg-query for
@@ -325,20 +336,23 @@ TEST(Dockerfile, RuntimePackagesCoverEveryLibraryTheProgramsLoad) {
   }
   // Every library the loader resolves for the programs (ldd: direct and indirect), and its package.
   std::map<std::string, std::string> library_of;  // dpkg's path -> the program that loads it
-  for (const char* bin : {I2P_SERVER_BINARY, I2P_CLIENT_BINARY, I2P_NULL_SERVER_BINARY, I2P_EVAL_BINARY, I2P_SYNTH_BINARY, I2P_TRAIN_BINARY}) {
+  for (const char* bin : {I2P_SERVER_BINARY, I2P_CLIENT_BINARY, I2P_NULL_SERVER_BINARY, I2P_EVAL_BINARY,
+                          I2P_SYNTH_BINARY, I2P_TRAIN_BINARY}) {
     EXPECT_THAT(dockerfile, HasSubstr(fs::path(bin).filename().string())) << "not copied into the image";
     std::istringstream ldd(run(std::string("ldd ") + bin));
     for (std::string line; std::getline(ldd, line);) {
       const auto arrow = line.find("=> /");
       if (arrow == std::string::npos) continue;
-      std::string real = fs::canonical(line.substr(arrow + 3, line.find(' ', arrow + 3) - arrow - 3)).string();
+      std::string real =
+          fs::canonical(line.substr(arrow + 3, line.find(' ', arrow + 3) - arrow - 3)).string();
       if (real.rfind("/usr/", 0) != 0) real = "/usr" + real;  // merged /usr: dpkg knows the /usr path
       library_of.emplace(real, fs::path(bin).filename().string());
     }
   }
   std::string args;
-  for (const auto& [path, bin] : library_of) args += " " + path + " " + path.substr(4);  // dpkg has one of the two
-  std::map<std::string, std::string> owner;  // path -> package
+  for (const auto& [path, bin] : library_of)
+    args += " " + path + " " + path.substr(4);  // dpkg has one of the two
+  std::map<std::string, std::string> owner;     // path -> package
   {
     std::istringstream out(run("dpkg -S" + args + " 2>/dev/null"));
     for (std::string line; std::getline(out, line);) {
@@ -353,8 +367,8 @@ TEST(Dockerfile, RuntimePackagesCoverEveryLibraryTheProgramsLoad) {
     auto it = owner.find(path);
     if (it == owner.end()) it = owner.find(path.substr(4));  // recorded without /usr
     ASSERT_NE(it, owner.end()) << path << " belongs to no package";
-    EXPECT_TRUE(closure.count(it->second)) << bin << " loads " << path << " from " << it->second
-                                           << ", which the runtime stage does not install";
+    EXPECT_TRUE(closure.count(it->second))
+        << bin << " loads " << path << " from " << it->second << ", which the runtime stage does not install";
   }
   EXPECT_THAT(runtime, HasSubstr("EXPOSE 50051 8002"));
   EXPECT_THAT(runtime, HasSubstr("USER i2p"));
@@ -414,24 +428,38 @@ class Child {
   fs::path log_;
 };
 
-std::string http_get(int port, const std::string& target) { return i2p::tools::http_get("127.0.0.1", port, target); }
+std::string http_get(int port, const std::string& target) {
+  return i2p::tools::http_get("127.0.0.1", port, target);
+}
 using i2p::tools::url_encode;
 
 TEST(Prometheus, EvaluatesEveryDashboardExpressionAgainstALoadedServer) {
-  if (!fs::exists("/usr/bin/prometheus")) GTEST_SKIP() << "Debian's prometheus is not installed (make deps installs it)";
+  if (!fs::exists("/usr/bin/prometheus"))
+    GTEST_SKIP() << "Debian's prometheus is not installed (make deps installs it)";
   const bool with_redis = fs::exists("/usr/bin/redis-server");
   const fs::path work = fs::temp_directory_path() / ("i2p_prom_" + std::to_string(getpid()));
   fs::create_directories(work);
   std::unique_ptr<Child> redis;
-  std::vector<std::string> server_args = {I2P_SERVER_BINARY, "--config", (kDeploy / "config/server.ini").string(),
-                                          "--listen",        "127.0.0.1:0", "--metrics-listen", "127.0.0.1:0",
-                                          "--engine",        "identity",    "--engines", "identity,geometric",
-                                          "--no-warm-up",    "--depth-cache-mb", "2"};  // small: evictions happen
+  std::vector<std::string> server_args = {I2P_SERVER_BINARY,
+                                          "--config",
+                                          (kDeploy / "config/server.ini").string(),
+                                          "--listen",
+                                          "127.0.0.1:0",
+                                          "--metrics-listen",
+                                          "127.0.0.1:0",
+                                          "--engine",
+                                          "identity",
+                                          "--engines",
+                                          "identity,geometric",
+                                          "--no-warm-up",
+                                          "--depth-cache-mb",
+                                          "2"};  // small: evictions happen
   if (with_redis) {
     const int rport = free_port();
-    redis = std::make_unique<Child>(std::vector<std::string>{"/usr/bin/redis-server", "--port", std::to_string(rport), "--bind",
-                                                             "127.0.0.1", "--save", "", "--appendonly", "no"},
-                                    work / "redis.log");
+    redis = std::make_unique<Child>(
+        std::vector<std::string>{"/usr/bin/redis-server", "--port", std::to_string(rport), "--bind",
+                                 "127.0.0.1", "--save", "", "--appendonly", "no"},
+        work / "redis.log");
     ASSERT_TRUE(redis->wait_for("Ready to accept connections", std::chrono::seconds(10)));
     server_args.push_back("--depth-cache");
     server_args.push_back("redis://127.0.0.1:" + std::to_string(rport));
@@ -448,22 +476,27 @@ TEST(Prometheus, EvaluatesEveryDashboardExpressionAgainstALoadedServer) {
   const std::string metrics_port = m[1];
 
   const int prom_port = free_port();
-  std::ofstream(work / "prometheus.yml") << "global:\n  scrape_interval: 1s\nscrape_configs:\n  - job_name: i2p-server\n"
-                                         << "    static_configs:\n      - targets: ['127.0.0.1:" << metrics_port << "']\n";
+  std::ofstream(work / "prometheus.yml")
+      << "global:\n  scrape_interval: 1s\nscrape_configs:\n  - job_name: i2p-server\n"
+      << "    static_configs:\n      - targets: ['127.0.0.1:" << metrics_port << "']\n";
   Child prometheus({"/usr/bin/prometheus", "--config.file=" + (work / "prometheus.yml").string(),
                     "--storage.tsdb.path=" + (work / "tsdb").string(),
                     "--web.listen-address=127.0.0.1:" + std::to_string(prom_port)},
                    work / "prometheus.log");
-  ASSERT_TRUE(prometheus.wait_for("Server is ready to receive web requests", std::chrono::seconds(30))) << prometheus.log();
+  ASSERT_TRUE(prometheus.wait_for("Server is ready to receive web requests", std::chrono::seconds(30)))
+      << prometheus.log();
 
   // A short load: uploads by key (so the shared tier is used), requests, and an error class.
   const std::string client = I2P_CLIENT_BINARY;
   const std::string server_addr = "127.0.0.1:" + grpc_port;
-  run(client + " bench --server " + server_addr + " --engine identity --count 4 --concurrency 4 --duration 6 --depth-by-key >/dev/null 2>&1");
-  run(client + " bench --server " + server_addr + " --engine identity --count 6 --concurrency 2 --duration 2 >/dev/null 2>&1");
+  run(client + " bench --server " + server_addr +
+      " --engine identity --count 4 --concurrency 4 --duration 6 --depth-by-key >/dev/null 2>&1");
+  run(client + " bench --server " + server_addr +
+      " --engine identity --count 6 --concurrency 2 --duration 2 >/dev/null 2>&1");
   run(client + " register --server " + server_addr + " --synthetic 0 --engine nope >/dev/null 2>&1");
   // A few geometric results: the engine that reports the prior agreement (the quality panels).
-  run(client + " bench --server " + server_addr + " --engine geometric --count 2 --concurrency 2 --duration 2 >/dev/null 2>&1");
+  run(client + " bench --server " + server_addr +
+      " --engine geometric --count 2 --concurrency 2 --duration 2 >/dev/null 2>&1");
   std::this_thread::sleep_for(std::chrono::seconds(3));  // a few more scrapes
 
   int checked = 0;

@@ -1,10 +1,10 @@
+#include "i2p/data/depth_prior.hpp"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <filesystem>
 #include <opencv2/imgcodecs.hpp>
-
-#include "i2p/data/depth_prior.hpp"
 
 using namespace i2p::data;
 
@@ -19,7 +19,8 @@ GridF ramp(int w, int h, float start, float step) {
 TEST(Norm, InvertsUncertaintyBetweenPercentiles) {
   const GridF depth(100, 1, 10.0f);
   GridF unc(100, 1);
-  for (int i = 0; i < 100; ++i) unc.values[i] = std::exp(-4.0f + 0.08f * static_cast<float>(i));  // log-uncertainty is a ramp
+  for (int i = 0; i < 100; ++i)
+    unc.values[i] = std::exp(-4.0f + 0.08f * static_cast<float>(i));  // log-uncertainty is a ramp
   const GridF c = normalize_uncertainty(unc, depth);
   for (int i = 1; i < 100; ++i) EXPECT_LE(c.values[i], c.values[i - 1]);  // more uncertain -> less confident
   EXPECT_FLOAT_EQ(c.values[0], 1.0f);   // below the 5th percentile: clipped to 1
@@ -36,14 +37,17 @@ TEST(Norm, InvalidDepthGetsZeroAndConstantMapGetsOne) {
 }
 
 TEST(DepthPrior, KindsAreExplicitAndChecked) {
-  auto u = make_depth_prior(ramp(3, 2, 10.f, 0.5f), ramp(3, 2, 0.01f, 0.5f), ConfidenceKind::kUniDepthUncertainty, "prior");
+  auto u = make_depth_prior(ramp(3, 2, 10.f, 0.5f), ramp(3, 2, 0.01f, 0.5f),
+                            ConfidenceKind::kUniDepthUncertainty, "prior");
   ASSERT_TRUE(u.ok());
   EXPECT_GT(u->confidence.values[0], u->confidence.values[5]);
-  auto c = make_depth_prior(ramp(3, 2, 10.f, 0.5f), ramp(3, 2, 0.1f, 0.1f), ConfidenceKind::kNormalizedConfidence, "prior");
+  auto c = make_depth_prior(ramp(3, 2, 10.f, 0.5f), ramp(3, 2, 0.1f, 0.1f),
+                            ConfidenceKind::kNormalizedConfidence, "prior");
   ASSERT_TRUE(c.ok());
   EXPECT_FLOAT_EQ(c->confidence.values[5], 0.6f);  // passed through unchanged
   // A normalised confidence outside [0, 1] is rejected (never silently rescaled).
-  auto bad = make_depth_prior(GridF(3, 2, 10.f), GridF(3, 2, 7.f), ConfidenceKind::kNormalizedConfidence, "prior");
+  auto bad =
+      make_depth_prior(GridF(3, 2, 10.f), GridF(3, 2, 7.f), ConfidenceKind::kNormalizedConfidence, "prior");
   ASSERT_FALSE(bad.ok());
   EXPECT_NE(bad.error().message.find("prior.confidence"), std::string::npos);
   EXPECT_NE(bad.error().message.find("[0, 1]"), std::string::npos);
@@ -57,15 +61,18 @@ TEST(DepthPrior, RejectsBadDepthAndSizeMismatch) {
   auto nan = make_depth_prior(d, GridF(3, 2, 1.f), ConfidenceKind::kUniDepthUncertainty, "prior");
   ASSERT_FALSE(nan.ok());
   EXPECT_EQ(nan.error().code, i2p::ErrorCode::kInvalidArgument);
-  EXPECT_NE(nan.error().message.find("prior.depth: pixel (1, 1) is not finite"), std::string::npos) << nan.error().message;
+  EXPECT_NE(nan.error().message.find("prior.depth: pixel (1, 1) is not finite"), std::string::npos)
+      << nan.error().message;
   d.values[4] = -1;
   auto neg = make_depth_prior(d, GridF(3, 2, 1.f), ConfidenceKind::kUniDepthUncertainty, "prior");
   ASSERT_FALSE(neg.ok());
   EXPECT_NE(neg.error().message.find("negative"), std::string::npos);
-  auto size = make_depth_prior(GridF(3, 2, 1.f), GridF(2, 3, 1.f), ConfidenceKind::kUniDepthUncertainty, "prior");
+  auto size =
+      make_depth_prior(GridF(3, 2, 1.f), GridF(2, 3, 1.f), ConfidenceKind::kUniDepthUncertainty, "prior");
   ASSERT_FALSE(size.ok());
   EXPECT_NE(size.error().message.find("2x3 differs from the depth map's 3x2"), std::string::npos);
-  auto zero_unc = make_depth_prior(GridF(3, 2, 1.f), GridF(3, 2, 0.f), ConfidenceKind::kUniDepthUncertainty, "prior");
+  auto zero_unc =
+      make_depth_prior(GridF(3, 2, 1.f), GridF(3, 2, 0.f), ConfidenceKind::kUniDepthUncertainty, "prior");
   ASSERT_FALSE(zero_unc.ok());
   EXPECT_NE(zero_unc.error().message.find("uncertainty must be positive"), std::string::npos);
 }
@@ -77,7 +84,8 @@ TEST(DepthPrior, RejectsMapsThatCarryNoStructure) {
   auto far = make_depth_prior(GridF(40, 10, 1e30f), conf, ConfidenceKind::kNormalizedConfidence, "prior");
   ASSERT_FALSE(far.ok());
   EXPECT_NE(far.error().message.find("prior.depth: 0 of 400 pixels hold a usable depth in (0, 1000] m"),
-            std::string::npos) << far.error().message;
+            std::string::npos)
+      << far.error().message;
   auto flat = make_depth_prior(GridF(40, 10, 12.f), conf, ConfidenceKind::kNormalizedConfidence, "prior");
   ASSERT_FALSE(flat.ok());
   EXPECT_NE(flat.error().message.find("every usable pixel holds the same depth"), std::string::npos);
@@ -101,7 +109,8 @@ TEST(DepthPrior, NpyFilesLikeUniDepthWrites) {
   EXPECT_EQ(p->width(), 3);
   EXPECT_FLOAT_EQ(p->depth_m.at(2, 1), 6.0f);
   EXPECT_GT(p->confidence.at(0, 0), p->confidence.at(2, 1));
-  auto mismatch = load_depth_prior_npy(dir / "d.npy", dir / "c_small.npy", ConfidenceKind::kUniDepthUncertainty);
+  auto mismatch =
+      load_depth_prior_npy(dir / "d.npy", dir / "c_small.npy", ConfidenceKind::kUniDepthUncertainty);
   ASSERT_FALSE(mismatch.ok());
   EXPECT_NE(mismatch.error().message.find("differs"), std::string::npos);
   std::filesystem::remove_all(dir);
@@ -110,7 +119,7 @@ TEST(DepthPrior, NpyFilesLikeUniDepthWrites) {
 TEST(DepthPrior, KittiPngDepth) {
   const auto path = std::filesystem::temp_directory_path() / "i2p_depth_png_test.png";
   cv::Mat m(2, 3, CV_16UC1, cv::Scalar(0));
-  m.at<std::uint16_t>(0, 1) = 256 * 10;       // 10 m
+  m.at<std::uint16_t>(0, 1) = 256 * 10;        // 10 m
   m.at<std::uint16_t>(1, 2) = 256 * 80 + 128;  // 80.5 m
   ASSERT_TRUE(cv::imwrite(path.string(), m));
   auto g = read_kitti_depth_png(path);
@@ -143,7 +152,8 @@ TEST(DepthPrior, ResizeInventsNoDepthAndIsCentreAligned) {
   const GridF third = resize_nearest(idx, 3, 1);
   EXPECT_EQ(third.values, (std::vector<float>{1, 4, 7}));  // exact centres of 3-pixel cells
   const GridF half = resize_nearest(GridF(idx), 4, 1);
-  for (int c = 0; c < 4; ++c) EXPECT_LE(std::abs(half.values[c] - ((static_cast<float>(c) + 0.5f) * 9.0f / 4.0f - 0.5f)), 0.5f + 1e-6f);
+  for (int c = 0; c < 4; ++c)
+    EXPECT_LE(std::abs(half.values[c] - ((static_cast<float>(c) + 0.5f) * 9.0f / 4.0f - 0.5f)), 0.5f + 1e-6f);
   const GridF cropped = crop_grid(d, 2, 1, 4, 2);
   EXPECT_EQ(cropped.values, (std::vector<float>{5, 5, 50, 50, 5, 5, 50, 50}));
 }

@@ -1,7 +1,5 @@
 #include <gtest/gtest.h>
 
-#include "i2p/engines/geometric_engine.hpp"
-
 #include <cstdio>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -24,7 +22,8 @@ class TinySource final : public eval::SampleSource {
     settings_.crop_width = 96;
     settings_.crop_height = 32;
     settings_.num_points = 1024;
-    frame_ = data::make_protocol_frame("tiny", std::move(img), {300, 300, 100, 40, 200, 80}, {}, cloud, settings_);
+    frame_ =
+        data::make_protocol_frame("tiny", std::move(img), {300, 300, 100, 40, 200, 80}, {}, cloud, settings_);
   }
   size_t size() const override { return n_; }
   std::string data_name() const override { return "tiny"; }
@@ -44,7 +43,8 @@ class TinySource final : public eval::SampleSource {
 class BrokenEngine final : public engines::Engine {
  public:
   std::string name() const override { return "broken"; }
-  std::vector<engines::RegistrationResult> register_batch(std::span<const data::RegistrationInput* const>) const override {
+  std::vector<engines::RegistrationResult> register_batch(
+      std::span<const data::RegistrationInput* const>) const override {
     return {};
   }
 };
@@ -52,7 +52,8 @@ class BrokenEngine final : public engines::Engine {
 class FailingEngine final : public engines::Engine {
  public:
   std::string name() const override { return "failing"; }
-  std::vector<engines::RegistrationResult> register_batch(std::span<const data::RegistrationInput* const> b) const override {
+  std::vector<engines::RegistrationResult> register_batch(
+      std::span<const data::RegistrationInput* const> b) const override {
     std::vector<engines::RegistrationResult> out(b.size());
     for (auto& r : out) r.status = invalid_argument("no");
     return out;
@@ -103,7 +104,7 @@ TEST(Harness, OracleIsPerfect) {
 TEST(Harness, IdentityFailsOnTheProtocol) {
   const auto rep = run("identity", 100, 1, 1);
   EXPECT_LT(rep.summary.acc_percent, 5.0);
-  EXPECT_GT(rep.summary.rte_m.mean, 3.0);   // |t| of U(-10, 10)^2 has mean ~7.7 m
+  EXPECT_GT(rep.summary.rte_m.mean, 3.0);     // |t| of U(-10, 10)^2 has mean ~7.7 m
   EXPECT_GT(rep.summary.rre_deg.mean, 60.0);  // |yaw| of U(-180, 180) has mean 90
 }
 
@@ -192,8 +193,9 @@ TEST(EvalCli, KittiOracleAndIdentityWithJsonAndCsv) {
   const std::string root = i2p::test::kitti_root().string();
   const auto json_path = std::filesystem::temp_directory_path() / "i2p_eval_test.json";
   const auto csv_path = std::filesystem::temp_directory_path() / "i2p_eval_test.csv";
-  auto oracle = run_cli("--engine oracle --data kitti --root " + root + " --frames 000001,000003 --perturbations 3 --seed 5 --json " +
-                        json_path.string() + " --csv " + csv_path.string());
+  auto oracle = run_cli("--engine oracle --data kitti --root " + root +
+                        " --frames 000001,000003 --perturbations 3 --seed 5 --json " + json_path.string() +
+                        " --csv " + csv_path.string());
   ASSERT_EQ(oracle.exit_code, 0) << oracle.output;
   std::ifstream jf(json_path);
   const auto j = nlohmann::json::parse(jf);
@@ -210,7 +212,8 @@ TEST(EvalCli, KittiOracleAndIdentityWithJsonAndCsv) {
   for (std::string line; std::getline(cf, line);) ++lines;
   EXPECT_EQ(lines, 7);  // header + 6 samples
 
-  auto identity = run_cli("--engine identity --data kitti --root " + root + " --perturbations 10 --json " + json_path.string());
+  auto identity = run_cli("--engine identity --data kitti --root " + root + " --perturbations 10 --json " +
+                          json_path.string());
   ASSERT_EQ(identity.exit_code, 0) << identity.output;
   std::ifstream jf2(json_path);
   const auto j2 = nlohmann::json::parse(jf2);

@@ -1,5 +1,7 @@
-// The geometric engine on synthetic scenes: recovered poses from chosen perturbations (headings near +-180 deg,
-// translations at the protocol's limits), degenerate inputs, determinism.
+// The geometric engine on synthetic scenes: recovered poses from chosen perturbations (headings near +-180
+// deg, translations at the protocol's limits), degenerate inputs, determinism.
+#include "i2p/engines/geometric_engine.hpp"
+
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -10,7 +12,6 @@
 
 #include "i2p/data/random.hpp"
 #include "i2p/data/simulated_prior.hpp"
-#include "i2p/engines/geometric_engine.hpp"
 #include "i2p/eval/harness.hpp"
 #include "i2p/geometry/metrics.hpp"
 #include "i2p/synth/generator.hpp"
@@ -33,7 +34,8 @@ const Fixture& scene(std::uint64_t index) {
   auto f = synth::make_synthetic_frame(data::derive_seed(3, {index}));
   const data::PointCloud cam{f.T_cam_velo.apply(f.cloud_velo.xyz_m), f.cloud_velo.intensity};
   Fixture fx;
-  fx.frame = data::make_protocol_frame("s", f.image, f.camera, f.prior.prior, cam, data::ProtocolSettings::kitti());
+  fx.frame =
+      data::make_protocol_frame("s", f.image, f.camera, f.prior.prior, cam, data::ProtocolSettings::kitti());
   fx.frame.scanner_origin_cam_m = f.T_cam_velo.translation_m();
   auto s = data::make_sample(fx.frame, data::ProtocolSettings::kitti(), data::CropMode::kCentre, index);
   EXPECT_TRUE(s.ok());
@@ -82,7 +84,8 @@ engines::RegistrationResult run(const engines::Engine& e, const data::Registrati
 // error expressed in the camera frame, independent of the cloud's frame.
 TEST(GeometricEngine, ResultDoesNotDependOnThePerturbation) {
   const auto engine = engines::make_geometric_engine();
-  const double cases[][3] = {{179.5, 10, 10}, {-179.5, -10, 10}, {90, 10, -10}, {-45, -7, -7}, {0.5, 0, 0}, {135, 3, -9}};
+  const double cases[][3] = {{179.5, 10, 10}, {-179.5, -10, 10}, {90, 10, -10},
+                             {-45, -7, -7},   {0.5, 0, 0},       {135, 3, -9}};
   int ok = 0, n = 0, flag_right = 0, flag_right_easy = 0, far_confident = 0;
   double rte_sum = 0;
   for (std::uint64_t sc = 0; sc < 3; ++sc) {
@@ -106,8 +109,9 @@ TEST(GeometricEngine, ResultDoesNotDependOnThePerturbation) {
       flag_right += r.confident == e.success;
       if (sc > 0) flag_right_easy += r.confident == e.success;
       if (e.rte_m > 3.0 && r.confident) ++far_confident;
-      std::printf("scene %d case %d: RTE %.2f m RRE %.2f deg confident %d fitness %.2f\n", static_cast<int>(sc),
-                  static_cast<int>(n % 6), e.rte_m, e.rre_deg, r.confident ? 1 : 0, r.fitness);
+      std::printf("scene %d case %d: RTE %.2f m RRE %.2f deg confident %d fitness %.2f\n",
+                  static_cast<int>(sc), static_cast<int>(n % 6), e.rte_m, e.rre_deg, r.confident ? 1 : 0,
+                  r.fitness);
       ++n;
       if (e.success) {
         ++ok;
@@ -161,8 +165,8 @@ TEST(GeometricEngine, ConfidentFlagSeparatesFailuresOnAPoorPrior) {
     EXPECT_GT(diagnostic(r, "prior_pixel_noise_log"), settings.lift_smooth_above_noise) << "scene " << i;
     EXPECT_EQ(diagnostic(r, "prior_smoothed"), 1.0) << "scene " << i;
     const auto e = geometry::pose_error(r.T_cam_cloud, smp->T_cam_cloud_gt);
-    std::printf("scene %zu: RTE %.2f m RRE %.2f deg agreement %.3f confident %d\n", i, e.rte_m, e.rre_deg, *r.agreement,
-                r.confident ? 1 : 0);
+    std::printf("scene %zu: RTE %.2f m RRE %.2f deg agreement %.3f confident %d\n", i, e.rte_m, e.rre_deg,
+                *r.agreement, r.confident ? 1 : 0);
     if (!e.success) {
       ++failures;
       failures_flagged += !r.confident;
@@ -172,9 +176,12 @@ TEST(GeometricEngine, ConfidentFlagSeparatesFailuresOnAPoorPrior) {
     }
   }
   ASSERT_GE(failures, 8) << "the set no longer has failures to flag";
-  EXPECT_GE(failures_flagged * 4, failures * 3) << failures_flagged << " of " << failures << " failures flagged";
-  EXPECT_LE(successes_flagged * 20, 80 - failures) << successes_flagged << " of " << 80 - failures << " successes flagged (at most 5 %)";
-  EXPECT_LT(successes_flagged, successes_flagged_by_agreement) << "the score flags no fewer successes than the agreement alone";
+  EXPECT_GE(failures_flagged * 4, failures * 3)
+      << failures_flagged << " of " << failures << " failures flagged";
+  EXPECT_LE(successes_flagged * 20, 80 - failures)
+      << successes_flagged << " of " << 80 - failures << " successes flagged (at most 5 %)";
+  EXPECT_LT(successes_flagged, successes_flagged_by_agreement)
+      << "the score flags no fewer successes than the agreement alone";
 }
 
 TEST(GeometricEngine, DegenerateInputIsNotConfidentAndNeverThrows) {
@@ -187,7 +194,8 @@ TEST(GeometricEngine, DegenerateInputIsNotConfidentAndNeverThrows) {
   tiny.cloud.xyz_m = fx.base.input.cloud.xyz_m.leftCols(10);
   tiny.cloud.intensity.resize(0);
   data::RegistrationInput no_valid_prior = fx.base.input;
-  std::fill(no_valid_prior.prior.confidence.values.begin(), no_valid_prior.prior.confidence.values.end(), 0.0f);
+  std::fill(no_valid_prior.prior.confidence.values.begin(), no_valid_prior.prior.confidence.values.end(),
+            0.0f);
   data::RegistrationInput behind = fx.base.input;  // every point 5 m behind the camera, nothing in view
   behind.cloud.xyz_m = Eigen::Matrix3Xf::Random(3, 5000);
   behind.cloud.xyz_m.row(2).array() = behind.cloud.xyz_m.row(2).array() * 0.5f - 5.0f;
@@ -244,7 +252,8 @@ TEST(GeometricEngine, ScannerOriginRemovesTheEdgeTermsForwardBias) {
   for (std::uint64_t sc = 0; sc < kScenes; ++sc) {
     auto f = synth::make_synthetic_frame(data::derive_seed(5, {sc}));
     const data::PointCloud cam{f.T_cam_velo.apply(f.cloud_velo.xyz_m), f.cloud_velo.intensity};
-    auto frame = data::make_protocol_frame("x", f.image, f.camera, exact_prior(f), cam, data::ProtocolSettings::kitti());
+    auto frame = data::make_protocol_frame("x", f.image, f.camera, exact_prior(f), cam,
+                                           data::ProtocolSettings::kitti());
     frame.scanner_origin_cam_m = f.T_cam_velo.translation_m();
     auto smp = data::make_sample(frame, data::ProtocolSettings::kitti(), data::CropMode::kCentre, sc);
     ASSERT_TRUE(smp.ok());
@@ -257,16 +266,18 @@ TEST(GeometricEngine, ScannerOriginRemovesTheEdgeTermsForwardBias) {
     dz_with += forward_m(*a) / kScenes;
     dz_without += forward_m(*b) / kScenes;
   }
-  std::printf("exact prior, from the truth: mean forward error %.3f m with the scanner origin, %.3f m without\n",
-              dz_with, dz_without);
+  std::printf(
+      "exact prior, from the truth: mean forward error %.3f m with the scanner origin, %.3f m without\n",
+      dz_with, dz_without);
   EXPECT_LT(dz_with, dz_without - 0.04);
   EXPECT_LT(std::abs(dz_with), 0.05);
 }
 
-// The depth term of the final refinement (GeometricSettings::depth_term_weight), from the true pose on 8 scenes:
-// with only the simulated prior's smooth low-frequency field as its error it lowers the RTE (measured 0.061 ->
-// 0.044 m: the field bends the lifted surface, which the ICP follows, while along the ray, in log depth, it is
-// the scale field the refinement estimates), and with the full default prior the RRE (0.56 -> 0.24 deg).
+// The depth term of the final refinement (GeometricSettings::depth_term_weight), from the true pose on 8
+// scenes: with only the simulated prior's smooth low-frequency field as its error it lowers the RTE (measured
+// 0.061 -> 0.044 m: the field bends the lifted surface, which the ICP follows, while along the ray, in log
+// depth, it is the scale field the refinement estimates), and with the full default prior the RRE (0.56 ->
+// 0.24 deg).
 TEST(GeometricEngine, DepthTermReducesTheRefinementError) {
   engines::GeometricSettings with_depth;
   with_depth.global_search = false;
@@ -290,9 +301,12 @@ TEST(GeometricEngine, DepthTermReducesTheRefinementError) {
     auto f = synth::make_synthetic_frame(data::derive_seed(9, {sc}));
     const data::PointCloud cam{f.T_cam_velo.apply(f.cloud_velo.xyz_m), f.cloud_velo.intensity};
     for (bool full : {false, true}) {
-      const auto prior = data::simulate_prior(f.depth_gt_m, full ? data::SimulatedPriorSettings{} : field_only,
-                                              data::derive_seed(10, {sc})).prior;
-      auto frame = data::make_protocol_frame("x", f.image, f.camera, prior, cam, data::ProtocolSettings::kitti());
+      const auto prior =
+          data::simulate_prior(f.depth_gt_m, full ? data::SimulatedPriorSettings{} : field_only,
+                               data::derive_seed(10, {sc}))
+              .prior;
+      auto frame =
+          data::make_protocol_frame("x", f.image, f.camera, prior, cam, data::ProtocolSettings::kitti());
       frame.scanner_origin_cam_m = f.T_cam_velo.translation_m();
       auto smp = data::make_sample(frame, data::ProtocolSettings::kitti(), data::CropMode::kCentre, sc);
       ASSERT_TRUE(smp.ok());
@@ -308,8 +322,10 @@ TEST(GeometricEngine, DepthTermReducesTheRefinementError) {
       }
     }
   }
-  std::printf("from the truth: field-only prior RTE %.3f m with the depth term, %.3f m without; default prior "
-              "RRE %.3f deg with, %.3f deg without\n", rte_with, rte_without, rre_with, rre_without);
+  std::printf(
+      "from the truth: field-only prior RTE %.3f m with the depth term, %.3f m without; default prior "
+      "RRE %.3f deg with, %.3f deg without\n",
+      rte_with, rte_without, rre_with, rre_without);
   EXPECT_LT(rte_with, 0.85 * rte_without);
   EXPECT_LT(rre_with, 0.85 * rre_without);
 }
@@ -322,7 +338,8 @@ TEST(PclFpfhEngine, RecoversThePoseFromExactDepth) {
   ASSERT_TRUE(engine.ok());
   auto f = synth::make_synthetic_frame(data::derive_seed(7, {0}));
   const data::PointCloud cam{f.T_cam_velo.apply(f.cloud_velo.xyz_m), f.cloud_velo.intensity};
-  const auto frame = data::make_protocol_frame("x", f.image, f.camera, exact_prior(f), cam, data::ProtocolSettings::kitti());
+  const auto frame =
+      data::make_protocol_frame("x", f.image, f.camera, exact_prior(f), cam, data::ProtocolSettings::kitti());
   auto s = data::make_sample(frame, data::ProtocolSettings::kitti(), data::CropMode::kCentre, 0);
   ASSERT_TRUE(s.ok());
   const auto r = run(**engine, s->input);
@@ -335,7 +352,6 @@ TEST(PclFpfhEngine, RecoversThePoseFromExactDepth) {
   no_prior.prior = {};
   EXPECT_FALSE(run(**engine, no_prior).status.ok());
 }
-
 
 // The stage tests below use cases found with the engine of 2026-12-14 (the ICP's error model at
 // prior_sigma_rel = 0.06, LiDAR normals from 10 neighbours without the scan-ring test, the rescue's slides of
@@ -398,7 +414,8 @@ TEST(GeometricEngine, RescueFindsTheSlideTheIcpMissed) {
   for (double slide_m : {-4.5, -3.0}) {
     auto smp = perturbed(scene(1), 30, 2, 2);
     // The camera moved back by |slide_m| along its axis: camera-frame points move by -slide_m along z.
-    smp.input.T_cam_cloud_init = Pose(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, -slide_m)) * smp.T_cam_cloud_gt;
+    smp.input.T_cam_cloud_init =
+        Pose(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, -slide_m)) * smp.T_cam_cloud_gt;
     const auto before = run(*engines::make_geometric_engine(no_rescue), smp.input);
     const auto e0 = geometry::pose_error(before.T_cam_cloud, smp.T_cam_cloud_gt);
     EXPECT_GT(e0.rte_m, 1.5) << "slide " << slide_m << ": the case no longer needs the rescue";
@@ -412,15 +429,16 @@ TEST(GeometricEngine, RescueFindsTheSlideTheIcpMissed) {
     EXPECT_TRUE(after.confident);
   }
   auto smp = perturbed(scene(2), 30, 2, 2);
-  smp.input.T_cam_cloud_init = Pose(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, 3.0)) * smp.T_cam_cloud_gt;
+  smp.input.T_cam_cloud_init =
+      Pose(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, 3.0)) * smp.T_cam_cloud_gt;
   const auto r = run(*engines::make_geometric_engine(with_rescue), smp.input);
   EXPECT_TRUE(r.confident);
   EXPECT_FALSE(has_stage(r, "rescue")) << "the prior agreed with the winner: no rescue needed";
 }
 
 // The rescue's turned starts, on the real frame that needs them: KITTI 000000 (a facade seen head-on), where
-// the screening ICP stops about 4-5 deg off in heading. Two perturbations of i2p-eval --seed 7 that end turned
-// without them (RRE 5.9 deg, not confident) and within tolerance with them (1.0-1.1 deg).
+// the screening ICP stops about 4-5 deg off in heading. Two perturbations of i2p-eval --seed 7 that end
+// turned without them (RRE 5.9 deg, not confident) and within tolerance with them (1.0-1.1 deg).
 TEST(GeometricEngine, RescueTurnsAFacadeBackOnKitti) {
   I2P_REQUIRE_KITTI();
   auto src = kitti_bench_frame("000000");
@@ -428,7 +446,8 @@ TEST(GeometricEngine, RescueTurnsAFacadeBackOnKitti) {
   engines::GeometricSettings no_turn = earlier_engine();
   no_turn.rescue_yaw_deg = 0;
   no_turn.rescue_peaks = 0;  // the wider rescue finds sample 25's heading too
-  const auto without = engines::make_geometric_engine(no_turn), with = engines::make_geometric_engine(earlier_engine());
+  const auto without = engines::make_geometric_engine(no_turn),
+             with = engines::make_geometric_engine(earlier_engine());
   for (size_t k : {12u, 25u}) {
     auto smp = (*src)->sample(k);
     ASSERT_TRUE(smp.ok()) << smp.error().message;
@@ -436,14 +455,16 @@ TEST(GeometricEngine, RescueTurnsAFacadeBackOnKitti) {
     EXPECT_GT(before.rre_deg, 5.0) << "sample " << k << ": the case no longer needs the turned starts";
     const auto r = run(*with, smp->input);
     const auto after = geometry::pose_error(r.T_cam_cloud, smp->T_cam_cloud_gt);
-    EXPECT_TRUE(after.success) << "sample " << k << ": RTE " << after.rte_m << " m, RRE " << after.rre_deg << " deg";
+    EXPECT_TRUE(after.success) << "sample " << k << ": RTE " << after.rte_m << " m, RRE " << after.rre_deg
+                               << " deg";
     EXPECT_LT(after.rre_deg, 3.0) << "sample " << k;
   }
 }
 
 // The rescue's short slides (1.5 m, then 3 and 6), with today's defaults: on KITTI frame 000001 (a straight
-// road between hedges) the ICP stops 1-1.9 m off (turned ~2 deg, 1.2 m back) where the prior agrees 0.64-0.69;
-// the rescue's slides of 3 and 6 m alone leave it there (flagged), a 1.5 m slide reaches the truth's basin.
+// road between hedges) the ICP stops 1-1.9 m off (turned ~2 deg, 1.2 m back) where the prior agrees
+// 0.64-0.69; the rescue's slides of 3 and 6 m alone leave it there (flagged), a 1.5 m slide reaches the
+// truth's basin.
 TEST(GeometricEngine, RescueShortSlideReachesTheTruthOnKitti) {
   I2P_REQUIRE_KITTI();
   auto src = kitti_bench_frame("000001");
@@ -452,12 +473,14 @@ TEST(GeometricEngine, RescueShortSlideReachesTheTruthOnKitti) {
   long_slides.rescue_slide_m = 3.0;
   long_slides.rescue_slides = 4;  // 3 and 6 m, as before
   long_slides.rescue_starts = 8;
-  const auto before_engine = engines::make_geometric_engine(long_slides), engine = engines::make_geometric_engine();
+  const auto before_engine = engines::make_geometric_engine(long_slides),
+             engine = engines::make_geometric_engine();
   for (size_t k : {13u, 41u}) {
     auto smp = (*src)->sample(k);
     ASSERT_TRUE(smp.ok()) << smp.error().message;
     const auto before = run(*before_engine, smp->input);
-    EXPECT_GT(geometry::pose_error(before.T_cam_cloud, smp->T_cam_cloud_gt).rte_m, 1.0) << "sample " << k << ": the case no longer needs the short slides";
+    EXPECT_GT(geometry::pose_error(before.T_cam_cloud, smp->T_cam_cloud_gt).rte_m, 1.0)
+        << "sample " << k << ": the case no longer needs the short slides";
     // The rescue's trigger (the prior doubts the winner). The flag calls these 1-1.8 m results successes.
     EXPECT_LT(before.agreement.value_or(1.0), long_slides.min_agreement) << "sample " << k;
     const auto r = run(*engine, smp->input);
@@ -488,16 +511,18 @@ TEST(GeometricEngine, SlideCheckFindsTheTruthAlongTheStreet) {
   EXPECT_GT(r.agreement, before.agreement);
 }
 
-// The wider rescue (GeometricSettings::rescue_peaks): where neither the candidates nor the rescue's starts hold
-// the truth (the global search ranked its heading below the first six peaks), the search's next peaks do.
-// Synthetic scene 000011 of i2p-eval --seed 11 (5.3 m / 6.4 deg off without them), and on KITTI two samples of
+// The wider rescue (GeometricSettings::rescue_peaks): where neither the candidates nor the rescue's starts
+// hold the truth (the global search ranked its heading below the first six peaks), the search's next peaks
+// do. Synthetic scene 000011 of i2p-eval --seed 11 (5.3 m / 6.4 deg off without them), and on KITTI two
+// samples of
 // --seed 7: 000000 #29 (148 deg off) and 000001 #29 (2.2 m off). Without them each ends flagged.
 namespace {
 void expect_wider_rescue_recovers(const data::Sample& smp, const std::string& what) {
   engines::GeometricSettings narrow = earlier_engine();
   narrow.rescue_peaks = 0;
   const auto before = run(*engines::make_geometric_engine(narrow), smp.input);
-  EXPECT_FALSE(geometry::pose_error(before.T_cam_cloud, smp.T_cam_cloud_gt).success) << what << ": the case no longer needs the wider rescue";
+  EXPECT_FALSE(geometry::pose_error(before.T_cam_cloud, smp.T_cam_cloud_gt).success)
+      << what << ": the case no longer needs the wider rescue";
   // The rescue's trigger (the prior doubts the winner); the flag may still pass a near miss (KITTI 000001 #29
   // ends 2.2 m off, confident).
   EXPECT_LT(before.agreement.value_or(1.0), narrow.min_agreement) << what;
@@ -538,7 +563,8 @@ TEST(GeometricEngine, TurnCheckTurnsAConfidentFacadeBackOnKitti) {
   engines::GeometricSettings off = earlier_engine();
   off.turn_check_vif = 1e9;
   const auto before = run(*engines::make_geometric_engine(off), smp->input);
-  EXPECT_GT(geometry::pose_error(before.T_cam_cloud, smp->T_cam_cloud_gt).rre_deg, 5.0) << "the case no longer needs the turn check";
+  EXPECT_GT(geometry::pose_error(before.T_cam_cloud, smp->T_cam_cloud_gt).rre_deg, 5.0)
+      << "the case no longer needs the turn check";
   EXPECT_TRUE(before.confident);
   const auto r = run(*engines::make_geometric_engine(earlier_engine()), smp->input);
   EXPECT_TRUE(has_stage(r, "turn_check"));

@@ -47,7 +47,8 @@ TEST(Pose, AxisAngleRoundTrip) {
     Eigen::Vector3d aa = random_vec(1.0);
     aa *= U(0.01, M_PI - 0.01) / aa.norm();
     const Pose T = Pose::from_axis_angle(aa, random_vec(5));
-    EXPECT_TRUE(T.axis_angle_rad().isApprox(aa, 1e-9)) << aa.transpose() << " vs " << T.axis_angle_rad().transpose();
+    EXPECT_TRUE(T.axis_angle_rad().isApprox(aa, 1e-9))
+        << aa.transpose() << " vs " << T.axis_angle_rad().transpose();
   }
   EXPECT_TRUE(Pose::identity().axis_angle_rad().isZero());
 }
@@ -113,18 +114,19 @@ TEST(Camera, ResizeThenCropOfKEqualsTransformedProjection) {
   for (int i = 0; i < 1000; ++i) {
     const Eigen::Vector3d p(U(-20, 20), U(-3, 3), U(1, 80));
     const Eigen::Vector2d direct = k2.project_unbounded(p);
-    const Eigen::Vector2d via = kKitti.scale_pixel(kKitti.project_unbounded(p), w, h) - Eigen::Vector2d(x0, y0);
+    const Eigen::Vector2d via =
+        kKitti.scale_pixel(kKitti.project_unbounded(p), w, h) - Eigen::Vector2d(x0, y0);
     EXPECT_TRUE(direct.isApprox(via, 1e-9));
   }
 }
 
 TEST(Camera, ProjectionValidityMask) {
   Eigen::Matrix3Xf pts(3, 5);
-  pts.col(0) << 0, 0, 10;        // centre, in front
-  pts.col(1) << 0, 0, -10;       // behind
-  pts.col(2) << 1000, 0, 10;     // far right, outside
-  pts.col(3) << 0, 0, 0.05f;     // too close (below min depth)
-  pts.col(4) << -5, -1, 20;      // inside
+  pts.col(0) << 0, 0, 10;     // centre, in front
+  pts.col(1) << 0, 0, -10;    // behind
+  pts.col(2) << 1000, 0, 10;  // far right, outside
+  pts.col(3) << 0, 0, 0.05f;  // too close (below min depth)
+  pts.col(4) << -5, -1, 20;   // inside
   const auto proj = i2p::geometry::project_points(kKitti, pts, 0.1);
   EXPECT_EQ(proj.valid, (std::vector<bool>{true, false, false, false, true}));
   EXPECT_EQ(proj.count_valid(), 2);
@@ -145,7 +147,8 @@ TEST(Metrics, EulerXzyMatchesScipy) {
       {{-0.5, 1.4, 0.7}, {-44.4508943056, 8.4464776416, 88.4370379205}},
   };
   for (const auto& c : cases) {
-    const Eigen::Vector3d e = i2p::geometry::euler_xzy_extrinsic_rad(Pose::from_axis_angle(c.rotvec, {}).rotation()) * kDeg;
+    const Eigen::Vector3d e =
+        i2p::geometry::euler_xzy_extrinsic_rad(Pose::from_axis_angle(c.rotvec, {}).rotation()) * kDeg;
     // +-180 may come out with either sign; the metric uses absolute values.
     EXPECT_TRUE(e.cwiseAbs().isApprox(c.euler_deg.cwiseAbs(), 1e-8)) << e.transpose();
   }

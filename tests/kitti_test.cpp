@@ -1,3 +1,5 @@
+#include "i2p/data/kitti.hpp"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -5,7 +7,6 @@
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 
-#include "i2p/data/kitti.hpp"
 #include "i2p/data/protocol.hpp"
 #include "test_support.hpp"
 
@@ -59,7 +60,8 @@ double edge_alignment_score(const KittiFrame& f, const Pose& T_cam_velo) {
   for (Eigen::Index i = 0; i + 1 < cam.cols(); ++i) {
     const float ri = f.cloud_velo.xyz_m.col(i).norm(), rj = f.cloud_velo.xyz_m.col(i + 1).norm();
     const Eigen::Vector3f a = f.cloud_velo.xyz_m.col(i), b = f.cloud_velo.xyz_m.col(i + 1);
-    const float dazimuth = std::abs(std::remainder(std::atan2(a.y(), a.x()) - std::atan2(b.y(), b.x()), 2.0f * float(M_PI)));
+    const float dazimuth =
+        std::abs(std::remainder(std::atan2(a.y(), a.x()) - std::atan2(b.y(), b.x()), 2.0f * float(M_PI)));
     if (std::abs(ri - rj) < 1.0f || dazimuth > 0.02f) continue;  // no edge, or the jump to the next ring
     const Eigen::Index k = ri < rj ? i : i + 1;
     const auto uv = f.camera.project(cam.col(k).cast<double>(), 1.0);
@@ -139,25 +141,30 @@ TEST(KittiCalibration, LidarDepthEdgesFallOnImageEdges) {
     ASSERT_TRUE(f.ok());
     frames.push_back(std::move(*f));
   }
-  // Rotating the camera by px / fx about its x (y) axis moves the image by about px pixels vertically (horizontally).
+  // Rotating the camera by px / fx about its x (y) axis moves the image by about px pixels vertically
+  // (horizontally).
   auto score_all = [&](const Eigen::Vector3d& axis, double px) {
     double total = 0;
     for (const auto& f : frames)
-      total += edge_alignment_score(f, Pose::from_axis_angle(axis * (px / f.camera.fx), Eigen::Vector3d::Zero()) * f.T_cam_velo);
+      total += edge_alignment_score(
+          f, Pose::from_axis_angle(axis * (px / f.camera.fx), Eigen::Vector3d::Zero()) * f.T_cam_velo);
     return total;
   };
   const double truth = score_all(Eigen::Vector3d::UnitX(), 0);
   for (const Eigen::Vector3d axis : {Eigen::Vector3d::UnitX(), Eigen::Vector3d::UnitY()})
     for (double px : {-4.0, 4.0}) {
       const double s = score_all(axis, px);
-      EXPECT_GT(truth, 1.03 * s) << "true " << truth << " vs " << s << " rotated about " << axis.transpose() << " by " << px << " px";
+      EXPECT_GT(truth, 1.03 * s) << "true " << truth << " vs " << s << " rotated about " << axis.transpose()
+                                 << " by " << px << " px";
     }
   for (const auto& f : frames) {
     const double t = edge_alignment_score(f, f.T_cam_velo);
     for (const Eigen::Vector3d axis : {Eigen::Vector3d::UnitX(), Eigen::Vector3d::UnitY()})
       for (double px : {-8.0, 8.0}) {
-        const double s = edge_alignment_score(f, Pose::from_axis_angle(axis * (px / f.camera.fx), Eigen::Vector3d::Zero()) * f.T_cam_velo);
-        EXPECT_GT(t, 1.02 * s) << "frame " << f.id << ": true " << t << " vs " << s << " at " << px << " px about " << axis.transpose();
+        const double s = edge_alignment_score(
+            f, Pose::from_axis_angle(axis * (px / f.camera.fx), Eigen::Vector3d::Zero()) * f.T_cam_velo);
+        EXPECT_GT(t, 1.02 * s) << "frame " << f.id << ": true " << t << " vs " << s << " at " << px
+                               << " px about " << axis.transpose();
       }
   }
   // Forgetting R0_rect (about half a degree, several pixels) must be visible too.
@@ -169,9 +176,10 @@ TEST(KittiCalibration, LidarDepthEdgesFallOnImageEdges) {
     for (int r = 0; r < 3; ++r)
       for (int c = 0; c < 3; ++c) R0(r, c) = r0[static_cast<size_t>(r * 3 + c)];
     const auto& f = frames[static_cast<size_t>(&ref_id - &kFrames[0])];
-    // T_cam2_velo = T_cam2_cam0 * R0 * Tr, so dropping R0 is T_cam2_cam0 * R0^-1 * T_cam2_cam0^-1 * T_cam2_velo;
-    // T_cam2_cam0 is a small translation, negligible here.
-    without_r0 += edge_alignment_score(f, Pose(Eigen::Matrix3d(R0.transpose()), Eigen::Vector3d::Zero()) * f.T_cam_velo);
+    // T_cam2_velo = T_cam2_cam0 * R0 * Tr, so dropping R0 is T_cam2_cam0 * R0^-1 * T_cam2_cam0^-1 *
+    // T_cam2_velo; T_cam2_cam0 is a small translation, negligible here.
+    without_r0 += edge_alignment_score(
+        f, Pose(Eigen::Matrix3d(R0.transpose()), Eigen::Vector3d::Zero()) * f.T_cam_velo);
   }
   EXPECT_GT(truth, 1.03 * without_r0) << "true " << truth << " vs without R0_rect " << without_r0;
 }
@@ -188,7 +196,8 @@ TEST(KittiDataset, OdometryLayoutGivesTheSameFrame) {
   fs::copy_file(obj.velodyne, root / "sequences/07/velodyne/000042.bin");
   auto object_frame = KittiDataset::load(obj);
   ASSERT_TRUE(object_frame.ok());
-  const auto p2 = calib_values(obj.calib, "P2"), r0 = calib_values(obj.calib, "R0_rect"), tr = calib_values(obj.calib, "Tr_velo_to_cam");
+  const auto p2 = calib_values(obj.calib, "P2"), r0 = calib_values(obj.calib, "R0_rect"),
+             tr = calib_values(obj.calib, "Tr_velo_to_cam");
   Eigen::Matrix4d R0 = Eigen::Matrix4d::Identity(), Tr = Eigen::Matrix4d::Identity();
   for (int r = 0; r < 3; ++r)
     for (int c = 0; c < 4; ++c) {
@@ -245,7 +254,8 @@ TEST(KittiProtocol, FrameWithItsOwnSize) {
   auto f = KittiDataset::load(object_ref("000000"));
   ASSERT_TRUE(f.ok());
   const PointCloud cloud_cam{f->T_cam_velo.apply(f->cloud_velo.xyz_m), f->cloud_velo.intensity};
-  const auto frame = make_protocol_frame(f->id, f->image, f->camera, {}, cloud_cam, ProtocolSettings::kitti());
+  const auto frame =
+      make_protocol_frame(f->id, f->image, f->camera, {}, cloud_cam, ProtocolSettings::kitti());
   EXPECT_LT(frame.cloud_cam_voxelised.size(), cloud_cam.size());
   EXPECT_GT(frame.cloud_cam_voxelised.size(), 40960);  // a full scan keeps more than 40,960 voxels
   auto s = make_sample(frame, ProtocolSettings::kitti(), CropMode::kCentre, 3);

@@ -64,26 +64,30 @@ TEST(Rmde, OffsetIsZeroAtRhoZeroAndWeightsFollowConfidence) {
   auto sure = rmde->forward(f, depth, torch::ones({1, 1, H, W}), K);
   EXPECT_LT(sure.dz.index({0, Slice(), 2}).abs().max().item<double>(), 1e-6);
   EXPECT_TRUE(torch::allclose(sure.weights.sum(-1), torch::ones({1, H * W}), 1e-5, 1e-6));
-  EXPECT_TRUE((sure.weights.argmax(-1) == 2).all().item<bool>()) << "C-bar = 1 peaks at the predicted surface";
+  EXPECT_TRUE((sure.weights.argmax(-1) == 2).all().item<bool>())
+      << "C-bar = 1 peaks at the predicted surface";
   auto w0 = sure.weights[0][0];
   EXPECT_TRUE((w0[2] > w0[1]).item<bool>() && (w0[1] > w0[0]).item<bool>() && (w0[2] > w0[3]).item<bool>() &&
               (w0[3] > w0[4]).item<bool>())
       << "weights fall away from the surface: " << w0;
 
   auto unsure = rmde->forward(f, depth, torch::zeros({1, 1, H, W}), K);
-  EXPECT_TRUE(torch::allclose(unsure.weights, torch::full_like(unsure.weights, 0.2), 1e-6, 1e-6)) << "C-bar = 0: uniform";
+  EXPECT_TRUE(torch::allclose(unsure.weights, torch::full_like(unsure.weights, 0.2), 1e-6, 1e-6))
+      << "C-bar = 0: uniform";
   EXPECT_TRUE(torch::equal(unsure.features, f)) << "C-bar = 0 leaves the image feature unchanged";
-  EXPECT_FALSE(torch::allclose(sure.features, f)) << "C-bar = 1 must change it (else the test above proves nothing)";
+  EXPECT_FALSE(torch::allclose(sure.features, f))
+      << "C-bar = 1 must change it (else the test above proves nothing)";
 }
 
 TEST(Rmde, EveryVariantRunsAndNoneIsIdentity) {
-  for (auto v : {RmdeVariant::kNone, RmdeVariant::kRawDepth, RmdeVariant::kDepthRay, RmdeVariant::kSurfacePoint,
-                 RmdeVariant::kUniformRays, RmdeVariant::kFull}) {
+  for (auto v : {RmdeVariant::kNone, RmdeVariant::kRawDepth, RmdeVariant::kDepthRay,
+                 RmdeVariant::kSurfacePoint, RmdeVariant::kUniformRays, RmdeVariant::kFull}) {
     ModelConfig c = ModelConfig::small();
     c.rmde = v;
     Rmde rmde(c, 2);
     auto f = torch::randn({2, c.feature_dim, 3, 5});
-    auto out = rmde->forward(f, torch::full({2, 1, 3, 5}, 10.0), torch::full({2, 1, 3, 5}, 0.7), intrinsics(2, 20, 2, 1));
+    auto out = rmde->forward(f, torch::full({2, 1, 3, 5}, 10.0), torch::full({2, 1, 3, 5}, 0.7),
+                             intrinsics(2, 20, 2, 1));
     ASSERT_EQ(out.features.sizes(), f.sizes()) << to_string(v);
     EXPECT_EQ(torch::equal(out.features, f), v == RmdeVariant::kNone) << to_string(v);
   }
@@ -133,7 +137,8 @@ TEST(Cqp, SupportPriorIsNonNegativePeaksAtProjectionsAndIsZeroWithoutPoints) {
   EXPECT_EQ(s.argmax(1).item<int64_t>(), 3 * w + 7);
   EXPECT_NEAR(s.max().item<double>(), 1.0, 1e-6);
   EXPECT_LT(s[0][0].item<double>(), 1e-6) << "far cells get ~0";
-  auto none = support_prior(pts, torch::zeros({1, 1}, torch::kBool), torch::eye(4).unsqueeze(0), K, h, w, 1.5);
+  auto none =
+      support_prior(pts, torch::zeros({1, 1}, torch::kBool), torch::eye(4).unsqueeze(0), K, h, w, 1.5);
   EXPECT_EQ(none.abs().sum().item<double>(), 0.0);
 }
 
@@ -177,7 +182,9 @@ TEST(PoseSolver, ExactCorrespondencesFromAPerturbedStartRecoverThePose) {
   auto K = intrinsics(1, 350, 256, 80).to(torch::kDouble);
   auto T_gt = pose4({0.05, 1.2, -0.03}, {2.0, 0.3, -4.0});
   // Points in the camera frame, in front, then moved into the cloud frame.
-  auto Xc = torch::stack({torch::rand({Q}) * 20 - 10, torch::rand({Q}) * 4 - 2, torch::rand({Q}) * 30 + 5}, -1).to(torch::kDouble);
+  auto Xc =
+      torch::stack({torch::rand({Q}) * 20 - 10, torch::rand({Q}) * 4 - 2, torch::rand({Q}) * 30 + 5}, -1)
+          .to(torch::kDouble);
   auto R = T_gt.index({0, Slice(0, 3), Slice(0, 3)}), t = T_gt.index({0, Slice(0, 3), 3});
   auto X = torch::matmul(Xc - t, R).unsqueeze(0);  // R^T (x - t)
   auto u = project_points(X, T_gt, K).uv;
@@ -193,14 +200,17 @@ TEST(PoseSolver, GradientsAreFiniteAndMatchFiniteDifferences) {
   const int64_t Q = 8;
   auto K = intrinsics(1, 200, 100, 50).to(torch::kDouble);
   auto X = torch::stack({torch::rand({Q}) * 8 - 4, torch::rand({Q}) * 2 - 1, torch::rand({Q}) * 10 + 5}, -1)
-               .to(torch::kDouble).unsqueeze(0);
+               .to(torch::kDouble)
+               .unsqueeze(0);
   auto T_true = pose4({0.02, 0.1, 0.0}, {0.3, 0.0, 0.5});
   auto u0 = (project_points(X, T_true, K).uv + torch::randn({1, Q, 2}, torch::kDouble) * 2.0).detach();
   auto w0 = (torch::rand({1, Q}, torch::kDouble) * 0.8 + 0.2).detach();
   auto T0 = torch::eye(4, torch::kDouble).unsqueeze(0);
   auto M = torch::randn({1, 4, 4}, torch::kDouble);
   const PnpSettings st{4, 1e-3, 0.5, 1e9};  // no Huber switch, so the objective is smooth
-  auto objective = [&](const torch::Tensor& u, const torch::Tensor& w) { return (weighted_pnp(X, u, w, K, T0, st) * M).sum(); };
+  auto objective = [&](const torch::Tensor& u, const torch::Tensor& w) {
+    return (weighted_pnp(X, u, w, K, T0, st) * M).sum();
+  };
   auto u = u0.clone().requires_grad_(true);
   auto w = w0.clone().requires_grad_(true);
   objective(u, w).backward();
@@ -227,7 +237,9 @@ TEST(PoseSolver, TheStartPriorHoldsTheStartAndTheUpdateReproducesThePose) {
   const int64_t Q = 40;
   auto K = intrinsics(1, 350, 256, 80).to(torch::kDouble);
   auto T_gt = pose4({0.0, 0.4, 0.0}, {1.0, 0.2, -3.0});
-  auto Xc = torch::stack({torch::rand({Q}) * 20 - 10, torch::rand({Q}) * 4 - 2, torch::rand({Q}) * 30 + 5}, -1).to(torch::kDouble);
+  auto Xc =
+      torch::stack({torch::rand({Q}) * 20 - 10, torch::rand({Q}) * 4 - 2, torch::rand({Q}) * 30 + 5}, -1)
+          .to(torch::kDouble);
   auto R = T_gt.index({0, Slice(0, 3), Slice(0, 3)}), t = T_gt.index({0, Slice(0, 3), 3});
   auto X = torch::matmul(Xc - t, R).unsqueeze(0);
   auto u = project_points(X, T_gt, K).uv;
@@ -239,7 +251,8 @@ TEST(PoseSolver, TheStartPriorHoldsTheStartAndTheUpdateReproducesThePose) {
   auto T = weighted_pnp(X, u, w, K, T0, {10, 1e-4, 0.5, 8.0}, &xi);
   EXPECT_LT((T - T_gt).abs().max().item<double>(), 1e-6);
   EXPECT_LT((apply_twist(T0, xi) - T).abs().max().item<double>(), 5e-3);
-  // Weak prior (10 m, 10 deg): still the truth within a few mm; a strong one (1 mm, 0.001 deg) keeps the start.
+  // Weak prior (10 m, 10 deg): still the truth within a few mm; a strong one (1 mm, 0.001 deg) keeps the
+  // start.
   auto T_weak = weighted_pnp(X, u, w, K, T0, {10, 1e-4, 0.5, 8.0, 10.0, 10.0 * M_PI / 180});
   EXPECT_LT((T_weak - T_gt).index({0, Slice(0, 3), 3}).abs().max().item<double>(), 5e-3);
   auto T_strong = weighted_pnp(X, u, w * 1e-3, K, T0, {10, 1e-4, 0.5, 8.0, 1e-3, 1e-5 * M_PI / 180});
@@ -271,7 +284,8 @@ TEST(ModelConfig, TextRoundTripsAndBadInputIsNamed) {
   // Found by fuzz_model_config: zero heads divided by zero in the check of feature_dim.
   auto no_heads = ModelConfig::parse("num_heads = 0\n");
   ASSERT_FALSE(no_heads.ok());
-  EXPECT_NE(no_heads.error().message.find("num_heads must be >= 1"), std::string::npos) << no_heads.error().message;
+  EXPECT_NE(no_heads.error().message.find("num_heads must be >= 1"), std::string::npos)
+      << no_heads.error().message;
   auto unknown = ModelConfig::parse("colour = blue\n");
   ASSERT_FALSE(unknown.ok());
   EXPECT_NE(unknown.error().message.find("colour"), std::string::npos);
@@ -300,7 +314,8 @@ TEST(PointOps, RadiusNeighborsMatchBruteForceAndThePyramidShrinks) {
 // ---- The whole model --------------------------------------------------------------------------------------
 
 // Protocol samples of synthetic scenes (the default simulated prior).
-std::vector<data::Sample> synthetic_samples(int count, std::uint64_t seed, data::CropMode crop = data::CropMode::kCentre) {
+std::vector<data::Sample> synthetic_samples(int count, std::uint64_t seed,
+                                            data::CropMode crop = data::CropMode::kCentre) {
   eval::SyntheticSourceOptions o;
   o.count = count;
   o.seed = seed;
@@ -311,7 +326,8 @@ std::vector<data::Sample> synthetic_samples(int count, std::uint64_t seed, data:
   return out;
 }
 
-NetworkInputs inputs_of(const std::vector<data::Sample>& samples, const ModelConfig& c, std::uint64_t seed = 0) {
+NetworkInputs inputs_of(const std::vector<data::Sample>& samples, const ModelConfig& c,
+                        std::uint64_t seed = 0) {
   std::vector<SampleView> views;
   for (const auto& s : samples) views.push_back(engines::sample_view(s.input));
   return make_inputs(views, c, seed).value();
@@ -397,7 +413,8 @@ TEST(DpaNet, SmallModelTrainingLossFallsOnSyntheticData) {
   torch::optim::Adam opt(net->parameters(), torch::optim::AdamOptions(1e-3).weight_decay(c.weight_decay));
   std::vector<double> losses;
   for (int step = 0; step < 24; ++step) {
-    std::vector<data::Sample> batch{samples[static_cast<size_t>(step % 2) * 2], samples[static_cast<size_t>(step % 2) * 2 + 1]};
+    std::vector<data::Sample> batch{samples[static_cast<size_t>(step % 2) * 2],
+                                    samples[static_cast<size_t>(step % 2) * 2 + 1]};
     auto in = inputs_of(batch, c, static_cast<std::uint64_t>(step));
     auto loss = compute_loss(net->forward(in), in, ground_truth(batch), c);
     opt.zero_grad();
@@ -406,7 +423,8 @@ TEST(DpaNet, SmallModelTrainingLossFallsOnSyntheticData) {
     opt.step();
     losses.push_back(loss.total.item<double>());
   }
-  const double first = (losses[0] + losses[1] + losses[2] + losses[3]) / 4, last = (losses[20] + losses[21] + losses[22] + losses[23]) / 4;
+  const double first = (losses[0] + losses[1] + losses[2] + losses[3]) / 4,
+               last = (losses[20] + losses[21] + losses[22] + losses[23]) / 4;
   EXPECT_LT(last, 0.8 * first) << "first 4 steps " << first << ", last 4 steps " << last;
 }
 
@@ -432,7 +450,8 @@ TEST(DpaNet, ExternalStartIsUsedAsTfAndTheGatedStagesStayNearIt) {
   EXPECT_FALSE(out.frustum_logits.defined());
   // Untrained correspondences barely move the start: gate sigmoid(-3) and the prior.
   for (int64_t b = 0; b < 2; ++b) {
-    const auto moved = geometry::pose_error(pose_from_tensor(out.T_final()[b]), starts[static_cast<size_t>(b)]);
+    const auto moved =
+        geometry::pose_error(pose_from_tensor(out.T_final()[b]), starts[static_cast<size_t>(b)]);
     EXPECT_LT(moved.rte_m, 0.5) << b;
     EXPECT_LT(moved.rre_deg, 2.0) << b;
   }
@@ -442,8 +461,9 @@ TEST(DpaNet, ExternalStartIsUsedAsTfAndTheGatedStagesStayNearIt) {
     auto r = (proj.uv - st.kp2d).norm(2, -1);
     const double spread = st.kp2d.std(1).norm(2, -1).min().item<double>();
     const double agree = r.median().item<double>();
-    std::printf("stage at level %d: 2D keypoints spread %.0f px, median reprojection under the start %.1f px\n", st.level,
-                spread, agree);
+    std::printf(
+        "stage at level %d: 2D keypoints spread %.0f px, median reprojection under the start %.1f px\n",
+        st.level, spread, agree);
     EXPECT_GT(spread, 80.0);
     EXPECT_LT(agree, 40.0);  // within the anchor width (anchor_sigma_px)
   }
@@ -457,7 +477,8 @@ TEST(DpaNet, ExternalStartIsUsedAsTfAndTheGatedStagesStayNearIt) {
   for (const auto& p : net->named_parameters()) {
     const std::string& k = p.key();
     bool refine = false;
-    for (const char* prefix : {"stage", "pvl", "gates", "queries", "point_pe", "rmde0", "image.stem", "points.input"})
+    for (const char* prefix :
+         {"stage", "pvl", "gates", "queries", "point_pe", "rmde0", "image.stem", "points.input"})
       refine = refine || k.rfind(prefix, 0) == 0;
     if (!refine) continue;
     ++checked;
@@ -516,18 +537,18 @@ TEST(DpaNet, StartPerturbationHasTheConfiguredSpreadAndTheReprojectionTermMeasur
   EXPECT_NEAR(compute_loss(o, in, T_gt, rc).reproj, std::log(3.0), 1e-3);
 }
 
-
 TEST(DpaEngine, PriorAgreementSeparatesTheTruePoseFromAWrongOne) {
   auto samples = synthetic_samples(2, 12);
   for (const auto& s : samples) {
     auto right = engines::prior_agreement(s.input, s.T_cam_cloud_gt);
     EXPECT_GE(right.tested, 100);
     EXPECT_GT(right.share, 0.5) << s.frame_id;
-    auto wrong = engines::prior_agreement(s.input, geometry::Pose::from_yaw_y(1.2, {3, 0, -4}) * s.T_cam_cloud_gt);
+    auto wrong =
+        engines::prior_agreement(s.input, geometry::Pose::from_yaw_y(1.2, {3, 0, -4}) * s.T_cam_cloud_gt);
     EXPECT_LT(wrong.share, 0.3) << s.frame_id;
-    std::printf("%s: agreement %.2f of %d (true pose), %.2f of %d (wrong pose)\n", s.frame_id.c_str(), right.share,
-                right.tested, wrong.share, wrong.tested);
-     // A prior 20 % too deep fails the 10 % tolerance beyond 5 m; told its scale, the check agrees again.
+    std::printf("%s: agreement %.2f of %d (true pose), %.2f of %d (wrong pose)\n", s.frame_id.c_str(),
+                right.share, right.tested, wrong.share, wrong.tested);
+    // A prior 20 % too deep fails the 10 % tolerance beyond 5 m; told its scale, the check agrees again.
     data::RegistrationInput scaled = s.input;
     for (auto& d : scaled.prior.depth_m.values) d *= 1.2f;
     const auto unscaled = engines::prior_agreement(scaled, s.T_cam_cloud_gt);
@@ -557,7 +578,8 @@ TEST(DpaEngine, RunsABatchFromACheckpointAndAnswersBadInputsAlone) {
   EXPECT_TRUE(results[0].status.ok());
   EXPECT_TRUE(results[2].status.ok());
   ASSERT_FALSE(results[1].status.ok());
-  EXPECT_NE(results[1].status.error().message.find("512x160"), std::string::npos) << results[1].status.error().message;
+  EXPECT_NE(results[1].status.error().message.find("512x160"), std::string::npos)
+      << results[1].status.error().message;
   EXPECT_TRUE(results[0].T_cam_cloud.translation_m().allFinite());
   EXPECT_FALSE(engines::make_engine("dpa", {}).ok()) << "no checkpoint";
   std::filesystem::remove(path);

@@ -1,3 +1,5 @@
+#include "i2p/data/npy.hpp"
+
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -7,7 +9,6 @@
 
 #include "i2p/data/depth_prior.hpp"
 #include "i2p/data/image.hpp"
-#include "i2p/data/npy.hpp"
 
 using namespace i2p::data;
 
@@ -67,7 +68,8 @@ TEST(Npy, Float32RoundTripAllShapes) {
 TEST(Npy, Float16IsConverted) {
   // IEEE half: 1.0 = 0x3C00, 1.5 = 0x3E00, -2.0 = 0xC000, 65504 = 0x7BFF.
   const std::uint16_t h[4] = {0x3C00, 0x3E00, 0xC000, 0x7BFF};
-  auto a = parse_npy(npy_bytes("{'descr': '<f2', 'fortran_order': False, 'shape': (1, 4), }", h, sizeof h), "d");
+  auto a =
+      parse_npy(npy_bytes("{'descr': '<f2', 'fortran_order': False, 'shape': (1, 4), }", h, sizeof h), "d");
   ASSERT_TRUE(a.ok()) << a.error().message;
   EXPECT_EQ(a->dtype, "<f2");
   EXPECT_EQ(a->values, (std::vector<float>{1.0f, 1.5f, -2.0f, 65504.0f}));
@@ -76,11 +78,14 @@ TEST(Npy, Float16IsConverted) {
 TEST(Npy, ClearErrors) {
   const double d[2] = {1, 2};
   const float f[2] = {1, 2};
-  EXPECT_NE(error_of(npy_bytes("{'descr': '<f8', 'fortran_order': False, 'shape': (2,), }", d, sizeof d)).find("dtype '<f8'"),
+  EXPECT_NE(error_of(npy_bytes("{'descr': '<f8', 'fortran_order': False, 'shape': (2,), }", d, sizeof d))
+                .find("dtype '<f8'"),
             std::string::npos);
-  EXPECT_NE(error_of(npy_bytes("{'descr': '<f4', 'fortran_order': True, 'shape': (2,), }", f, sizeof f)).find("Fortran"),
+  EXPECT_NE(error_of(npy_bytes("{'descr': '<f4', 'fortran_order': True, 'shape': (2,), }", f, sizeof f))
+                .find("Fortran"),
             std::string::npos);
-  EXPECT_NE(error_of(npy_bytes("{'descr': '<f4', 'fortran_order': False, 'shape': (4,), }", f, sizeof f)).find("truncated"),
+  EXPECT_NE(error_of(npy_bytes("{'descr': '<f4', 'fortran_order': False, 'shape': (4,), }", f, sizeof f))
+                .find("truncated"),
             std::string::npos);
   std::vector<std::uint8_t> nope(16, 0);
   nope[0] = 'N';
@@ -88,7 +93,8 @@ TEST(Npy, ClearErrors) {
   auto ok = encode_npy({2}, {1, 2});
   ok.resize(20);
   EXPECT_NE(error_of(ok).find("truncated"), std::string::npos);
-  EXPECT_NE(error_of(npy_bytes("{'descr': '>f4', 'fortran_order': False, 'shape': (2,), }", f, sizeof f)).find("dtype"),
+  EXPECT_NE(error_of(npy_bytes("{'descr': '>f4', 'fortran_order': False, 'shape': (2,), }", f, sizeof f))
+                .find("dtype"),
             std::string::npos);
   // Wrong shapes for a depth map.
   auto three = parse_npy(encode_npy({2, 1, 3}, std::vector<float>(6, 1)), "c.npy");
@@ -115,12 +121,15 @@ TEST(Npy, FilesAndMissingFile) {
 // with a message naming the problem, and no message repeats more than a bounded excerpt of the header.
 TEST(Npy, HostileHeadersAreRefusedWithBoundedMessages) {
   const float f[2] = {1, 2};
-  const std::string big_descr = "{'descr': '" + std::string(30000, 'f') + "', 'fortran_order': False, 'shape': (2,), }";
-  const std::string big_shape = "{'descr': '<f4', 'fortran_order': False, 'shape': (" + std::string(60000, '1') + "), }";
+  const std::string big_descr =
+      "{'descr': '" + std::string(30000, 'f') + "', 'fortran_order': False, 'shape': (2,), }";
+  const std::string big_shape =
+      "{'descr': '<f4', 'fortran_order': False, 'shape': (" + std::string(60000, '1') + "), }";
   std::string many_dims = "{'descr': '<f4', 'fortran_order': False, 'shape': (";
   for (int i = 0; i < 2000; ++i) many_dims += "1, ";
   many_dims += "), }";
-  const std::string mid_descr = "{'descr': '" + std::string(5000, 'x') + "', 'fortran_order': False, 'shape': (2,), }";
+  const std::string mid_descr =
+      "{'descr': '" + std::string(5000, 'x') + "', 'fortran_order': False, 'shape': (2,), }";
   struct Case {
     std::vector<std::uint8_t> bytes;
     std::string message;
@@ -130,16 +139,22 @@ TEST(Npy, HostileHeadersAreRefusedWithBoundedMessages) {
       {npy_v2_bytes(big_shape), "bytes (at most 10000)"},
       {npy_v2_bytes(many_dims), "more than 8 dimensions"},
       {npy_v2_bytes(mid_descr), "a string of 5000 characters"},
-      {npy_bytes("{'descr': '<f4', 'fortran_order': False, 'shape': (-375, 1242), }", f, sizeof f), "negative dimension"},
+      {npy_bytes("{'descr': '<f4', 'fortran_order': False, 'shape': (-375, 1242), }", f, sizeof f),
+       "negative dimension"},
       {npy_bytes("{'descr': '<f4', 'fortran_order': False, 'shape': (12345678, 2), }", f, sizeof f),
        "dimension above 1048576"},
-      {npy_bytes("{'descr': '<f4', 'fortran_order': False, 'shape': ((2,), 1), }", f, sizeof f), "non-negative integers"},
-      {npy_bytes("{'descr': '<f4', 'fortran_order': False, 'shape': (2,), ", f, sizeof f), "expected a quoted string"},
-      {npy_bytes("{'descr': '<f4', 'fortran_order': False, 'shape': (2,", f, sizeof f), "must hold non-negative integers"},
-      {npy_bytes("{'descr': '<f4', 'fortran_order': False, 'shape': (2 3), }", f, sizeof f), "not a tuple of integers"},
+      {npy_bytes("{'descr': '<f4', 'fortran_order': False, 'shape': ((2,), 1), }", f, sizeof f),
+       "non-negative integers"},
+      {npy_bytes("{'descr': '<f4', 'fortran_order': False, 'shape': (2,), ", f, sizeof f),
+       "expected a quoted string"},
+      {npy_bytes("{'descr': '<f4', 'fortran_order': False, 'shape': (2,", f, sizeof f),
+       "must hold non-negative integers"},
+      {npy_bytes("{'descr': '<f4', 'fortran_order': False, 'shape': (2 3), }", f, sizeof f),
+       "not a tuple of integers"},
       {npy_bytes("{'descr': '<f4', 'shape': (2,), }", f, sizeof f), "no 'fortran_order'"},
       {npy_bytes("{'descr': '<f4', 'fortran_order': Maybe, 'shape': (2,), }", f, sizeof f), "True or False"},
-      {npy_bytes("{'descr': '<f4', 'fortran_order': False, 'shape': (2,), 'extra': 1}", f, sizeof f), "unexpected key"},
+      {npy_bytes("{'descr': '<f4', 'fortran_order': False, 'shape': (2,), 'extra': 1}", f, sizeof f),
+       "unexpected key"},
       {npy_bytes("{'descr': '<f4', 'fortran_order': False, 'shape': (1024, 1024, 1024), }", f, sizeof f),
        "holds more than 268435456 values"},
       {npy_bytes("{'descr': '<f4, 'fortran_order': False, 'shape': (2,), }", f, sizeof f), "npy header"},
@@ -155,19 +170,22 @@ TEST(Npy, HostileHeadersAreRefusedWithBoundedMessages) {
   ASSERT_TRUE(empty.ok()) << empty.error().message;
   EXPECT_TRUE(empty->values.empty());
   EXPECT_FALSE(grid_from_npy(*empty, "d").ok());
-  auto empty16 = parse_npy(npy_bytes("{'descr': '<f2', 'fortran_order': False, 'shape': (3, 0), }", f, 0), "d");
+  auto empty16 =
+      parse_npy(npy_bytes("{'descr': '<f2', 'fortran_order': False, 'shape': (3, 0), }", f, 0), "d");
   ASSERT_TRUE(empty16.ok());
   // Python 2's long suffix and an empty tuple (a scalar) are what numpy can write.
-  auto l = parse_npy(npy_bytes("{'descr': '<f4', 'fortran_order': False, 'shape': (1L, 2L), }", f, sizeof f), "d");
+  auto l =
+      parse_npy(npy_bytes("{'descr': '<f4', 'fortran_order': False, 'shape': (1L, 2L), }", f, sizeof f), "d");
   ASSERT_TRUE(l.ok()) << l.error().message;
   EXPECT_EQ(l->shape, (std::vector<long>{1, 2}));
-  auto scalar = parse_npy(npy_bytes("{'descr': '<f4', 'fortran_order': False, 'shape': (), }", f, sizeof f), "d");
+  auto scalar =
+      parse_npy(npy_bytes("{'descr': '<f4', 'fortran_order': False, 'shape': (), }", f, sizeof f), "d");
   ASSERT_TRUE(scalar.ok()) << scalar.error().message;
   EXPECT_EQ(scalar->values.size(), 1u);
 }
 
-// Property: any corruption of a valid file's header or size (a random byte changed, inserted, or the file cut)
-// is either parsed into an array whose values fit the bytes present, or refused; never a crash.
+// Property: any corruption of a valid file's header or size (a random byte changed, inserted, or the file
+// cut) is either parsed into an array whose values fit the bytes present, or refused; never a crash.
 TEST(Npy, CorruptedFilesAreParsedOrRefusedNeverCrash) {
   const auto good = encode_npy({4, 8}, std::vector<float>(32, 1.5f));
   std::uint64_t state = 12345;
@@ -182,9 +200,15 @@ TEST(Npy, CorruptedFilesAreParsedOrRefusedNeverCrash) {
     for (int e = 0; e < edits; ++e) {
       const size_t at = next() % std::min<size_t>(128, bytes.size());  // the header's region
       switch (next() % 3) {
-        case 0: bytes[at] = static_cast<std::uint8_t>(next()); break;
-        case 1: bytes.insert(bytes.begin() + static_cast<long>(at), static_cast<std::uint8_t>(next())); break;
-        default: bytes.resize(std::max<size_t>(at, 1)); break;
+        case 0:
+          bytes[at] = static_cast<std::uint8_t>(next());
+          break;
+        case 1:
+          bytes.insert(bytes.begin() + static_cast<long>(at), static_cast<std::uint8_t>(next()));
+          break;
+        default:
+          bytes.resize(std::max<size_t>(at, 1));
+          break;
       }
     }
     auto r = parse_npy(bytes, "d");
@@ -205,8 +229,9 @@ TEST(Npy, CorruptedFilesAreParsedOrRefusedNeverCrash) {
 
 // Found by fuzz_image: a PNG header claiming 4e9 x 4e9 pixels overflowed the signed product of its sides.
 TEST(ImageBytes, HeaderSizesAreCheckedWithoutOverflow) {
-  std::vector<std::uint8_t> png = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n', 0, 0, 0, 13, 'I', 'H', 'D', 'R',
-                                   0xee, 0x6b, 0x28, 0x00, 0xee, 0x6b, 0x28, 0x00, 8, 2, 0, 0, 0};
+  std::vector<std::uint8_t> png = {0x89, 'P',  'N',  'G',  '\r', '\n', 0x1a, '\n', 0,    0,
+                                   0,    13,   'I',  'H',  'D',  'R',  0xee, 0x6b, 0x28, 0x00,
+                                   0xee, 0x6b, 0x28, 0x00, 8,    2,    0,    0,    0};
   const auto size = peek_image_size(png);
   ASSERT_TRUE(size.has_value());
   EXPECT_EQ(size->first, 4000000000L);

@@ -1,9 +1,9 @@
+#include "i2p/data/point_cloud.hpp"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <set>
-
-#include "i2p/data/point_cloud.hpp"
 
 using namespace i2p::data;
 
@@ -46,13 +46,14 @@ TEST(VoxelGrid, ReplacesEachCellByItsCentroid) {
   EXPECT_NEAR(v.xyz_m(0, 2), -0.01f, 1e-6);
 }
 
-// Found by fuzz_velodyne: coordinates far beyond the grid (a file's float32 can hold 4e38) made the cell index
-// conversion undefined (3e38 m / 0.1 m is beyond int64). They are clamped onto the grid's edge; points on the grid are unaffected.
+// Found by fuzz_velodyne: coordinates far beyond the grid (a file's float32 can hold 4e38) made the cell
+// index conversion undefined (3e38 m / 0.1 m is beyond int64). They are clamped onto the grid's edge; points
+// on the grid are unaffected.
 TEST(VoxelGrid, CoordinatesBeyondTheGridAreClampedNotUndefined) {
   PointCloud c;
   c.xyz_m.resize(3, 4);
   c.xyz_m << 3e38f, -3e38f, 1.0f, 1.02f,  //
-      0.f, 0.f, 2.0f, 2.01f,                    //
+      0.f, 0.f, 2.0f, 2.01f,              //
       1e30f, -1e30f, 3.0f, 3.03f;
   const PointCloud v = voxel_downsample(c, 0.1);
   ASSERT_EQ(v.size(), 3);  // the two far points on opposite edges, the two near ones in one cell

@@ -40,17 +40,19 @@ inline double spearman(std::vector<double> a, std::vector<double> b) {
 }
 
 struct PriorStats {
-  double abs_rel = 0;        // mean over images
-  double log_scale_std = 0;  // std over images of median(log(pred / true))
+  double abs_rel = 0;                // mean over images
+  double log_scale_std = 0;          // std over images of median(log(pred / true))
   double uncertainty_rank_corr = 0;  // mean over images of Spearman(uncertainty, |log error - median|)
 };
 
 // `truths` are the true depths to compare with; `inputs` what the simulator starts from.
-inline PriorStats measure_prior(const std::vector<GridF>& inputs, const std::vector<GridF>& truths, PriorLevel level) {
+inline PriorStats measure_prior(const std::vector<GridF>& inputs, const std::vector<GridF>& truths,
+                                PriorLevel level) {
   PriorStats s;
   std::vector<double> scales;
   for (size_t i = 0; i < inputs.size(); ++i) {
-    const auto sim = data::simulate_prior(inputs[i], data::SimulatedPriorSettings::for_level(level), 1000 + i);
+    const auto sim =
+        data::simulate_prior(inputs[i], data::SimulatedPriorSettings::for_level(level), 1000 + i);
     s.abs_rel += data::abs_rel(sim.prior.depth_m, truths[i]);
     std::vector<double> logerr, unc;
     for (size_t k = 0; k < truths[i].size(); k += 3)
@@ -73,12 +75,13 @@ inline PriorStats measure_prior(const std::vector<GridF>& inputs, const std::vec
   return s;
 }
 
-inline void check_prior_levels(const std::vector<GridF>& inputs, const std::vector<GridF>& truths, const std::string& what,
-                               double max_abs_rel = 0.07) {
+inline void check_prior_levels(const std::vector<GridF>& inputs, const std::vector<GridF>& truths,
+                               const std::string& what, double max_abs_rel = 0.07) {
   const PriorStats d = measure_prior(inputs, truths, PriorLevel::kDefault);
   const PriorStats p = measure_prior(inputs, truths, PriorLevel::kPoor);
-  std::printf("%s: AbsRel default %.4f poor %.4f (x%.2f), log-scale std %.4f, uncertainty rank corr %.3f\n", what.c_str(),
-              d.abs_rel, p.abs_rel, p.abs_rel / d.abs_rel, d.log_scale_std, d.uncertainty_rank_corr);
+  std::printf("%s: AbsRel default %.4f poor %.4f (x%.2f), log-scale std %.4f, uncertainty rank corr %.3f\n",
+              what.c_str(), d.abs_rel, p.abs_rel, p.abs_rel / d.abs_rel, d.log_scale_std,
+              d.uncertainty_rank_corr);
   EXPECT_GE(d.abs_rel, 0.05) << what;
   EXPECT_LE(d.abs_rel, max_abs_rel) << what;
   EXPECT_GE(d.log_scale_std, 0.03) << what;
@@ -86,6 +89,5 @@ inline void check_prior_levels(const std::vector<GridF>& inputs, const std::vect
   EXPECT_LE(p.abs_rel / d.abs_rel, 2.2) << what;
   EXPECT_GT(d.uncertainty_rank_corr, 0.3) << what;
 }
-
 
 }  // namespace i2p::test

@@ -1,8 +1,8 @@
+#include "i2p/data/protocol.hpp"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
-
-#include "i2p/data/protocol.hpp"
 
 using namespace i2p::data;
 using i2p::geometry::PinholeCamera;
@@ -54,7 +54,8 @@ TEST(Protocol, CentreCropAndIntrinsicsAsTheBaselines) {
   EXPECT_DOUBLE_EQ(in.camera.cx, 609.5593 * 621 / 1242 - 54);
   EXPECT_DOUBLE_EQ(in.camera.cy, 172.854 * 188 / 375 - 14);
   // The prior went through the same resize and crop as the image: cropped pixel c is resized column c + 54,
-  // whose centre is original column 2 (c + 54) + 0.5, so nearest takes original column 2 (c + 54) or the next.
+  // whose centre is original column 2 (c + 54) + 0.5, so nearest takes original column 2 (c + 54) or the
+  // next.
   EXPECT_NEAR(in.prior.depth_m.at(0, 0), 2 * 54 + 0.5, 0.5);
   EXPECT_NEAR(in.prior.depth_m.at(100, 50), 2 * 154 + 0.5, 0.5);
   // And the image: column c + 54 of the resized image blends original columns 2(c+54) and 2(c+54)+1.
@@ -65,7 +66,8 @@ TEST(Protocol, PerturbationIsRecoveredByTheGroundTruth) {
   const ProtocolFrame f = test_frame();
   auto s = make_sample(f, ProtocolSettings::kitti(), CropMode::kCentre, 2);
   ASSERT_TRUE(s.ok());
-  // T_gt maps the handed cloud back into the camera frame: every point must be a point of the voxelised cloud.
+  // T_gt maps the handed cloud back into the camera frame: every point must be a point of the voxelised
+  // cloud.
   const Eigen::Matrix3Xf back = s->T_cam_cloud_gt.apply(s->input.cloud.xyz_m);
   for (int i = 0; i < 50; ++i) {
     const Eigen::Index j = i * 800;
@@ -96,7 +98,8 @@ TEST(Protocol, PerturbationRangesAndDeterminism) {
   EXPECT_NEAR(negative_yaw / 2000.0, 0.5, 0.05);
 
   const ProtocolFrame f = test_frame();
-  auto a = make_sample(f, settings, CropMode::kRandom, 11), b = make_sample(f, settings, CropMode::kRandom, 11),
+  auto a = make_sample(f, settings, CropMode::kRandom, 11),
+       b = make_sample(f, settings, CropMode::kRandom, 11),
        c = make_sample(f, settings, CropMode::kRandom, 12);
   ASSERT_TRUE(a.ok() && b.ok() && c.ok());
   EXPECT_TRUE(a->input.cloud.xyz_m.isApprox(b->input.cloud.xyz_m));

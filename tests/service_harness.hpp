@@ -38,8 +38,8 @@ inline double time_scale() {
 }
 template <class Rep, class Period>
 std::chrono::milliseconds scaled(std::chrono::duration<Rep, Period> d) {
-  return std::chrono::milliseconds(static_cast<std::int64_t>(
-      std::chrono::duration<double, std::milli>(d).count() * time_scale()));
+  return std::chrono::milliseconds(
+      static_cast<std::int64_t>(std::chrono::duration<double, std::milli>(d).count() * time_scale()));
 }
 // The number of polls of a loop that polls every few milliseconds, stretched alike.
 inline int polls(int n) { return static_cast<int>(n * time_scale()); }
@@ -166,7 +166,8 @@ struct Harness {
                     std::chrono::milliseconds timeout = kCallTimeout) const {
     grpc::ClientContext ctx;
     // The default is a bound on a call that must succeed (scaled); a given timeout is taken as it is.
-    ctx.set_deadline(std::chrono::system_clock::now() + (timeout == kCallTimeout ? scaled(timeout) : timeout));
+    ctx.set_deadline(std::chrono::system_clock::now() +
+                     (timeout == kCallTimeout ? scaled(timeout) : timeout));
     return stub->Register(&ctx, req, resp);
   }
 };

@@ -1,10 +1,10 @@
 // The service through a real gRPC channel on loopback: round trips, batching, admission, deadlines, the
 // depth-prior cache, validation messages, streams, metrics and draining.
-#include <gmock/gmock.h>
-#include <gtest/gtest.h>
-#include <grpcpp/grpcpp.h>
-
 #include <arpa/inet.h>
+#include <gmock/gmock.h>
+#include <grpcpp/generic/generic_stub.h>
+#include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
 #include <netinet/in.h>
 #include <sys/socket.h>
 #include <unistd.h>
@@ -16,8 +16,6 @@
 #include <regex>
 #include <set>
 #include <thread>
-
-#include <grpcpp/generic/generic_stub.h>
 
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "i2p/api/convert.hpp"
@@ -81,7 +79,8 @@ TEST(Service, FullSizeInputsArePreparedLikeTheProtocol) {
   ASSERT_EQ(resp.diagnostics().size(), 2u);
   EXPECT_DOUBLE_EQ(resp.diagnostics().at("prior_pixel_noise_log"), 0.018);
   EXPECT_DOUBLE_EQ(resp.diagnostics().at("other"), 1.0);
-  ASSERT_TRUE(h.engine->last().scanner.has_value());  // passed through unchanged (the camera frame is not resized)
+  ASSERT_TRUE(
+      h.engine->last().scanner.has_value());  // passed through unchanged (the camera frame is not resized)
   EXPECT_TRUE(h.engine->last().scanner->isApprox(frame.T_cam_velo.translation_m(), 1e-12));
   in.scanner_origin_cam_m.reset();
   ASSERT_TRUE(h.call(api::make_request(in, api::ImageEncoding::kPng, true), &resp).ok());
@@ -132,7 +131,8 @@ TEST(Service, MaxQueueDelayGathersABatch) {
   Harness h(o);
   std::vector<std::thread> callers;
   std::vector<v1::RegisterResponse> resp(4);
-  for (int i = 0; i < 4; ++i) callers.emplace_back([&, i] { (void)h.call(request("d" + std::to_string(i), false), &resp[i]); });
+  for (int i = 0; i < 4; ++i)
+    callers.emplace_back([&, i] { (void)h.call(request("d" + std::to_string(i), false), &resp[i]); });
   for (auto& t : callers) t.join();
   for (const auto& r : resp) EXPECT_EQ(r.batch_size(), 4u);
 }
@@ -150,7 +150,8 @@ TEST(Service, FullQueueAnswersUnavailableAtOnce) {
   ASSERT_TRUE(h.engine->wait_batches(1));  // q0 computing, out of the queue
   callers.emplace_back([&] { st[1] = h.call(request("q1", false), &r1); });
   callers.emplace_back([&] { st[2] = h.call(request("q2", false), &r2); });
-  for (int k = 0; k < polls(200) && h.server->state().queue_depth < 2; ++k) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  for (int k = 0; k < polls(200) && h.server->state().queue_depth < 2; ++k)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
   ASSERT_EQ(h.server->state().queue_depth, 2);
   v1::RegisterResponse r3;
   const auto t0 = std::chrono::steady_clock::now();
@@ -184,7 +185,10 @@ TEST(Service, ExpiredDeadlineIsNeverComputed) {
   for (int k = 0; k < polls(100) && h.server->state().inflight_requests > 0; ++k)
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   EXPECT_FALSE(h.engine->computed("late"));
-  EXPECT_EQ(metric_value(h.metrics->text(), "i2p_requests_total{caller=\"anonymous\",code=\"DEADLINE_EXCEEDED\",method=\"Register\"}"), 1);
+  EXPECT_EQ(
+      metric_value(h.metrics->text(),
+                   "i2p_requests_total{caller=\"anonymous\",code=\"DEADLINE_EXCEEDED\",method=\"Register\"}"),
+      1);
 }
 
 TEST(Service, DepthCacheCountsHitsAndMissesThatAddUpToLookups) {
@@ -293,7 +297,8 @@ struct BadCase {
 TEST(Service, BadInputsGetTheirStatusAndAPreciseMessage) {
   Harness h;
   const std::vector<BadCase> cases = {
-      {"empty cloud", [](auto& r) { r.mutable_cloud()->clear_data(); }, grpc::StatusCode::INVALID_ARGUMENT, "cloud.data: empty"},
+      {"empty cloud", [](auto& r) { r.mutable_cloud()->clear_data(); }, grpc::StatusCode::INVALID_ARGUMENT,
+       "cloud.data: empty"},
       {"non-finite point",
        [](auto& r) {
          std::string d = r.cloud().data();
@@ -302,19 +307,20 @@ TEST(Service, BadInputsGetTheirStatusAndAPreciseMessage) {
          r.mutable_cloud()->set_data(d);
        },
        grpc::StatusCode::INVALID_ARGUMENT, "point 5 has a non-finite value"},
-      {"byte count",
-       [](auto& r) { r.mutable_cloud()->mutable_data()->append("abcd"); },
+      {"byte count", [](auto& r) { r.mutable_cloud()->mutable_data()->append("abcd"); },
        grpc::StatusCode::INVALID_ARGUMENT, "not a multiple of 12 (3 float32 per point)"},
       {"layout", [](auto& r) { r.mutable_cloud()->set_layout(v1::POINT_LAYOUT_UNSPECIFIED); },
        grpc::StatusCode::INVALID_ARGUMENT, "cloud.layout"},
-      {"missing image", [](auto& r) { r.clear_image(); }, grpc::StatusCode::INVALID_ARGUMENT, "image: missing"},
+      {"missing image", [](auto& r) { r.clear_image(); }, grpc::StatusCode::INVALID_ARGUMENT,
+       "image: missing"},
       {"undecodable image", [](auto& r) { r.mutable_image()->set_encoded("not a png"); },
        grpc::StatusCode::INVALID_ARGUMENT, "image.encoded: 9 bytes could not be decoded"},
       {"raw size", [](auto& r) { r.mutable_image()->mutable_raw()->mutable_rgb()->resize(100); },
        grpc::StatusCode::INVALID_ARGUMENT, "image.raw.rgb: 100 bytes, expected"},
-      {"missing intrinsics", [](auto& r) { r.clear_intrinsics(); }, grpc::StatusCode::INVALID_ARGUMENT, "intrinsics: missing"},
-      {"principal point", [](auto& r) { r.mutable_intrinsics()->set_cx(1300); }, grpc::StatusCode::INVALID_ARGUMENT,
-       "intrinsics.cx: 1300"},
+      {"missing intrinsics", [](auto& r) { r.clear_intrinsics(); }, grpc::StatusCode::INVALID_ARGUMENT,
+       "intrinsics: missing"},
+      {"principal point", [](auto& r) { r.mutable_intrinsics()->set_cx(1300); },
+       grpc::StatusCode::INVALID_ARGUMENT, "intrinsics.cx: 1300"},
       {"focal length", [](auto& r) { r.mutable_intrinsics()->set_fy(0); }, grpc::StatusCode::INVALID_ARGUMENT,
        "fx and fy must be positive"},
       {"prior size",
@@ -327,17 +333,21 @@ TEST(Service, BadInputsGetTheirStatusAndAPreciseMessage) {
          c->mutable_data()->resize(c->data().size() / 2);
        },
        grpc::StatusCode::INVALID_ARGUMENT, "depth_prior: the map is 256x160 but the image is 512x160"},
-      {"prior bytes", [](auto& r) { r.mutable_depth_prior()->mutable_depth_m()->mutable_raw()->mutable_data()->resize(8); },
+      {"prior bytes",
+       [](auto& r) { r.mutable_depth_prior()->mutable_depth_m()->mutable_raw()->mutable_data()->resize(8); },
        grpc::StatusCode::INVALID_ARGUMENT, "depth_prior.depth_m.raw.data: 8 bytes"},
-      {"confidence kind", [](auto& r) { r.mutable_depth_prior()->set_confidence_kind(v1::CONFIDENCE_KIND_UNSPECIFIED); },
+      {"confidence kind",
+       [](auto& r) { r.mutable_depth_prior()->set_confidence_kind(v1::CONFIDENCE_KIND_UNSPECIFIED); },
        grpc::StatusCode::INVALID_ARGUMENT, "depth_prior.confidence_kind"},
       {"negative depth",
        [](auto& r) {
          const float neg = -3.f;
-         std::memcpy(r.mutable_depth_prior()->mutable_depth_m()->mutable_raw()->mutable_data()->data(), &neg, 4);
+         std::memcpy(r.mutable_depth_prior()->mutable_depth_m()->mutable_raw()->mutable_data()->data(), &neg,
+                     4);
        },
        grpc::StatusCode::INVALID_ARGUMENT, "pixel (0, 0) is negative"},
-      {"unknown engine", [](auto& r) { r.set_engine("nope"); }, grpc::StatusCode::NOT_FOUND, "engine 'nope': unknown"},
+      {"unknown engine", [](auto& r) { r.set_engine("nope"); }, grpc::StatusCode::NOT_FOUND,
+       "engine 'nope': unknown"},
       {"unknown key", [](auto& r) { r.set_depth_key("missing-map"); }, grpc::StatusCode::NOT_FOUND,
        "depth_key 'missing-map': not in the depth cache"},
       {"bad key", [](auto& r) { r.set_depth_key("../etc/passwd"); }, grpc::StatusCode::INVALID_ARGUMENT,
@@ -352,11 +362,13 @@ TEST(Service, BadInputsGetTheirStatusAndAPreciseMessage) {
       {"image bomb",
        [](auto& r) {
          // A PNG header claiming 100000 x 100000 pixels: refused before any decoding.
-         const unsigned char png[] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n', 0, 0, 0, 13, 'I', 'H', 'D',
-                                      'R', 0, 1, 0x86, 0xa0, 0, 1, 0x86, 0xa0, 8, 2, 0, 0, 0};
+         const unsigned char png[] = {0x89, 'P', 'N',  'G',  '\r', '\n', 0x1a, '\n', 0,    0,
+                                      0,    13,  'I',  'H',  'D',  'R',  0,    1,    0x86, 0xa0,
+                                      0,    1,   0x86, 0xa0, 8,    2,    0,    0,    0};
          r.mutable_image()->set_encoded(png, sizeof png);
        },
-       grpc::StatusCode::INVALID_ARGUMENT, "image.encoded (from its header): 100000x100000 pixels; this server accepts at most 4096x1280"},
+       grpc::StatusCode::INVALID_ARGUMENT,
+       "image.encoded (from its header): 100000x100000 pixels; this server accepts at most 4096x1280"},
       {"far point",
        [](auto& r) {
          const float far = 3e6f;
@@ -471,18 +483,33 @@ TEST(Service, ExportsEveryMetricTheDashboardsUse) {
   v1::RegisterResponse resp;
   ASSERT_TRUE(h.call(request("m0"), &resp).ok());
   const std::string text = h.metrics->text();
-  for (const char* name :
-       {"i2p_requests_total{", "i2p_request_duration_seconds_bucket{", "i2p_queue_duration_seconds_bucket{",
-        "i2p_stage_duration_seconds_bucket{", "stage=\"decode\"", "stage=\"prepare\"", "stage=\"compute\"",
-        "stage=\"postprocess\"", "i2p_batch_size_bucket{", "i2p_queue_depth ", "i2p_inflight_requests ",
-        "i2p_depth_cache_lookups_total{result=\"hit\"}", "i2p_depth_cache_lookups_total{result=\"miss\"}",
-        "i2p_depth_cache_evictions_total ", "i2p_depth_cache_bytes ", "i2p_depth_cache_capacity_bytes ",
-        "process_resident_memory_bytes ", "le=\"0.1\"", "i2p_results_total{", "i2p_prior_agreement_bucket{"})
+  for (const char* name : {"i2p_requests_total{",
+                           "i2p_request_duration_seconds_bucket{",
+                           "i2p_queue_duration_seconds_bucket{",
+                           "i2p_stage_duration_seconds_bucket{",
+                           "stage=\"decode\"",
+                           "stage=\"prepare\"",
+                           "stage=\"compute\"",
+                           "stage=\"postprocess\"",
+                           "i2p_batch_size_bucket{",
+                           "i2p_queue_depth ",
+                           "i2p_inflight_requests ",
+                           "i2p_depth_cache_lookups_total{result=\"hit\"}",
+                           "i2p_depth_cache_lookups_total{result=\"miss\"}",
+                           "i2p_depth_cache_evictions_total ",
+                           "i2p_depth_cache_bytes ",
+                           "i2p_depth_cache_capacity_bytes ",
+                           "process_resident_memory_bytes ",
+                           "le=\"0.1\"",
+                           "i2p_results_total{",
+                           "i2p_prior_agreement_bucket{"})
     EXPECT_NE(text.find(name), std::string::npos) << name;
-  EXPECT_EQ(metric_value(text, "i2p_requests_total{caller=\"anonymous\",code=\"OK\",method=\"Register\"}"), 1);
+  EXPECT_EQ(metric_value(text, "i2p_requests_total{caller=\"anonymous\",code=\"OK\",method=\"Register\"}"),
+            1);
   // The controlled engine is confident with an agreement of 0.75.
   EXPECT_EQ(metric_value(text, "i2p_results_total{confident=\"true\",engine=\"controlled\"}"), 1);
-  EXPECT_EQ(metric_value(text, "i2p_results_total{confident=\"false\",engine=\"controlled\"}"), 0);  // exists at 0
+  EXPECT_EQ(metric_value(text, "i2p_results_total{confident=\"false\",engine=\"controlled\"}"),
+            0);  // exists at 0
   EXPECT_DOUBLE_EQ(metric_value(text, "i2p_prior_agreement_sum{engine=\"controlled\"}"), 0.75);
   EXPECT_EQ(metric_value(text, "i2p_prior_agreement_bucket{engine=\"controlled\",le=\"0.7\"}"), 0);
   EXPECT_EQ(metric_value(text, "i2p_prior_agreement_bucket{engine=\"controlled\",le=\"0.75\"}"), 1);
@@ -500,9 +527,11 @@ TEST(Service, ShutdownDrainsQueuedAndRunningWork) {
   std::vector<std::thread> callers;
   std::vector<grpc::Status> st(3);
   std::vector<v1::RegisterResponse> resp(3);
-  for (int i = 0; i < 3; ++i) callers.emplace_back([&, i] { st[i] = h.call(request("z" + std::to_string(i), false), &resp[i]); });
+  for (int i = 0; i < 3; ++i)
+    callers.emplace_back([&, i] { st[i] = h.call(request("z" + std::to_string(i), false), &resp[i]); });
   ASSERT_TRUE(h.engine->wait_batches(1));
-  for (int k = 0; k < polls(100) && h.server->state().inflight_requests < 3; ++k) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  for (int k = 0; k < polls(100) && h.server->state().inflight_requests < 3; ++k)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
   h.server->shutdown(scaled(std::chrono::seconds(10)));
   for (auto& t : callers) t.join();
   for (int i = 0; i < 3; ++i) EXPECT_TRUE(st[i].ok()) << i << ": " << st[i].error_message();
@@ -519,7 +548,8 @@ TEST(Service, ReflectionListsTheService) {
   grpc::CompletionQueue cq;
   grpc::ClientContext ctx;
   ctx.set_deadline(std::chrono::system_clock::now() + scaled(std::chrono::seconds(10)));
-  auto call = generic.PrepareCall(&ctx, "/grpc.reflection.v1alpha.ServerReflection/ServerReflectionInfo", &cq);
+  auto call =
+      generic.PrepareCall(&ctx, "/grpc.reflection.v1alpha.ServerReflection/ServerReflectionInfo", &cq);
   auto step = [&](auto&& op) {
     void* tag;
     bool ok = false;

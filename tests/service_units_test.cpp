@@ -2,7 +2,6 @@
 // priors, keys, the depth folder and a shared tier), each on constructed cases.
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
-
 #include <unistd.h>
 
 #include <filesystem>
@@ -52,13 +51,14 @@ TEST(CallerGate, BoundsEachCallerApartAndIsOpenWhenOff) {
 TEST(AdmitByDeadline, RefusesOnlyWhenTheQueueAheadOutlastsTheDeadline) {
   WaitEstimator w(1.0);
   EXPECT_TRUE(admit_by_deadline(w, 5, 1, 0.001).ok());  // no estimate yet
-  w.observe(0.4, 4);                                     // 0.1 s a request
-  EXPECT_TRUE(admit_by_deadline(w, 0, 1, 0.0).ok());     // nothing ahead: always admitted
-  EXPECT_TRUE(admit_by_deadline(w, 4, 1, 0.5).ok());     // 0.4 s ahead, 0.5 s left
+  w.observe(0.4, 4);                                    // 0.1 s a request
+  EXPECT_TRUE(admit_by_deadline(w, 0, 1, 0.0).ok());    // nothing ahead: always admitted
+  EXPECT_TRUE(admit_by_deadline(w, 4, 1, 0.5).ok());    // 0.4 s ahead, 0.5 s left
   const Status late = admit_by_deadline(w, 4, 1, 0.3);
   ASSERT_FALSE(late.ok());
   EXPECT_EQ(late.error().code, ErrorCode::kUnavailable);
-  EXPECT_THAT(late.error().message, HasSubstr("predicts 400 ms (4 requests ahead at 100.0 ms each on 1 lanes)"));
+  EXPECT_THAT(late.error().message,
+              HasSubstr("predicts 400 ms (4 requests ahead at 100.0 ms each on 1 lanes)"));
   EXPECT_TRUE(admit_by_deadline(w, 4, 2, 0.3).ok());  // two lanes halve the wait
 }
 
@@ -107,7 +107,8 @@ data::DepthPrior test_prior(const data::ProtocolSettings& p, float offset = 0) {
   d.depth_m = data::GridF(p.crop_width, p.crop_height);
   d.confidence = data::GridF(p.crop_width, p.crop_height, 0.8f);
   for (int y = 0; y < p.crop_height; ++y)
-    for (int x = 0; x < p.crop_width; ++x) d.depth_m.at(x, y) = 5.0f + offset + 0.01f * static_cast<float>(x + y);
+    for (int x = 0; x < p.crop_width; ++x)
+      d.depth_m.at(x, y) = 5.0f + offset + 0.01f * static_cast<float>(x + y);
   return d;
 }
 
@@ -183,8 +184,9 @@ TEST(PriorResolver, KeysComeFromUploadsTheFolderOrTheSharedTier) {
   auto prior = test_prior(s.protocol, 1.0f);
   const std::vector<long> shape{s.protocol.crop_height, s.protocol.crop_width};
   ASSERT_TRUE(data::write_npy(dir / "frame1.npy", shape, prior.depth_m.values).ok());
-  ASSERT_TRUE(data::write_npy(dir / "frame1.confidence.npy", shape,
-                              std::vector<float>(prior.depth_m.size(), 1.0f)).ok());
+  ASSERT_TRUE(
+      data::write_npy(dir / "frame1.confidence.npy", shape, std::vector<float>(prior.depth_m.size(), 1.0f))
+          .ok());
   ASSERT_TRUE(data::write_npy(dir / "lonely.npy", shape, prior.depth_m.values).ok());
 
   auto shared = std::make_unique<MemoryStore>();
@@ -196,7 +198,7 @@ TEST(PriorResolver, KeysComeFromUploadsTheFolderOrTheSharedTier) {
   EXPECT_FALSE(a.is_cached(req, &unused));
   auto loaded = a.resolve(req, "", s.protocol.crop_width, s.protocol.crop_height);
   ASSERT_TRUE(loaded.ok()) << loaded.error().message;
-  EXPECT_FALSE(loaded->from_cache);   // read from the folder
+  EXPECT_FALSE(loaded->from_cache);    // read from the folder
   EXPECT_EQ(store->stats().puts, 1u);  // and written through
   EXPECT_TRUE(a.is_cached(req, &unused));
 

@@ -1,5 +1,7 @@
 // The simulated UniDepth-like prior must be as hard as UniDepthV2 on KITTI (AbsRel 0.05..0.07, per-image
 // scale error std >= 3 %), `poor` must double it, and its uncertainty must track the injected error.
+#include "i2p/data/simulated_prior.hpp"
+
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -8,7 +10,6 @@
 
 #include "i2p/data/kitti.hpp"
 #include "i2p/data/random.hpp"
-#include "i2p/data/simulated_prior.hpp"
 #include "i2p/engines/surface_lifting.hpp"
 #include "i2p/synth/generator.hpp"
 #include "prior_stats.hpp"
@@ -42,7 +43,7 @@ GridF street_depth(std::uint64_t seed) {
       if (ray.y() > 1e-6) t = std::min(t, 1.65 / ray.y());
       if (ray.x() < -1e-6) t = std::min(t, left / -ray.x());
       if (ray.x() > 1e-6) t = std::min(t, right / ray.x());
-      if (ray.y() > -0.25) t = std::min(t, end);  // the street's end, 
+      if (ray.y() > -0.25) t = std::min(t, end);  // the street's end,
       for (const auto& b : boxes) {
         double t0 = 0, t1 = 1e9;
         for (int a = 0; a < 3; ++a) {
@@ -138,17 +139,18 @@ double protocol_pixel_noise(const DepthPrior& full, const PinholeCamera& cam) {
 
 }  // namespace
 
-// A 32-beam scan (nuScenes' HDL-32E) seen by a 1600x900 camera: its rows lie far apart in the image. The densified
-// map must agree with the rendered truth, the prior simulated from it must be about as smooth as one simulated
-// from the truth (a network's maps are smooth on surfaces; a nearest-filled sparse scan is a staircase), and it
-// must keep the statistics above.
+// A 32-beam scan (nuScenes' HDL-32E) seen by a 1600x900 camera: its rows lie far apart in the image. The
+// densified map must agree with the rendered truth, the prior simulated from it must be about as smooth as
+// one simulated from the truth (a network's maps are smooth on surfaces; a nearest-filled sparse scan is a
+// staircase), and it must keep the statistics above.
 TEST(SimulatedPrior, StatisticsOnSparse32BeamScans) {
   const PinholeCamera cam{1266.417, 1266.417, 816.267, 491.507, 1600, 900};
   Eigen::Matrix3d R;  // camera x right, y down, z forward in the world's x forward, y left, z up
   R << 0, 0, 1, -1, 0, 0, 0, -1, 0;
   const i2p::geometry::Pose T_world_cam(R, Eigen::Vector3d(1.7, 0, 1.51));
-  const i2p::geometry::Pose T_world_lidar(Eigen::Quaterniond(Eigen::AngleAxisd(-M_PI / 2, Eigen::Vector3d::UnitZ())),
-                                          Eigen::Vector3d(0.99, 0, 1.84));
+  const i2p::geometry::Pose T_world_lidar(
+      Eigen::Quaterniond(Eigen::AngleAxisd(-M_PI / 2, Eigen::Vector3d::UnitZ())),
+      Eigen::Vector3d(0.99, 0, 1.84));
   const auto settings = SimulatedPriorSettings::for_level(PriorLevel::kDefault);
   std::vector<GridF> dense, sparse;
   double rel_sum = 0;
@@ -157,7 +159,8 @@ TEST(SimulatedPrior, StatisticsOnSparse32BeamScans) {
     ImageRgb8 image;
     GridF truth;
     i2p::synth::render_camera(scene, cam, T_world_cam, {0.3f, 0.2f, 0.9f}, 0, seed, image, truth);
-    const auto scan = i2p::synth::simulate_scan(scene, i2p::synth::LidarSettings::hdl32e(), T_world_lidar, seed);
+    const auto scan =
+        i2p::synth::simulate_scan(scene, i2p::synth::LidarSettings::hdl32e(), T_world_lidar, seed);
     const PointCloud cloud_cam{(T_world_cam.inverse() * T_world_lidar).apply(scan.xyz_m), {}};
     const GridF s = sparse_lidar_depth(cloud_cam, cam);
     EXPECT_GT(median_gap_px(s, true), kSparseRowGapPx) << "seed " << seed;
@@ -165,9 +168,11 @@ TEST(SimulatedPrior, StatisticsOnSparse32BeamScans) {
     const double rel = abs_rel(d, truth);
     const double noise = protocol_pixel_noise(simulate_prior(d, settings, seed).prior, cam);
     const double noise_truth = protocol_pixel_noise(simulate_prior(truth, settings, seed).prior, cam);
-    std::printf("seed %llu: row gap %d px, densified AbsRel %.4f against the rendered depth, prior pixel noise %.4f (from the "
-                "truth %.4f)\n",
-                static_cast<unsigned long long>(seed), median_gap_px(s, true), rel, noise, noise_truth);
+    std::printf(
+        "seed %llu: row gap %d px, densified AbsRel %.4f against the rendered depth, prior pixel noise %.4f "
+        "(from the "
+        "truth %.4f)\n",
+        static_cast<unsigned long long>(seed), median_gap_px(s, true), rel, noise, noise_truth);
     rel_sum += rel;
     EXPECT_LT(noise, 1.2 * noise_truth) << "seed " << seed;
     for (int k = 0; k < 5; ++k) {
@@ -176,7 +181,7 @@ TEST(SimulatedPrior, StatisticsOnSparse32BeamScans) {
     }
   }
   EXPECT_LT(rel_sum / 6, 0.06);
-  // The 32-beam scans reach farther than KITTI's (beams up to +10.7 deg see facades 40-80 m away) and the error
-  // model grows with depth, so the default level's AbsRel against them may run above KITTI's 0.07.
+  // The 32-beam scans reach farther than KITTI's (beams up to +10.7 deg see facades 40-80 m away) and the
+  // error model grows with depth, so the default level's AbsRel against them may run above KITTI's 0.07.
   i2p::test::check_prior_levels(dense, sparse, "32-beam LiDAR", 0.09);
 }

@@ -36,8 +36,9 @@ TEST(PointIndex, BoundedNearestIsTheNearestWithinTheRadius) {
   int inside = 0, outside = 0;
   for (int q = 0; q < 400; ++q) {
     // Every other query next to a point (within 0.87 m), the rest anywhere in the box (mostly > 1 m away).
-    const Eigen::Vector3f x = q % 2 == 0 ? Eigen::Vector3f(pts.col(q) + Eigen::Vector3f(jitter(rng), jitter(rng), jitter(rng)))
-                                         : Eigen::Vector3f(box(rng), box(rng), box(rng));
+    const Eigen::Vector3f x =
+        q % 2 == 0 ? Eigen::Vector3f(pts.col(q) + Eigen::Vector3f(jitter(rng), jitter(rng), jitter(rng)))
+                   : Eigen::Vector3f(box(rng), box(rng), box(rng));
     const auto [j, d2] = index.nearest(x);
     const float max_d2 = 1.0f;
     const auto [jb, d2b] = index.nearest(x, max_d2);
@@ -69,8 +70,9 @@ TEST(PointIndex, SeededSearchAndAnyWithinAnswerAsTheExactSearch) {
   const float max_d2 = 1.0f;
   int within = 0, seeded_inside = 0;
   for (int q = 0; q < 600; ++q) {
-    const Eigen::Vector3f x = q % 2 == 0 ? Eigen::Vector3f(pts.col(q) + Eigen::Vector3f(jitter(rng), jitter(rng), jitter(rng)))
-                                         : Eigen::Vector3f(box(rng), box(rng), box(rng));
+    const Eigen::Vector3f x =
+        q % 2 == 0 ? Eigen::Vector3f(pts.col(q) + Eigen::Vector3f(jitter(rng), jitter(rng), jitter(rng)))
+                   : Eigen::Vector3f(box(rng), box(rng), box(rng));
     const auto exact = index.nearest(x, max_d2);
     const auto [nn, nn_d2] = index.nearest(x);
     // A near point that is not the nearest: the nearest of the query moved by 0.4 m.
@@ -95,9 +97,9 @@ TEST(PointIndex, SeededSearchAndAnyWithinAnswerAsTheExactSearch) {
   EXPECT_EQ(solvers::PointIndex(none).nearest({0, 0, 0}, 4.0f, 0).first, -1);
 }
 
-// The bird's-eye-view search finds a constructed heading and offset: a template of scattered structure (posts,
-// wall segments), the reference the same structure turned and shifted, plus clutter and dropped points, over
-// many seeds. The strongest peak lies within a heading bin and two cells of the truth.
+// The bird's-eye-view search finds a constructed heading and offset: a template of scattered structure
+// (posts, wall segments), the reference the same structure turned and shifted, plus clutter and dropped
+// points, over many seeds. The strongest peak lies within a heading bin and two cells of the truth.
 TEST(BevSearch, FindsTheHeadingAndOffsetOfAConstructedScene) {
   const solvers::BevSearchSettings s{128, 1.0, 4.0, 15.0, 1.0, 2.5};
   int found = 0;
@@ -109,7 +111,8 @@ TEST(BevSearch, FindsTheHeadingAndOffsetOfAConstructedScene) {
     for (int k = 0; k < 25; ++k) {  // posts and short walls
       const Eigen::Vector2f c(pos(rng), pos(rng));
       const float angle = unit(rng) * 6.283f, length = unit(rng) < 0.5f ? 0.0f : 2.0f + 6.0f * unit(rng);
-      for (float t = 0; t <= length; t += 0.3f) tmpl.emplace_back(c + t * Eigen::Vector2f(std::cos(angle), std::sin(angle)));
+      for (float t = 0; t <= length; t += 0.3f)
+        tmpl.emplace_back(c + t * Eigen::Vector2f(std::cos(angle), std::sin(angle)));
     }
     // The truth: a bin centre for the heading (bins of 4 degrees from -180), an offset within the radius.
     const int bin = static_cast<int>(rng() % 90);
@@ -119,7 +122,8 @@ TEST(BevSearch, FindsTheHeadingAndOffsetOfAConstructedScene) {
     std::vector<Eigen::Vector2f> ref;
     for (const auto& p : tmpl) {
       if (unit(rng) < 0.2f) continue;  // dropped: seen by one sensor only
-      ref.emplace_back(c * p.x() - sn * p.y() + static_cast<float>(u.x()), sn * p.x() + c * p.y() + static_cast<float>(u.y()));
+      ref.emplace_back(c * p.x() - sn * p.y() + static_cast<float>(u.x()),
+                       sn * p.x() + c * p.y() + static_cast<float>(u.y()));
     }
     for (int k = 0; k < 150; ++k) ref.emplace_back(pos(rng), pos(rng));  // clutter
     const auto peaks = solvers::bev_search(ref, std::vector<float>(ref.size(), 1.0f), tmpl,

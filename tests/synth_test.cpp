@@ -84,7 +84,7 @@ TEST(Synth, BeamsAndVerticalAngles) {
   EXPECT_NEAR(distinct.front() / 100.0, -24.8, 0.05);
   EXPECT_NEAR(distinct.back() / 100.0, 2.0, 0.05);
   EXPECT_NEAR((distinct[63] - distinct[32]) / 100.0 / 31, 1.0 / 3.0, 0.01);  // upper block spacing
-  EXPECT_NEAR((distinct[31] - distinct[0]) / 100.0 / 31, 0.515, 0.01);      // lower block spacing
+  EXPECT_NEAR((distinct[31] - distinct[0]) / 100.0 / 31, 0.515, 0.01);       // lower block spacing
   // The lower block looks at the nearby ground and returns more often than the upper one, as in KITTI.
   EXPECT_GT(lower, upper / 2);
 }
@@ -99,7 +99,8 @@ TEST(Synth, ScanAgreesWithRenderedDepth) {
     std::vector<double> rel;
     for (Eigen::Index i = 0; i < cam.cols(); ++i) {
       if (!proj.valid[static_cast<size_t>(i)]) continue;
-      const float d = f.depth_gt_m.at(static_cast<int>(std::lround(proj.uv(0, i))), static_cast<int>(std::lround(proj.uv(1, i))));
+      const float d = f.depth_gt_m.at(static_cast<int>(std::lround(proj.uv(0, i))),
+                                      static_cast<int>(std::lround(proj.uv(1, i))));
       ++n;
       // Range noise 2 cm, plus parallax between LiDAR and camera at occluding edges.
       if (d > 0 && std::abs(d - cam(2, i)) < 0.08 + 0.01 * cam(2, i)) ++agree;
@@ -114,7 +115,8 @@ TEST(Synth, ScanAgreesWithRenderedDepth) {
 
 TEST(Synth, PriorStatisticsHoldOnGeneratedScenes) {
   std::vector<data::GridF> depths;
-  for (std::uint64_t seed = 100; seed < 120; ++seed) depths.push_back(synth::make_synthetic_frame(seed).depth_gt_m);
+  for (std::uint64_t seed = 100; seed < 120; ++seed)
+    depths.push_back(synth::make_synthetic_frame(seed).depth_gt_m);
   test::check_prior_levels(depths, depths, "generated scenes");
 }
 
@@ -219,7 +221,8 @@ TEST(SyntheticSource, FramesSelectScenesOfTheRun) {
     some.frames = {bad};
     auto r = eval::make_synthetic_source(some);
     ASSERT_FALSE(r.ok()) << bad;
-    EXPECT_NE(r.error().message.find(std::string("'") + bad + "' is not a synthetic scene id"), std::string::npos)
+    EXPECT_NE(r.error().message.find(std::string("'") + bad + "' is not a synthetic scene id"),
+              std::string::npos)
         << r.error().message;
   }
 }

@@ -19,9 +19,9 @@ inline bool have_kitti() { return std::filesystem::is_directory(kitti_root() / "
 
 }  // namespace i2p::test
 
-#define I2P_REQUIRE_KITTI()                                                                              \
-  do {                                                                                                   \
-    if (!::i2p::test::have_kitti())                                                                      \
-      GTEST_SKIP() << "KITTI frames not found at " << ::i2p::test::kitti_root()                          \
+#define I2P_REQUIRE_KITTI()                                                                                \
+  do {                                                                                                     \
+    if (!::i2p::test::have_kitti())                                                                        \
+      GTEST_SKIP() << "KITTI frames not found at " << ::i2p::test::kitti_root()                            \
                    << " (expected ../shared/data/kitti/training beside the checkout; set I2P_KITTI_ROOT)"; \
   } while (0)

@@ -1,24 +1,23 @@
 #include "i2p/client/client.hpp"
 
-#include "i2p/api/convert.hpp"
-#include "i2p/eval/harness.hpp"
-
-#include <nlohmann/json.hpp>
-#include <opencv2/imgproc.hpp>
-
 #include <algorithm>
 #include <atomic>
-#include <chrono>
 #include <cctype>
+#include <chrono>
 #include <cmath>
+#include <condition_variable>
 #include <cstdlib>
 #include <fstream>
-#include <condition_variable>
 #include <mutex>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgproc.hpp>
 #include <optional>
 #include <random>
 #include <sstream>
 #include <thread>
+
+#include "i2p/api/convert.hpp"
+#include "i2p/eval/harness.hpp"
 
 namespace i2p::client {
 
@@ -114,8 +113,8 @@ void authorize(grpc::ClientContext& context, const Security& security) {
   if (!security.token.empty()) context.AddMetadata("authorization", "Bearer " + security.token);
 }
 
-std::shared_ptr<grpc::Channel> make_channel(const std::string& address, size_t max_message_bytes, int connection,
-                                            const Security& security) {
+std::shared_ptr<grpc::Channel> make_channel(const std::string& address, size_t max_message_bytes,
+                                            int connection, const Security& security) {
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(static_cast<int>(max_message_bytes));
   args.SetMaxSendMessageSize(static_cast<int>(max_message_bytes));
@@ -145,8 +144,9 @@ class StreamCaller {
     if (!stream_) {
       ctx_ = std::make_unique<grpc::ClientContext>();
       // One deadline for the whole stream: the run's length and a call's timeout on top of it.
-      const double run_s = o_.duration_s > 0 ? o_.duration_s : static_cast<double>(o_.requests + o_.warmup) *
-                                                                   o_.timeout_ms / 1e3 / std::max(1, o_.concurrency);
+      const double run_s = o_.duration_s > 0 ? o_.duration_s
+                                             : static_cast<double>(o_.requests + o_.warmup) * o_.timeout_ms /
+                                                   1e3 / std::max(1, o_.concurrency);
       ctx_->set_deadline(std::chrono::system_clock::now() +
                          std::chrono::milliseconds(static_cast<long>(run_s * 1e3) + 2L * o_.timeout_ms));
       authorize(*ctx_, o_.security);
@@ -158,7 +158,8 @@ class StreamCaller {
       return st.ok() ? grpc::Status(grpc::StatusCode::UNAVAILABLE, "the stream ended without an answer") : st;
     }
     if (response->has_error())
-      return grpc::Status(static_cast<grpc::StatusCode>(response->error().code()), response->error().message());
+      return grpc::Status(static_cast<grpc::StatusCode>(response->error().code()),
+                          response->error().message());
     return grpc::Status::OK;
   }
 
@@ -191,8 +192,8 @@ Result<BenchReport> run_bench(const std::vector<v1::RegisterRequest>& requests, 
   std::vector<std::unique_ptr<v1::Registration::Stub>> stubs;
   const int channels = std::max(o.connections, static_cast<int>(o.servers.size()));
   for (int k = 0; k < channels; ++k)
-    stubs.push_back(
-        v1::Registration::NewStub(make_channel(o.servers[k % o.servers.size()], o.max_message_bytes, k, o.security)));
+    stubs.push_back(v1::Registration::NewStub(
+        make_channel(o.servers[k % o.servers.size()], o.max_message_bytes, k, o.security)));
 
   std::atomic<long> next_index{0};
   std::atomic<bool> stop{false};
@@ -258,7 +259,8 @@ Result<BenchReport> run_bench(const std::vector<v1::RegisterRequest>& requests, 
       if (t0 < measure_start) continue;  // started during warm-up
       if (o.duration_s > 0 && std::chrono::duration<double>(t0 - measure_start).count() >= o.duration_s)
         continue;  // started after the measured window closed
-      if (o.requests > 0 && static_cast<long>(report.records.size()) >= o.requests) continue;  // beyond the count
+      if (o.requests > 0 && static_cast<long>(report.records.size()) >= o.requests)
+        continue;  // beyond the count
       CallRecord c;
       c.index = i;
       c.request_id = id;
@@ -273,7 +275,8 @@ Result<BenchReport> run_bench(const std::vector<v1::RegisterRequest>& requests, 
       }
       if (c.code == 0) ok_latency_ms.push_back(c.latency_ms);
       report.records.push_back(std::move(c));
-      if (o.requests > 0 && static_cast<long>(report.records.size()) >= o.requests) stop = true;  // the supervisor wakes the rest
+      if (o.requests > 0 && static_cast<long>(report.records.size()) >= o.requests)
+        stop = true;  // the supervisor wakes the rest
     }
   };
 
@@ -289,7 +292,8 @@ Result<BenchReport> run_bench(const std::vector<v1::RegisterRequest>& requests, 
     std::optional<BenchReport> snap;
     {
       std::lock_guard lock(mutex);
-      const double elapsed = measuring ? std::chrono::duration<double>(Clock::now() - measure_start).count() : 0;
+      const double elapsed =
+          measuring ? std::chrono::duration<double>(Clock::now() - measure_start).count() : 0;
       if (measuring && o.duration_s > 0 && elapsed >= o.duration_s) done = true;
       if (progress && (++tick % 5 == 0 || done)) {
         snap.emplace();
@@ -314,7 +318,8 @@ Result<BenchReport> run_bench(const std::vector<v1::RegisterRequest>& requests, 
   }
   stop_cv.notify_all();
   double elapsed = std::chrono::duration<double>(Clock::now() - measure_start).count();
-  if (o.duration_s > 0) elapsed = std::min(elapsed, o.duration_s);  // calls counted are those started in the window
+  if (o.duration_s > 0)
+    elapsed = std::min(elapsed, o.duration_s);  // calls counted are those started in the window
   for (auto& t : threads) t.join();
   std::lock_guard lock(mutex);
   // Calls in flight when a --duration run ended are recorded too; the rate uses the measured window.
@@ -324,7 +329,8 @@ Result<BenchReport> run_bench(const std::vector<v1::RegisterRequest>& requests, 
 
 std::string progress_line(const BenchReport& r) {
   char buf[200];
-  std::snprintf(buf, sizeof buf, "[%6.1f s] %ld calls, %ld ok, %ld errors, %.1f calls/s, p50 %.1f ms, p99 %.1f ms",
+  std::snprintf(buf, sizeof buf,
+                "[%6.1f s] %ld calls, %ld ok, %ld errors, %.1f calls/s, p50 %.1f ms, p99 %.1f ms",
                 r.duration_s, r.requests, r.ok, r.requests - r.ok, r.throughput_rps, r.p50_ms, r.p99_ms);
   return buf;
 }
@@ -333,8 +339,8 @@ std::string format_summary(const BenchReport& r) {
   std::ostringstream s;
   char buf[256];
   s << "Summary:\n";
-  std::snprintf(buf, sizeof buf, "  calls         %ld (ok %ld, errors %ld) in %.2f s\n", r.requests, r.ok, r.requests - r.ok,
-                r.duration_s);
+  std::snprintf(buf, sizeof buf, "  calls         %ld (ok %ld, errors %ld) in %.2f s\n", r.requests, r.ok,
+                r.requests - r.ok, r.duration_s);
   s << buf;
   std::string rate = "closed loop";
   if (r.options.rps > 0) {
@@ -343,20 +349,21 @@ std::string format_summary(const BenchReport& r) {
                   r.options.arrival == Arrival::kPoisson ? "poisson" : "constant", r.options.rps);
     rate = rb;
   }
-  std::snprintf(buf, sizeof buf, "  throughput    %.1f calls/s   concurrency %d, connections %d, %s\n", r.throughput_rps,
-                r.options.concurrency, r.options.connections,
-                rate.c_str());
-  s << buf;
-  std::snprintf(buf, sizeof buf, "  latency (ms)  p50 %.2f  p90 %.2f  p95 %.2f  p99 %.2f  max %.2f  mean %.2f\n", r.p50_ms,
-                r.p90_ms, r.p95_ms, r.p99_ms, r.max_ms, r.mean_ms);
+  std::snprintf(buf, sizeof buf, "  throughput    %.1f calls/s   concurrency %d, connections %d, %s\n",
+                r.throughput_rps, r.options.concurrency, r.options.connections, rate.c_str());
   s << buf;
   std::snprintf(buf, sizeof buf,
-                "  server (ms)   queue %.2f  decode %.2f  prepare %.2f  compute %.2f  postprocess %.3f  total %.2f\n",
-                r.server_queue_ms, r.server_decode_ms, r.server_prepare_ms, r.server_compute_ms, r.server_postprocess_ms,
-                r.server_total_ms);
+                "  latency (ms)  p50 %.2f  p90 %.2f  p95 %.2f  p99 %.2f  max %.2f  mean %.2f\n", r.p50_ms,
+                r.p90_ms, r.p95_ms, r.p99_ms, r.max_ms, r.mean_ms);
   s << buf;
-  std::snprintf(buf, sizeof buf, "  batch size    mean %.2f      depth cache hit ratio %.3f\n", r.mean_batch_size,
-                r.cache_hit_ratio);
+  std::snprintf(
+      buf, sizeof buf,
+      "  server (ms)   queue %.2f  decode %.2f  prepare %.2f  compute %.2f  postprocess %.3f  total %.2f\n",
+      r.server_queue_ms, r.server_decode_ms, r.server_prepare_ms, r.server_compute_ms,
+      r.server_postprocess_ms, r.server_total_ms);
+  s << buf;
+  std::snprintf(buf, sizeof buf, "  batch size    mean %.2f      depth cache hit ratio %.3f\n",
+                r.mean_batch_size, r.cache_hit_ratio);
   s << buf;
   if (!r.errors.empty()) {
     s << "  errors       ";
@@ -375,9 +382,12 @@ std::string report_json(const BenchReport& r) {
   j["throughput_rps"] = r.throughput_rps;
   j["latency_ms"] = {{"p50", r.p50_ms}, {"p90", r.p90_ms}, {"p95", r.p95_ms},
                      {"p99", r.p99_ms}, {"max", r.max_ms}, {"mean", r.mean_ms}};
-  j["server_ms"] = {{"queue", r.server_queue_ms},     {"decode", r.server_decode_ms},
-                    {"prepare", r.server_prepare_ms}, {"compute", r.server_compute_ms},
-                    {"postprocess", r.server_postprocess_ms}, {"total", r.server_total_ms}};
+  j["server_ms"] = {{"queue", r.server_queue_ms},
+                    {"decode", r.server_decode_ms},
+                    {"prepare", r.server_prepare_ms},
+                    {"compute", r.server_compute_ms},
+                    {"postprocess", r.server_postprocess_ms},
+                    {"total", r.server_total_ms}};
   j["mean_batch_size"] = r.mean_batch_size;
   j["cache_hit_ratio"] = r.cache_hit_ratio;
   j["first_error"] = r.first_error;
@@ -393,18 +403,20 @@ std::string report_json(const BenchReport& r) {
 Status write_csv(const std::filesystem::path& path, const BenchReport& r) {
   std::ofstream f(path);
   if (!f) return io_error("could not write " + path.string());
-  f << "index,request_id,start_s,latency_ms,code,batch_size,depth_from_cache,queue_us,decode_us,prepare_us,compute_us,"
+  f << "index,request_id,start_s,latency_ms,code,batch_size,depth_from_cache,queue_us,decode_us,prepare_us,"
+       "compute_us,"
        "postprocess_us,total_us\n";
   for (const auto& c : r.records)
-    f << c.index << ',' << c.request_id << ',' << c.start_s << ',' << c.latency_ms << ',' << api::status_code_name(c.code) << ','
-      << c.batch_size << ',' << c.depth_from_cache << ',' << c.timings.queue_us() << ',' << c.timings.decode_us() << ','
-      << c.timings.prepare_us() << ',' << c.timings.compute_us() << ',' << c.timings.postprocess_us() << ','
-      << c.timings.total_us() << '\n';
+    f << c.index << ',' << c.request_id << ',' << c.start_s << ',' << c.latency_ms << ','
+      << api::status_code_name(c.code) << ',' << c.batch_size << ',' << c.depth_from_cache << ','
+      << c.timings.queue_us() << ',' << c.timings.decode_us() << ',' << c.timings.prepare_us() << ','
+      << c.timings.compute_us() << ',' << c.timings.postprocess_us() << ',' << c.timings.total_us() << '\n';
   return f ? Status{} : io_error("could not write " + path.string());
 }
 
-data::ImageRgb8 overlay(const data::ImageRgb8& image, const geometry::PinholeCamera& camera, const data::PointCloud& cloud,
-                        const geometry::Pose& T_cam_cloud, const std::optional<geometry::Pose>& T_gt) {
+data::ImageRgb8 overlay(const data::ImageRgb8& image, const geometry::PinholeCamera& camera,
+                        const data::PointCloud& cloud, const geometry::Pose& T_cam_cloud,
+                        const std::optional<geometry::Pose>& T_gt) {
   auto panel = [&](const geometry::Pose& T, const char* label) {
     cv::Mat rgb(image.height, image.width, CV_8UC3, const_cast<std::uint8_t*>(image.rgb.data()));
     cv::Mat out = rgb.clone() * 0.55;
@@ -426,7 +438,8 @@ data::ImageRgb8 overlay(const data::ImageRgb8& image, const geometry::PinholeCam
       const auto col = c.at<cv::Vec3b>(0, 0);
       cv::circle(out, pt, image.width > 800 ? 2 : 1, cv::Scalar(col[0], col[1], col[2]), cv::FILLED);
     }
-    cv::putText(out, label, cv::Point(6, 18), cv::FONT_HERSHEY_SIMPLEX, 0.5, cv::Scalar(255, 255, 255), 1, cv::LINE_AA);
+    cv::putText(out, label, cv::Point(6, 18), cv::FONT_HERSHEY_SIMPLEX, 0.5, cv::Scalar(255, 255, 255), 1,
+                cv::LINE_AA);
     return out;
   };
   cv::Mat result = panel(T_cam_cloud, "estimate");

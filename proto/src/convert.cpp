@@ -1,11 +1,11 @@
 #include "i2p/api/convert.hpp"
 
+#include <xxhash.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <span>
-
-#include <xxhash.h>
 
 namespace i2p::api {
 
@@ -43,38 +43,35 @@ struct Hasher {
 int grpc_code(ErrorCode code) {
   // The numbers of grpc::StatusCode (grpcpp/impl/codegen/status_code_enum.h), fixed by the gRPC protocol.
   switch (code) {
-    case ErrorCode::kCancelled: return 1;
-    case ErrorCode::kInvalidArgument: return 3;
-    case ErrorCode::kDeadlineExceeded: return 4;
-    case ErrorCode::kNotFound: return 5;
-    case ErrorCode::kResourceExhausted: return 8;
-    case ErrorCode::kUnimplemented: return 12;
+    case ErrorCode::kCancelled:
+      return 1;
+    case ErrorCode::kInvalidArgument:
+      return 3;
+    case ErrorCode::kDeadlineExceeded:
+      return 4;
+    case ErrorCode::kNotFound:
+      return 5;
+    case ErrorCode::kResourceExhausted:
+      return 8;
+    case ErrorCode::kUnimplemented:
+      return 12;
     case ErrorCode::kIoError:
-    case ErrorCode::kInternal: return 13;
-    case ErrorCode::kUnavailable: return 14;
-    case ErrorCode::kUnauthenticated: return 16;
+    case ErrorCode::kInternal:
+      return 13;
+    case ErrorCode::kUnavailable:
+      return 14;
+    case ErrorCode::kUnauthenticated:
+      return 16;
   }
   return 13;
 }
 
 std::string status_code_name(int code) {
-  static const char* names[] = {"OK",
-                                "CANCELLED",
-                                "UNKNOWN",
-                                "INVALID_ARGUMENT",
-                                "DEADLINE_EXCEEDED",
-                                "NOT_FOUND",
-                                "ALREADY_EXISTS",
-                                "PERMISSION_DENIED",
-                                "RESOURCE_EXHAUSTED",
-                                "FAILED_PRECONDITION",
-                                "ABORTED",
-                                "OUT_OF_RANGE",
-                                "UNIMPLEMENTED",
-                                "INTERNAL",
-                                "UNAVAILABLE",
-                                "DATA_LOSS",
-                                "UNAUTHENTICATED"};
+  static const char* names[] = {
+      "OK",        "CANCELLED",      "UNKNOWN",           "INVALID_ARGUMENT",   "DEADLINE_EXCEEDED",
+      "NOT_FOUND", "ALREADY_EXISTS", "PERMISSION_DENIED", "RESOURCE_EXHAUSTED", "FAILED_PRECONDITION",
+      "ABORTED",   "OUT_OF_RANGE",   "UNIMPLEMENTED",     "INTERNAL",           "UNAVAILABLE",
+      "DATA_LOSS", "UNAUTHENTICATED"};
   return code >= 0 && code <= 16 ? names[code] : "CODE_" + std::to_string(code);
 }
 
@@ -100,7 +97,8 @@ Result<geometry::Pose> from_proto(const v1::Pose& p, const std::string& field) {
   for (double v : values)
     if (!std::isfinite(v)) return invalid_argument(field + ": the quaternion and translation must be finite");
   Eigen::Quaterniond quat(q.w(), q.x(), q.y(), q.z());
-  if (!(quat.norm() > 1e-9)) return invalid_argument(field + ".rotation: the quaternion is zero (identity is w = 1)");
+  if (!(quat.norm() > 1e-9))
+    return invalid_argument(field + ".rotation: the quaternion is zero (identity is w = 1)");
   quat.normalize();
   return geometry::Pose(quat, Eigen::Vector3d(t.x(), t.y(), t.z()));
 }
@@ -119,48 +117,54 @@ Result<data::ImageRgb8> decode_image(const v1::Image& image, const data::Protoco
   switch (image.data_case()) {
     case v1::Image::kEncoded: {
       const std::string& b = image.encoded();
-      if (b.empty()) return invalid_argument("image.encoded: empty (expected the bytes of a PNG or JPEG file)");
+      if (b.empty())
+        return invalid_argument("image.encoded: empty (expected the bytes of a PNG or JPEG file)");
       const std::span bytes(reinterpret_cast<const std::uint8_t*>(b.data()), b.size());
       // The size the header claims is checked before decoding: a small file cannot make the decoder allocate.
       const auto claimed = data::peek_image_size(bytes);
       if (!claimed)
-        return invalid_argument("image.encoded: " + std::to_string(b.size()) +
-                                " bytes could not be decoded as PNG or JPEG (no PNG header or JPEG frame found)");
+        return invalid_argument(
+            "image.encoded: " + std::to_string(b.size()) +
+            " bytes could not be decoded as PNG or JPEG (no PNG header or JPEG frame found)");
       if (auto st = check_image_size(claimed->first, claimed->second, protocol, limits,
                                      "image.encoded (from its header)");
           !st)
         return st.error();
-      auto img = data::decode_image(bytes, static_cast<long>(limits.max_image_width) * limits.max_image_height);
+      auto img =
+          data::decode_image(bytes, static_cast<long>(limits.max_image_width) * limits.max_image_height);
       if (!img)
-        return invalid_argument("image.encoded: " + std::to_string(b.size()) + " bytes could not be decoded as PNG or JPEG");
+        return invalid_argument("image.encoded: " + std::to_string(b.size()) +
+                                " bytes could not be decoded as PNG or JPEG");
       if (img->width != claimed->first || img->height != claimed->second)
-        return invalid_argument("image.encoded: decoded to " + size_str(img->width, img->height) +
-                                " pixels, not the header's " +
-                                size_str(static_cast<int>(claimed->first), static_cast<int>(claimed->second)));
+        return invalid_argument(
+            "image.encoded: decoded to " + size_str(img->width, img->height) + " pixels, not the header's " +
+            size_str(static_cast<int>(claimed->first), static_cast<int>(claimed->second)));
       return img;
     }
     case v1::Image::kRaw: {
       const auto& r = image.raw();
-      if (auto st = check_image_size(r.width(), r.height(), protocol, limits, "image.raw"); !st) return st.error();
+      if (auto st = check_image_size(r.width(), r.height(), protocol, limits, "image.raw"); !st)
+        return st.error();
       const size_t expected = static_cast<size_t>(r.width()) * r.height() * 3;
       if (r.rgb().size() != expected)
-        return invalid_argument("image.raw.rgb: " + std::to_string(r.rgb().size()) + " bytes, expected width * height * 3 = " +
-                                std::to_string(expected));
+        return invalid_argument("image.raw.rgb: " + std::to_string(r.rgb().size()) +
+                                " bytes, expected width * height * 3 = " + std::to_string(expected));
       data::ImageRgb8 img;
       img.width = static_cast<int>(r.width());
       img.height = static_cast<int>(r.height());
       img.rgb.assign(r.rgb().begin(), r.rgb().end());
       return img;
     }
-    case v1::Image::DATA_NOT_SET: break;
+    case v1::Image::DATA_NOT_SET:
+      break;
   }
   return invalid_argument("image: missing (set image.encoded or image.raw)");
 }
 
 Result<geometry::PinholeCamera> decode_intrinsics(const v1::Intrinsics& k, int width, int height) {
   if (!(std::isfinite(k.fx()) && k.fx() > 0) || !(std::isfinite(k.fy()) && k.fy() > 0))
-    return invalid_argument("intrinsics: fx and fy must be positive and finite (got fx " + std::to_string(k.fx()) +
-                            ", fy " + std::to_string(k.fy()) + ")");
+    return invalid_argument("intrinsics: fx and fy must be positive and finite (got fx " +
+                            std::to_string(k.fx()) + ", fy " + std::to_string(k.fy()) + ")");
   if (!(std::isfinite(k.cx()) && k.cx() >= 0 && k.cx() <= width))
     return invalid_argument("intrinsics.cx: " + std::to_string(k.cx()) + " lies outside the image's width " +
                             std::to_string(width) + " px (intrinsics are given at the image's own size)");
@@ -180,8 +184,12 @@ Result<geometry::PinholeCamera> decode_intrinsics(const v1::Intrinsics& k, int w
 Result<data::PointCloud> decode_cloud(const v1::PointCloud& cloud, const RequestLimits& limits) {
   int floats = 0;
   switch (cloud.layout()) {
-    case v1::POINT_LAYOUT_XYZ: floats = 3; break;
-    case v1::POINT_LAYOUT_XYZI: floats = 4; break;
+    case v1::POINT_LAYOUT_XYZ:
+      floats = 3;
+      break;
+    case v1::POINT_LAYOUT_XYZI:
+      floats = 4;
+      break;
     default:
       return invalid_argument("cloud.layout: must be POINT_LAYOUT_XYZ or POINT_LAYOUT_XYZI (got " +
                               std::to_string(static_cast<int>(cloud.layout())) + ")");
@@ -213,7 +221,8 @@ Result<data::PointCloud> decode_cloud(const v1::PointCloud& cloud, const Request
   if (beyond)
     for (Eigen::Index i = 0; i < n; ++i)
       if (pc->xyz_m.col(i).cwiseAbs().maxCoeff() > limit)
-        return invalid_argument("cloud.data: point " + std::to_string(i) + " lies beyond 100 km of the origin");
+        return invalid_argument("cloud.data: point " + std::to_string(i) +
+                                " lies beyond 100 km of the origin");
   const Eigen::Vector3f extent(hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]);
   if (static_cast<double>(extent.maxCoeff()) < limits.min_cloud_extent_m)
     return invalid_argument("cloud.data: the " + std::to_string(pc->size()) + " points span " +
@@ -239,11 +248,13 @@ Result<data::GridF> decode_map(const v1::FloatMap& map, const std::string& field
     }
     case v1::FloatMap::kNpy: {
       const std::string& b = map.npy();
-      auto arr = data::parse_npy(std::span(reinterpret_cast<const std::uint8_t*>(b.data()), b.size()), field + ".npy");
+      auto arr = data::parse_npy(std::span(reinterpret_cast<const std::uint8_t*>(b.data()), b.size()),
+                                 field + ".npy");
       if (!arr) return invalid_argument(arr.error().message);
       return data::grid_from_npy(*arr, field + ".npy");
     }
-    case v1::FloatMap::DATA_NOT_SET: break;
+    case v1::FloatMap::DATA_NOT_SET:
+      break;
   }
   return invalid_argument(field + ": missing (set raw or npy)");
 }
@@ -251,22 +262,27 @@ Result<data::GridF> decode_map(const v1::FloatMap& map, const std::string& field
 Result<data::DepthPrior> decode_depth_prior(const v1::DepthPrior& prior, const std::string& field) {
   data::ConfidenceKind kind;
   switch (prior.confidence_kind()) {
-    case v1::CONFIDENCE_KIND_UNIDEPTH_UNCERTAINTY: kind = data::ConfidenceKind::kUniDepthUncertainty; break;
-    case v1::CONFIDENCE_KIND_NORMALIZED_CONFIDENCE: kind = data::ConfidenceKind::kNormalizedConfidence; break;
+    case v1::CONFIDENCE_KIND_UNIDEPTH_UNCERTAINTY:
+      kind = data::ConfidenceKind::kUniDepthUncertainty;
+      break;
+    case v1::CONFIDENCE_KIND_NORMALIZED_CONFIDENCE:
+      kind = data::ConfidenceKind::kNormalizedConfidence;
+      break;
     default:
       return invalid_argument(field +
                               ".confidence_kind: must be CONFIDENCE_KIND_UNIDEPTH_UNCERTAINTY or "
                               "CONFIDENCE_KIND_NORMALIZED_CONFIDENCE (it is never guessed from the values)");
   }
   if (!prior.has_depth_m()) return invalid_argument(field + ".depth_m: missing");
-  if (!prior.has_confidence()) return invalid_argument(field + ".confidence: missing (a confidence map is required)");
+  if (!prior.has_confidence())
+    return invalid_argument(field + ".confidence: missing (a confidence map is required)");
   auto depth = decode_map(prior.depth_m(), field + ".depth_m");
   if (!depth) return depth.error();
   auto conf = decode_map(prior.confidence(), field + ".confidence");
   if (!conf) return conf.error();
   if (!depth->same_size(*conf))
-    return invalid_argument(field + ".confidence: " + size_str(conf->width, conf->height) + " but depth_m is " +
-                            size_str(depth->width, depth->height));
+    return invalid_argument(field + ".confidence: " + size_str(conf->width, conf->height) +
+                            " but depth_m is " + size_str(depth->width, depth->height));
   return data::make_depth_prior(std::move(*depth), std::move(*conf), kind, field);
 }
 

@@ -28,18 +28,19 @@ Status admit_by_deadline(const WaitEstimator& wait, std::size_t ahead, int lanes
   const auto wait_s = wait.predicted_s(ahead, lanes);
   if (!wait_s || left_s >= *wait_s) return {};
   char text[200];
-  std::snprintf(text, sizeof text,
-                "the queue predicts %.0f ms (%zu requests ahead at %.1f ms each on %d lanes), more than the %.0f "
-                "ms left of the deadline",
-                *wait_s * 1e3, ahead, *wait.per_request_s() * 1e3, lanes, std::max(0.0, left_s) * 1e3);
+  std::snprintf(
+      text, sizeof text,
+      "the queue predicts %.0f ms (%zu requests ahead at %.1f ms each on %d lanes), more than the %.0f "
+      "ms left of the deadline",
+      *wait_s * 1e3, ahead, *wait.per_request_s() * 1e3, lanes, std::max(0.0, left_s) * 1e3);
   return Error{ErrorCode::kUnavailable, text};
 }
 
 Status QueueGate::enter() {
   if (depth_.fetch_add(1) >= capacity_) {
     --depth_;
-    return Error{ErrorCode::kUnavailable, "queue full: " + std::to_string(capacity_) +
-                                              " requests are waiting (server --max-queue)"};
+    return Error{ErrorCode::kUnavailable,
+                 "queue full: " + std::to_string(capacity_) + " requests are waiting (server --max-queue)"};
   }
   return {};
 }
@@ -49,8 +50,9 @@ Status CallerGate::acquire(const std::string& caller) {
   std::lock_guard lock(mutex_);
   int& n = inflight_[caller];
   if (n >= limit_)
-    return Error{ErrorCode::kResourceExhausted, "caller " + caller + " has " + std::to_string(limit_) +
-                                                    " requests in flight already (server --max-inflight-per-caller)"};
+    return Error{ErrorCode::kResourceExhausted,
+                 "caller " + caller + " has " + std::to_string(limit_) +
+                     " requests in flight already (server --max-inflight-per-caller)"};
   ++n;
   return {};
 }

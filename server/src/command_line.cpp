@@ -1,7 +1,6 @@
 #include "i2p/service/command_line.hpp"
 
 #include <CLI/CLI.hpp>
-
 #include <sstream>
 
 namespace i2p::service {
@@ -21,33 +20,41 @@ ParsedCommandLine parse_server_command_line(int argc, const char* const* argv) {
 
   CLI::App app{"i2p-server: image-to-point-cloud registration over gRPC (i2p.v1.Registration)"};
   app.set_config("--config", "", "Read options from this file (key = value, the long flag names)");
-  app.add_option("--listen", o.listen, "gRPC address (host:port; port 0 picks a free one)")->capture_default_str();
-  app.add_option("--metrics-listen", metrics_listen, "Prometheus /metrics address (empty = off)")->capture_default_str();
-  app.add_option("--engine", o.default_engine, "Default engine")
+  app.add_option("--listen", o.listen, "gRPC address (host:port; port 0 picks a free one)")
       ->capture_default_str();
-  app.add_option("--engines", engine_list,
-                 "Engines requests may name, comma-separated (default: the default engine and identity; oracle "
-                 "needs ground truth and cannot be served)")
+  app.add_option("--metrics-listen", metrics_listen, "Prometheus /metrics address (empty = off)")
+      ->capture_default_str();
+  app.add_option("--engine", o.default_engine, "Default engine")->capture_default_str();
+  app.add_option(
+         "--engines", engine_list,
+         "Engines requests may name, comma-separated (default: the default engine and identity; oracle "
+         "needs ground truth and cannot be served)")
       ->delimiter(',');
   app.add_option("--checkpoint", o.checkpoint, "Weights for engines that have them");
   std::vector<std::string>& geometric_settings = c.geometric_settings;
   app.add_option("--geometric-setting", geometric_settings,
                  "Setting of the geometric engine, key=value (repeatable; the fields of GeometricSettings)");
   app.add_option("--protocol", o.protocol_name,
-                 "Input geometry: kitti (scale 0.5, 512x160) or nuscenes (scale 0.2, 320x160); 40,960 points, 0.1 m voxels")
+                 "Input geometry: kitti (scale 0.5, 512x160) or nuscenes (scale 0.2, 320x160); 40,960 "
+                 "points, 0.1 m voxels")
       ->check(CLI::IsMember({"kitti", "nuscenes"}))
       ->capture_default_str();
   app.add_option("--max-batch", o.max_batch, "Most requests per engine call")->capture_default_str();
-  app.add_option("--max-queue-delay-us", o.max_queue_delay_us, "Longest a request waits for its batch to fill")
+  app.add_option("--max-queue-delay-us", o.max_queue_delay_us,
+                 "Longest a request waits for its batch to fill")
       ->capture_default_str();
   app.add_option("--max-queue", o.max_queue, "Requests admitted and not yet batched; beyond -> UNAVAILABLE")
       ->capture_default_str();
-  app.add_option("--lanes", o.lanes, "Execution lanes (CPU workers), one batch each at a time")->capture_default_str();
-  app.add_option("--prepare-workers", o.prepare_workers, "Threads decoding and preparing requests")->capture_default_str();
+  app.add_option("--lanes", o.lanes, "Execution lanes (CPU workers), one batch each at a time")
+      ->capture_default_str();
+  app.add_option("--prepare-workers", o.prepare_workers, "Threads decoding and preparing requests")
+      ->capture_default_str();
   app.add_option("--device", o.device, "cpu (CUDA lanes need a CUDA LibTorch build)")->capture_default_str();
-  app.add_option("--depth-cache-mb", depth_cache_mb, "Byte budget of the depth-prior cache (MiB)")->capture_default_str();
-  app.add_option("--depth-cache", o.depth_cache_remote,
-                 "Shared second tier behind the in-process cache: redis://HOST:PORT[/DB] (empty = in-process only)");
+  app.add_option("--depth-cache-mb", depth_cache_mb, "Byte budget of the depth-prior cache (MiB)")
+      ->capture_default_str();
+  app.add_option(
+      "--depth-cache", o.depth_cache_remote,
+      "Shared second tier behind the in-process cache: redis://HOST:PORT[/DB] (empty = in-process only)");
   double remote_ttl_s = static_cast<double>(o.remote_ttl.count());
   app.add_option("--depth-cache-ttl-s", remote_ttl_s, "Expiry of entries in the shared tier (0 = never)")
       ->capture_default_str();
@@ -55,20 +62,24 @@ ParsedCommandLine parse_server_command_line(int argc, const char* const* argv) {
   app.add_option("--depth-dir-confidence-kind", depth_dir_kind, "What the folder's confidence maps hold")
       ->check(CLI::IsMember({"uncertainty", "confidence"}))
       ->capture_default_str();
-  app.add_option("--max-message-mb", max_message_mb, "gRPC message size limit, both ways (MiB)")->capture_default_str();
+  app.add_option("--max-message-mb", max_message_mb, "gRPC message size limit, both ways (MiB)")
+      ->capture_default_str();
   app.add_option("--drain-timeout-s", drain_timeout_s, "On SIGTERM: how long queued work may still finish")
       ->capture_default_str();
-  app.add_option("--drain-grace-s", o.drain_grace_s,
-                 "On SIGTERM: NOT_SERVING but still accepting calls this long, so load balancers move away first")
+  app.add_option(
+         "--drain-grace-s", o.drain_grace_s,
+         "On SIGTERM: NOT_SERVING but still accepting calls this long, so load balancers move away first")
       ->capture_default_str();
   std::string tls_cert, tls_key, tls_client_ca, auth_tokens;
   app.add_option("--tls-cert", tls_cert, "PEM certificate chain: serve TLS only (with --tls-key)");
   app.add_option("--tls-key", tls_key, "PEM private key of --tls-cert");
   app.add_option("--tls-client-ca", tls_client_ca, "PEM CA: require client certificates it signed (mTLS)");
-  app.add_option("--auth-tokens", auth_tokens,
-                 "File of `NAME TOKEN` lines: i2p.v1 calls need `authorization: Bearer TOKEN` (SIGHUP re-reads it)");
-  app.add_option("--health-listen", o.health_listen,
-                 "Plaintext port serving grpc.health.v1 Check alone, for probes that cannot speak TLS (empty = off)");
+  app.add_option(
+      "--auth-tokens", auth_tokens,
+      "File of `NAME TOKEN` lines: i2p.v1 calls need `authorization: Bearer TOKEN` (SIGHUP re-reads it)");
+  app.add_option(
+      "--health-listen", o.health_listen,
+      "Plaintext port serving grpc.health.v1 Check alone, for probes that cannot speak TLS (empty = off)");
   app.add_option("--max-inflight-per-caller", o.max_inflight_per_caller,
                  "Requests one caller may have in flight; beyond -> RESOURCE_EXHAUSTED (0 = no bound)")
       ->capture_default_str();
@@ -91,8 +102,9 @@ ParsedCommandLine parse_server_command_line(int argc, const char* const* argv) {
   if (!(depth_cache_mb >= 0) || !(max_message_mb >= 1 && max_message_mb <= 2047) || !(drain_timeout_s >= 0) ||
       !(remote_ttl_s >= 0 && remote_ttl_s < 1e9) || !(depth_cache_mb < 1e7)) {
     result.exit_code = 2;
-    result.output = "configuration: --depth-cache-mb must be in 0..1e7, --max-message-mb in 1..2047, "
-                    "--drain-timeout-s >= 0, --depth-cache-ttl-s in 0..1e9\n";
+    result.output =
+        "configuration: --depth-cache-mb must be in 0..1e7, --max-message-mb in 1..2047, "
+        "--drain-timeout-s >= 0, --depth-cache-ttl-s in 0..1e9\n";
     return result;
   }
   o.protocol = *data::protocol_by_name(o.protocol_name);  // checked by IsMember above
@@ -114,7 +126,6 @@ ParsedCommandLine parse_server_command_line(int argc, const char* const* argv) {
   }
   result.config = std::move(c);
   return result;
-
 }
 
 }  // namespace i2p::service

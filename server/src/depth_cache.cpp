@@ -62,7 +62,8 @@ Result<DepthCache::Lookup> DepthCache::get_or_load(const std::string& key, const
   try {
     loaded = load();
   } catch (const std::exception& e) {
-    loaded = Error{ErrorCode::kInternal, std::string("depth cache: loading '") + key + "' failed: " + e.what()};
+    loaded =
+        Error{ErrorCode::kInternal, std::string("depth cache: loading '") + key + "' failed: " + e.what()};
   }
   lock.lock();
   state->done = true;

@@ -27,7 +27,8 @@ grpc::Status to_grpc(const Status& st) {
 SteadyTime steady_deadline(const grpc::CallbackServerContext& ctx) {
   const auto deadline = ctx.deadline();
   const auto now = std::chrono::system_clock::now();
-  if (deadline == std::chrono::system_clock::time_point::max() || deadline - now > std::chrono::hours(24 * 365))
+  if (deadline == std::chrono::system_clock::time_point::max() ||
+      deadline - now > std::chrono::hours(24 * 365))
     return SteadyTime::max();
   return Clock::now() + std::chrono::duration_cast<Clock::duration>(deadline - now);
 }
@@ -220,7 +221,8 @@ class RegistrationService final : public v1::Registration::CallbackService {
     return new StreamReactor(ctx, pipeline_, std::move(*caller));
   }
 
-  grpc::ServerUnaryReactor* PutDepthPrior(grpc::CallbackServerContext* ctx, const v1::PutDepthPriorRequest* request,
+  grpc::ServerUnaryReactor* PutDepthPrior(grpc::CallbackServerContext* ctx,
+                                          const v1::PutDepthPriorRequest* request,
                                           v1::PutDepthPriorResponse* response) override {
     return unary(ctx, "PutDepthPrior", [&](grpc::ServerUnaryReactor* reactor, std::string caller) {
       pipeline_.put_depth_prior(request, response, std::move(caller),
@@ -261,7 +263,8 @@ class RegistrationService final : public v1::Registration::CallbackService {
     auto caller = pipeline_.authenticate(it != md.end() ? &value : nullptr);
     if (!caller) {
       pipeline_.count(method, caller.error(), 0, kUnauthenticatedCaller);
-      spdlog::debug("{} from {}: UNAUTHENTICATED ({})", method, excerpt(ctx.peer(), 80), caller.error().message);
+      spdlog::debug("{} from {}: UNAUTHENTICATED ({})", method, excerpt(ctx.peer(), 80),
+                    caller.error().message);
     }
     return caller;
   }
@@ -285,8 +288,9 @@ Result<std::unique_ptr<GrpcFrontend>> GrpcFrontend::start(const ServerOptions& o
   builder.RegisterService(f->service_.get());
   f->server_ = builder.BuildAndStart();
   if (!f->server_ || f->port_ == 0)
-    return Error{ErrorCode::kIoError, "could not listen on " + options.listen +
-                                          (options.tls_cert.empty() ? "" : " (or the TLS certificate and key do not match)")};
+    return Error{ErrorCode::kIoError,
+                 "could not listen on " + options.listen +
+                     (options.tls_cert.empty() ? "" : " (or the TLS certificate and key do not match)")};
   f->set_serving(false);
   if (!options.health_listen.empty()) {
     // A server of gRPC's default health service alone (and reflection, which every server here has).

@@ -28,8 +28,8 @@ class GrpcFrontend {
   int health_port() const { return health_port_; }
   // grpc.health.v1 on both ports ("" and i2p.v1.Registration).
   void set_serving(bool serving);
-  // NOT_SERVING and no new calls; pending calls run until `deadline` and are cancelled then (the pipeline must
-  // still be running to answer them).
+  // NOT_SERVING and no new calls; pending calls run until `deadline` and are cancelled then (the pipeline
+  // must still be running to answer them).
   void shutdown(std::chrono::system_clock::time_point deadline);
   // After shutdown(): returns once every call is answered, then closes the probe port.
   void wait();

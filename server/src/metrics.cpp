@@ -1,11 +1,10 @@
 #include "i2p/service/metrics.hpp"
 
+#include <prometheus/text_serializer.h>
 #include <unistd.h>
 
 #include <fstream>
 #include <sstream>
-
-#include <prometheus/text_serializer.h>
 
 namespace i2p::service {
 
@@ -45,7 +44,8 @@ class Metrics::StateCollectable : public prometheus::Collectable {
     }
     std::vector<prometheus::MetricFamily> out;
     out.push_back(gauge_family("i2p_queue_depth", "Requests admitted and not yet in a batch", s.queue_depth));
-    out.push_back(gauge_family("i2p_inflight_requests", "Requests received and not yet answered", s.inflight_requests));
+    out.push_back(
+        gauge_family("i2p_inflight_requests", "Requests received and not yet answered", s.inflight_requests));
     prometheus::MetricFamily lookups;
     lookups.name = "i2p_depth_cache_lookups_total";
     lookups.help = "Depth-prior cache lookups by result (hits + misses = lookups)";
@@ -57,19 +57,22 @@ class Metrics::StateCollectable : public prometheus::Collectable {
       lookups.metric.push_back(m);
     }
     out.push_back(lookups);
-    out.push_back(gauge_family("i2p_depth_cache_evictions_total", "Depth priors evicted to stay within the byte budget",
+    out.push_back(gauge_family("i2p_depth_cache_evictions_total",
+                               "Depth priors evicted to stay within the byte budget",
                                static_cast<double>(s.cache.evictions), prometheus::MetricType::Counter));
     out.push_back(gauge_family("i2p_depth_cache_bytes", "Bytes held by the depth-prior cache",
                                static_cast<double>(s.cache.bytes)));
     out.push_back(gauge_family("i2p_depth_cache_capacity_bytes", "Byte budget of the depth-prior cache",
                                static_cast<double>(s.cache.capacity_bytes)));
-    out.push_back(gauge_family("process_resident_memory_bytes", "Resident memory size in bytes", resident_memory_bytes()));
+    out.push_back(gauge_family("process_resident_memory_bytes", "Resident memory size in bytes",
+                               resident_memory_bytes()));
     if (s.remote_configured) {
       prometheus::MetricFamily remote;
       remote.name = "i2p_depth_cache_remote_lookups_total";
       remote.help = "Lookups in the shared (Redis) tier after a local miss, by result";
       remote.type = prometheus::MetricType::Counter;
-      for (const auto& [label, value] : {std::pair{"hit", s.remote_hits}, std::pair{"miss", s.remote_misses}}) {
+      for (const auto& [label, value] :
+           {std::pair{"hit", s.remote_hits}, std::pair{"miss", s.remote_misses}}) {
         prometheus::ClientMetric m;
         m.label.push_back({"result", label});
         m.counter.value = static_cast<double>(value);
@@ -79,7 +82,8 @@ class Metrics::StateCollectable : public prometheus::Collectable {
       out.push_back(gauge_family("i2p_depth_cache_remote_errors_total",
                                  "Operations on the shared tier that failed (the local cache served instead)",
                                  static_cast<double>(s.remote_errors), prometheus::MetricType::Counter));
-      out.push_back(gauge_family("i2p_depth_cache_remote_up", "1 when the last operation reached the shared tier",
+      out.push_back(gauge_family("i2p_depth_cache_remote_up",
+                                 "1 when the last operation reached the shared tier",
                                  s.remote_up ? 1.0 : 0.0));
     }
     return out;
@@ -95,18 +99,21 @@ class Metrics::StateCollectable : public prometheus::Collectable {
 };
 
 const std::vector<double>& Metrics::latency_buckets() {
-  static const std::vector<double> b = {0.0005, 0.001, 0.002, 0.003, 0.005, 0.0075, 0.01, 0.015, 0.02, 0.03, 0.04,
-                                        0.05,   0.075, 0.1,   0.125, 0.15,  0.2,    0.25, 0.3,   0.4,  0.5,  0.75,
-                                        1.0,    1.5,   2.0,   3.0,   5.0,   10.0};
+  static const std::vector<double> b = {0.0005, 0.001, 0.002, 0.003, 0.005, 0.0075, 0.01, 0.015, 0.02, 0.03,
+                                        0.04,   0.05,  0.075, 0.1,   0.125, 0.15,   0.2,  0.25,  0.3,  0.4,
+                                        0.5,    0.75,  1.0,   1.5,   2.0,   3.0,    5.0,  10.0};
   return b;
 }
 
-Metrics::Metrics() : registry_(std::make_shared<prometheus::Registry>()), state_(std::make_shared<StateCollectable>()) {
-  requests_ = &prometheus::BuildCounter()
-                   .Name("i2p_requests_total")
-                   .Help("Requests answered, by gRPC method, status code and caller (a name from --auth-tokens, "
-                         "anonymous without it, unauthenticated when refused for the token)")
-                   .Register(*registry_);
+Metrics::Metrics()
+    : registry_(std::make_shared<prometheus::Registry>()), state_(std::make_shared<StateCollectable>()) {
+  requests_ =
+      &prometheus::BuildCounter()
+           .Name("i2p_requests_total")
+           .Help(
+               "Requests answered, by gRPC method, status code and caller (a name from --auth-tokens, "
+               "anonymous without it, unauthenticated when refused for the token)")
+           .Register(*registry_);
   request_duration_ = &prometheus::BuildHistogram()
                            .Name("i2p_request_duration_seconds")
                            .Help("Server-side time from arrival to answer")
@@ -133,14 +140,18 @@ Metrics::Metrics() : registry_(std::make_shared<prometheus::Registry>()), state_
                   .Register(*registry_);
   agreement_ = &prometheus::BuildHistogram()
                     .Name("i2p_prior_agreement")
-                    .Help("The depth prior's agreement with each computed pose (share of visible cloud points; "
-                          "the main term of the geometric engine's confident flag; its correct poses mostly agree >= 0.70)")
+                    .Help(
+                        "The depth prior's agreement with each computed pose (share of visible cloud points; "
+                        "the main term of the geometric engine's confident flag; its correct poses mostly "
+                        "agree >= 0.70)")
                     .Register(*registry_);
-  pixel_noise_ = &prometheus::BuildHistogram()
-                      .Name("i2p_prior_pixel_noise")
-                      .Help("The depth prior's measured pixel noise per request (robust std of log depth against its "
-                            "neighbours; the geometric engine smooths the prior above 0.021)")
-                      .Register(*registry_);
+  pixel_noise_ =
+      &prometheus::BuildHistogram()
+           .Name("i2p_prior_pixel_noise")
+           .Help(
+               "The depth prior's measured pixel noise per request (robust std of log depth against its "
+               "neighbours; the geometric engine smooths the prior above 0.021)")
+           .Register(*registry_);
 }
 
 void Metrics::result(const std::string& engine, bool confident, std::optional<double> agreement,
@@ -151,20 +162,25 @@ void Metrics::result(const std::string& engine, bool confident, std::optional<do
   {
     std::lock_guard lock(mutex_);
     if (!result_counters_.count({engine, true}))  // both series from an engine's first result, so a ratio of
-      for (bool c : {true, false})                 // the two exists while one of them is still 0
-        result_counters_.emplace(std::pair{engine, c}, &results_->Add({{"engine", engine}, {"confident", c ? "true" : "false"}}));
+      for (bool c : {true, false})                // the two exists while one of them is still 0
+        result_counters_.emplace(std::pair{engine, c},
+                                 &results_->Add({{"engine", engine}, {"confident", c ? "true" : "false"}}));
     counter = result_counters_.at({engine, confident});
     // The engine's series of a per-engine histogram family, added on its first observation.
-    auto series = [&](std::map<std::string, prometheus::Histogram*>& made, prometheus::Family<prometheus::Histogram>& family,
+    auto series = [&](std::map<std::string, prometheus::Histogram*>& made,
+                      prometheus::Family<prometheus::Histogram>& family,
                       const prometheus::Histogram::BucketBoundaries& buckets) {
       auto hit = made.find(engine);
       if (hit == made.end()) hit = made.emplace(engine, &family.Add({{"engine", engine}}, buckets)).first;
       return hit->second;
     };
-    if (agreement) histogram = series(agreement_histograms_, *agreement_, {0.3, 0.4, 0.5, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95});
+    if (agreement)
+      histogram = series(agreement_histograms_, *agreement_,
+                         {0.3, 0.4, 0.5, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95});
     // Simulated priors: default 0.012-0.015, KITTI's 0.015-0.019, poor 0.024-0.030; smoothing above 0.021.
     if (pixel_noise_log)
-      noise_histogram = series(pixel_noise_histograms_, *pixel_noise_, {0.005, 0.01, 0.0125, 0.015, 0.0175, 0.021, 0.025, 0.03, 0.04, 0.06});
+      noise_histogram = series(pixel_noise_histograms_, *pixel_noise_,
+                               {0.005, 0.01, 0.0125, 0.015, 0.0175, 0.021, 0.025, 0.03, 0.04, 0.06});
   }
   counter->Increment();
   if (histogram) histogram->Observe(*agreement);
@@ -180,11 +196,15 @@ void Metrics::request_done(const std::string& method, const std::string& code, d
     auto key = std::tuple{method, code, caller};
     auto it = request_counters_.find(key);
     if (it == request_counters_.end())
-      it = request_counters_.emplace(key, &requests_->Add({{"method", method}, {"code", code}, {"caller", caller}})).first;
+      it = request_counters_
+               .emplace(key, &requests_->Add({{"method", method}, {"code", code}, {"caller", caller}}))
+               .first;
     counter = it->second;
     auto hit = request_histograms_.find(method);
     if (hit == request_histograms_.end())
-      hit = request_histograms_.emplace(method, &request_duration_->Add({{"method", method}}, latency_buckets())).first;
+      hit = request_histograms_
+                .emplace(method, &request_duration_->Add({{"method", method}}, latency_buckets()))
+                .first;
     histogram = hit->second;
   }
   counter->Increment();

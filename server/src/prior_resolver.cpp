@@ -27,8 +27,9 @@ std::string PriorResolver::remote_key(const std::string& key) const {
 bool PriorResolver::is_cached(const v1::RegisterRequest& r, std::string* inline_key) const {
   if (r.depth_case() == v1::RegisterRequest::kDepthPrior) {
     const auto& d = r.depth_prior().depth_m();
-    if (!d.has_raw() || !at_input_size(static_cast<int>(d.raw().width()), static_cast<int>(d.raw().height()),
-                                       sources_.protocol) ||
+    if (!d.has_raw() ||
+        !at_input_size(static_cast<int>(d.raw().width()), static_cast<int>(d.raw().height()),
+                       sources_.protocol) ||
         !r.depth_prior().confidence().has_raw())
       return false;
     *inline_key = api::content_key(r.depth_prior());
@@ -40,15 +41,16 @@ bool PriorResolver::is_cached(const v1::RegisterRequest& r, std::string* inline_
 Result<CachedPriorPtr> PriorResolver::load_from_dir(const std::string& key) const {
   const auto& dir = sources_.depth_dir;
   if (dir.empty())
-    return not_found("depth_key '" + key +
-                     "': not in the depth cache (upload it with PutDepthPrior; this server has no --depth-dir)");
+    return not_found(
+        "depth_key '" + key +
+        "': not in the depth cache (upload it with PutDepthPrior; this server has no --depth-dir)");
   const auto depth = dir / (key + ".npy");
   const auto conf = dir / (key + ".confidence.npy");
   if (!std::filesystem::exists(depth))
     return not_found("depth_key '" + key + "': not in the depth cache and no " + depth.string());
   if (!std::filesystem::exists(conf))
-    return not_found("depth_key '" + key + "': " + depth.string() + " exists but its confidence " + conf.string() +
-                     " does not");
+    return not_found("depth_key '" + key + "': " + depth.string() + " exists but its confidence " +
+                     conf.string() + " does not");
   auto prior = data::load_depth_prior_npy(depth, conf, sources_.depth_dir_kind);
   if (!prior) return Error{prior.error().code, "depth_key '" + key + "': " + prior.error().message};
   return cached_prior(std::move(*prior), sources_.protocol, "depth_key '" + key + "'");
@@ -78,8 +80,8 @@ Result<ResolvedPrior> PriorResolver::resolve(const v1::RegisterRequest& r, const
                                              int image_width, int image_height) {
   auto size_error = [&](const std::string& field, long w, long h) {
     return invalid_argument(field + ": the map is " + std::to_string(w) + "x" + std::to_string(h) +
-                            " but the image is " + std::to_string(image_width) + "x" + std::to_string(image_height) +
-                            " (they must be the same size)");
+                            " but the image is " + std::to_string(image_width) + "x" +
+                            std::to_string(image_height) + " (they must be the same size)");
   };
   std::optional<DepthCache::Lookup> found;
   std::string field;
@@ -120,8 +122,9 @@ Status PriorResolver::put(const v1::PutDepthPriorRequest& req, v1::PutDepthPrior
   } else if (auto st = check_key(key, "key", sources_.limits); !st) {
     return st;
   } else if (key.rfind("h:", 0) == 0) {
-    return invalid_argument("key " + excerpt(key) +
-                            ": keys starting with 'h:' are the server's content hashes (leave key empty to get one)");
+    return invalid_argument(
+        "key " + excerpt(key) +
+        ": keys starting with 'h:' are the server's content hashes (leave key empty to get one)");
   }
   auto p = api::decode_depth_prior(req.prior(), "prior");
   if (!p) return p.error();
@@ -132,7 +135,8 @@ Status PriorResolver::put(const v1::PutDepthPriorRequest& req, v1::PutDepthPrior
   if (!cache_.put(key, e))
     return invalid_argument("prior: " + std::to_string(bytes) + " bytes exceed the whole depth cache (" +
                             std::to_string(cache_.capacity_bytes()) + " bytes, --depth-cache-mb)");
-  if (remote_) remote_->put(remote_key(key), *e);  // write-through: other replicas find it (a failure only logs)
+  if (remote_)
+    remote_->put(remote_key(key), *e);  // write-through: other replicas find it (a failure only logs)
   resp->set_key(key);
   resp->set_width(static_cast<std::uint32_t>(e->source_width));
   resp->set_height(static_cast<std::uint32_t>(e->source_height));

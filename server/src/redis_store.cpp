@@ -26,8 +26,8 @@ timeval to_timeval(std::chrono::milliseconds ms) {
 
 class RedisStore final : public RemoteStore {
  public:
-  RedisStore(std::string host, int port, int db, std::chrono::milliseconds timeout, std::chrono::milliseconds backoff,
-             std::chrono::seconds ttl)
+  RedisStore(std::string host, int port, int db, std::chrono::milliseconds timeout,
+             std::chrono::milliseconds backoff, std::chrono::seconds ttl)
       : host_(std::move(host)), port_(port), db_(db), timeout_(timeout), backoff_(backoff), ttl_(ttl) {}
   ~RedisStore() override {
     if (ctx_) redisFree(ctx_);
@@ -68,26 +68,31 @@ class RedisStore final : public RemoteStore {
     return s;
   }
 
-  std::string describe() const override { return "redis://" + host_ + ":" + std::to_string(port_) + "/" + std::to_string(db_); }
+  std::string describe() const override {
+    return "redis://" + host_ + ":" + std::to_string(port_) + "/" + std::to_string(db_);
+  }
 
  private:
-  // A reply, or nullptr after an error (counted, logged once per outage, connection dropped, back-off started).
-  // A connection that had been working and fails (Redis restarted, an idle connection dropped) is replaced
-  // and the command tried once more before that counts as a failure.
+  // A reply, or nullptr after an error (counted, logged once per outage, connection dropped, back-off
+  // started). A connection that had been working and fails (Redis restarted, an idle connection dropped) is
+  // replaced and the command tried once more before that counts as a failure.
   redisReply* command_locked(const char* verb, const std::string& key, const std::string* value) {
     const bool had_connection = ctx_ != nullptr;
     if (redisReply* r = attempt_locked(verb, key, value, /*report=*/!had_connection)) return r;
     return had_connection ? attempt_locked(verb, key, value, /*report=*/true) : nullptr;
   }
 
-  redisReply* attempt_locked(const char* verb, const std::string& key, const std::string* value, bool report) {
+  redisReply* attempt_locked(const char* verb, const std::string& key, const std::string* value,
+                             bool report) {
     if (!ctx_) {
-      if (std::chrono::steady_clock::now() < retry_at_) return nullptr;  // backing off: skipped, not a failure
+      if (std::chrono::steady_clock::now() < retry_at_)
+        return nullptr;  // backing off: skipped, not a failure
       if (!connect_locked()) return fail_locked("connect", report);
     }
     void* r = nullptr;
     if (value == nullptr && std::strcmp(verb, "GETEX") == 0) {
-      r = redisCommand(ctx_, "GETEX %b EX %lld", key.data(), key.size(), static_cast<long long>(ttl_.count()));
+      r = redisCommand(ctx_, "GETEX %b EX %lld", key.data(), key.size(),
+                       static_cast<long long>(ttl_.count()));
     } else if (value == nullptr) {
       r = redisCommand(ctx_, "%s %b", verb, key.data(), key.size());
     } else if (ttl_.count() > 0) {
@@ -135,8 +140,8 @@ class RedisStore final : public RemoteStore {
     last_ok_ = false;
     retry_at_ = std::chrono::steady_clock::now() + backoff_;
     if (!was_down_) {
-      spdlog::warn("depth cache: {} failed on {} ({}); serving from the local cache, retrying every {} ms", describe(),
-                   what, reason, backoff_.count());
+      spdlog::warn("depth cache: {} failed on {} ({}); serving from the local cache, retrying every {} ms",
+                   describe(), what, reason, backoff_.count());
       was_down_ = true;
     }
     return nullptr;
@@ -187,13 +192,16 @@ std::optional<CachedPrior> deserialize_prior(const std::string& bytes) {
   e.prior.depth_m = data::GridF(h.width, h.height);
   e.prior.confidence = data::GridF(h.width, h.height);
   std::memcpy(e.prior.depth_m.values.data(), bytes.data() + sizeof h, n * sizeof(float));
-  std::memcpy(e.prior.confidence.values.data(), bytes.data() + sizeof h + n * sizeof(float), n * sizeof(float));
+  std::memcpy(e.prior.confidence.values.data(), bytes.data() + sizeof h + n * sizeof(float),
+              n * sizeof(float));
   e.prior.simulated = h.simulated != 0;
   return e;
 }
 
-Result<std::unique_ptr<RemoteStore>> make_redis_store(const std::string& url, std::chrono::milliseconds timeout,
-                                                      std::chrono::milliseconds backoff, std::chrono::seconds ttl) {
+Result<std::unique_ptr<RemoteStore>> make_redis_store(const std::string& url,
+                                                      std::chrono::milliseconds timeout,
+                                                      std::chrono::milliseconds backoff,
+                                                      std::chrono::seconds ttl) {
   static const std::regex re(R"(redis://([^:/]+)(?::(\d{1,5}))?(?:/(\d{1,4}))?/?)");
   std::smatch m;
   if (!std::regex_match(url, m, re))
@@ -201,7 +209,8 @@ Result<std::unique_ptr<RemoteStore>> make_redis_store(const std::string& url, st
   const int port = m[2].matched ? std::stoi(m[2].str()) : 6379;
   const int db = m[3].matched ? std::stoi(m[3].str()) : 0;
   if (port <= 0 || port > 65535) return invalid_argument("depth cache '" + url + "': bad port");
-  return std::unique_ptr<RemoteStore>(std::make_unique<RedisStore>(m[1].str(), port, db, timeout, backoff, ttl));
+  return std::unique_ptr<RemoteStore>(
+      std::make_unique<RedisStore>(m[1].str(), port, db, timeout, backoff, ttl));
 }
 
 }  // namespace i2p::service

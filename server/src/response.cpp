@@ -4,7 +4,8 @@
 
 namespace i2p::service {
 
-void fill_response(const engines::RegistrationResult& r, const ResponseContext& c, v1::RegisterResponse* out) {
+void fill_response(const engines::RegistrationResult& r, const ResponseContext& c,
+                   v1::RegisterResponse* out) {
   out->Clear();
   out->set_request_id(c.request_id);
   api::to_proto(r.T_cam_cloud, out->mutable_t_cam_cloud());

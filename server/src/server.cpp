@@ -1,5 +1,5 @@
-// The pipeline behind the gRPC front end (grpc_frontend.cpp): admission, request preparation, the depth prior,
-// the batcher and the execution lanes, and the answers. No gRPC types here.
+// The pipeline behind the gRPC front end (grpc_frontend.cpp): admission, request preparation, the depth
+// prior, the batcher and the execution lanes, and the answers. No gRPC types here.
 #include "i2p/service/server.hpp"
 
 #include <spdlog/spdlog.h>
@@ -36,7 +36,9 @@ std::int64_t us_between(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration_cast<std::chrono::microseconds>(b - a).count();
 }
 double seconds(std::int64_t us) { return static_cast<double>(us) * 1e-6; }
-std::string code_name(const Status& st) { return st ? "OK" : api::status_code_name(api::grpc_code(st.error().code)); }
+std::string code_name(const Status& st) {
+  return st ? "OK" : api::status_code_name(api::grpc_code(st.error().code));
+}
 
 class WorkerPool {
  public:
@@ -138,7 +140,9 @@ class Server::Impl final : public Pipeline {
   void count(const char* method, const Status& status, double s, const std::string& caller) override {
     metrics_->request_done(method, code_name(status), s, caller);
   }
-  std::size_t stream_window() const override { return std::max<size_t>(4, 2 * static_cast<size_t>(options_.max_batch)); }
+  std::size_t stream_window() const override {
+    return std::max<size_t>(4, 2 * static_cast<size_t>(options_.max_batch));
+  }
 
  private:
   bool is_light(Job& job) const;
@@ -156,7 +160,8 @@ class Server::Impl final : public Pipeline {
   void prepare_unguarded(const JobPtr& job);
   void lane_loop();
   void run_batch(std::vector<JobPtr>& batch);
-  void answer(Job& job, const engines::RegistrationResult& result, std::size_t batch_size, Clock::time_point t1);
+  void answer(Job& job, const engines::RegistrationResult& result, std::size_t batch_size,
+              Clock::time_point t1);
   Status warm_up();
   void stop_workers();
 
@@ -205,8 +210,9 @@ Result<std::string> Server::Impl::authenticate(const std::string_view* authoriza
   if (authorization)
     if (auto token = bearer_token(*authorization)) name = auth_->table()->lookup(*token);
   if (!name)
-    return Error{ErrorCode::kUnauthenticated, authorization ? "the bearer token is not valid"
-                                                            : "this server needs metadata 'authorization: Bearer TOKEN'"};
+    return Error{ErrorCode::kUnauthenticated,
+                 authorization ? "the bearer token is not valid"
+                               : "this server needs metadata 'authorization: Bearer TOKEN'"};
   return *name;
 }
 
@@ -240,7 +246,8 @@ Status Server::Impl::admit(Job& job) {
   job.admitted = true;
   if (!options_.admit_by_deadline || job.deadline == SteadyTime::max()) return {};
   const double left_s = std::chrono::duration<double>(job.deadline - Clock::now()).count();
-  return admit_by_deadline(wait_, static_cast<size_t>(std::max(0, queue_.depth() - 1)), options_.lanes, left_s);
+  return admit_by_deadline(wait_, static_cast<size_t>(std::max(0, queue_.depth() - 1)), options_.lanes,
+                           left_s);
 }
 
 // Light = nothing to decode or resize and the prior (if any) already in the cache, so nothing can wait on a
@@ -248,8 +255,8 @@ Status Server::Impl::admit(Job& job) {
 bool Server::Impl::is_light(Job& job) const {
   const v1::RegisterRequest& r = *job.request;
   const auto& s = options_.protocol;
-  if (!r.image().has_raw() ||
-      !at_input_size(static_cast<int>(r.image().raw().width()), static_cast<int>(r.image().raw().height()), s))
+  if (!r.image().has_raw() || !at_input_size(static_cast<int>(r.image().raw().width()),
+                                             static_cast<int>(r.image().raw().height()), s))
     return false;
   const size_t per_point = r.cloud().layout() == v1::POINT_LAYOUT_XYZI ? 16 : 12;
   if (r.cloud().data().size() != static_cast<size_t>(s.num_points) * per_point) return false;
@@ -339,16 +346,17 @@ void Server::Impl::prepare_unguarded(const JobPtr& job) {
 void Server::Impl::lane_loop() {
   while (auto d = batcher_.next()) {
     for (auto& [job, why] : d->dropped)
-      finish(job, why == DropReason::kDeadline
-                      ? Error{ErrorCode::kDeadlineExceeded, "the deadline expired before the request was computed"}
-                      : Error{ErrorCode::kCancelled, "the call was cancelled"});
+      finish(job, why == DropReason::kDeadline ? Error{ErrorCode::kDeadlineExceeded,
+                                                       "the deadline expired before the request was computed"}
+                                               : Error{ErrorCode::kCancelled, "the call was cancelled"});
     if (d->batch.empty()) continue;
     try {
       run_batch(d->batch);
     } catch (const std::exception& e) {
       // run_batch answers each job as it goes; answer whichever it had not reached.
       for (auto& j : d->batch)
-        if (!j->answered) finish(j, Error{ErrorCode::kInternal, std::string("the batch failed: ") + e.what()});
+        if (!j->answered)
+          finish(j, Error{ErrorCode::kInternal, std::string("the batch failed: ") + e.what()});
     }
   }
 }
@@ -358,7 +366,8 @@ void Server::Impl::run_batch(std::vector<JobPtr>& batch) {
   for (auto& j : batch) {
     j->t_batch_start = t0;
     leave_queue(*j);
-    metrics_->queue_time(seconds(us_between(j->t_arrive, j->t_prepare_start) + us_between(j->t_prepared, t0)));
+    metrics_->queue_time(
+        seconds(us_between(j->t_arrive, j->t_prepare_start) + us_between(j->t_prepared, t0)));
   }
   metrics_->batch(batch.size());
   std::vector<const data::RegistrationInput*> inputs;
@@ -368,11 +377,13 @@ void Server::Impl::run_batch(std::vector<JobPtr>& batch) {
     results = batch.front()->engine->register_batch(inputs);
   } catch (const std::exception& e) {
     results.assign(batch.size(), {});
-    for (auto& r : results) r.status = Error{ErrorCode::kInternal, std::string("the engine failed: ") + e.what()};
+    for (auto& r : results)
+      r.status = Error{ErrorCode::kInternal, std::string("the engine failed: ") + e.what()};
   }
   if (results.size() != batch.size()) {
     results.assign(batch.size(), {});
-    for (auto& r : results) r.status = Error{ErrorCode::kInternal, "the engine returned the wrong number of results"};
+    for (auto& r : results)
+      r.status = Error{ErrorCode::kInternal, "the engine returned the wrong number of results"};
   }
   const auto t1 = Clock::now();
   wait_.observe(seconds(us_between(t0, t1)), batch.size());
@@ -388,7 +399,8 @@ void Server::Impl::run_batch(std::vector<JobPtr>& batch) {
 }
 
 // The response of a computed request (t1: the batch's compute ended).
-void Server::Impl::answer(Job& j, const engines::RegistrationResult& r, std::size_t batch_size, Clock::time_point t1) {
+void Server::Impl::answer(Job& j, const engines::RegistrationResult& r, std::size_t batch_size,
+                          Clock::time_point t1) {
   std::optional<double> pixel_noise;
   for (const auto& [name, value] : r.diagnostics)
     if (name == engines::kDiagnosticPriorPixelNoise) pixel_noise = value;
@@ -413,8 +425,9 @@ void Server::Impl::answer(Job& j, const engines::RegistrationResult& r, std::siz
 
 // Uploads share the caller's bound, the drain and the queue's bound with Register; decoding and resizing take
 // milliseconds, so they run on the preparation workers (counted in the queue until started).
-void Server::Impl::put_depth_prior(const v1::PutDepthPriorRequest* request, v1::PutDepthPriorResponse* response,
-                                   std::string caller, std::function<void(const Status&)> done) {
+void Server::Impl::put_depth_prior(const v1::PutDepthPriorRequest* request,
+                                   v1::PutDepthPriorResponse* response, std::string caller,
+                                   std::function<void(const Status&)> done) {
   const auto t0 = Clock::now();
   auto refuse = [&](const Status& st) {
     count("PutDepthPrior", st, 0, caller);
@@ -483,7 +496,8 @@ Status Server::Impl::warm_up() {
   in.image.width = s.crop_width;
   in.image.height = s.crop_height;
   in.image.rgb.resize(static_cast<size_t>(s.crop_width) * s.crop_height * 3);
-  for (size_t i = 0; i < in.image.rgb.size(); ++i) in.image.rgb[i] = static_cast<std::uint8_t>((i * 37) % 251);
+  for (size_t i = 0; i < in.image.rgb.size(); ++i)
+    in.image.rgb[i] = static_cast<std::uint8_t>((i * 37) % 251);
   in.camera = {360.0, 360.0, s.crop_width / 2.0, s.crop_height / 2.0, s.crop_width, s.crop_height};
   in.prior.depth_m = data::GridF(s.crop_width, s.crop_height, 10.0f);
   in.prior.confidence = data::GridF(s.crop_width, s.crop_height, 1.0f);
@@ -515,7 +529,8 @@ Status Server::Impl::warm_up() {
 
 Status Server::Impl::start() {
   if (auto st = options_.validate(); !st) return st;
-  if (!engines_.count(options_.default_engine)) return not_found("engine '" + options_.default_engine + "': not loaded");
+  if (!engines_.count(options_.default_engine))
+    return not_found("engine '" + options_.default_engine + "': not loaded");
   std::unique_ptr<RemoteStore> remote;
   if (!options_.depth_cache_remote.empty()) {
     auto r = make_redis_store(options_.depth_cache_remote, options_.remote_timeout, options_.remote_backoff,
@@ -577,7 +592,8 @@ Server::~Server() = default;
 
 Result<std::unique_ptr<Server>> Server::start(const ServerOptions& options, EngineMap engines,
                                               std::shared_ptr<Metrics> metrics) {
-  auto impl = std::make_unique<Impl>(options, std::move(engines), metrics ? metrics : std::make_shared<Metrics>());
+  auto impl =
+      std::make_unique<Impl>(options, std::move(engines), metrics ? metrics : std::make_shared<Metrics>());
   if (auto st = impl->start(); !st) return st.error();
   return std::unique_ptr<Server>(new Server(std::move(impl)));
 }

@@ -8,7 +8,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   v1::PutDepthPriorRequest r;
   if (!r.ParseFromArray(data, static_cast<int>(size))) return 0;
   service::PriorResolver priors(
-      {i2p_fuzz::protocol(), i2p_fuzz::limits(), 64ull << 20, {}, data::ConfidenceKind::kUniDepthUncertainty}, nullptr);
+      {i2p_fuzz::protocol(), i2p_fuzz::limits(), 64ull << 20, {}, data::ConfidenceKind::kUniDepthUncertainty},
+      nullptr);
   v1::PutDepthPriorResponse response;
   (void)priors.put(r, &response);
   return 0;

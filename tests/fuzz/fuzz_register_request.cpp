@@ -1,7 +1,7 @@
 // libFuzzer: a serialized RegisterRequest through everything the server does before the engine call: parse,
 // the string bounds, decoding and checks of every field, the prior's resolution as the server runs it
-// (PriorResolver: the inline prior's content key, decoding and preparation, a key's checks and the cache), and
-// the protocol's preparation of image and cloud. A fresh resolver per input keeps runs independent.
+// (PriorResolver: the inline prior's content key, decoding and preparation, a key's checks and the cache),
+// and the protocol's preparation of image and cloud. A fresh resolver per input keeps runs independent.
 #include "fuzz_common.hpp"
 #include "i2p/api/convert.hpp"
 #include "i2p/service/prior_resolver.hpp"

@@ -22,7 +22,8 @@ int fail(const i2p::Error& e) {
 
 int main(int argc, char** argv) {
   CLI::App app{"Evaluate a registration engine on the image-to-point-cloud protocol (paper's table row)"};
-  std::string engine_name = "geometric", checkpoint, data = "kitti", root, frames, sequences, prior = "simulated";
+  std::string engine_name = "geometric", checkpoint, data = "kitti", root, frames, sequences,
+              prior = "simulated";
   std::string prior_level = "default", confidence_kind = "uncertainty", json_path, csv_path, crop = "centre";
   std::uint64_t seed = 0;
   int count = 0, perturbations = 1, threads = 1, batch = 1;
@@ -34,45 +35,71 @@ int main(int argc, char** argv) {
   for (const auto& n : i2p::engines::engine_names()) names += (names.empty() ? "" : ", ") + n;
 
   app.add_option("--engine", engine_name, "registration engine (" + names + ")")->capture_default_str();
-  app.add_option("--checkpoint", checkpoint, "weights for learned engines (dpa: a checkpoint written by i2p-train)");
+  app.add_option("--checkpoint", checkpoint,
+                 "weights for learned engines (dpa: a checkpoint written by i2p-train)");
   bool ransac_pnp = false;
   std::vector<std::string> engine_settings;
   bool init_truth = false;
   app.add_flag("--init-from-truth", init_truth,
-               "diagnostic: give the engine the true pose as its initial guess (measures refinement bias, not the protocol)");
-  app.add_option("--set", engine_settings, "engine setting key=value (repeatable; geometric: a GeometricSettings field; dpa: accept=better|always)");
-  app.add_flag("--ransac-pnp", ransac_pnp, "dpa: final pose by OpenCV solvePnPRansac (EPnP) on the network's correspondences");
-  app.add_option("--data", data, "dataset kind: kitti (object or odometry layout), nuscenes (the devkit layout) or synthetic")
+               "diagnostic: give the engine the true pose as its initial guess (measures refinement bias, "
+               "not the protocol)");
+  app.add_option("--set", engine_settings,
+                 "engine setting key=value (repeatable; geometric: a GeometricSettings field; dpa: "
+                 "accept=better|always)");
+  app.add_flag("--ransac-pnp", ransac_pnp,
+               "dpa: final pose by OpenCV solvePnPRansac (EPnP) on the network's correspondences");
+  app.add_option("--data", data,
+                 "dataset kind: kitti (object or odometry layout), nuscenes (the devkit layout) or synthetic")
       ->capture_default_str();
-  app.add_option("--root", root, "kitti: folder holding training/ or sequences/; nuscenes: folder holding <version>/, samples/, sweeps/");
-  app.add_option("--version", nuscenes.version, "nuscenes: the tables' folder (v1.0-mini, v1.0-trainval, v1.0-test)")->capture_default_str();
+  app.add_option("--root", root,
+                 "kitti: folder holding training/ or sequences/; nuscenes: folder holding <version>/, "
+                 "samples/, sweeps/");
+  app.add_option("--version", nuscenes.version,
+                 "nuscenes: the tables' folder (v1.0-mini, v1.0-trainval, v1.0-test)")
+      ->capture_default_str();
   app.add_option("--scenes", scenes, "nuscenes: comma-separated scene names (default: all)");
   app.add_option("--camera", nuscenes.camera, "nuscenes: camera channel")->capture_default_str();
-  app.add_option("--sweeps", nuscenes.sweeps, "nuscenes: LiDAR sweeps merged per sample (1 = the key frame only)")->capture_default_str();
+  app.add_option("--sweeps", nuscenes.sweeps,
+                 "nuscenes: LiDAR sweeps merged per sample (1 = the key frame only)")
+      ->capture_default_str();
   app.add_option("--frames", frames,
-                 "comma-separated frame ids (default: every frame found; synthetic: scene ids such as 000098; nuscenes: sample tokens)");
-  app.add_option("--sequences", sequences, "odometry layout: comma-separated sequences, e.g. 09,10 (default: all)");
-  app.add_option("--perturbations", perturbations, "random perturbations per frame (n = frames x P)")->capture_default_str();
+                 "comma-separated frame ids (default: every frame found; synthetic: scene ids such as "
+                 "000098; nuscenes: sample tokens)");
+  app.add_option("--sequences", sequences,
+                 "odometry layout: comma-separated sequences, e.g. 09,10 (default: all)");
+  app.add_option("--perturbations", perturbations, "random perturbations per frame (n = frames x P)")
+      ->capture_default_str();
   app.add_option("--count", count, "synthetic: number of scenes (n = count x perturbations)");
-  app.add_option("--seed", seed, "seed of perturbations, point sampling and simulated priors")->capture_default_str();
+  app.add_option("--seed", seed, "seed of perturbations, point sampling and simulated priors")
+      ->capture_default_str();
   app.add_option("--prior", prior,
-                 "depth prior: simulated (from the LiDAR), npy (depth/ID.npy + confidence/ID.npy; nuscenes: ID = the camera's sample_data token), none")
+                 "depth prior: simulated (from the LiDAR), npy (depth/ID.npy + confidence/ID.npy; nuscenes: "
+                 "ID = the camera's sample_data token), none")
       ->capture_default_str();
-  app.add_option("--prior-level", prior_level, "simulated prior level: default or poor")->capture_default_str();
-  app.add_option("--confidence-kind", confidence_kind,
-                 "meaning of confidence/ID.npy: uncertainty (UniDepthV2's raw output) or confidence (in [0,1])")
+  app.add_option("--prior-level", prior_level, "simulated prior level: default or poor")
       ->capture_default_str();
-  app.add_option("--crop", crop, "centre (evaluation) or random (training-style) crop")->capture_default_str();
+  app.add_option(
+         "--confidence-kind", confidence_kind,
+         "meaning of confidence/ID.npy: uncertainty (UniDepthV2's raw output) or confidence (in [0,1])")
+      ->capture_default_str();
+  app.add_option("--crop", crop, "centre (evaluation) or random (training-style) crop")
+      ->capture_default_str();
   app.add_option("--image-scale", protocol.image_scale, "image resize factor")->capture_default_str();
-  app.add_option("--crop-width", protocol.crop_width, "crop width after resizing (px)")->capture_default_str();
-  app.add_option("--crop-height", protocol.crop_height, "crop height after resizing (px)")->capture_default_str();
+  app.add_option("--crop-width", protocol.crop_width, "crop width after resizing (px)")
+      ->capture_default_str();
+  app.add_option("--crop-height", protocol.crop_height, "crop height after resizing (px)")
+      ->capture_default_str();
   app.add_option("--voxel", protocol.voxel_m, "voxel size (m)")->capture_default_str();
   app.add_option("--points", protocol.num_points, "points per sample")->capture_default_str();
-  app.add_option("--max-translation", protocol.max_translation_m, "t_x, t_z ~ U(-v, v) (m)")->capture_default_str();
-  app.add_option("--max-yaw-deg", [&](const CLI::results_t& r) {
-    protocol.max_yaw_rad = std::stod(r[0]) * M_PI / 180.0;
-    return true;
-  }, "yaw ~ U(-v, v) (deg, default 180)");
+  app.add_option("--max-translation", protocol.max_translation_m, "t_x, t_z ~ U(-v, v) (m)")
+      ->capture_default_str();
+  app.add_option(
+      "--max-yaw-deg",
+      [&](const CLI::results_t& r) {
+        protocol.max_yaw_rad = std::stod(r[0]) * M_PI / 180.0;
+        return true;
+      },
+      "yaw ~ U(-v, v) (deg, default 180)");
   app.add_option("--json", json_path, "write the summary as JSON");
   app.add_option("--csv", csv_path, "write one row per sample as CSV");
   app.add_option("--threads", threads, "samples in parallel")->capture_default_str();
@@ -80,7 +107,8 @@ int main(int argc, char** argv) {
   app.add_flag("--no-progress", no_progress, "no progress bar");
   bool print_settings = false;
   app.add_flag("--print-settings", print_settings,
-               "print the geometric engine's effective settings (the defaults with --set applied) as key = value lines and exit");
+               "print the geometric engine's effective settings (the defaults with --set applied) as key = "
+               "value lines and exit");
   CLI11_PARSE(app, argc, argv);
   // The protocol options default to the dataset's protocol (nuScenes: 0.2 scale, 320x160); given ones win.
   if (data == "nuscenes") {
@@ -105,7 +133,8 @@ int main(int argc, char** argv) {
   if (!prior_source) return fail(prior_source.error());
   auto level = i2p::data::parse_prior_level(prior_level);
   if (!level) return fail(level.error());
-  if (crop != "centre" && crop != "random") return fail(i2p::invalid_argument("--crop must be centre or random"));
+  if (crop != "centre" && crop != "random")
+    return fail(i2p::invalid_argument("--crop must be centre or random"));
   const auto crop_mode = crop == "centre" ? i2p::data::CropMode::kCentre : i2p::data::CropMode::kRandom;
 
   i2p::Result<std::unique_ptr<i2p::eval::SampleSource>> source = i2p::invalid_argument("");
@@ -155,7 +184,8 @@ int main(int argc, char** argv) {
     so.crop = crop_mode;
     source = i2p::eval::make_nuscenes_source(so);
   } else {
-    return fail(i2p::invalid_argument("--data '" + data + "' is unknown (expected kitti, nuscenes or synthetic)"));
+    return fail(
+        i2p::invalid_argument("--data '" + data + "' is unknown (expected kitti, nuscenes or synthetic)"));
   }
   if (!source) return fail(source.error());
 

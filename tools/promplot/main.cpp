@@ -3,17 +3,15 @@
 // is drawn as a line in the panel's box, in the dashboard's layout order, two panels per row. With --csv it
 // plots a CSV's columns over time instead (tools/soak.sh's RSS and open files).
 #include <CLI/CLI.hpp>
-#include <nlohmann/json.hpp>
-#include <opencv2/imgcodecs.hpp>
-#include <opencv2/imgproc.hpp>
-
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <fstream>
 #include <iostream>
 #include <limits>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <sstream>
 
 #include "i2p/tools/http.hpp"
@@ -24,7 +22,8 @@ namespace {
 std::string legend(std::string format, const nlohmann::json& labels) {
   for (auto it = labels.begin(); it != labels.end(); ++it) {
     const std::string key = "{{" + it.key() + "}}";
-    for (size_t p; (p = format.find(key)) != std::string::npos;) format.replace(p, key.size(), it.value().get<std::string>());
+    for (size_t p; (p = format.find(key)) != std::string::npos;)
+      format.replace(p, key.size(), it.value().get<std::string>());
   }
   return format;
 }
@@ -32,8 +31,10 @@ std::string legend(std::string format, const nlohmann::json& labels) {
 std::string human(double v, const std::string& unit) {
   char buf[32];
   if (unit == "s") {
-    if (std::abs(v) < 1) std::snprintf(buf, sizeof buf, "%.2f ms", v * 1e3);
-    else std::snprintf(buf, sizeof buf, "%.2f s", v);
+    if (std::abs(v) < 1)
+      std::snprintf(buf, sizeof buf, "%.2f ms", v * 1e3);
+    else
+      std::snprintf(buf, sizeof buf, "%.2f s", v);
   } else if (unit == "bytes") {
     std::snprintf(buf, sizeof buf, "%.1f MiB", v / (1 << 20));
   } else if (unit == "percentunit") {
@@ -49,8 +50,8 @@ struct Series {
   std::vector<std::pair<double, double>> points;  // (time in s, value)
 };
 
-const cv::Scalar kPalette[] = {{80, 200, 115}, {230, 190, 70}, {70, 120, 235}, {210, 110, 190}, {90, 210, 230},
-                               {160, 160, 240}, {120, 230, 200}, {60, 170, 250}};
+const cv::Scalar kPalette[] = {{80, 200, 115}, {230, 190, 70},  {70, 120, 235},  {210, 110, 190},
+                               {90, 210, 230}, {160, 160, 240}, {120, 230, 200}, {60, 170, 250}};
 
 // Writes the picture (drawn in RGB) as a PNG; the exit status.
 int write_png(const cv::Mat& img, const std::string& out, int panels) {
@@ -66,12 +67,12 @@ int write_png(const cv::Mat& img, const std::string& out, int panels) {
 
 // One panel of pw x ph pixels at (x0, y0): title, three value lines in `unit`, each series as a line over the
 // time window [t0, t0 + range_s].
-void draw_panel(cv::Mat& img, int x0, int y0, int pw, int ph, const std::string& title, const std::string& unit,
-                const std::vector<Series>& series, double t0, double range_s) {
+void draw_panel(cv::Mat& img, int x0, int y0, int pw, int ph, const std::string& title,
+                const std::string& unit, const std::vector<Series>& series, double t0, double range_s) {
   const cv::Rect box(x0 + 60, y0 + 30, pw - 80, ph - 80);
   cv::rectangle(img, cv::Rect(x0 + 6, y0 + 4, pw - 12, ph - 8), cv::Scalar(40, 38, 36), cv::FILLED);
-  cv::putText(img, title, cv::Point(x0 + 14, y0 + 22), cv::FONT_HERSHEY_SIMPLEX, 0.5, cv::Scalar(235, 235, 235), 1,
-              cv::LINE_AA);
+  cv::putText(img, title, cv::Point(x0 + 14, y0 + 22), cv::FONT_HERSHEY_SIMPLEX, 0.5,
+              cv::Scalar(235, 235, 235), 1, cv::LINE_AA);
   cv::rectangle(img, box, cv::Scalar(70, 70, 70), 1);
   if (series.empty()) {
     cv::putText(img, "no data", cv::Point(box.x + box.width / 2 - 30, box.y + box.height / 2),
@@ -124,10 +125,11 @@ int plot_csv(const std::string& path, const std::string& title, const std::strin
   double t_max = 0;
   for (int row = 2; std::getline(f, line); ++row) {
     std::vector<double> v;
-    for (std::stringstream r(line); std::getline(r, line, ',');) v.push_back(std::strtod(line.c_str(), nullptr));
+    for (std::stringstream r(line); std::getline(r, line, ',');)
+      v.push_back(std::strtod(line.c_str(), nullptr));
     if (v.size() != names.size()) {
-      std::cerr << "i2p-promplot: " << path << ":" << row << ": " << v.size() << " values, expected " << names.size()
-                << "\n";
+      std::cerr << "i2p-promplot: " << path << ":" << row << ": " << v.size() << " values, expected "
+                << names.size() << "\n";
       return 1;
     }
     t_max = std::max(t_max, v[0]);
@@ -158,7 +160,8 @@ int main(int argc, char** argv) {
   CLI::App app{"i2p-promplot: the dashboard's panels plotted from Prometheus"};
   app.add_option("--prometheus", prometheus, "host:port of Prometheus (IPv4)")->capture_default_str();
   auto* dash_opt = app.add_option("--dashboard", dashboard_path, "Grafana dashboard JSON");
-  auto* csv_opt = app.add_option("--csv", csv, "Instead: plot each column of this CSV (header t_s,...) over t_s");
+  auto* csv_opt =
+      app.add_option("--csv", csv, "Instead: plot each column of this CSV (header t_s,...) over t_s");
   dash_opt->excludes(csv_opt);
   app.add_option("--title", title, "Title of the --csv picture")->capture_default_str();
   app.add_option("--out", out, "PNG to write")->capture_default_str();
@@ -176,12 +179,15 @@ int main(int argc, char** argv) {
   std::ifstream f(dashboard_path);
   const auto dash = nlohmann::json::parse(f);
 
-  const double now = std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+  const double now =
+      std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
   const int pw = 620, ph = 250, cols = 2;
   const int n = static_cast<int>(dash["panels"].size());
   cv::Mat img(((n + 1) / 2) * ph + 40, cols * pw, CV_8UC3, cv::Scalar(24, 22, 20));
-  cv::putText(img, dash["title"].get<std::string>() + "  (from Prometheus, last " + std::to_string(int(range_s)) + " s)",
-              cv::Point(12, 27), cv::FONT_HERSHEY_SIMPLEX, 0.7, cv::Scalar(230, 230, 230), 1, cv::LINE_AA);
+  cv::putText(
+      img,
+      dash["title"].get<std::string>() + "  (from Prometheus, last " + std::to_string(int(range_s)) + " s)",
+      cv::Point(12, 27), cv::FONT_HERSHEY_SIMPLEX, 0.7, cv::Scalar(230, 230, 230), 1, cv::LINE_AA);
   int index = 0;
   for (const auto& panel : dash["panels"]) {
     const int x0 = (index % cols) * pw, y0 = 40 + (index / cols) * ph;
@@ -191,8 +197,9 @@ int main(int argc, char** argv) {
     for (const auto& t : panel["targets"]) {
       char q[128];
       std::snprintf(q, sizeof q, "&start=%.0f&end=%.0f&step=%.0f", now - range_s, now, step_s);
-      const std::string body =
-          i2p::tools::http_get(host, port, "/api/v1/query_range?query=" + i2p::tools::url_encode(t["expr"].get<std::string>()) + q);
+      const std::string body = i2p::tools::http_get(
+          host, port,
+          "/api/v1/query_range?query=" + i2p::tools::url_encode(t["expr"].get<std::string>()) + q);
       if (body.empty()) {
         std::cerr << "i2p-promplot: no answer from " << prometheus << "\n";
         return 1;

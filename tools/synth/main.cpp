@@ -2,9 +2,9 @@
 // statistics compared with real KITTI scans.
 #include <CLI/CLI.hpp>
 #include <algorithm>
-#include <cmath>
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <thread>
 
@@ -30,9 +30,10 @@ std::string frame_id(int i) {
 }
 
 void print_stats_row(const std::string& name, const synth::ScanStats& s) {
-  std::printf("| %s | %ld | %.1f | %.0f / %.0f / %.0f / %.0f / %.0f | %.1f | %.1f | %.2f |\n", name.c_str(), s.points,
-              s.median_range_m, 100 * s.range_share[0], 100 * s.range_share[1], 100 * s.range_share[2],
-              100 * s.range_share[3], 100 * s.range_share[4], 100 * s.frustum_share, 100 * s.ground_share, s.mean_intensity);
+  std::printf("| %s | %ld | %.1f | %.0f / %.0f / %.0f / %.0f / %.0f | %.1f | %.1f | %.2f |\n", name.c_str(),
+              s.points, s.median_range_m, 100 * s.range_share[0], 100 * s.range_share[1],
+              100 * s.range_share[2], 100 * s.range_share[3], 100 * s.range_share[4], 100 * s.frustum_share,
+              100 * s.ground_share, s.mean_intensity);
 }
 
 }  // namespace
@@ -45,48 +46,65 @@ int main(int argc, char** argv) {
   std::uint64_t seed = 0;
   std::string layout = "kitti";
   i2p::synth::NuscenesSynthSettings nus;
-  app.add_option("--out", out, "dataset root to write (kitti: ROOT/training/...; nuscenes: ROOT/<version>/*.json, samples/, sweeps/)");
-  app.add_option("--layout", layout, "kitti (the object layout, one frame per scene) or nuscenes (the devkit layout, --count key-frame samples)")
+  app.add_option(
+      "--out", out,
+      "dataset root to write (kitti: ROOT/training/...; nuscenes: ROOT/<version>/*.json, samples/, sweeps/)");
+  app.add_option("--layout", layout,
+                 "kitti (the object layout, one frame per scene) or nuscenes (the devkit layout, --count "
+                 "key-frame samples)")
       ->capture_default_str();
   app.add_option("--version", nus.version, "nuscenes: the tables' folder name")->capture_default_str();
-  app.add_option("--samples-per-scene", nus.samples_per_scene, "nuscenes: key frames per scene (0.5 s apart)")->capture_default_str();
+  app.add_option("--samples-per-scene", nus.samples_per_scene, "nuscenes: key frames per scene (0.5 s apart)")
+      ->capture_default_str();
   app.add_option("--count", count, "number of scenes")->capture_default_str();
-  app.add_option("--first", first, "index of the first scene (scene i uses seed derive(S, i))")->capture_default_str();
+  app.add_option("--first", first, "index of the first scene (scene i uses seed derive(S, i))")
+      ->capture_default_str();
   app.add_option("--seed", seed, "dataset seed")->capture_default_str();
   app.add_option("--prior", prior, "simulated prior level: default or poor")->capture_default_str();
   app.add_option("--threads", threads, "scenes generated in parallel")->capture_default_str();
-  app.add_option("--figures", figures, "write preview pictures (image, LiDAR overlay) of the scenes to this folder");
+  app.add_option("--figures", figures,
+                 "write preview pictures (image, LiDAR overlay) of the scenes to this folder");
   app.add_option("--figure-scale", figure_scale, "resize factor of the pictures")->capture_default_str();
-  app.add_option("--stats", stats_root, "print scan statistics of the KITTI-layout dataset at this root (e.g. real KITTI)");
+  app.add_option("--stats", stats_root,
+                 "print scan statistics of the KITTI-layout dataset at this root (e.g. real KITTI)");
   CLI11_PARSE(app, argc, argv);
 
   auto level = data::parse_prior_level(prior);
   if (!level) return fail(level.error());
-  if (layout != "kitti" && layout != "nuscenes") return fail(invalid_argument("--layout must be kitti or nuscenes"));
+  if (layout != "kitti" && layout != "nuscenes")
+    return fail(invalid_argument("--layout must be kitti or nuscenes"));
   if (layout == "nuscenes") {
     if (out.empty() || !figures.empty() || !stats_root.empty())
-      return fail(invalid_argument("--layout nuscenes writes a dataset: give --out (and no --figures or --stats)"));
+      return fail(
+          invalid_argument("--layout nuscenes writes a dataset: give --out (and no --figures or --stats)"));
     nus.prior_level = *level;
     const auto t0 = std::chrono::steady_clock::now();
-    auto st = synth::write_nuscenes_dataset(out, count, seed, nus, threads, [&](int k, const synth::SceneInfo& info) {
-      std::fprintf(stderr, "i2p-synth: %s (%s%s%s)\n", synth::nuscenes_scene_name(k).c_str(), info.style.c_str(),
-                   info.repetitive ? ", repetitive" : "", info.junction ? ", junction" : "");
-    });
+    auto st = synth::write_nuscenes_dataset(
+        out, count, seed, nus, threads, [&](int k, const synth::SceneInfo& info) {
+          std::fprintf(stderr, "i2p-synth: %s (%s%s%s)\n", synth::nuscenes_scene_name(k).c_str(),
+                       info.style.c_str(), info.repetitive ? ", repetitive" : "",
+                       info.junction ? ", junction" : "");
+        });
     if (!st) return fail(st.error());
-    std::fprintf(stderr, "i2p-synth: %d sample(s) in the nuScenes layout (%s) in %.1f s, written to %s\n", count, nus.version.c_str(),
+    std::fprintf(stderr, "i2p-synth: %d sample(s) in the nuScenes layout (%s) in %.1f s, written to %s\n",
+                 count, nus.version.c_str(),
                  std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), out.c_str());
     return 0;
   }
   if (count < 0 || threads < 1) return fail(invalid_argument("--count must be >= 0 and --threads >= 1"));
   auto save_figure = [&](const std::string& name, const data::ImageRgb8& img) {
     fs::create_directories(figures);
-    const auto w = static_cast<int>(std::lround(img.width * figure_scale)), h = static_cast<int>(std::lround(img.height * figure_scale));
-    return data::write_png(fs::path(figures) / name, figure_scale == 1.0 ? img : data::resize_image(img, w, h));
+    const auto w = static_cast<int>(std::lround(img.width * figure_scale)),
+               h = static_cast<int>(std::lround(img.height * figure_scale));
+    return data::write_png(fs::path(figures) / name,
+                           figure_scale == 1.0 ? img : data::resize_image(img, w, h));
   };
   if (out.empty() && figures.empty() && stats_root.empty())
     return fail(invalid_argument("nothing to do: give --out, --figures or --stats"));
 
-  std::printf("| scans | points | median range (m) | range share %% 0-10 / 10-20 / 20-40 / 40-80 / 80+ m | in camera frustum %% | ground %% | mean intensity |\n");
+  std::printf(
+      "| scans | points | median range (m) | range share %% 0-10 / 10-20 / 20-40 / 40-80 / 80+ m | in camera "
+      "frustum %% | ground %% | mean intensity |\n");
   std::printf("|---|---|---|---|---|---|---|\n");
   if (!stats_root.empty()) {
     auto ds = data::KittiDataset::open(stats_root);
@@ -99,7 +117,8 @@ int main(int argc, char** argv) {
         std::string name = "real_" + ref.id;
         std::replace(name.begin(), name.end(), '/', '_');
         (void)save_figure(name + ".png", f->image);
-        (void)save_figure(name + "_lidar.png", synth::lidar_overlay(f->image, f->cloud_velo, f->T_cam_velo, f->camera));
+        (void)save_figure(name + "_lidar.png",
+                          synth::lidar_overlay(f->image, f->cloud_velo, f->T_cam_velo, f->camera));
       }
     }
   }
@@ -114,7 +133,8 @@ int main(int argc, char** argv) {
   auto worker = [&] {
     for (int k = next++; k < count && !failed; k = next++) {
       const int index = first + k;
-      const auto f = synth::make_synthetic_frame(data::derive_seed(seed, {static_cast<std::uint64_t>(index)}), settings);
+      const auto f =
+          synth::make_synthetic_frame(data::derive_seed(seed, {static_cast<std::uint64_t>(index)}), settings);
       const std::string id = frame_id(index);
       if (!out.empty())
         if (auto st = synth::write_kitti_frame(f, out, id); !st) {
@@ -125,11 +145,13 @@ int main(int argc, char** argv) {
         }
       if (!figures.empty()) {
         (void)save_figure("synthetic_" + id + ".png", f.image);
-        (void)save_figure("synthetic_" + id + "_lidar.png", synth::lidar_overlay(f.image, f.cloud_velo, f.T_cam_velo, f.camera));
+        (void)save_figure("synthetic_" + id + "_lidar.png",
+                          synth::lidar_overlay(f.image, f.cloud_velo, f.T_cam_velo, f.camera));
       }
       std::lock_guard<std::mutex> lock(print_mutex);
       print_stats_row("synthetic " + id + " (" + f.info.style + (f.info.repetitive ? ", repetitive" : "") +
-                          (f.info.low_texture ? ", low texture" : "") + (f.info.junction ? ", junction" : "") + ")",
+                          (f.info.low_texture ? ", low texture" : "") +
+                          (f.info.junction ? ", junction" : "") + ")",
                       synth::scan_stats(f.cloud_velo, f.T_cam_velo, f.camera));
       ++done;
     }
@@ -140,7 +162,7 @@ int main(int argc, char** argv) {
   for (auto& t : pool) t.join();
   if (failed) return 1;
   const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  std::fprintf(stderr, "i2p-synth: %d scene(s) in %.1f s (%.2f s per scene per thread)%s%s\n", done.load(), secs,
-               done ? secs * threads / done : 0.0, out.empty() ? "" : ", written to ", out.c_str());
+  std::fprintf(stderr, "i2p-synth: %d scene(s) in %.1f s (%.2f s per scene per thread)%s%s\n", done.load(),
+               secs, done ? secs * threads / done : 0.0, out.empty() ? "" : ", written to ", out.c_str());
   return 0;
 }

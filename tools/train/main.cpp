@@ -1,6 +1,6 @@
-// i2p-train: trains the DPA-I2P network (core/model) on protocol samples -- synthetic scenes or KITTI odometry --
-// with Adam (paper IV-A), validating after every epoch (RTE / RRE / Acc of the coarse and the final pose) and
-// writing a checkpoint per epoch, a CSV log of every step and a loss-curve picture.
+// i2p-train: trains the DPA-I2P network (core/model) on protocol samples -- synthetic scenes or KITTI
+// odometry -- with Adam (paper IV-A), validating after every epoch (RTE / RRE / Acc of the coarse and the
+// final pose) and writing a checkpoint per epoch, a CSV log of every step and a loss-curve picture.
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
@@ -19,9 +19,9 @@
 
 #include "i2p/engines/dpa_engine.hpp"
 #include "i2p/eval/harness.hpp"
-#include "i2p/tools/cli.hpp"
 #include "i2p/geometry/metrics.hpp"
 #include "i2p/model/network.hpp"
+#include "i2p/tools/cli.hpp"
 
 namespace {
 
@@ -59,8 +59,8 @@ torch::Tensor ground_truth(const std::vector<data::Sample>& samples) {
 }
 
 // With external_coarse, `starts` draws each sample's T_init (model::perturb_start about the truth).
-Result<model::NetworkInputs> inputs_of(const std::vector<data::Sample>& samples, const model::ModelConfig& c, std::uint64_t seed,
-                                       std::mt19937_64* starts) {
+Result<model::NetworkInputs> inputs_of(const std::vector<data::Sample>& samples, const model::ModelConfig& c,
+                                       std::uint64_t seed, std::mt19937_64* starts) {
   std::vector<model::SampleView> views;
   for (const auto& s : samples) views.push_back(engines::sample_view(s.input));
   auto in = model::make_inputs(views, c, seed);
@@ -79,11 +79,11 @@ struct Validation {
   double reproj_px = 0, spread_px = 0;
 };
 
-// "coarse" is T_f: the coarse branch's pose, or with external_coarse the start drawn about the truth (the same
-// starts every epoch: drawn from start_seed in sample order).
-// config: the network's, with this run's training settings (its init_noise_* draw the starts).
-Validation validate(model::DpaNet& net, const model::ModelConfig& config, const eval::SampleSource& src, int batch,
-                    std::uint64_t start_seed) {
+// "coarse" is T_f: the coarse branch's pose, or with external_coarse the start drawn about the truth (the
+// same starts every epoch: drawn from start_seed in sample order). config: the network's, with this run's
+// training settings (its init_noise_* draw the starts).
+Validation validate(model::DpaNet& net, const model::ModelConfig& config, const eval::SampleSource& src,
+                    int batch, std::uint64_t start_seed) {
   net->eval();
   std::mt19937_64 starts(start_seed);
   c10::InferenceMode guard;
@@ -147,17 +147,22 @@ void plot_losses(const fs::path& path, const std::vector<double>& total, const s
   for (auto& [s, v] : val_rte) ymax = std::max(ymax, v);
   ymax *= 1.05;
   auto px = [&](size_t i, double y) {
-    return cv::Point(L + static_cast<int>((W - L - R) * static_cast<double>(i) / static_cast<double>(total.size() - 1)),
-                     H - B - static_cast<int>((H - T - B) * std::clamp(y / ymax, 0.0, 1.0)));
+    return cv::Point(
+        L + static_cast<int>((W - L - R) * static_cast<double>(i) / static_cast<double>(total.size() - 1)),
+        H - B - static_cast<int>((H - T - B) * std::clamp(y / ymax, 0.0, 1.0)));
   };
   cv::rectangle(img, {L, T}, {W - R, H - B}, cv::Scalar(0, 0, 0), 1);
   for (size_t i = 1; i < st.size(); ++i) {
     cv::line(img, px(i - 1, st[i - 1]), px(i, st[i]), cv::Scalar(200, 80, 0), 2, cv::LINE_AA);
     cv::line(img, px(i - 1, sr[i - 1]), px(i, sr[i]), cv::Scalar(0, 140, 0), 1, cv::LINE_AA);
   }
-  for (auto& [s, v] : val_rte) cv::circle(img, px(std::min(s, total.size() - 1), v), 4, cv::Scalar(0, 0, 220), cv::FILLED, cv::LINE_AA);
-  auto text = [&](const std::string& t, cv::Point p, cv::Scalar c) { cv::putText(img, t, p, cv::FONT_HERSHEY_SIMPLEX, 0.45, c, 1, cv::LINE_AA); };
-  text("training loss (blue: total, green: refined stages), red: validation mean RTE (m)", {L, 20}, {0, 0, 0});
+  for (auto& [s, v] : val_rte)
+    cv::circle(img, px(std::min(s, total.size() - 1), v), 4, cv::Scalar(0, 0, 220), cv::FILLED, cv::LINE_AA);
+  auto text = [&](const std::string& t, cv::Point p, cv::Scalar c) {
+    cv::putText(img, t, p, cv::FONT_HERSHEY_SIMPLEX, 0.45, c, 1, cv::LINE_AA);
+  };
+  text("training loss (blue: total, green: refined stages), red: validation mean RTE (m)", {L, 20},
+       {0, 0, 0});
   text("0", {L - 15, H - B + 5}, {0, 0, 0});
   char buf[32];
   std::snprintf(buf, sizeof buf, "%.2f", ymax);
@@ -181,37 +186,48 @@ int main(int argc, char** argv) {
   int sweeps = data::kNuscenesDefaultSweeps;
   app.add_option("--data", data, "synthetic, kitti-odometry or nuscenes")->capture_default_str();
   app.add_option("--prior", prior,
-                 "depth prior: simulated (synthetic: from the rendered depth; kitti-odometry, nuscenes: from the LiDAR) or npy "
+                 "depth prior: simulated (synthetic: from the rendered depth; kitti-odometry, nuscenes: from "
+                 "the LiDAR) or npy "
                  "(the dataset's depth/ and confidence/ files, UniDepthV2's uncertainty)")
       ->check(CLI::IsMember({"simulated", "npy"}))
       ->capture_default_str();
   app.add_option("--version", version, "nuscenes: the tables' folder")->capture_default_str();
-  app.add_option("--scenes", scenes, "nuscenes: training scenes, comma-separated (default: every scene not in --val-scenes)");
+  app.add_option("--scenes", scenes,
+                 "nuscenes: training scenes, comma-separated (default: every scene not in --val-scenes)");
   app.add_option("--val-scenes", val_scenes, "nuscenes: validation scenes, comma-separated (required)");
   app.add_option("--camera", camera, "nuscenes: camera channel")->capture_default_str();
   app.add_option("--sweeps", sweeps, "nuscenes: LiDAR sweeps merged per sample")->capture_default_str();
   app.add_option("--count", count, "synthetic: training scenes")->capture_default_str();
-  app.add_option("--seed", seed, "synthetic: scene seed of the training set (and of every random choice)")->capture_default_str();
+  app.add_option("--seed", seed, "synthetic: scene seed of the training set (and of every random choice)")
+      ->capture_default_str();
   app.add_option("--val-count", val_count, "synthetic: validation scenes")->capture_default_str();
-  app.add_option("--val-seed", val_seed, "synthetic: scene seed of the validation set (keep it apart from --seed)")
+  app.add_option("--val-seed", val_seed,
+                 "synthetic: scene seed of the validation set (keep it apart from --seed)")
       ->capture_default_str();
   app.add_option("--root", root, "kitti-odometry: folder holding sequences/; nuscenes: the devkit root");
   app.add_option("--sequences", sequences, "kitti-odometry: training sequences")->capture_default_str();
-  app.add_option("--val-sequences", val_sequences, "kitti-odometry: validation sequences")->capture_default_str();
+  app.add_option("--val-sequences", val_sequences, "kitti-odometry: validation sequences")
+      ->capture_default_str();
   app.add_option("--preset", preset, "model preset: small (2 CPU cores) or paper")->capture_default_str();
-  app.add_option("--config", config_path, "model config file (key = value lines over the preset; see ModelConfig::to_text)");
+  app.add_option("--config", config_path,
+                 "model config file (key = value lines over the preset; see ModelConfig::to_text)");
   app.add_option("--epochs", epochs, "epochs (default: the config's)");
-  app.add_option("--coarse-epochs", coarse_epochs, "first epochs training the coarse branch alone (default: the config's)");
+  app.add_option("--coarse-epochs", coarse_epochs,
+                 "first epochs training the coarse branch alone (default: the config's)");
   app.add_option("--batch", batch, "samples per step (default: the config's; paper 4)");
   app.add_option("--lr", lr, "Adam learning rate (default: the config's; paper 2e-4)");
-  app.add_flag("--external-coarse", external_coarse,
-               "train the refinement only: T_f is the truth moved by the config's init_noise_* (at inference the "
-               "geometric engine's pose); no coarse-only epochs");
-  app.add_option("--reproj", reproj, "weight of the correspondences' reprojection loss (lambda_reproj; default: the config's)");
+  app.add_flag(
+      "--external-coarse", external_coarse,
+      "train the refinement only: T_f is the truth moved by the config's init_noise_* (at inference the "
+      "geometric engine's pose); no coarse-only epochs");
+  app.add_option("--reproj", reproj,
+                 "weight of the correspondences' reprojection loss (lambda_reproj; default: the config's)");
   app.add_option("--threads", threads, "LibTorch intra-op threads")->capture_default_str();
   app.add_option("--out", out_dir, "folder for checkpoints, log.csv and loss.png")->capture_default_str();
-  app.add_option("--resume", resume, "continue from a checkpoint (its optimizer state is read from FILE.optim when present)");
-  app.add_option("--max-minutes", max_minutes, "stop (after a checkpoint) once this much time has passed; 0 = no limit");
+  app.add_option("--resume", resume,
+                 "continue from a checkpoint (its optimizer state is read from FILE.optim when present)");
+  app.add_option("--max-minutes", max_minutes,
+                 "stop (after a checkpoint) once this much time has passed; 0 = no limit");
   app.add_flag("--no-progress", no_progress, "no progress line");
   CLI11_PARSE(app, argc, argv);
 
@@ -239,7 +255,8 @@ int main(int argc, char** argv) {
   }
   if (reproj >= 0) c.lambda_reproj = reproj;
   // The network's input is the dataset's protocol crop (nuScenes: 320x160).
-  const auto protocol = data == "nuscenes" ? data::ProtocolSettings::nuscenes() : data::ProtocolSettings::kitti();
+  const auto protocol =
+      data == "nuscenes" ? data::ProtocolSettings::nuscenes() : data::ProtocolSettings::kitti();
   c.image_width = protocol.crop_width;
   c.image_height = protocol.crop_height;
   if (auto st = c.validate(); !st) return fail(st.error().message);
@@ -255,7 +272,9 @@ int main(int argc, char** argv) {
   std::string data_label;
   if (data == "synthetic") {
     if (*prior_source != eval::PriorSource::kSimulated)
-      return fail("--data synthetic simulates its prior; for files write them with i2p-synth and train on that layout");
+      return fail(
+          "--data synthetic simulates its prior; for files write them with i2p-synth and train on that "
+          "layout");
     eval::SyntheticSourceOptions o;
     o.count = count;
     o.seed = seed;
@@ -271,7 +290,8 @@ int main(int argc, char** argv) {
     auto v = eval::make_synthetic_source(o);
     if (!v) return fail(v.error().message);
     val_src = std::move(*v);
-    data_label = "synthetic --seed " + std::to_string(seed) + " --count " + std::to_string(count) + " (simulated prior)";
+    data_label = "synthetic --seed " + std::to_string(seed) + " --count " + std::to_string(count) +
+                 " (simulated prior)";
   } else if (data == "kitti-odometry") {
     if (root.empty()) return fail("--data kitti-odometry needs --root DIR (holding sequences/)");
     eval::KittiSourceOptions o;
@@ -290,10 +310,12 @@ int main(int argc, char** argv) {
     auto v = eval::make_kitti_source(o);
     if (!v) return fail(v.error().message);
     val_src = std::move(*v);
-    data_label = "kitti-odometry " + root + " sequences " + sequences + " (" + train_src->prior_label() + " prior)";
+    data_label =
+        "kitti-odometry " + root + " sequences " + sequences + " (" + train_src->prior_label() + " prior)";
   } else if (data == "nuscenes") {
     if (root.empty()) return fail("--data nuscenes needs --root DIR (the devkit root)");
-    if (val_scenes.empty()) return fail("--data nuscenes needs --val-scenes (scenes kept apart for validation)");
+    if (val_scenes.empty())
+      return fail("--data nuscenes needs --val-scenes (scenes kept apart for validation)");
     eval::NuscenesSourceOptions o;
     o.root = root;
     o.dataset.version = version;
@@ -326,8 +348,9 @@ int main(int argc, char** argv) {
     auto v = eval::make_nuscenes_source(o);
     if (!v) return fail(v.error().message);
     val_src = std::move(*v);
-    data_label = "nuscenes " + root + " " + version + ", " + std::to_string(train_scenes.size()) + " training scene(s) (" +
-                 train_src->prior_label() + " prior, " + std::to_string(sweeps) + " sweeps)";
+    data_label = "nuscenes " + root + " " + version + ", " + std::to_string(train_scenes.size()) +
+                 " training scene(s) (" + train_src->prior_label() + " prior, " + std::to_string(sweeps) +
+                 " sweeps)";
   } else {
     return fail("--data: '" + data + "' is not one of synthetic, kitti-odometry, nuscenes");
   }
@@ -345,7 +368,8 @@ int main(int argc, char** argv) {
     // The checkpoint fixes the network; --config, --reproj and --epochs may change what only training reads
     // (e.g. a fine-tune from smaller start noise). Anything else that differs is refused, naming the key.
     const model::ModelConfig trained = net->config();
-    if (external_coarse && !trained.external_coarse) return fail("--resume: --external-coarse, but the checkpoint was not trained so");
+    if (external_coarse && !trained.external_coarse)
+      return fail("--resume: --external-coarse, but the checkpoint was not trained so");
     model::ModelConfig want = trained;
     if (!config_text.empty()) {
       auto parsed = model::ModelConfig::parse(config_text, trained);
@@ -355,15 +379,27 @@ int main(int argc, char** argv) {
     if (reproj >= 0) want.lambda_reproj = reproj;
     if (epochs >= 0) want.epochs = epochs;
     if (batch > 0) want.batch = batch;
-    static const std::set<std::string> kTrainingOnly = {
-        "init_noise_ground_m", "init_noise_height_m", "init_noise_yaw_deg", "init_noise_tilt_deg", "lambda_R", "lambda_c",
-        "lambda_p", "lambda_s", "lambda_frustum", "lambda_reproj", "reproj_scale_px", "stage_weights", "epochs",
-        "coarse_only_epochs", "batch"};
+    static const std::set<std::string> kTrainingOnly = {"init_noise_ground_m",
+                                                        "init_noise_height_m",
+                                                        "init_noise_yaw_deg",
+                                                        "init_noise_tilt_deg",
+                                                        "lambda_R",
+                                                        "lambda_c",
+                                                        "lambda_p",
+                                                        "lambda_s",
+                                                        "lambda_frustum",
+                                                        "lambda_reproj",
+                                                        "reproj_scale_px",
+                                                        "stage_weights",
+                                                        "epochs",
+                                                        "coarse_only_epochs",
+                                                        "batch"};
     std::istringstream a(trained.to_text()), b(want.to_text());
     for (std::string la, lb; std::getline(a, la) && std::getline(b, lb);) {
       const std::string key = la.substr(0, la.find(" = "));
       if (la != lb && !kTrainingOnly.count(key))
-        return fail("--resume: --config changes '" + key + "', which the checkpoint's network fixes (only the loss weights, "
+        return fail("--resume: --config changes '" + key +
+                    "', which the checkpoint's network fixes (only the loss weights, "
                     "init_noise_*, batch and epochs may change on resume)");
     }
     c = want;
@@ -383,16 +419,20 @@ int main(int argc, char** argv) {
     if (!append) f << header << '\n';
     return f;
   };
-  std::ofstream log = open_log("log.csv", "epoch,step,phase,loss,coarse,refine,support,frustum,reproj,seconds");
-  std::ofstream val_log =
-      open_log("validation.csv", "epoch,step,coarse_rte_m,coarse_rre_deg,coarse_acc,rte_m,rre_deg,acc,rte_std,rre_std,reproj_px,spread_px");
+  std::ofstream log =
+      open_log("log.csv", "epoch,step,phase,loss,coarse,refine,support,frustum,reproj,seconds");
+  std::ofstream val_log = open_log("validation.csv",
+                                   "epoch,step,coarse_rte_m,coarse_rre_deg,coarse_acc,rte_m,rre_deg,acc,rte_"
+                                   "std,rre_std,reproj_px,spread_px");
   {
     std::ofstream cfg_out(fs::path(out_dir) / "config.txt");
     cfg_out << c.to_text();
   }
-  spdlog::info("i2p-train: {} parameters ({:.2f} MB float32), data {} ({} frames x {} perturbations), validation {} samples",
-               net->parameter_count(), static_cast<double>(net->parameter_count()) * 4.0 / 1e6, data_label, frames, P,
-               val_src->size());
+  spdlog::info(
+      "i2p-train: {} parameters ({:.2f} MB float32), data {} ({} frames x {} perturbations), validation {} "
+      "samples",
+      net->parameter_count(), static_cast<double>(net->parameter_count()) * 4.0 / 1e6, data_label, frames, P,
+      val_src->size());
 
   std::vector<double> totals, refines;
   std::vector<std::pair<size_t, double>> val_points;
@@ -408,7 +448,8 @@ int main(int argc, char** argv) {
     std::vector<std::vector<size_t>> batches;
     for (size_t i = 0; i + static_cast<size_t>(c.batch) <= frames; i += static_cast<size_t>(c.batch)) {
       std::vector<size_t> idx;
-      for (size_t j = i; j < i + static_cast<size_t>(c.batch); ++j) idx.push_back(order[j] * static_cast<size_t>(P) + static_cast<size_t>(epoch % P));
+      for (size_t j = i; j < i + static_cast<size_t>(c.batch); ++j)
+        idx.push_back(order[j] * static_cast<size_t>(P) + static_cast<size_t>(epoch % P));
       batches.push_back(idx);
     }
     if (batches.empty()) return fail("fewer frames than --batch");
@@ -416,7 +457,8 @@ int main(int argc, char** argv) {
     auto next = std::async(std::launch::async, load_batch, std::cref(*train_src), batches[0]);
     for (size_t bi = 0; bi < batches.size(); ++bi) {
       Batch b = next.get();
-      if (bi + 1 < batches.size()) next = std::async(std::launch::async, load_batch, std::cref(*train_src), batches[bi + 1]);
+      if (bi + 1 < batches.size())
+        next = std::async(std::launch::async, load_batch, std::cref(*train_src), batches[bi + 1]);
       if (!b.status) return fail(b.status.error().message);
       auto in = inputs_of(b.samples, c, seed * 7919 + step, &starts);
       if (!in) return fail(in.error().message);
@@ -429,13 +471,16 @@ int main(int argc, char** argv) {
       const double secs = std::chrono::duration<double>(Clock::now() - t_start).count();
       totals.push_back(loss.total.item<double>());
       refines.push_back(loss.refine);
-      log << epoch + 1 << ',' << step << ',' << (coarse_only ? "coarse" : "full") << ',' << totals.back() << ',' << loss.coarse << ','
-          << loss.refine << ',' << loss.support << ',' << loss.frustum << ',' << loss.reproj << ',' << secs << '\n';
+      log << epoch + 1 << ',' << step << ',' << (coarse_only ? "coarse" : "full") << ',' << totals.back()
+          << ',' << loss.coarse << ',' << loss.refine << ',' << loss.support << ',' << loss.frustum << ','
+          << loss.reproj << ',' << secs << '\n';
       ++step;
       if (!no_progress) {
-        std::fprintf(stderr, "\repoch %d/%d  batch %zu/%zu  loss %.3f (coarse %.3f refine %.3f sup %.3f frustum %.3f reproj %.3f)  %.0f s   ",
-                     epoch + 1, c.epochs, bi + 1, batches.size(), totals.back(), loss.coarse, loss.refine, loss.support,
-                     loss.frustum, loss.reproj, secs);
+        std::fprintf(stderr,
+                     "\repoch %d/%d  batch %zu/%zu  loss %.3f (coarse %.3f refine %.3f sup %.3f frustum %.3f "
+                     "reproj %.3f)  %.0f s   ",
+                     epoch + 1, c.epochs, bi + 1, batches.size(), totals.back(), loss.coarse, loss.refine,
+                     loss.support, loss.frustum, loss.reproj, secs);
       }
       if (max_minutes > 0 && secs > 60.0 * max_minutes) {
         out_of_time = true;
@@ -447,18 +492,23 @@ int main(int argc, char** argv) {
     log.flush();
     auto v = validate(net, c, *val_src, c.batch, val_seed);
     val_points.emplace_back(step, v.final.rte_m.mean);
-    spdlog::info("epoch {} validation ({} samples): {} RTE {:.2f} m RRE {:.2f} deg Acc {:.1f} % | final RTE {:.2f} +- {:.2f} m "
-                 "RRE {:.2f} +- {:.2f} deg Acc {:.1f} % | correspondences {:.1f} px off, spread {:.0f} px",
-                 epoch + 1, v.final.n, c.external_coarse ? "start" : "coarse", v.coarse.rte_m.mean, v.coarse.rre_deg.mean, v.coarse.acc_percent, v.final.rte_m.mean,
-                 v.final.rte_m.std, v.final.rre_deg.mean, v.final.rre_deg.std, v.final.acc_percent, v.reproj_px, v.spread_px);
-    val_log << epoch + 1 << ',' << step << ',' << v.coarse.rte_m.mean << ',' << v.coarse.rre_deg.mean << ',' << v.coarse.acc_percent
-            << ',' << v.final.rte_m.mean << ',' << v.final.rre_deg.mean << ',' << v.final.acc_percent << ',' << v.final.rte_m.std
-            << ',' << v.final.rre_deg.std << ',' << v.reproj_px << ',' << v.spread_px << '\n';
+    spdlog::info(
+        "epoch {} validation ({} samples): {} RTE {:.2f} m RRE {:.2f} deg Acc {:.1f} % | final RTE {:.2f} +- "
+        "{:.2f} m "
+        "RRE {:.2f} +- {:.2f} deg Acc {:.1f} % | correspondences {:.1f} px off, spread {:.0f} px",
+        epoch + 1, v.final.n, c.external_coarse ? "start" : "coarse", v.coarse.rte_m.mean,
+        v.coarse.rre_deg.mean, v.coarse.acc_percent, v.final.rte_m.mean, v.final.rte_m.std,
+        v.final.rre_deg.mean, v.final.rre_deg.std, v.final.acc_percent, v.reproj_px, v.spread_px);
+    val_log << epoch + 1 << ',' << step << ',' << v.coarse.rte_m.mean << ',' << v.coarse.rre_deg.mean << ','
+            << v.coarse.acc_percent << ',' << v.final.rte_m.mean << ',' << v.final.rre_deg.mean << ','
+            << v.final.acc_percent << ',' << v.final.rte_m.std << ',' << v.final.rre_deg.std << ','
+            << v.reproj_px << ',' << v.spread_px << '\n';
     val_log.flush();
     char name[32];
     std::snprintf(name, sizeof name, "epoch_%03d.pt", epoch + 1);
     const auto ckpt = (fs::path(out_dir) / name).string();
-    if (auto st = model::save_checkpoint(net, ckpt, {epoch + 1, data_label}); !st) return fail(st.error().message);
+    if (auto st = model::save_checkpoint(net, ckpt, {epoch + 1, data_label}); !st)
+      return fail(st.error().message);
     torch::save(*opt, ckpt + ".optim");
     fs::copy_file(ckpt, fs::path(out_dir) / "last.pt", fs::copy_options::overwrite_existing);
     fs::copy_file(ckpt + ".optim", fs::path(out_dir) / "last.pt.optim", fs::copy_options::overwrite_existing);

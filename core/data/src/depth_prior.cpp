@@ -11,7 +11,8 @@ namespace i2p::data {
 Result<ConfidenceKind> parse_confidence_kind(const std::string& name) {
   if (name == "uncertainty" || name == "unidepth") return ConfidenceKind::kUniDepthUncertainty;
   if (name == "confidence" || name == "normalized") return ConfidenceKind::kNormalizedConfidence;
-  return invalid_argument("confidence kind '" + name + "' is unknown (expected 'uncertainty' or 'confidence')");
+  return invalid_argument("confidence kind '" + name +
+                          "' is unknown (expected 'uncertainty' or 'confidence')");
 }
 
 namespace {
@@ -34,12 +35,14 @@ GridF normalize_uncertainty(const GridF& uncertainty, const GridF& depth_m) {
   const float span = l95 - l05;
   for (size_t i = 0; i < uncertainty.size(); ++i) {
     if (!(depth_m.values[i] > 0)) continue;
-    out.values[i] = span < 1e-6f ? 1.0f : std::clamp((l95 - std::log(uncertainty.values[i])) / span, 0.0f, 1.0f);
+    out.values[i] =
+        span < 1e-6f ? 1.0f : std::clamp((l95 - std::log(uncertainty.values[i])) / span, 0.0f, 1.0f);
   }
   return out;
 }
 
-Result<DepthPrior> make_depth_prior(GridF depth_m, GridF confidence_raw, ConfidenceKind kind, const std::string& what) {
+Result<DepthPrior> make_depth_prior(GridF depth_m, GridF confidence_raw, ConfidenceKind kind,
+                                    const std::string& what) {
   if (depth_m.empty()) return invalid_argument(what + ".depth: the depth map is empty");
   if (!depth_m.same_size(confidence_raw))
     return invalid_argument(what + ".confidence: size " + std::to_string(confidence_raw.width) + "x" +
@@ -49,16 +52,18 @@ Result<DepthPrior> make_depth_prior(GridF depth_m, GridF confidence_raw, Confide
     const float d = depth_m.values[i];
     if (!std::isfinite(d) || d < 0)
       return invalid_argument(what + ".depth: pixel (" + std::to_string(i % depth_m.width) + ", " +
-                              std::to_string(i / depth_m.width) + ") is " + (std::isfinite(d) ? "negative" : "not finite") +
-                              " (" + std::to_string(d) + ")");
+                              std::to_string(i / depth_m.width) + ") is " +
+                              (std::isfinite(d) ? "negative" : "not finite") + " (" + std::to_string(d) +
+                              ")");
     const float c = confidence_raw.values[i];
     const bool ok = kind == ConfidenceKind::kUniDepthUncertainty ? (std::isfinite(c) && c > 0)
                                                                  : (std::isfinite(c) && c >= 0 && c <= 1);
     if (!ok)
       return invalid_argument(what + ".confidence: pixel (" + std::to_string(i % depth_m.width) + ", " +
                               std::to_string(i / depth_m.width) + ") is " + std::to_string(c) +
-                              (kind == ConfidenceKind::kUniDepthUncertainty ? ", an uncertainty must be positive and finite"
-                                                                            : ", a normalised confidence must lie in [0, 1]"));
+                              (kind == ConfidenceKind::kUniDepthUncertainty
+                                   ? ", an uncertainty must be positive and finite"
+                                   : ", a normalised confidence must lie in [0, 1]"));
   }
   size_t usable = 0;
   float lo = std::numeric_limits<float>::max(), hi = 0;
@@ -69,10 +74,10 @@ Result<DepthPrior> make_depth_prior(GridF depth_m, GridF confidence_raw, Confide
       hi = std::max(hi, d);
     }
   if (static_cast<double>(usable) < kMinPriorUsableFraction * static_cast<double>(depth_m.size()))
-    return invalid_argument(what + ".depth: " + std::to_string(usable) + " of " + std::to_string(depth_m.size()) +
-                            " pixels hold a usable depth in (0, " + std::to_string(static_cast<int>(kMaxPriorDepthM)) +
-                            "] m; at least " + std::to_string(static_cast<int>(kMinPriorUsableFraction * 100)) +
-                            " % must");
+    return invalid_argument(what + ".depth: " + std::to_string(usable) + " of " +
+                            std::to_string(depth_m.size()) + " pixels hold a usable depth in (0, " +
+                            std::to_string(static_cast<int>(kMaxPriorDepthM)) + "] m; at least " +
+                            std::to_string(static_cast<int>(kMinPriorUsableFraction * 100)) + " % must");
   if (hi - lo <= 1e-6f * hi)
     return invalid_argument(what + ".depth: every usable pixel holds the same depth (" + std::to_string(hi) +
                             " m); a map without structure cannot place the camera");
@@ -90,7 +95,8 @@ Result<DepthPrior> make_depth_prior(GridF depth_m, GridF confidence_raw, Confide
 
 Result<GridF> grid_from_npy(const NpyArray& array, const std::string& what) {
   const auto& s = array.shape;
-  const bool ok = (s.size() == 2) || (s.size() == 3 && s[0] == 1) || (s.size() == 4 && s[0] == 1 && s[1] == 1);
+  const bool ok =
+      (s.size() == 2) || (s.size() == 3 && s[0] == 1) || (s.size() == 4 && s[0] == 1 && s[1] == 1);
   if (!ok || s.back() <= 0 || s[s.size() - 2] <= 0) {
     std::string shape;
     for (size_t i = 0; i < s.size(); ++i) shape += (i ? ", " : "") + std::to_string(s[i]);
@@ -103,8 +109,8 @@ Result<GridF> grid_from_npy(const NpyArray& array, const std::string& what) {
   return g;
 }
 
-Result<DepthPrior> load_depth_prior_npy(const std::filesystem::path& depth_npy, const std::filesystem::path& confidence_npy,
-                                        ConfidenceKind kind) {
+Result<DepthPrior> load_depth_prior_npy(const std::filesystem::path& depth_npy,
+                                        const std::filesystem::path& confidence_npy, ConfidenceKind kind) {
   auto d = read_npy(depth_npy);
   if (!d) return d.error();
   auto c = read_npy(confidence_npy);
@@ -120,7 +126,8 @@ Result<GridF> read_kitti_depth_png(const std::filesystem::path& path) {
   if (!std::filesystem::exists(path)) return not_found(path.string() + ": file not found");
   const cv::Mat m = cv::imread(path.string(), cv::IMREAD_ANYDEPTH | cv::IMREAD_GRAYSCALE);
   if (m.empty()) return invalid_argument(path.string() + ": not a decodable PNG");
-  if (m.type() != CV_16UC1) return invalid_argument(path.string() + ": KITTI depth must be a 16-bit single-channel PNG");
+  if (m.type() != CV_16UC1)
+    return invalid_argument(path.string() + ": KITTI depth must be a 16-bit single-channel PNG");
   GridF g(m.cols, m.rows);
   for (int r = 0; r < m.rows; ++r)
     for (int c = 0; c < m.cols; ++c) g.at(c, r) = static_cast<float>(m.at<std::uint16_t>(r, c)) / 256.0f;
@@ -137,13 +144,13 @@ GridF resize_nearest(const GridF& grid, int width, int height) {
 
 GridF crop_grid(const GridF& grid, int x0, int y0, int width, int height) {
   GridF out(width, height);
-  for (int r = 0; r < height; ++r)
-    std::copy_n(&grid.at(x0, y0 + r), width, &out.at(0, r));
+  for (int r = 0; r < height; ++r) std::copy_n(&grid.at(x0, y0 + r), width, &out.at(0, r));
   return out;
 }
 
 DepthPrior resize_prior(const DepthPrior& prior, int width, int height) {
-  return {resize_nearest(prior.depth_m, width, height), resize_nearest(prior.confidence, width, height), prior.simulated};
+  return {resize_nearest(prior.depth_m, width, height), resize_nearest(prior.confidence, width, height),
+          prior.simulated};
 }
 
 DepthPrior crop_prior(const DepthPrior& prior, int x0, int y0, int width, int height) {

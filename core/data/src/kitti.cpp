@@ -29,12 +29,13 @@ std::map<std::string, std::vector<double>> parse_calib_lines(const std::string& 
   return out;
 }
 
-Result<Eigen::Matrix<double, 3, 4>> mat34(const std::map<std::string, std::vector<double>>& m, const std::string& key,
-                                          const std::string& what) {
+Result<Eigen::Matrix<double, 3, 4>> mat34(const std::map<std::string, std::vector<double>>& m,
+                                          const std::string& key, const std::string& what) {
   auto it = m.find(key);
   if (it == m.end()) return invalid_argument(what + ": calibration has no '" + key + "' entry");
   if (it->second.size() != 12)
-    return invalid_argument(what + ": '" + key + "' has " + std::to_string(it->second.size()) + " values, 12 expected");
+    return invalid_argument(what + ": '" + key + "' has " + std::to_string(it->second.size()) +
+                            " values, 12 expected");
   Eigen::Matrix<double, 3, 4> M;
   for (int r = 0; r < 3; ++r)
     for (int c = 0; c < 4; ++c) M(r, c) = it->second[static_cast<size_t>(r * 4 + c)];
@@ -52,7 +53,8 @@ Result<KittiCalibration> finish(const Eigen::Matrix<double, 3, 4>& P2, const Eig
   KittiCalibration c;
   c.P2 = P2;
   c.K = P2.leftCols<3>();
-  if (!(c.K(0, 0) > 0 && c.K(1, 1) > 0)) return invalid_argument(what + ": P2 has non-positive focal lengths");
+  if (!(c.K(0, 0) > 0 && c.K(1, 1) > 0))
+    return invalid_argument(what + ": P2 has non-positive focal lengths");
   c.t_cam2_cam0_m = c.K.inverse() * P2.col(3);
   Eigen::Matrix4d T_cam2_cam0 = Eigen::Matrix4d::Identity();
   T_cam2_cam0.topRightCorner<3, 1>() = c.t_cam2_cam0_m;
@@ -86,7 +88,8 @@ Result<KittiCalibration> parse_object_calibration(const std::string& text, const
   auto it = m.find("R0_rect");
   if (it == m.end()) return invalid_argument(what + ": calibration has no 'R0_rect' entry");
   if (it->second.size() != 9)
-    return invalid_argument(what + ": 'R0_rect' has " + std::to_string(it->second.size()) + " values, 9 expected");
+    return invalid_argument(what + ": 'R0_rect' has " + std::to_string(it->second.size()) +
+                            " values, 9 expected");
   Eigen::Matrix4d R0 = Eigen::Matrix4d::Identity();
   for (int r = 0; r < 3; ++r)
     for (int c = 0; c < 3; ++c) R0(r, c) = it->second[static_cast<size_t>(r * 3 + c)];
@@ -113,13 +116,15 @@ Result<KittiDataset> KittiDataset::open(const fs::path& root) {
       if (!is_frame_file(e, ".png")) continue;
       const std::string id = e.path().stem().string();
       if (!fs::exists(t / "velodyne" / (id + ".bin")) || !fs::exists(t / "calib" / (id + ".txt"))) continue;
-      ds.frames_.push_back({id, KittiLayout::kObject, e.path(), t / "velodyne" / (id + ".bin"), t / "calib" / (id + ".txt"),
-                            t / "depth" / (id + ".npy"), t / "confidence" / (id + ".npy")});
+      ds.frames_.push_back({id, KittiLayout::kObject, e.path(), t / "velodyne" / (id + ".bin"),
+                            t / "calib" / (id + ".txt"), t / "depth" / (id + ".npy"),
+                            t / "confidence" / (id + ".npy")});
     }
   } else if (fs::is_directory(root / "sequences", ec)) {
     ds.layout_ = KittiLayout::kOdometry;
     for (const auto& seq : fs::directory_iterator(root / "sequences")) {
-      if (!seq.is_directory() || !fs::exists(seq.path() / "calib.txt") || !fs::is_directory(seq.path() / "image_2"))
+      if (!seq.is_directory() || !fs::exists(seq.path() / "calib.txt") ||
+          !fs::is_directory(seq.path() / "image_2"))
         continue;
       const std::string s = seq.path().filename().string();
       for (const auto& e : fs::directory_iterator(seq.path() / "image_2")) {
@@ -128,14 +133,17 @@ Result<KittiDataset> KittiDataset::open(const fs::path& root) {
         const fs::path bin = seq.path() / "velodyne" / (id + ".bin");
         if (!fs::exists(bin)) continue;
         ds.frames_.push_back({s + "/" + id, KittiLayout::kOdometry, e.path(), bin, seq.path() / "calib.txt",
-                              seq.path() / "depth" / (id + ".npy"), seq.path() / "confidence" / (id + ".npy")});
+                              seq.path() / "depth" / (id + ".npy"),
+                              seq.path() / "confidence" / (id + ".npy")});
       }
     }
   } else {
-    return not_found("--root " + root.string() + ": neither training/image_2 (object layout) nor sequences/ (odometry layout) found");
+    return not_found("--root " + root.string() +
+                     ": neither training/image_2 (object layout) nor sequences/ (odometry layout) found");
   }
   std::sort(ds.frames_.begin(), ds.frames_.end(), [](const auto& a, const auto& b) { return a.id < b.id; });
-  if (ds.frames_.empty()) return not_found("--root " + root.string() + ": no frame with image, scan and calibration");
+  if (ds.frames_.empty())
+    return not_found("--root " + root.string() + ": no frame with image, scan and calibration");
   return ds;
 }
 
@@ -151,10 +159,12 @@ Status KittiDataset::select(const std::vector<std::string>& ids) {
 }
 
 Status KittiDataset::select_sequences(const std::vector<std::string>& sequences) {
-  if (layout_ != KittiLayout::kOdometry) return invalid_argument("--sequences: only the odometry layout has sequences");
+  if (layout_ != KittiLayout::kOdometry)
+    return invalid_argument("--sequences: only the odometry layout has sequences");
   std::vector<KittiFrameRef> kept;
   for (const auto& f : frames_)
-    if (std::find(sequences.begin(), sequences.end(), f.id.substr(0, f.id.find('/'))) != sequences.end()) kept.push_back(f);
+    if (std::find(sequences.begin(), sequences.end(), f.id.substr(0, f.id.find('/'))) != sequences.end())
+      kept.push_back(f);
   if (kept.empty()) return not_found("--sequences: no frames in the requested sequences");
   frames_ = std::move(kept);
   return {};

@@ -74,7 +74,8 @@ class HeaderScanner {
 
   Error fail(const std::string& why) const { return invalid_argument(what_ + ": .npy header " + why); }
   void skip_space() {
-    while (pos_ < s_.size() && (s_[pos_] == ' ' || s_[pos_] == '\t' || s_[pos_] == '\n' || s_[pos_] == '\r')) ++pos_;
+    while (pos_ < s_.size() && (s_[pos_] == ' ' || s_[pos_] == '\t' || s_[pos_] == '\n' || s_[pos_] == '\r'))
+      ++pos_;
   }
   bool take(char c) {
     if (pos_ < s_.size() && s_[pos_] == c) {
@@ -89,12 +90,14 @@ class HeaderScanner {
     return true;
   }
   Result<std::string> quoted() {
-    if (pos_ >= s_.size() || (s_[pos_] != '\'' && s_[pos_] != '"')) return fail("expected a quoted string at byte " + std::to_string(pos_));
+    if (pos_ >= s_.size() || (s_[pos_] != '\'' && s_[pos_] != '"'))
+      return fail("expected a quoted string at byte " + std::to_string(pos_));
     const char q = s_[pos_++];
     const size_t end = s_.find(q, pos_);
     if (end == std::string_view::npos) return fail("has an unterminated string");
     if (end - pos_ > kMaxToken)
-      return fail("has a string of " + std::to_string(end - pos_) + " characters (at most " + std::to_string(kMaxToken) + ")");
+      return fail("has a string of " + std::to_string(end - pos_) + " characters (at most " +
+                  std::to_string(kMaxToken) + ")");
     std::string out(s_.substr(pos_, end - pos_));
     pos_ = end + 1;
     return out;
@@ -112,7 +115,8 @@ class HeaderScanner {
       if (pos_ == start) return fail("'shape' must hold non-negative integers");
       if (pos_ - start > 7 || std::stol(std::string(s_.substr(start, pos_ - start))) > kMaxNpyDimension)
         return fail("'shape' has a dimension above " + std::to_string(kMaxNpyDimension));
-      if (dims.size() == kMaxDims) return fail("'shape' has more than " + std::to_string(kMaxDims) + " dimensions");
+      if (dims.size() == kMaxDims)
+        return fail("'shape' has more than " + std::to_string(kMaxDims) + " dimensions");
       dims.push_back(std::stol(std::string(s_.substr(start, pos_ - start))));
       take('L');  // Python 2 numpy wrote longs as 375L
       skip_space();
@@ -182,13 +186,14 @@ Result<NpyArray> parse_npy(std::span<const std::uint8_t> bytes, const std::strin
     // Each dimension is at most 2^20 (checked by the scanner): no overflow below, no absurd allocation.
     count *= static_cast<size_t>(d);
     if (count > kMaxNpyValues)
-      return invalid_argument(what + ": shape " + shape + " holds more than " + std::to_string(kMaxNpyValues) + " values");
+      return invalid_argument(what + ": shape " + shape + " holds more than " +
+                              std::to_string(kMaxNpyValues) + " values");
   }
   const size_t data_offset = offset + header_len;
   const size_t need = count * item;
   if (bytes.size() - data_offset < need)
-    return invalid_argument(what + ": truncated data (" + std::to_string(bytes.size() - data_offset) + " bytes, " +
-                            std::to_string(need) + " expected for shape " + shape + ")");
+    return invalid_argument(what + ": truncated data (" + std::to_string(bytes.size() - data_offset) +
+                            " bytes, " + std::to_string(need) + " expected for shape " + shape + ")");
   out.values.resize(count);
   const std::uint8_t* src = bytes.data() + data_offset;
   if (count == 0) return out;  // a zero dimension: no values (and no copy from an empty vector's null data)
@@ -229,7 +234,8 @@ std::vector<std::uint8_t> encode_npy(const std::vector<long>& shape, const std::
   return out;
 }
 
-Status write_npy(const std::filesystem::path& path, const std::vector<long>& shape, const std::vector<float>& values) {
+Status write_npy(const std::filesystem::path& path, const std::vector<long>& shape,
+                 const std::vector<float>& values) {
   const auto bytes = encode_npy(shape, values);
   std::ofstream out(path, std::ios::binary);
   if (!out) return io_error("cannot open " + path.string() + " for writing");

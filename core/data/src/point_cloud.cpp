@@ -17,7 +17,8 @@ Result<PointCloud> parse_packed_float32(const void* data, size_t bytes, int floa
   if (bytes == 0) return invalid_argument("points: the point cloud is empty");
   if (bytes % stride != 0)
     return invalid_argument("points: " + std::to_string(bytes) + " bytes is not a multiple of " +
-                            std::to_string(stride) + " (" + std::to_string(floats_per_point) + " float32 per point)");
+                            std::to_string(stride) + " (" + std::to_string(floats_per_point) +
+                            " float32 per point)");
   const Eigen::Index n = static_cast<Eigen::Index>(bytes / stride);
   PointCloud cloud;
   cloud.xyz_m.resize(3, n);
@@ -64,10 +65,11 @@ PointCloud voxel_downsample(const PointCloud& cloud, double voxel_m) {
   const double inv = 1.0 / voxel_m;
   for (Eigen::Index i = 0; i < cloud.size(); ++i) {
     const Eigen::Vector3f p = cloud.xyz_m.col(i);
-    // 21 bits per axis covers +-104 km at 0.1 m; cells beyond are clamped onto the grid's edge (a value outside
-    // the int64 range would make the conversion undefined: found by fuzz_velodyne on a file cloud).
+    // 21 bits per axis covers +-104 km at 0.1 m; cells beyond are clamped onto the grid's edge (a value
+    // outside the int64 range would make the conversion undefined: found by fuzz_velodyne on a file cloud).
     auto key_of = [&](float v) {
-      const double cell = std::clamp(std::floor(static_cast<double>(v) * inv), -double(1 << 20), double(1 << 20) - 1);
+      const double cell =
+          std::clamp(std::floor(static_cast<double>(v) * inv), -double(1 << 20), double(1 << 20) - 1);
       return static_cast<std::uint64_t>(static_cast<std::int64_t>(cell) + (1 << 20)) & 0x1FFFFF;
     };
     const std::uint64_t key = (key_of(p.x()) << 42) | (key_of(p.y()) << 21) | key_of(p.z());
@@ -88,7 +90,8 @@ PointCloud voxel_downsample(const PointCloud& cloud, double voxel_m) {
   if (with_i) out.intensity.resize(static_cast<Eigen::Index>(order.size()));
   for (size_t j = 0; j < order.size(); ++j) {
     out.xyz_m.col(static_cast<Eigen::Index>(j)) = (order[j]->sum / order[j]->count).cast<float>();
-    if (with_i) out.intensity[static_cast<Eigen::Index>(j)] = static_cast<float>(order[j]->intensity / order[j]->count);
+    if (with_i)
+      out.intensity[static_cast<Eigen::Index>(j)] = static_cast<float>(order[j]->intensity / order[j]->count);
   }
   return out;
 }

@@ -7,7 +7,8 @@ Status ProtocolSettings::validate() const {
   if (crop_width <= 0 || crop_height <= 0) return invalid_argument("crop size must be positive");
   if (!(voxel_m >= 0)) return invalid_argument("voxel_m must be >= 0");
   if (num_points <= 0) return invalid_argument("num_points must be positive");
-  if (!(max_translation_m >= 0) || !(max_yaw_rad >= 0)) return invalid_argument("perturbation ranges must be >= 0");
+  if (!(max_translation_m >= 0) || !(max_yaw_rad >= 0))
+    return invalid_argument("perturbation ranges must be >= 0");
   return {};
 }
 
@@ -18,7 +19,8 @@ Result<ProtocolSettings> protocol_by_name(const std::string& name) {
 }
 
 ProtocolFrame make_protocol_frame(std::string id, ImageRgb8 image, const geometry::PinholeCamera& camera,
-                                  DepthPrior prior, const PointCloud& cloud_cam, const ProtocolSettings& settings) {
+                                  DepthPrior prior, const PointCloud& cloud_cam,
+                                  const ProtocolSettings& settings) {
   ProtocolFrame f;
   f.id = std::move(id);
   f.image = std::move(image);
@@ -35,8 +37,8 @@ Result<ViewWindow> view_window(int width, int height, const ProtocolSettings& s,
   v.resized_height = static_cast<int>(std::lround(height * s.image_scale));
   if (v.resized_width < s.crop_width || v.resized_height < s.crop_height)
     return invalid_argument("image " + std::to_string(width) + "x" + std::to_string(height) + " scaled by " +
-                            std::to_string(s.image_scale) + " is smaller than the " + std::to_string(s.crop_width) + "x" +
-                            std::to_string(s.crop_height) + " crop");
+                            std::to_string(s.image_scale) + " is smaller than the " +
+                            std::to_string(s.crop_width) + "x" + std::to_string(s.crop_height) + " crop");
   if (mode == CropMode::kCentre) {
     v.x0 = (v.resized_width - s.crop_width) / 2;
     v.y0 = (v.resized_height - s.crop_height) / 2;
@@ -47,11 +49,13 @@ Result<ViewWindow> view_window(int width, int height, const ProtocolSettings& s,
   return v;
 }
 
-Result<PreparedView> prepare_view(const ImageRgb8& image, const geometry::PinholeCamera& camera, const DepthPrior& prior,
-                                  const ProtocolSettings& s, CropMode mode, Rng& rng) {
+Result<PreparedView> prepare_view(const ImageRgb8& image, const geometry::PinholeCamera& camera,
+                                  const DepthPrior& prior, const ProtocolSettings& s, CropMode mode,
+                                  Rng& rng) {
   if (!prior.empty() && (prior.width() != image.width || prior.height() != image.height))
-    return invalid_argument("depth prior is " + std::to_string(prior.width()) + "x" + std::to_string(prior.height()) +
-                            " but the image is " + std::to_string(image.width) + "x" + std::to_string(image.height));
+    return invalid_argument("depth prior is " + std::to_string(prior.width()) + "x" +
+                            std::to_string(prior.height()) + " but the image is " +
+                            std::to_string(image.width) + "x" + std::to_string(image.height));
   auto win = view_window(image.width, image.height, s, mode, rng);
   if (!win) return win.error();
   const int w = win->resized_width, h = win->resized_height;
@@ -59,10 +63,12 @@ Result<PreparedView> prepare_view(const ImageRgb8& image, const geometry::Pinhol
   v.crop_x0 = win->x0;
   v.crop_y0 = win->y0;
   const bool same = w == image.width && h == image.height;
-  v.image = crop_image(same ? image : resize_image(image, w, h), v.crop_x0, v.crop_y0, s.crop_width, s.crop_height);
+  v.image =
+      crop_image(same ? image : resize_image(image, w, h), v.crop_x0, v.crop_y0, s.crop_width, s.crop_height);
   v.camera = camera.scaled_to(w, h).cropped(v.crop_x0, v.crop_y0, s.crop_width, s.crop_height);
   if (!prior.empty())
-    v.prior = crop_prior(same ? prior : resize_prior(prior, w, h), v.crop_x0, v.crop_y0, s.crop_width, s.crop_height);
+    v.prior = crop_prior(same ? prior : resize_prior(prior, w, h), v.crop_x0, v.crop_y0, s.crop_width,
+                         s.crop_height);
   return v;
 }
 
@@ -73,9 +79,11 @@ geometry::Pose random_perturbation(const ProtocolSettings& s, Rng& rng) {
   return geometry::Pose::from_yaw_y(yaw, {tx, 0.0, tz});
 }
 
-Result<Sample> make_sample(const ProtocolFrame& frame, const ProtocolSettings& settings, CropMode mode, std::uint64_t seed) {
+Result<Sample> make_sample(const ProtocolFrame& frame, const ProtocolSettings& settings, CropMode mode,
+                           std::uint64_t seed) {
   if (auto st = settings.validate(); !st) return st.error();
-  if (frame.cloud_cam_voxelised.size() == 0) return invalid_argument("frame " + frame.id + ": the point cloud is empty");
+  if (frame.cloud_cam_voxelised.size() == 0)
+    return invalid_argument("frame " + frame.id + ": the point cloud is empty");
   Rng rng(seed);
   auto view = prepare_view(frame.image, frame.camera, frame.prior, settings, mode, rng);
   if (!view) return Error{view.error().code, "frame " + frame.id + ": " + view.error().message};

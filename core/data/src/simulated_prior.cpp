@@ -61,9 +61,11 @@ cv::Mat lowfreq_field(int w, int h, double stddev, Rng& rng) {
       su[static_cast<size_t>(c)] = static_cast<float>(std::sin(ku * c + phase));
     }
     for (int r = 0; r < h; ++r) {
-      const auto cv_ = static_cast<float>(amp * std::cos(kv * r)), sv = static_cast<float>(amp * std::sin(kv * r));
+      const auto cv_ = static_cast<float>(amp * std::cos(kv * r)),
+                 sv = static_cast<float>(amp * std::sin(kv * r));
       float* row = f.ptr<float>(r);
-      for (int c = 0; c < w; ++c) row[c] += cu[static_cast<size_t>(c)] * cv_ - su[static_cast<size_t>(c)] * sv;
+      for (int c = 0; c < w; ++c)
+        row[c] += cu[static_cast<size_t>(c)] * cv_ - su[static_cast<size_t>(c)] * sv;
     }
   }
   cv::Scalar mean, sd;
@@ -92,15 +94,18 @@ cv::Mat filled_log_depth(const GridF& depth, const cv::Mat& known) {
   if (first == col_has.end()) return logd;  // nothing known: a constant 80 m
   int source = static_cast<int>(first - col_has.begin());
   for (int c = 0; c < w; ++c) {
-    if (col_has[static_cast<size_t>(c)]) source = c;
-    else logd.col(source).copyTo(logd.col(c));
+    if (col_has[static_cast<size_t>(c)])
+      source = c;
+    else
+      logd.col(source).copyTo(logd.col(c));
   }
   return logd;
 }
 
 }  // namespace
 
-SimulatedPrior simulate_prior(const GridF& true_depth_m, const SimulatedPriorSettings& s, std::uint64_t seed) {
+SimulatedPrior simulate_prior(const GridF& true_depth_m, const SimulatedPriorSettings& s,
+                              std::uint64_t seed) {
   const int w = true_depth_m.width, h = true_depth_m.height;
   Rng rng(seed);
   cv::Mat known(h, w, CV_8U);
@@ -125,8 +130,10 @@ SimulatedPrior simulate_prior(const GridF& true_depth_m, const SimulatedPriorSet
     const double u0 = rng.uniform(0, w), v0 = rng.uniform(h * 0.3, h);
     const double ru = rng.uniform(10, 60), rv = rng.uniform(5, 30);
     const double bias = (rng.uniform() < 0.5 ? -1 : 1) * s.blob_log_bias * rng.uniform(0.5, 1.5);
-    for (int r = std::max(0, static_cast<int>(v0 - 3 * rv)); r < std::min(h, static_cast<int>(v0 + 3 * rv)); ++r)
-      for (int c = std::max(0, static_cast<int>(u0 - 3 * ru)); c < std::min(w, static_cast<int>(u0 + 3 * ru)); ++c) {
+    for (int r = std::max(0, static_cast<int>(v0 - 3 * rv)); r < std::min(h, static_cast<int>(v0 + 3 * rv));
+         ++r)
+      for (int c = std::max(0, static_cast<int>(u0 - 3 * ru)); c < std::min(w, static_cast<int>(u0 + 3 * ru));
+           ++c) {
         const double q = ((c - u0) / ru) * ((c - u0) / ru) + ((r - v0) / rv) * ((r - v0) / rv);
         b.at<float>(r, c) += static_cast<float>(bias * std::exp(-0.5 * q));
       }
@@ -159,7 +166,8 @@ SimulatedPrior simulate_prior(const GridF& true_depth_m, const SimulatedPriorSet
 
   // Uncertainty: what the network could know of its local error (not g), with a lognormal jitter.
   cv::Mat edge_err = band_f * static_cast<float>(s.edge_log_jump);
-  cv::Mat local = cv::abs(l) + sigma_n + cv::abs(b) + edge_err + unknown_f * static_cast<float>(s.unknown_log_std) + 0.002;
+  cv::Mat local = cv::abs(l) + sigma_n + cv::abs(b) + edge_err +
+                  unknown_f * static_cast<float>(s.unknown_log_std) + 0.002;
   cv::Mat jitter;
   cv::exp(correlated_noise(w, h, 4.0, rng) * s.uncertainty_jitter_log_std, jitter);
   cv::Mat unc = local.mul(jitter) * 10.0;  // scale is irrelevant to Norm; keeps values in UniDepthV2's range
@@ -180,7 +188,8 @@ GridF sparse_lidar_depth(const PointCloud& cloud_cam, const geometry::PinholeCam
   const auto proj = geometry::project_points(camera, cloud_cam.xyz_m, 0.1);
   for (Eigen::Index i = 0; i < cloud_cam.size(); ++i) {
     if (!proj.valid[static_cast<size_t>(i)]) continue;
-    const int c = static_cast<int>(std::lround(proj.uv(0, i))), r = static_cast<int>(std::lround(proj.uv(1, i)));
+    const int c = static_cast<int>(std::lround(proj.uv(0, i))),
+              r = static_cast<int>(std::lround(proj.uv(1, i)));
     float& px = d.at(std::clamp(c, 0, d.width - 1), std::clamp(r, 0, d.height - 1));
     const float z = proj.depth_m[i];
     if (px == 0 || z < px) px = z;
@@ -206,11 +215,11 @@ int median_gap_px(const GridF& d, bool vertical) {
 
 namespace {
 
-// Fills the gaps of at most max_gap px between two measured pixels of a line (a row or a column) that lie on one
-// surface, linearly in inverse depth: exact on a plane, whose inverse depth is affine in the image coordinates.
-// One surface: depths within kSameSurface of each other, or a straight continuation of the neighbouring gap's
-// inverse-depth slope (the ground seen at a grazing angle, where consecutive beams differ by 20-40 % in depth).
-// Gaps across a depth edge stay empty for the morphological fill.
+// Fills the gaps of at most max_gap px between two measured pixels of a line (a row or a column) that lie on
+// one surface, linearly in inverse depth: exact on a plane, whose inverse depth is affine in the image
+// coordinates. One surface: depths within kSameSurface of each other, or a straight continuation of the
+// neighbouring gap's inverse-depth slope (the ground seen at a grazing angle, where consecutive beams differ
+// by 20-40 % in depth). Gaps across a depth edge stay empty for the morphological fill.
 void interpolate_lines(GridF& d, bool vertical, int max_gap) {
   constexpr float kSameSurface = 0.12f;  // |d1 - d0| / min(d0, d1)
   constexpr float kOnTheLine = 0.1f;     // |w_predicted - w| / w for a straight continuation
@@ -263,8 +272,10 @@ GridF densify_depth(const GridF& sparse_in) {
   GridF work = sparse;
   cv::Mat inv = as_mat(work);
   for (float& v : work.values) v = v > 0.1f ? kMax - std::min(v, kMax - 1.0f) : 0.0f;
-  if (!sparse_scan) {  // a dense scan's neighbouring returns are joined; an interpolated one is already joined
-    const cv::Mat diamond = (cv::Mat_<uchar>(5, 5) << 0, 0, 1, 0, 0, 0, 1, 1, 1, 0, 1, 1, 1, 1, 1, 0, 1, 1, 1, 0, 0, 0, 1, 0, 0);
+  if (!sparse_scan) {  // a dense scan's neighbouring returns are joined; an interpolated one is already
+                       // joined
+    const cv::Mat diamond =
+        (cv::Mat_<uchar>(5, 5) << 0, 0, 1, 0, 0, 0, 1, 1, 1, 0, 1, 1, 1, 1, 1, 0, 1, 1, 1, 0, 0, 0, 1, 0, 0);
     cv::dilate(inv, inv, diamond);
     cv::morphologyEx(inv, inv, cv::MORPH_CLOSE, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(5, 5)));
   }

@@ -11,17 +11,21 @@ namespace i2p::engines {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double us_since(Clock::time_point t0) { return std::chrono::duration<double, std::micro>(Clock::now() - t0).count(); }
+double us_since(Clock::time_point t0) {
+  return std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
+}
 
 class DpaEngine final : public Engine {
  public:
-  DpaEngine(model::DpaNet net, DpaEngineOptions options) : net_(std::move(net)), options_(std::move(options)) {
+  DpaEngine(model::DpaNet net, DpaEngineOptions options)
+      : net_(std::move(net)), options_(std::move(options)) {
     net_->eval();
     if (net_->config().external_coarse) start_ = make_geometric_engine();
   }
   std::string name() const override { return "dpa"; }
 
-  std::vector<RegistrationResult> register_batch(std::span<const data::RegistrationInput* const> batch) const override {
+  std::vector<RegistrationResult> register_batch(
+      std::span<const data::RegistrationInput* const> batch) const override {
     std::vector<RegistrationResult> results(batch.size());
     const model::ModelConfig& c = net_->config();
     std::vector<model::SampleView> views;
@@ -29,9 +33,10 @@ class DpaEngine final : public Engine {
     for (size_t i = 0; i < batch.size(); ++i) {
       const data::RegistrationInput& in = *batch[i];
       if (in.image.width != c.image_width || in.image.height != c.image_height) {
-        results[i].status = invalid_argument("image: " + std::to_string(in.image.width) + "x" + std::to_string(in.image.height) +
-                                             ", engine 'dpa' expects the checkpoint's " + std::to_string(c.image_width) + "x" +
-                                             std::to_string(c.image_height));
+        results[i].status =
+            invalid_argument("image: " + std::to_string(in.image.width) + "x" +
+                             std::to_string(in.image.height) + ", engine 'dpa' expects the checkpoint's " +
+                             std::to_string(c.image_width) + "x" + std::to_string(c.image_height));
         continue;
       }
       if (in.cloud.size() == 0) {
@@ -101,7 +106,8 @@ class DpaEngine final : public Engine {
           // The re-solved pose replaces the network's only when the independent check prefers it (EPnP on
           // poor correspondences can return anything, e.g. translations of 1e10 m).
           if (auto refined = ransac_pnp(kp3d[b], kp2d[b], K[b]))
-            if (prior_agreement(*batch[slot[v]], *refined).share > prior_agreement(*batch[slot[v]], pose).share)
+            if (prior_agreement(*batch[slot[v]], *refined).share >
+                prior_agreement(*batch[slot[v]], pose).share)
               pose = *refined;
           r.stages.push_back({"ransac_pnp", us_since(t2)});
         }
@@ -110,8 +116,10 @@ class DpaEngine final : public Engine {
           // Hybrid: keep the geometric start unless the independent check prefers the refinement; the
           // geometric engine's calibrated flag stays the flag (the accepted pose agrees at least as well).
           const RegistrationResult& st = starts[v];
-          const double a_net = pose.translation_m().allFinite() ? prior_agreement(*batch[slot[v]], pose).share : -1.0;
-          const double a_start = options_.accept_always ? -1.0 : prior_agreement(*batch[slot[v]], st.T_cam_cloud).share;
+          const double a_net =
+              pose.translation_m().allFinite() ? prior_agreement(*batch[slot[v]], pose).share : -1.0;
+          const double a_start =
+              options_.accept_always ? -1.0 : prior_agreement(*batch[slot[v]], st.T_cam_cloud).share;
           const bool take = options_.accept_always || a_net > a_start;
           r.T_cam_cloud = take ? pose : st.T_cam_cloud;
           r.fitness = std::max(0.0, take ? a_net : a_start);
@@ -128,13 +136,15 @@ class DpaEngine final : public Engine {
                       pose.translation_m().allFinite();
       }
     } catch (const std::exception& e) {
-      for (size_t s : slot) results[s].status = Error{ErrorCode::kInternal, std::string("engine 'dpa': ") + e.what()};
+      for (size_t s : slot)
+        results[s].status = Error{ErrorCode::kInternal, std::string("engine 'dpa': ") + e.what()};
     }
     return results;
   }
 
  private:
-  std::optional<geometry::Pose> ransac_pnp(const torch::Tensor& X, const torch::Tensor& u, const torch::Tensor& K) const {
+  std::optional<geometry::Pose> ransac_pnp(const torch::Tensor& X, const torch::Tensor& u,
+                                           const torch::Tensor& K) const {
     std::vector<cv::Point3d> obj;
     std::vector<cv::Point2d> img;
     auto Xa = X.accessor<double, 2>();
@@ -147,15 +157,16 @@ class DpaEngine final : public Engine {
     cv::Matx33d Kcv(Ka[0][0], 0, Ka[0][2], 0, Ka[1][1], Ka[1][2], 0, 0, 1);
     cv::Vec3d rvec, tvec;
     std::vector<int> inliers;
-    if (!cv::solvePnPRansac(obj, img, Kcv, cv::noArray(), rvec, tvec, false, 500, static_cast<float>(options_.inlier_px), 0.99,
-                            inliers, cv::SOLVEPNP_EPNP) ||
+    if (!cv::solvePnPRansac(obj, img, Kcv, cv::noArray(), rvec, tvec, false, 500,
+                            static_cast<float>(options_.inlier_px), 0.99, inliers, cv::SOLVEPNP_EPNP) ||
         inliers.size() < 6)
       return std::nullopt;
     const Eigen::Vector3d aa(rvec[0], rvec[1], rvec[2]);
     return geometry::Pose::from_axis_angle(aa, Eigen::Vector3d(tvec[0], tvec[1], tvec[2]));
   }
 
-  mutable model::DpaNet net_;  // forward() is not const in LibTorch; eval mode + inference mode make it read-only
+  mutable model::DpaNet
+      net_;  // forward() is not const in LibTorch; eval mode + inference mode make it read-only
   DpaEngineOptions options_;
   std::unique_ptr<Engine> start_;  // the geometric engine, for external-coarse checkpoints
 };
@@ -166,7 +177,8 @@ model::SampleView sample_view(const data::RegistrationInput& input) {
   model::SampleView v;
   v.rgb = input.image.rgb.data();
   v.camera = input.camera;
-  if (!input.prior.empty() && input.prior.width() == input.image.width && input.prior.height() == input.image.height) {
+  if (!input.prior.empty() && input.prior.width() == input.image.width &&
+      input.prior.height() == input.image.height) {
     v.depth_m = input.prior.depth_m.values.data();
     v.confidence = input.prior.confidence.values.data();
   }

@@ -23,7 +23,9 @@ namespace {
 
 using namespace geometric;
 using Clock = std::chrono::steady_clock;
-double us_since(Clock::time_point t0) { return std::chrono::duration<double, std::micro>(Clock::now() - t0).count(); }
+double us_since(Clock::time_point t0) {
+  return std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
+}
 
 // The pose of a search peak: the camera at the peak's ground-plane position, heading its yaw, at height ty.
 geometry::Pose peak_pose(const solvers::BevPeak& h, double ty) {
@@ -48,14 +50,16 @@ void structure_band(const Eigen::Matrix3Xf& points, const Eigen::VectorXf* weigh
 
 // One registration's shared state, filled stage by stage.
 struct Registration {
-  Registration(const data::RegistrationInput& input, const GeometricSettings& settings, RegistrationResult& result)
+  Registration(const data::RegistrationInput& input, const GeometricSettings& settings,
+               RegistrationResult& result)
       : in(input), s(settings), res(result) {}
   const data::RegistrationInput& in;
   const GeometricSettings& s;
   RegistrationResult& res;
   Surface surf;
   double gy_surface = 0, gy_cloud = 0;  // ground heights (y, m) of the surface and of the cloud
-  std::vector<solvers::BevPeak> peaks, reserve_peaks;  // the search's candidates and the rescue's further peaks
+  std::vector<solvers::BevPeak> peaks,
+      reserve_peaks;  // the search's candidates and the rescue's further peaks
   std::unique_ptr<solvers::PointIndex> index;
   std::unique_ptr<NormalCache> normals;
   std::vector<Eigen::Index> coarse, fine, screen;  // surface subsets: candidates, final refinement, screening
@@ -65,7 +69,7 @@ struct Registration {
   std::vector<size_t> by_fitness;                  // refined's indices, best first
   geometry::Pose T_slid;                           // the best candidate after the slide search
   std::unique_ptr<ProjectiveTerms> projective;
-  std::vector<geometry::Pose> finals;              // the starts screened in full first
+  std::vector<geometry::Pose> finals;  // the starts screened in full first
 
   void stage(const char* name, Clock::time_point t0) { res.stages.push_back({name, us_since(t0)}); }
 
@@ -80,9 +84,10 @@ struct Registration {
     // Heights above each one's own ground; the prior's few per cent of scale error barely moves the band.
     structure_band(surf.points, &surf.weights, gy_surface, s, surf_xz, surf_w);
     if (!s.global_search || surf_xz.size() < 20 || cloud_xz.size() < 20) return;
-    const solvers::BevSearchSettings bev{s.bev_size,      s.bev_cell_m,     s.yaw_step_deg,
+    const solvers::BevSearchSettings bev{s.bev_size,        s.bev_cell_m,     s.yaw_step_deg,
                                          s.search_radius_m, s.bev_blur_cells, s.bev_highpass_cells};
-    peaks = solvers::bev_search(cloud_xz, cloud_w, surf_xz, surf_w, bev, s.candidates + std::max(0, s.rescue_peaks));
+    peaks = solvers::bev_search(cloud_xz, cloud_w, surf_xz, surf_w, bev,
+                                s.candidates + std::max(0, s.rescue_peaks));
     if (static_cast<int>(peaks.size()) > s.candidates) {
       reserve_peaks.assign(peaks.begin() + s.candidates, peaks.end());
       peaks.resize(static_cast<size_t>(s.candidates));
@@ -100,7 +105,8 @@ struct Registration {
     if (in.T_cam_cloud_init) starts.push_back(*in.T_cam_cloud_init);
     for (const auto& h : peaks) starts.push_back(peak_pose(h, ty0));
     for (const auto& T : starts)
-      refined.push_back(refine(surf, coarse, *index, *normals, T, Eigen::VectorXd(), s.candidate_iterations, s));
+      refined.push_back(
+          refine(surf, coarse, *index, *normals, T, Eigen::VectorXd(), s.candidate_iterations, s));
     for (size_t i = 1; i < refined.size(); ++i)
       if (refined[i].fitness > refined[best].fitness) best = i;
     T_slid = refined[best].T_cam_cloud;
@@ -161,7 +167,8 @@ struct Registration {
     // few degrees off in heading where the scale field tilts the wall back). Not filtered by is_new, whose
     // 5-degree tolerance would call them the winner.
     if (s.rescue_yaw_deg > 0)
-      for (double sign : {-1.0, 1.0}) extra_starts.push_back(turned_about_camera(T0, sign * s.rescue_yaw_deg));
+      for (double sign : {-1.0, 1.0})
+        extra_starts.push_back(turned_about_camera(T0, sign * s.rescue_yaw_deg));
     for (size_t i : by_fitness) {
       if (static_cast<int>(extra_starts.size()) >= s.rescue_starts) break;
       if (is_new(refined[i].T_cam_cloud)) extra_starts.push_back(refined[i].T_cam_cloud);
@@ -207,8 +214,8 @@ struct Registration {
     stage("refine", t0);
     // Turn check (turn_check_vif): where the heading is weakly held apart from the scale field, the winner
     // turned by -+rescue_yaw_deg is screened even though the prior agrees with it.
-    if (screening.winner().yaw_vif >= s.turn_check_vif && screening.winner_agreement().share >= s.min_agreement &&
-        s.rescue_yaw_deg > 0) {
+    if (screening.winner().yaw_vif >= s.turn_check_vif &&
+        screening.winner_agreement().share >= s.min_agreement && s.rescue_yaw_deg > 0) {
       t0 = Clock::now();
       const geometry::Pose T0 = screening.winner().T_cam_cloud;
       for (double sign : {-1.0, 1.0})
@@ -223,7 +230,8 @@ struct Registration {
       t0 = Clock::now();
       const geometry::Pose T0 = screening.winner().T_cam_cloud;
       for (double sign : {-1.0, 1.0})
-        screening.quick_then_screen(slid_along_axis(T0, sign * s.slide_check_m), screening.winner_agreement().share);
+        screening.quick_then_screen(slid_along_axis(T0, sign * s.slide_check_m),
+                                    screening.winner_agreement().share);
       stage("slide_check", t0);
     }
     if (s.rescue_starts > 0 && screening.winner_agreement().share < s.min_agreement) {
@@ -238,8 +246,9 @@ struct Registration {
     }
     t0 = Clock::now();
     const IcpResult& w = screening.winner();
-    const IcpResult final_fit = refine(surf, fine, *index, *normals, w.T_cam_cloud, w.log_scale,
-                                       std::max(1, s.edge_iterations), s, s.edge_iterations > 0 ? projective.get() : nullptr);
+    const IcpResult final_fit =
+        refine(surf, fine, *index, *normals, w.T_cam_cloud, w.log_scale, std::max(1, s.edge_iterations), s,
+               s.edge_iterations > 0 ? projective.get() : nullptr);
     if (s.edge_iterations > 0) stage("edge_refine", t0);
     const PriorAgreement agree = fit_agreement(in, gy_cloud, final_fit, 4000, s);
     res.T_cam_cloud = final_fit.T_cam_cloud;

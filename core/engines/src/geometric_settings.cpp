@@ -16,21 +16,86 @@ namespace {
 using Field = std::variant<int GeometricSettings::*, float GeometricSettings::*, double GeometricSettings::*,
                            bool GeometricSettings::*>;
 
-#define I2P_FIELD(name) {#name, &GeometricSettings::name}
+#define I2P_FIELD(name) \
+  { #name, &GeometricSettings::name }
 const std::vector<std::pair<std::string, Field>>& fields() {
   static const std::vector<std::pair<std::string, Field>> table = {
-      I2P_FIELD(lift_stride_px), I2P_FIELD(min_confidence), I2P_FIELD(min_depth_m), I2P_FIELD(max_depth_m), I2P_FIELD(lift_smooth_px), I2P_FIELD(lift_smooth_log), I2P_FIELD(lift_smooth_above_noise),
-      I2P_FIELD(bev_cell_m), I2P_FIELD(bev_size), I2P_FIELD(yaw_step_deg), I2P_FIELD(search_radius_m),
-      I2P_FIELD(band_low_m), I2P_FIELD(band_high_m), I2P_FIELD(bev_blur_cells), I2P_FIELD(bev_highpass_cells),
-      I2P_FIELD(candidates), I2P_FIELD(slide_search_m), I2P_FIELD(slide_step_m), I2P_FIELD(final_candidates), I2P_FIELD(screen_points), I2P_FIELD(screen_iterations), I2P_FIELD(rescue_starts), I2P_FIELD(rescue_slides), I2P_FIELD(rescue_slide_m), I2P_FIELD(rescue_yaw_deg), I2P_FIELD(rescue_margin), I2P_FIELD(rescue_quick_slack), I2P_FIELD(rescue_peaks), I2P_FIELD(turn_check_vif), I2P_FIELD(turn_check_margin), I2P_FIELD(slide_check_below), I2P_FIELD(slide_check_m), I2P_FIELD(global_search), I2P_FIELD(normal_neighbours), I2P_FIELD(normal_min_ratio), I2P_FIELD(candidate_iterations), I2P_FIELD(candidate_points),
-      I2P_FIELD(icp_points), I2P_FIELD(icp_gate_start_m), I2P_FIELD(icp_gate_end_m),
-      I2P_FIELD(prior_sigma_rel), I2P_FIELD(prior_sigma0_m), I2P_FIELD(huber_sigma), I2P_FIELD(gate_sigma),
-      I2P_FIELD(estimate_scale), I2P_FIELD(smooth_scale), I2P_FIELD(scale_grid_cols), I2P_FIELD(scale_grid_rows), I2P_FIELD(scale_field_log_std), I2P_FIELD(edge_iterations), I2P_FIELD(depth_term_weight), I2P_FIELD(depth_term_max_gradient), I2P_FIELD(depth_term_points), I2P_FIELD(depth_term_window_px), I2P_FIELD(edge_log_gradient),
-      I2P_FIELD(edge_truncate_px), I2P_FIELD(edge_sigma_px), I2P_FIELD(edge_huber_px), I2P_FIELD(edge_weight), I2P_FIELD(edge_scanner_origin),
-      I2P_FIELD(min_scale), I2P_FIELD(max_scale), I2P_FIELD(inlier_m), I2P_FIELD(min_agreement), I2P_FIELD(agreement_uses_field),
-      I2P_FIELD(min_agreement_points), I2P_FIELD(flag_bias), I2P_FIELD(flag_w_agreement), I2P_FIELD(flag_w_turned),
-      I2P_FIELD(flag_w_slid), I2P_FIELD(flag_w_rival), I2P_FIELD(flag_w_fitness), I2P_FIELD(flag_w_log_yaw_vif),
-      I2P_FIELD(flag_turn_deg), I2P_FIELD(flag_slide_m), I2P_FIELD(record_flag_features),
+      I2P_FIELD(lift_stride_px),
+      I2P_FIELD(min_confidence),
+      I2P_FIELD(min_depth_m),
+      I2P_FIELD(max_depth_m),
+      I2P_FIELD(lift_smooth_px),
+      I2P_FIELD(lift_smooth_log),
+      I2P_FIELD(lift_smooth_above_noise),
+      I2P_FIELD(bev_cell_m),
+      I2P_FIELD(bev_size),
+      I2P_FIELD(yaw_step_deg),
+      I2P_FIELD(search_radius_m),
+      I2P_FIELD(band_low_m),
+      I2P_FIELD(band_high_m),
+      I2P_FIELD(bev_blur_cells),
+      I2P_FIELD(bev_highpass_cells),
+      I2P_FIELD(candidates),
+      I2P_FIELD(slide_search_m),
+      I2P_FIELD(slide_step_m),
+      I2P_FIELD(final_candidates),
+      I2P_FIELD(screen_points),
+      I2P_FIELD(screen_iterations),
+      I2P_FIELD(rescue_starts),
+      I2P_FIELD(rescue_slides),
+      I2P_FIELD(rescue_slide_m),
+      I2P_FIELD(rescue_yaw_deg),
+      I2P_FIELD(rescue_margin),
+      I2P_FIELD(rescue_quick_slack),
+      I2P_FIELD(rescue_peaks),
+      I2P_FIELD(turn_check_vif),
+      I2P_FIELD(turn_check_margin),
+      I2P_FIELD(slide_check_below),
+      I2P_FIELD(slide_check_m),
+      I2P_FIELD(global_search),
+      I2P_FIELD(normal_neighbours),
+      I2P_FIELD(normal_min_ratio),
+      I2P_FIELD(candidate_iterations),
+      I2P_FIELD(candidate_points),
+      I2P_FIELD(icp_points),
+      I2P_FIELD(icp_gate_start_m),
+      I2P_FIELD(icp_gate_end_m),
+      I2P_FIELD(prior_sigma_rel),
+      I2P_FIELD(prior_sigma0_m),
+      I2P_FIELD(huber_sigma),
+      I2P_FIELD(gate_sigma),
+      I2P_FIELD(estimate_scale),
+      I2P_FIELD(smooth_scale),
+      I2P_FIELD(scale_grid_cols),
+      I2P_FIELD(scale_grid_rows),
+      I2P_FIELD(scale_field_log_std),
+      I2P_FIELD(edge_iterations),
+      I2P_FIELD(depth_term_weight),
+      I2P_FIELD(depth_term_max_gradient),
+      I2P_FIELD(depth_term_points),
+      I2P_FIELD(depth_term_window_px),
+      I2P_FIELD(edge_log_gradient),
+      I2P_FIELD(edge_truncate_px),
+      I2P_FIELD(edge_sigma_px),
+      I2P_FIELD(edge_huber_px),
+      I2P_FIELD(edge_weight),
+      I2P_FIELD(edge_scanner_origin),
+      I2P_FIELD(min_scale),
+      I2P_FIELD(max_scale),
+      I2P_FIELD(inlier_m),
+      I2P_FIELD(min_agreement),
+      I2P_FIELD(agreement_uses_field),
+      I2P_FIELD(min_agreement_points),
+      I2P_FIELD(flag_bias),
+      I2P_FIELD(flag_w_agreement),
+      I2P_FIELD(flag_w_turned),
+      I2P_FIELD(flag_w_slid),
+      I2P_FIELD(flag_w_rival),
+      I2P_FIELD(flag_w_fitness),
+      I2P_FIELD(flag_w_log_yaw_vif),
+      I2P_FIELD(flag_turn_deg),
+      I2P_FIELD(flag_slide_m),
+      I2P_FIELD(record_flag_features),
   };
   return table;
 }
@@ -72,8 +137,10 @@ Result<GeometricSettings> parse_geometric_settings(const std::vector<std::string
   GeometricSettings gs;
   for (const auto& kv : overrides) {
     const auto eq = kv.find('=');
-    if (eq == std::string::npos || eq == 0) return invalid_argument("engine setting '" + kv + "' is not of the form key=value");
-    if (Status st = set_geometric_setting(gs, kv.substr(0, eq), kv.substr(eq + 1)); !st.ok()) return st.error();
+    if (eq == std::string::npos || eq == 0)
+      return invalid_argument("engine setting '" + kv + "' is not of the form key=value");
+    if (Status st = set_geometric_setting(gs, kv.substr(0, eq), kv.substr(eq + 1)); !st.ok())
+      return st.error();
   }
   return gs;
 }
@@ -83,12 +150,14 @@ std::string geometric_settings_text(const GeometricSettings& s) {
   out.precision(12);  // enough to read a fitted weight back unchanged
   for (const auto& [name, field] : fields()) {
     out << name << " = ";
-    std::visit([&](auto member) {
-      if constexpr (std::is_same_v<std::remove_cvref_t<decltype(s.*member)>, bool>)
-        out << (s.*member ? "true" : "false");
-      else
-        out << s.*member;
-    }, field);
+    std::visit(
+        [&](auto member) {
+          if constexpr (std::is_same_v<std::remove_cvref_t<decltype(s.*member)>, bool>)
+            out << (s.*member ? "true" : "false");
+          else
+            out << s.*member;
+        },
+        field);
     out << '\n';
   }
   return out.str();

@@ -16,7 +16,9 @@ namespace {
 
 using Cloud = pcl::PointCloud<pcl::PointXYZ>;
 using Clock = std::chrono::steady_clock;
-double us_since(Clock::time_point t0) { return std::chrono::duration<double, std::micro>(Clock::now() - t0).count(); }
+double us_since(Clock::time_point t0) {
+  return std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
+}
 
 // Points within radius_m of the origin and at least min_height_m above the ground (the ground is flat
 // everywhere: FPFH cannot tell one patch of it from another, and consensus would align ground to ground).
@@ -70,7 +72,8 @@ class PclFpfhEngine final : public SequentialEngine {
     auto t0 = Clock::now();
     const LiftedSurface surf = lift_surface(in, s_.lift);
     const Cloud::Ptr src = voxelise(to_pcl(surf.points, 1e9, s_.min_height_m), s_.voxel_m);  // camera frame
-    const Cloud::Ptr tgt = voxelise(to_pcl(in.cloud.xyz_m, s_.cloud_radius_m, s_.min_height_m), s_.voxel_m);  // cloud frame
+    const Cloud::Ptr tgt =
+        voxelise(to_pcl(in.cloud.xyz_m, s_.cloud_radius_m, s_.min_height_m), s_.voxel_m);  // cloud frame
     res.stages.push_back({"lift_voxelise", us_since(t0)});
     if (src->size() < 50 || tgt->size() < 50) return res;
     t0 = Clock::now();
@@ -103,7 +106,8 @@ class PclFpfhEngine final : public SequentialEngine {
     gicp.setMaximumIterations(s_.gicp_iterations);
     gicp.align(aligned, sac.getFinalTransformation());
     res.stages.push_back({"gicp", us_since(t0)});
-    const Eigen::Matrix4f T_cloud_cam = gicp.hasConverged() ? gicp.getFinalTransformation() : sac.getFinalTransformation();
+    const Eigen::Matrix4f T_cloud_cam =
+        gicp.hasConverged() ? gicp.getFinalTransformation() : sac.getFinalTransformation();
     res.T_cam_cloud = geometry::Pose::from_matrix(T_cloud_cam.cast<double>()).inverse();
     res.fitness = inliers;
     res.iterations = s_.ransac_iterations;

@@ -15,9 +15,11 @@ namespace {
 class IdentityEngine final : public Engine {
  public:
   std::string name() const override { return "identity"; }
-  std::vector<RegistrationResult> register_batch(std::span<const data::RegistrationInput* const> batch) const override {
+  std::vector<RegistrationResult> register_batch(
+      std::span<const data::RegistrationInput* const> batch) const override {
     std::vector<RegistrationResult> out(batch.size());
-    for (size_t i = 0; i < batch.size(); ++i) out[i].T_cam_cloud = batch[i]->T_cam_cloud_init.value_or(geometry::Pose{});
+    for (size_t i = 0; i < batch.size(); ++i)
+      out[i].T_cam_cloud = batch[i]->T_cam_cloud_init.value_or(geometry::Pose{});
     return out;
   }
 };
@@ -26,7 +28,8 @@ class OracleEngine final : public Engine {
  public:
   explicit OracleEngine(GroundTruthLookup gt) : gt_(std::move(gt)) {}
   std::string name() const override { return "oracle"; }
-  std::vector<RegistrationResult> register_batch(std::span<const data::RegistrationInput* const> batch) const override {
+  std::vector<RegistrationResult> register_batch(
+      std::span<const data::RegistrationInput* const> batch) const override {
     std::vector<RegistrationResult> out(batch.size());
     for (size_t i = 0; i < batch.size(); ++i) {
       if (auto T = gt_(batch[i]->id)) {
@@ -46,7 +49,8 @@ class OracleEngine final : public Engine {
 
 }  // namespace
 
-std::vector<RegistrationResult> SequentialEngine::register_batch(std::span<const data::RegistrationInput* const> batch) const {
+std::vector<RegistrationResult> SequentialEngine::register_batch(
+    std::span<const data::RegistrationInput* const> batch) const {
   std::vector<RegistrationResult> out;
   out.reserve(batch.size());
   for (const auto* in : batch) {
@@ -62,11 +66,12 @@ std::vector<RegistrationResult> SequentialEngine::register_batch(std::span<const
 }
 
 Status require_prior(const data::RegistrationInput& in, const std::string& engine) {
-  if (in.prior.empty()) return invalid_argument(engine + ": the engine needs a depth prior (depth_prior is empty)");
+  if (in.prior.empty())
+    return invalid_argument(engine + ": the engine needs a depth prior (depth_prior is empty)");
   if (in.prior.width() != in.image.width || in.prior.height() != in.image.height)
     return invalid_argument(engine + ": the depth prior is " + std::to_string(in.prior.width()) + "x" +
-                            std::to_string(in.prior.height()) + ", the image " + std::to_string(in.image.width) + "x" +
-                            std::to_string(in.image.height));
+                            std::to_string(in.prior.height()) + ", the image " +
+                            std::to_string(in.image.width) + "x" + std::to_string(in.image.height));
   return {};
 }
 
@@ -80,16 +85,21 @@ Result<std::unique_ptr<Engine>> make_engine(const std::string& name, const Engin
   }
   if (name == "dpa") {
 #if !I2P_WITH_MODEL
-    return Error{ErrorCode::kUnimplemented, "engine 'dpa': this build has no LibTorch (built with I2P_WITH_MODEL=OFF)"};
+    return Error{ErrorCode::kUnimplemented,
+                 "engine 'dpa': this build has no LibTorch (built with I2P_WITH_MODEL=OFF)"};
 #else
     DpaEngineOptions o;
     o.checkpoint = options.checkpoint;
     o.ransac_pnp = options.ransac_pnp;
     for (const auto& kv : options.settings) {
       // One setting: accept=better|always (external-coarse checkpoints, dpa_engine.hpp).
-      if (kv == "accept=always") o.accept_always = true;
-      else if (kv == "accept=better") o.accept_always = false;
-      else return invalid_argument("engine 'dpa' setting '" + kv + "': the only setting is accept=better|always");
+      if (kv == "accept=always")
+        o.accept_always = true;
+      else if (kv == "accept=better")
+        o.accept_always = false;
+      else
+        return invalid_argument("engine 'dpa' setting '" + kv +
+                                "': the only setting is accept=better|always");
     }
     return make_dpa_engine(o);
 #endif

@@ -9,26 +9,28 @@
 
 namespace i2p::engines {
 
-PriorAgreement prior_agreement(const data::RegistrationInput& input, const geometry::Pose& T_cam_cloud, int max_points,
-                               double prior_scale, std::optional<double> cloud_ground_y_m) {
-  return prior_agreement(input, T_cam_cloud, max_points, [prior_scale](int, int) { return prior_scale; }, cloud_ground_y_m);
+PriorAgreement prior_agreement(const data::RegistrationInput& input, const geometry::Pose& T_cam_cloud,
+                               int max_points, double prior_scale, std::optional<double> cloud_ground_y_m) {
+  return prior_agreement(
+      input, T_cam_cloud, max_points, [prior_scale](int, int) { return prior_scale; }, cloud_ground_y_m);
 }
 
-PriorAgreement prior_agreement(const data::RegistrationInput& input, const geometry::Pose& T_cam_cloud, int max_points,
-                               const std::function<double(int col, int row)>& prior_scale_at,
+PriorAgreement prior_agreement(const data::RegistrationInput& input, const geometry::Pose& T_cam_cloud,
+                               int max_points, const std::function<double(int col, int row)>& prior_scale_at,
                                std::optional<double> cloud_ground_y_m) {
   PriorAgreement out;
   const auto& prior = input.prior;
-  if (prior.empty() || prior.width() != input.camera.width || prior.height() != input.camera.height || input.cloud.size() == 0)
+  if (prior.empty() || prior.width() != input.camera.width || prior.height() != input.camera.height ||
+      input.cloud.size() == 0)
     return out;
   const Eigen::Index n = input.cloud.size();
   const Eigen::Matrix3d R = T_cam_cloud.rotation();
   const Eigen::Vector3d t = T_cam_cloud.translation_m();
   // Ground points agree with the prior's ground under any yaw and ground-plane shift: only structure counts.
   const double ground_y = cloud_ground_y_m ? *cloud_ground_y_m : ground_height_y(input.cloud.xyz_m);
-  // Only the visible surface is compared: the cloud's nearest point per kCell x kCell pixel cell (a z-buffer),
-  // and the points within max(0.3 m, 3 %) behind it. A LiDAR sees through foliage and fences and round
-  // corners that the camera does not; those points are not evidence against a pose.
+  // Only the visible surface is compared: the cloud's nearest point per kCell x kCell pixel cell (a
+  // z-buffer), and the points within max(0.3 m, 3 %) behind it. A LiDAR sees through foliage and fences and
+  // round corners that the camera does not; those points are not evidence against a pose.
   constexpr int kCell = 4;
   const int cw = (prior.width() + kCell - 1) / kCell, ch = (prior.height() + kCell - 1) / kCell;
   std::vector<float> zmin(static_cast<size_t>(cw) * ch, std::numeric_limits<float>::infinity());
@@ -56,7 +58,8 @@ PriorAgreement prior_agreement(const data::RegistrationInput& input, const geome
     const Hit& h = hits[k];
     const float front = zmin[static_cast<size_t>(h.row / kCell) * cw + static_cast<size_t>(h.col / kCell)];
     if (h.z > front + std::max(0.3f, 0.03f * front)) continue;  // hidden behind the visible surface
-    const double d = prior.depth_m.values[static_cast<size_t>(h.row) * static_cast<size_t>(prior.width()) + static_cast<size_t>(h.col)];
+    const double d = prior.depth_m.values[static_cast<size_t>(h.row) * static_cast<size_t>(prior.width()) +
+                                          static_cast<size_t>(h.col)];
     if (!(d > 0)) continue;
     ++out.tested;
     if (std::abs(prior_scale_at(h.col, h.row) * h.z - d) < std::max(0.5, 0.1 * d)) ++agree;

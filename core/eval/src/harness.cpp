@@ -49,7 +49,8 @@ class ProgressBar {
     constexpr int kWidth = 30;
     const int filled = total_ ? static_cast<int>(kWidth * done / total_) : kWidth;
     const double secs = std::chrono::duration<double>(now - start_).count();
-    std::fprintf(stderr, "\r[%s%s] %zu/%zu  acc %.1f%%  %.1f samples/s ", std::string(static_cast<size_t>(filled), '#').c_str(),
+    std::fprintf(stderr, "\r[%s%s] %zu/%zu  acc %.1f%%  %.1f samples/s ",
+                 std::string(static_cast<size_t>(filled), '#').c_str(),
                  std::string(static_cast<size_t>(kWidth - filled), '.').c_str(), done, total_,
                  done ? 100.0 * static_cast<double>(successes) / static_cast<double>(done) : 0.0,
                  secs > 0 ? static_cast<double>(done) / secs : 0.0);
@@ -65,8 +66,8 @@ class ProgressBar {
 
 }  // namespace
 
-Result<EvalReport> evaluate(const engines::Engine& engine, const SampleSource& source, GroundTruthTable& ground_truth,
-                            const EvalOptions& options) {
+Result<EvalReport> evaluate(const engines::Engine& engine, const SampleSource& source,
+                            GroundTruthTable& ground_truth, const EvalOptions& options) {
   const size_t n = source.size();
   if (n == 0) return invalid_argument("the dataset has no samples");
   const size_t batch = static_cast<size_t>(std::max(1, options.batch));
@@ -100,12 +101,14 @@ Result<EvalReport> evaluate(const engines::Engine& engine, const SampleSource& s
       for (const auto& s : samples) inputs.push_back(&s.input);
       const auto t0 = std::chrono::steady_clock::now();
       auto results = engine.register_batch(inputs);
-      const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+      const double ms =
+          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
       if (results.size() != samples.size()) {
         std::lock_guard<std::mutex> lock(error_mutex);
-        if (!first_error) first_error = Error{ErrorCode::kInternal, "engine " + engine.name() + " returned " +
-                                                                        std::to_string(results.size()) + " results for " +
-                                                                        std::to_string(samples.size()) + " inputs"};
+        if (!first_error)
+          first_error = Error{ErrorCode::kInternal, "engine " + engine.name() + " returned " +
+                                                        std::to_string(results.size()) + " results for " +
+                                                        std::to_string(samples.size()) + " inputs"};
         return;
       }
       for (size_t k = 0; k < samples.size(); ++k) {
@@ -160,13 +163,15 @@ Result<EvalReport> evaluate(const engines::Engine& engine, const SampleSource& s
 std::string format_table(const EvalReport& r) {
   std::ostringstream o;
   o << std::fixed;
-  o << "| engine | data | prior | n | RTE (m) | RRE (deg) | RRE geodesic (deg) | Acc (%) | latency ms median / p95 |\n";
+  o << "| engine | data | prior | n | RTE (m) | RRE (deg) | RRE geodesic (deg) | Acc (%) | latency ms median "
+       "/ p95 |\n";
   o << "|---|---|---|---|---|---|---|---|---|\n";
-  o << "| " << r.engine << " | " << r.data << " | " << r.prior << " | " << r.summary.n << " | " << std::setprecision(3)
-    << r.summary.rte_m.mean << " +- " << r.summary.rte_m.std << " | " << std::setprecision(2) << r.summary.rre_deg.mean
-    << " +- " << r.summary.rre_deg.std << " | " << r.summary.rre_geodesic_deg.mean << " +- " << r.summary.rre_geodesic_deg.std
-    << " | " << r.summary.acc_percent << " | " << std::setprecision(3) << r.latency_ms_median << " / " << r.latency_ms_p95
-    << " |\n";
+  o << "| " << r.engine << " | " << r.data << " | " << r.prior << " | " << r.summary.n << " | "
+    << std::setprecision(3) << r.summary.rte_m.mean << " +- " << r.summary.rte_m.std << " | "
+    << std::setprecision(2) << r.summary.rre_deg.mean << " +- " << r.summary.rre_deg.std << " | "
+    << r.summary.rre_geodesic_deg.mean << " +- " << r.summary.rre_geodesic_deg.std << " | "
+    << r.summary.acc_percent << " | " << std::setprecision(3) << r.latency_ms_median << " / "
+    << r.latency_ms_p95 << " |\n";
   if (r.engine_errors > 0) {
     o << "engine errors: " << r.engine_errors << " inputs (counted as failures)";
     for (const auto& rec : r.records)
@@ -210,7 +215,9 @@ Status write_json(const std::filesystem::path& path, const EvalReport& report) {
 Status write_csv(const std::filesystem::path& path, const EvalReport& report) {
   std::ofstream out(path);
   if (!out) return io_error("--csv: cannot write " + path.string());
-  out << "id,frame,rte_m,rre_deg,rre_geodesic_deg,success,latency_ms,fitness,confident,iterations,stages_us,error,centre_dx_cam_m,centre_dy_cam_m,centre_dz_cam_m,rot_x_cam_deg,rot_y_cam_deg,rot_z_cam_deg,agreement,diagnostics\n";
+  out << "id,frame,rte_m,rre_deg,rre_geodesic_deg,success,latency_ms,fitness,confident,iterations,stages_us,"
+         "error,centre_dx_cam_m,centre_dy_cam_m,centre_dz_cam_m,rot_x_cam_deg,rot_y_cam_deg,rot_z_cam_deg,"
+         "agreement,diagnostics\n";
   out << std::setprecision(9);
   for (const auto& r : report.records) {
     std::string err = r.result.status.ok() ? "" : r.result.status.error().message;
@@ -218,10 +225,11 @@ Status write_csv(const std::filesystem::path& path, const EvalReport& report) {
     std::string stages;  // "stage=us;stage=us"
     for (const auto& st : r.result.stages)
       stages += (stages.empty() ? "" : ";") + st.stage + "=" + std::to_string(static_cast<long>(st.us));
-    out << r.id << "," << r.frame_id << "," << r.error.rte_m << "," << r.error.rre_deg << "," << r.error.rre_geodesic_deg << ","
-        << (r.error.success ? 1 : 0) << "," << r.latency_ms << "," << r.result.fitness << "," << (r.result.confident ? 1 : 0)
-        << "," << r.result.iterations << "," << stages << "," << err << "," << r.centre_error_cam_m.x() << ","
-        << r.centre_error_cam_m.y() << "," << r.centre_error_cam_m.z() << "," << r.rotation_error_cam_deg.x() << ","
+    out << r.id << "," << r.frame_id << "," << r.error.rte_m << "," << r.error.rre_deg << ","
+        << r.error.rre_geodesic_deg << "," << (r.error.success ? 1 : 0) << "," << r.latency_ms << ","
+        << r.result.fitness << "," << (r.result.confident ? 1 : 0) << "," << r.result.iterations << ","
+        << stages << "," << err << "," << r.centre_error_cam_m.x() << "," << r.centre_error_cam_m.y() << ","
+        << r.centre_error_cam_m.z() << "," << r.rotation_error_cam_deg.x() << ","
         << r.rotation_error_cam_deg.y() << "," << r.rotation_error_cam_deg.z() << ","
         << (r.result.agreement ? std::to_string(*r.result.agreement) : std::string()) << ",";
     for (size_t k = 0; k < r.result.diagnostics.size(); ++k)  // "name=value;name=value"

@@ -39,7 +39,8 @@ FramePtr rig_frame(data::ProtocolFrame frame, const geometry::Pose& T_cam_velo) 
 // Frames are loaded once and shared by their perturbations; a small window of recent frames is kept.
 class FrameSampleSource : public SampleSource {
  public:
-  FrameSampleSource(int perturbations, std::uint64_t seed, data::ProtocolSettings protocol, data::CropMode crop)
+  FrameSampleSource(int perturbations, std::uint64_t seed, data::ProtocolSettings protocol,
+                    data::CropMode crop)
       : perturbations_(perturbations), seed_(seed), protocol_(protocol), crop_(crop) {}
 
   size_t size() const override { return frame_count() * static_cast<size_t>(perturbations_); }
@@ -98,31 +99,40 @@ class FrameSampleSource : public SampleSource {
   mutable std::deque<size_t> order_;
 };
 
-std::string level_name(data::PriorLevel level) { return level == data::PriorLevel::kPoor ? "poor" : "default"; }
+std::string level_name(data::PriorLevel level) {
+  return level == data::PriorLevel::kPoor ? "poor" : "default";
+}
 
 // A prior for a frame: simulated from its LiDAR (camera frame), or read from the files beside the data.
-Result<data::DepthPrior> frame_prior(PriorSource kind, const data::PointCloud& cloud_cam, const data::ImageRgb8& image,
-                                     const geometry::PinholeCamera& camera, data::PriorLevel level, data::ConfidenceKind npy_kind,
-                                     const std::filesystem::path& depth_npy, const std::filesystem::path& confidence_npy,
-                                     const std::string& id, std::uint64_t seed) {
+Result<data::DepthPrior> frame_prior(PriorSource kind, const data::PointCloud& cloud_cam,
+                                     const data::ImageRgb8& image, const geometry::PinholeCamera& camera,
+                                     data::PriorLevel level, data::ConfidenceKind npy_kind,
+                                     const std::filesystem::path& depth_npy,
+                                     const std::filesystem::path& confidence_npy, const std::string& id,
+                                     std::uint64_t seed) {
   if (kind == PriorSource::kNone) return data::DepthPrior{};
   if (kind == PriorSource::kSimulated)
-    return data::simulate_prior_from_lidar(cloud_cam, camera, data::SimulatedPriorSettings::for_level(level), seed).prior;
+    return data::simulate_prior_from_lidar(cloud_cam, camera, data::SimulatedPriorSettings::for_level(level),
+                                           seed)
+        .prior;
   auto loaded = data::load_depth_prior_npy(depth_npy, confidence_npy, npy_kind);
   if (!loaded) return Error{loaded.error().code, "--prior npy, frame " + id + ": " + loaded.error().message};
   if (loaded->width() != image.width || loaded->height() != image.height)
-    return invalid_argument("--prior npy, frame " + id + ": depth map is " + std::to_string(loaded->width()) + "x" +
-                            std::to_string(loaded->height()) + ", image is " + std::to_string(image.width) + "x" +
-                            std::to_string(image.height));
+    return invalid_argument("--prior npy, frame " + id + ": depth map is " + std::to_string(loaded->width()) +
+                            "x" + std::to_string(loaded->height()) + ", image is " +
+                            std::to_string(image.width) + "x" + std::to_string(image.height));
   return std::move(*loaded);
 }
 
 std::string prior_text(PriorSource kind, data::PriorLevel level, data::ConfidenceKind npy_kind) {
   switch (kind) {
-    case PriorSource::kSimulated: return "simulated (" + level_name(level) + ") from LiDAR";
+    case PriorSource::kSimulated:
+      return "simulated (" + level_name(level) + ") from LiDAR";
     case PriorSource::kNpy:
-      return npy_kind == data::ConfidenceKind::kUniDepthUncertainty ? "npy (uncertainty)" : "npy (confidence)";
-    case PriorSource::kNone: return "none";
+      return npy_kind == data::ConfidenceKind::kUniDepthUncertainty ? "npy (uncertainty)"
+                                                                    : "npy (confidence)";
+    case PriorSource::kNone:
+      return "none";
   }
   return "";
 }
@@ -130,12 +140,16 @@ std::string prior_text(PriorSource kind, data::PriorLevel level, data::Confidenc
 class KittiSource final : public FrameSampleSource {
  public:
   KittiSource(data::KittiDataset ds, KittiSourceOptions o)
-      : FrameSampleSource(o.perturbations, o.seed, o.protocol, o.crop), ds_(std::move(ds)), o_(std::move(o)) {}
+      : FrameSampleSource(o.perturbations, o.seed, o.protocol, o.crop),
+        ds_(std::move(ds)),
+        o_(std::move(o)) {}
 
   std::string data_name() const override {
     return ds_.layout() == data::KittiLayout::kObject ? "kitti" : "kitti-odometry";
   }
-  std::string prior_label() const override { return prior_text(o_.prior, o_.prior_level, o_.npy_confidence_kind); }
+  std::string prior_label() const override {
+    return prior_text(o_.prior, o_.prior_level, o_.npy_confidence_kind);
+  }
 
  protected:
   size_t frame_count() const override { return ds_.frames().size(); }
@@ -145,10 +159,12 @@ class KittiSource final : public FrameSampleSource {
     auto kf = data::KittiDataset::load(ref);
     if (!kf) return kf.error();
     const data::PointCloud cloud_cam{kf->T_cam_velo.apply(kf->cloud_velo.xyz_m), kf->cloud_velo.intensity};
-    auto prior = frame_prior(o_.prior, cloud_cam, kf->image, kf->camera, o_.prior_level, o_.npy_confidence_kind, ref.depth_npy,
-                             ref.confidence_npy, ref.id, data::derive_seed(seed(), {hash_id(ref.id), 0xD397Full}));
+    auto prior = frame_prior(o_.prior, cloud_cam, kf->image, kf->camera, o_.prior_level,
+                             o_.npy_confidence_kind, ref.depth_npy, ref.confidence_npy, ref.id,
+                             data::derive_seed(seed(), {hash_id(ref.id), 0xD397Full}));
     if (!prior) return prior.error();
-    return rig_frame(data::make_protocol_frame(ref.id, std::move(kf->image), kf->camera, std::move(*prior), cloud_cam, protocol()),
+    return rig_frame(data::make_protocol_frame(ref.id, std::move(kf->image), kf->camera, std::move(*prior),
+                                               cloud_cam, protocol()),
                      kf->T_cam_velo);
   }
 
@@ -160,9 +176,13 @@ class KittiSource final : public FrameSampleSource {
 class NuscenesSource final : public FrameSampleSource {
  public:
   NuscenesSource(data::NuscenesDataset ds, NuscenesSourceOptions o)
-      : FrameSampleSource(o.perturbations, o.seed, o.protocol, o.crop), ds_(std::move(ds)), o_(std::move(o)) {}
+      : FrameSampleSource(o.perturbations, o.seed, o.protocol, o.crop),
+        ds_(std::move(ds)),
+        o_(std::move(o)) {}
   std::string data_name() const override { return "nuscenes"; }
-  std::string prior_label() const override { return prior_text(o_.prior, o_.prior_level, o_.npy_confidence_kind); }
+  std::string prior_label() const override {
+    return prior_text(o_.prior, o_.prior_level, o_.npy_confidence_kind);
+  }
 
  protected:
   size_t frame_count() const override { return ds_.samples().size(); }
@@ -171,10 +191,12 @@ class NuscenesSource final : public FrameSampleSource {
     auto nf = ds_.load(ref);
     if (!nf) return nf.error();
     const data::PointCloud cloud_cam{nf->T_cam_lidar.apply(nf->cloud_lidar.xyz_m), nf->cloud_lidar.intensity};
-    auto prior = frame_prior(o_.prior, cloud_cam, nf->image, nf->camera, o_.prior_level, o_.npy_confidence_kind, ref.depth_npy,
-                             ref.confidence_npy, ref.sample_token, data::derive_seed(seed(), {hash_id(ref.sample_token), 0xD397Full}));
+    auto prior = frame_prior(o_.prior, cloud_cam, nf->image, nf->camera, o_.prior_level,
+                             o_.npy_confidence_kind, ref.depth_npy, ref.confidence_npy, ref.sample_token,
+                             data::derive_seed(seed(), {hash_id(ref.sample_token), 0xD397Full}));
     if (!prior) return prior.error();
-    auto frame = data::make_protocol_frame(ref.sample_token, std::move(nf->image), nf->camera, std::move(*prior), cloud_cam, protocol());
+    auto frame = data::make_protocol_frame(ref.sample_token, std::move(nf->image), nf->camera,
+                                           std::move(*prior), cloud_cam, protocol());
     frame.diagnostics = {{"sweeps", nf->sweeps_used}, {"sweeps_requested", nf->sweeps_requested}};
     // A merged cloud was taken from several places along the drive: it has no one scanner origin.
     if (nf->sweeps_used > 1) return std::make_shared<const data::ProtocolFrame>(std::move(frame));
@@ -199,17 +221,22 @@ class SyntheticSource final : public FrameSampleSource {
   }
 
  protected:
-  size_t frame_count() const override { return scenes_.empty() ? static_cast<size_t>(o_.count) : scenes_.size(); }
+  size_t frame_count() const override {
+    return scenes_.empty() ? static_cast<size_t>(o_.count) : scenes_.size();
+  }
   Result<FramePtr> load_frame(size_t k) const override {
     const size_t f = scenes_.empty() ? k : scenes_[k];
     synth::SynthSettings settings;
     settings.prior_level = o_.prior_level;
     // Scene f of seed S is scene f of `i2p-synth --seed S`.
-    auto frame = synth::make_synthetic_frame(data::derive_seed(seed(), {static_cast<std::uint64_t>(f)}), settings);
-    const data::PointCloud cloud_cam{frame.T_cam_velo.apply(frame.cloud_velo.xyz_m), frame.cloud_velo.intensity};
-    data::DepthPrior prior = o_.prior == PriorSource::kNone ? data::DepthPrior{} : std::move(frame.prior.prior);
-    return rig_frame(data::make_protocol_frame(synthetic_frame_id(f), std::move(frame.image), frame.camera, std::move(prior),
-                                               cloud_cam, protocol()),
+    auto frame =
+        synth::make_synthetic_frame(data::derive_seed(seed(), {static_cast<std::uint64_t>(f)}), settings);
+    const data::PointCloud cloud_cam{frame.T_cam_velo.apply(frame.cloud_velo.xyz_m),
+                                     frame.cloud_velo.intensity};
+    data::DepthPrior prior =
+        o_.prior == PriorSource::kNone ? data::DepthPrior{} : std::move(frame.prior.prior);
+    return rig_frame(data::make_protocol_frame(synthetic_frame_id(f), std::move(frame.image), frame.camera,
+                                               std::move(prior), cloud_cam, protocol()),
                      frame.T_cam_velo);
   }
 
@@ -232,7 +259,6 @@ Result<std::unique_ptr<SampleSource>> make_kitti_source(const KittiSourceOptions
   return std::unique_ptr<SampleSource>(std::make_unique<KittiSource>(std::move(*ds), o));
 }
 
-
 Result<std::unique_ptr<SampleSource>> make_nuscenes_source(const NuscenesSourceOptions& o) {
   if (o.perturbations < 1) return invalid_argument("--perturbations must be at least 1");
   if (auto st = o.protocol.validate(); !st) return st.error();
@@ -253,7 +279,8 @@ Result<std::unique_ptr<SampleSource>> make_synthetic_source(const SyntheticSourc
   if (o.count < 1) return invalid_argument("--count must be at least 1 with --data synthetic");
   if (o.perturbations < 1) return invalid_argument("--perturbations must be at least 1");
   if (o.prior == PriorSource::kNpy)
-    return invalid_argument("--prior npy needs files: write them with i2p-synth --out DIR and use --data kitti --root DIR");
+    return invalid_argument(
+        "--prior npy needs files: write them with i2p-synth --out DIR and use --data kitti --root DIR");
   if (auto st = o.protocol.validate(); !st) return st.error();
   std::vector<size_t> scenes;
   for (const auto& id : o.frames) {

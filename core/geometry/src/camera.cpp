@@ -19,8 +19,8 @@ PinholeCamera PinholeCamera::from_K(const Eigen::Matrix3d& K, int w, int h) {
 }
 
 bool PinholeCamera::valid() const {
-  return std::isfinite(fx) && std::isfinite(fy) && std::isfinite(cx) && std::isfinite(cy) && fx > 0 && fy > 0 &&
-         width > 0 && height > 0;
+  return std::isfinite(fx) && std::isfinite(fy) && std::isfinite(cx) && std::isfinite(cy) && fx > 0 &&
+         fy > 0 && width > 0 && height > 0;
 }
 
 PinholeCamera PinholeCamera::scaled_to(int width_l, int height_l) const {
@@ -45,7 +45,8 @@ bool PinholeCamera::inside(const Eigen::Vector2d& uv) const {
   return uv.x() >= -0.5 && uv.x() < width - 0.5 && uv.y() >= -0.5 && uv.y() < height - 0.5;
 }
 
-std::optional<Eigen::Vector2d> PinholeCamera::project(const Eigen::Vector3d& p_cam, double min_depth_m) const {
+std::optional<Eigen::Vector2d> PinholeCamera::project(const Eigen::Vector3d& p_cam,
+                                                      double min_depth_m) const {
   if (!(p_cam.z() > min_depth_m)) return std::nullopt;
   Eigen::Vector2d uv = project_unbounded(p_cam);
   if (!inside(uv)) return std::nullopt;
@@ -56,7 +57,9 @@ Eigen::Vector3d PinholeCamera::ray_unnormalised(const Eigen::Vector2d& uv) const
   return {(uv.x() - cx) / fx, (uv.y() - cy) / fy, 1.0};
 }
 
-Eigen::Vector3d PinholeCamera::ray_unit(const Eigen::Vector2d& uv) const { return ray_unnormalised(uv).normalized(); }
+Eigen::Vector3d PinholeCamera::ray_unit(const Eigen::Vector2d& uv) const {
+  return ray_unnormalised(uv).normalized();
+}
 
 Eigen::Vector3d PinholeCamera::unproject(const Eigen::Vector2d& uv, double depth_m) const {
   return depth_m * ray_unnormalised(uv);
@@ -74,7 +77,8 @@ Eigen::Matrix3Xf PinholeCamera::rays_unit() const { return rays_unnormalised().c
 
 int Projection::count_valid() const { return static_cast<int>(std::count(valid.begin(), valid.end(), true)); }
 
-Projection project_points(const PinholeCamera& camera, const Eigen::Matrix3Xf& points_cam, double min_depth_m) {
+Projection project_points(const PinholeCamera& camera, const Eigen::Matrix3Xf& points_cam,
+                          double min_depth_m) {
   Projection out;
   const Eigen::Index n = points_cam.cols();
   out.uv.resize(2, n);

@@ -26,7 +26,8 @@ Eigen::Vector3d euler_xzy_extrinsic_rad(const Eigen::Matrix3d& R) {
 }
 
 Eigen::Matrix3d rotation_from_euler_xzy_extrinsic(const Eigen::Vector3d& abc) {
-  return (Eigen::AngleAxisd(abc.z(), Eigen::Vector3d::UnitY()) * Eigen::AngleAxisd(abc.y(), Eigen::Vector3d::UnitZ()) *
+  return (Eigen::AngleAxisd(abc.z(), Eigen::Vector3d::UnitY()) *
+          Eigen::AngleAxisd(abc.y(), Eigen::Vector3d::UnitZ()) *
           Eigen::AngleAxisd(abc.x(), Eigen::Vector3d::UnitX()))
       .toRotationMatrix();
 }

@@ -15,13 +15,15 @@ namespace {
 class BasicBlockImpl : public nn::Module {
  public:
   BasicBlockImpl(int in, int out, int stride) {
-    conv1_ = register_module("conv1", nn::Conv2d(nn::Conv2dOptions(in, out, 3).stride(stride).padding(1).bias(false)));
+    conv1_ = register_module("conv1",
+                             nn::Conv2d(nn::Conv2dOptions(in, out, 3).stride(stride).padding(1).bias(false)));
     bn1_ = register_module("bn1", nn::BatchNorm2d(out));
     conv2_ = register_module("conv2", nn::Conv2d(nn::Conv2dOptions(out, out, 3).padding(1).bias(false)));
     bn2_ = register_module("bn2", nn::BatchNorm2d(out));
     if (stride != 1 || in != out) {
-      down_ = register_module("down", nn::Sequential(nn::Conv2d(nn::Conv2dOptions(in, out, 1).stride(stride).bias(false)),
-                                                     nn::BatchNorm2d(out)));
+      down_ = register_module(
+          "down", nn::Sequential(nn::Conv2d(nn::Conv2dOptions(in, out, 1).stride(stride).bias(false)),
+                                 nn::BatchNorm2d(out)));
     }
   }
   torch::Tensor forward(const torch::Tensor& x) {
@@ -55,18 +57,22 @@ torch::Tensor kernel_points(int n, double radius) {
 }  // namespace
 
 ResNetFpnImpl::ResNetFpnImpl(const ModelConfig& c) {
-  stem_ = register_module("stem", nn::Sequential(nn::Conv2d(nn::Conv2dOptions(3, c.stem_channels, 7).stride(2).padding(3).bias(false)),
-                                                 nn::BatchNorm2d(c.stem_channels), nn::ReLU(),
-                                                 nn::MaxPool2d(nn::MaxPool2dOptions(3).stride(2).padding(1))));
+  stem_ = register_module(
+      "stem",
+      nn::Sequential(nn::Conv2d(nn::Conv2dOptions(3, c.stem_channels, 7).stride(2).padding(3).bias(false)),
+                     nn::BatchNorm2d(c.stem_channels), nn::ReLU(),
+                     nn::MaxPool2d(nn::MaxPool2dOptions(3).stride(2).padding(1))));
   int in = c.stem_channels;
   for (int l = 0; l < kLevels; ++l) {
     nn::Sequential stage;
     for (int b = 0; b < c.resnet_blocks[l]; ++b) {
-      stage->push_back(BasicBlock(b == 0 ? in : c.resnet_channels[l], c.resnet_channels[l], (b == 0 && l > 0) ? 2 : 1));
+      stage->push_back(
+          BasicBlock(b == 0 ? in : c.resnet_channels[l], c.resnet_channels[l], (b == 0 && l > 0) ? 2 : 1));
     }
     in = c.resnet_channels[l];
     stages_[l] = register_module("stage" + std::to_string(l), stage);
-    lateral_[l] = register_module("lateral" + std::to_string(l), nn::Conv2d(nn::Conv2dOptions(in, c.feature_dim, 1)));
+    lateral_[l] =
+        register_module("lateral" + std::to_string(l), nn::Conv2d(nn::Conv2dOptions(in, c.feature_dim, 1)));
     smooth_[l] = register_module("smooth" + std::to_string(l),
                                  nn::Conv2d(nn::Conv2dOptions(c.feature_dim, c.feature_dim, 3).padding(1)));
   }
@@ -95,17 +101,18 @@ KpConvImpl::KpConvImpl(int in, int out, int k, double kernel_radius_m, double si
   weight_ = register_parameter("weight", torch::randn({k, in, out}) * std::sqrt(2.0 / in));
 }
 
-torch::Tensor KpConvImpl::forward(const torch::Tensor& queries, const torch::Tensor& supports, const torch::Tensor& nb,
-                                  const torch::Tensor& x) {
-  const int64_t Nq = queries.size(0), M = nb.size(1), Ns = supports.size(0), C = x.size(1), K = kernel_.size(0);
+torch::Tensor KpConvImpl::forward(const torch::Tensor& queries, const torch::Tensor& supports,
+                                  const torch::Tensor& nb, const torch::Tensor& x) {
+  const int64_t Nq = queries.size(0), M = nb.size(1), Ns = supports.size(0), C = x.size(1),
+                K = kernel_.size(0);
   auto s_pad = torch::cat({supports, torch::full({1, 3}, 1e6, supports.options())}, 0);
   auto x_pad = torch::cat({x, torch::zeros({1, C}, x.options())}, 0);
   auto flat = nb.reshape({-1});
-  auto rel = s_pad.index_select(0, flat).view({Nq, M, 3}) - queries.unsqueeze(1);        // y_j - x_i
-  auto dist = (rel.unsqueeze(2) - kernel_.view({1, 1, K, 3})).norm(2, -1);               // [Nq, M, K]
-  auto h = torch::clamp_min(1.0 - dist / sigma_, 0.0);                                   // linear correlation
+  auto rel = s_pad.index_select(0, flat).view({Nq, M, 3}) - queries.unsqueeze(1);  // y_j - x_i
+  auto dist = (rel.unsqueeze(2) - kernel_.view({1, 1, K, 3})).norm(2, -1);         // [Nq, M, K]
+  auto h = torch::clamp_min(1.0 - dist / sigma_, 0.0);                             // linear correlation
   auto nx = x_pad.index_select(0, flat).view({Nq, M, C});
-  auto wf = torch::matmul(h.transpose(1, 2), nx);                                         // [Nq, K, C]
+  auto wf = torch::matmul(h.transpose(1, 2), nx);  // [Nq, K, C]
   auto out = torch::matmul(wf.reshape({Nq, K * C}), weight_.reshape({K * C, -1}));
   auto count = (nb < Ns).sum(1, true).clamp_min(1).to(out.dtype());
   return out / count;
@@ -127,7 +134,8 @@ KpFcnnImpl::KpFcnnImpl(const ModelConfig& c) {
       const std::string name = name_buf;
       blk.in = register_module(name + "_in", nn::Linear(in, mid));
       blk.bn_in = register_module(name + "_bn_in", nn::BatchNorm1d(mid));
-      blk.conv = register_module(name + "_conv", KpConv(mid, mid, c.kernel_points, 0.66 * c.conv_radius * grid, c.kernel_extent * grid));
+      blk.conv = register_module(name + "_conv", KpConv(mid, mid, c.kernel_points,
+                                                        0.66 * c.conv_radius * grid, c.kernel_extent * grid));
       blk.bn_conv = register_module(name + "_bn_conv", nn::BatchNorm1d(mid));
       blk.out = register_module(name + "_out", nn::Linear(mid, out));
       blk.bn_out = register_module(name + "_bn_out", nn::BatchNorm1d(out));
@@ -136,12 +144,13 @@ KpFcnnImpl::KpFcnnImpl(const ModelConfig& c) {
       in = out;
     }
     heads_[l] = register_module("head" + std::to_string(l), nn::Linear(c.kpconv_channels[l], c.feature_dim));
-    norms_[l] = register_module("norm" + std::to_string(l), nn::LayerNorm(nn::LayerNormOptions({c.feature_dim})));
+    norms_[l] =
+        register_module("norm" + std::to_string(l), nn::LayerNorm(nn::LayerNormOptions({c.feature_dim})));
   }
 }
 
-torch::Tensor KpFcnnImpl::run_block(Block& b, const torch::Tensor& q, const torch::Tensor& s, const torch::Tensor& nb,
-                                    const torch::Tensor& x) {
+torch::Tensor KpFcnnImpl::run_block(Block& b, const torch::Tensor& q, const torch::Tensor& s,
+                                    const torch::Tensor& nb, const torch::Tensor& x) {
   auto y = F::leaky_relu(b.bn_in(b.in(x)), F::LeakyReLUFuncOptions().negative_slope(0.1));
   y = F::leaky_relu(b.bn_conv(b.conv(q, s, nb, y)), F::LeakyReLUFuncOptions().negative_slope(0.1));
   y = b.bn_out(b.out(y));
@@ -149,7 +158,8 @@ torch::Tensor KpFcnnImpl::run_block(Block& b, const torch::Tensor& q, const torc
   if (b.strided) {
     // Max pooling of the shortcut over the same neighbourhood (the shadow row is zero).
     auto x_pad = torch::cat({x, torch::zeros({1, x.size(1)}, x.options())}, 0);
-    sc = std::get<0>(x_pad.index_select(0, nb.reshape({-1})).view({nb.size(0), nb.size(1), x.size(1)}).max(1));
+    sc =
+        std::get<0>(x_pad.index_select(0, nb.reshape({-1})).view({nb.size(0), nb.size(1), x.size(1)}).max(1));
   }
   if (b.shortcut) sc = b.shortcut(sc);
   return F::leaky_relu(y + sc, F::LeakyReLUFuncOptions().negative_slope(0.1));
@@ -159,12 +169,15 @@ std::array<torch::Tensor, kLevels> KpFcnnImpl::forward(const std::array<PackedLe
   // Input features: a constant and the height (y, metres / 5). The protocol's perturbation is a yaw about y
   // and a translation in x and z, so height is the one coordinate it leaves unchanged.
   auto p0 = L[0].points;
-  auto x = input_(torch::stack({torch::ones({p0.size(0)}, p0.options()), p0.index({torch::indexing::Slice(), 1}) / 5.0}, 1));
+  auto x = input_(torch::stack(
+      {torch::ones({p0.size(0)}, p0.options()), p0.index({torch::indexing::Slice(), 1}) / 5.0}, 1));
   std::array<torch::Tensor, kLevels> enc;
   for (int l = 0; l < kLevels; ++l) {
     for (auto& b : blocks_[l]) {
-      if (b.strided) x = run_block(b, L[l].points, L[l - 1].points, L[l].pool_nb, x);
-      else x = run_block(b, L[l].points, L[l].points, L[l].conv_nb, x);
+      if (b.strided)
+        x = run_block(b, L[l].points, L[l - 1].points, L[l].pool_nb, x);
+      else
+        x = run_block(b, L[l].points, L[l].points, L[l].conv_nb, x);
     }
     enc[l] = x;
   }

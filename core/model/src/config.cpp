@@ -10,30 +10,40 @@ namespace i2p::model {
 
 const char* to_string(RmdeVariant v) {
   switch (v) {
-    case RmdeVariant::kNone: return "none";
-    case RmdeVariant::kRawDepth: return "raw-depth";
-    case RmdeVariant::kDepthRay: return "depth-ray";
-    case RmdeVariant::kSurfacePoint: return "surface-point";
-    case RmdeVariant::kUniformRays: return "uniform-rays";
-    case RmdeVariant::kFull: return "full";
+    case RmdeVariant::kNone:
+      return "none";
+    case RmdeVariant::kRawDepth:
+      return "raw-depth";
+    case RmdeVariant::kDepthRay:
+      return "depth-ray";
+    case RmdeVariant::kSurfacePoint:
+      return "surface-point";
+    case RmdeVariant::kUniformRays:
+      return "uniform-rays";
+    case RmdeVariant::kFull:
+      return "full";
   }
   return "?";
 }
 
 const char* to_string(PruneSchedule p) {
   switch (p) {
-    case PruneSchedule::kNone: return "none";
-    case PruneSchedule::kEarly: return "early";
-    case PruneSchedule::kAll: return "all";
+    case PruneSchedule::kNone:
+      return "none";
+    case PruneSchedule::kEarly:
+      return "early";
+    case PruneSchedule::kAll:
+      return "all";
   }
   return "?";
 }
 
 Result<RmdeVariant> parse_rmde_variant(const std::string& s) {
-  for (auto v : {RmdeVariant::kNone, RmdeVariant::kRawDepth, RmdeVariant::kDepthRay, RmdeVariant::kSurfacePoint,
-                 RmdeVariant::kUniformRays, RmdeVariant::kFull})
+  for (auto v : {RmdeVariant::kNone, RmdeVariant::kRawDepth, RmdeVariant::kDepthRay,
+                 RmdeVariant::kSurfacePoint, RmdeVariant::kUniformRays, RmdeVariant::kFull})
     if (s == to_string(v)) return v;
-  return invalid_argument("rmde: '" + s + "' is not one of none, raw-depth, depth-ray, surface-point, uniform-rays, full");
+  return invalid_argument("rmde: '" + s +
+                          "' is not one of none, raw-depth, depth-ray, surface-point, uniform-rays, full");
 }
 
 Result<PruneSchedule> parse_prune_schedule(const std::string& s) {
@@ -187,9 +197,12 @@ Status parse_scalar(const std::string& text, double& out) {
 }
 Status parse_scalar(const std::string& text, bool& out) {
   const auto t = trim(text);
-  if (t == "true" || t == "1") out = true;
-  else if (t == "false" || t == "0") out = false;
-  else return invalid_argument("'" + t + "' is not true or false");
+  if (t == "true" || t == "1")
+    out = true;
+  else if (t == "false" || t == "0")
+    out = false;
+  else
+    return invalid_argument("'" + t + "' is not true or false");
   return {};
 }
 Status parse_scalar(const std::string& text, RmdeVariant& out) {
@@ -213,7 +226,9 @@ Status parse_scalar(const std::string& text, std::array<T, N>& out) {
     if (i >= N) return invalid_argument("more than " + std::to_string(N) + " values");
     if (auto st = parse_scalar(item, out[i++]); !st) return st;
   }
-  if (i != N) return invalid_argument("expected " + std::to_string(N) + " comma-separated values, got " + std::to_string(i));
+  if (i != N)
+    return invalid_argument("expected " + std::to_string(N) + " comma-separated values, got " +
+                            std::to_string(i));
   return {};
 }
 
@@ -226,14 +241,16 @@ Status ModelConfig::validate() const {
   if (num_points < 64) return bad("num_points must be >= 64");
   // num_heads first: the divisibility test below divides by it (found by fuzz_model_config).
   if (num_heads < 1) return bad("num_heads must be >= 1");
-  if (feature_dim < 8 || feature_dim % num_heads) return bad("feature_dim must be >= 8 and divisible by num_heads");
+  if (feature_dim < 8 || feature_dim % num_heads)
+    return bad("feature_dim must be >= 8 and divisible by num_heads");
   if (stem_channels < 1) return bad("stem_channels must be >= 1");
   for (int l = 0; l < kLevels; ++l) {
     if (resnet_channels[l] < 1 || resnet_blocks[l] < 1 || kpconv_channels[l] < 1 || kpconv_blocks[l] < 1)
       return bad("channels and block counts must be >= 1");
     if (!(point_grid_m[l] > 0) || (l > 0 && point_grid_m[l] <= point_grid_m[l - 1]))
       return bad("point_grid_m must be positive and increasing");
-    if (!(rmde_s_min_m[l] > 0) || rmde_s_max_m[l] < rmde_s_min_m[l]) return bad("need 0 < rmde_s_min_m <= rmde_s_max_m");
+    if (!(rmde_s_min_m[l] > 0) || rmde_s_max_m[l] < rmde_s_min_m[l])
+      return bad("need 0 < rmde_s_min_m <= rmde_s_max_m");
     if (!(rmde_tau[l] > 0)) return bad("rmde_tau must be positive");
   }
   if (kernel_points < 2 || max_neighbors < 1 || !(conv_radius > 0) || !(kernel_extent > 0))
@@ -241,7 +258,8 @@ Status ModelConfig::validate() const {
   if (max_level0_points < 16) return bad("max_level0_points must be >= 16");
   if (coarse_level < 0 || coarse_level >= kLevels) return bad("coarse_level must be in [0, 3]");
   if (rmde_samples < 1) return bad("rmde_samples must be >= 1");
-  if (!(rmde_eps > 0) || !(position_scale_m > 0) || !(depth_scale_m > 0)) return bad("eps and scales must be positive");
+  if (!(rmde_eps > 0) || !(position_scale_m > 0) || !(depth_scale_m > 0))
+    return bad("eps and scales must be positive");
   if (pe_frequencies < 0 || pe_frequencies > 16) return bad("pe_frequencies must be in [0, 16]");
   if (num_queries < 4) return bad("num_queries must be >= 4 (PnP needs correspondences)");
   if (num_stages < 1 || num_stages > kMaxStages) return bad("num_stages must be in [1, 4]");
@@ -270,7 +288,9 @@ Status ModelConfig::validate() const {
 
 std::string ModelConfig::to_text() const {
   std::string out;
-  visit_fields(*this, [&](const char* name, const auto& field) { out += std::string(name) + " = " + format_scalar(field) + "\n"; });
+  visit_fields(*this, [&](const char* name, const auto& field) {
+    out += std::string(name) + " = " + format_scalar(field) + "\n";
+  });
   return out;
 }
 

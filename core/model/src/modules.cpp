@@ -12,7 +12,7 @@ using torch::indexing::Slice;
 torch::Tensor positional_encoding(const torch::Tensor& x, int frequencies) {
   if (frequencies == 0) return x;
   auto freqs = torch::pow(2.0, torch::arange(frequencies, x.options())) * M_PI;  // [F]
-  auto xf = x.unsqueeze(-1) * freqs;                                              // [..., D, F]
+  auto xf = x.unsqueeze(-1) * freqs;                                             // [..., D, F]
   return torch::cat({x, torch::sin(xf).flatten(-2), torch::cos(xf).flatten(-2)}, -1);
 }
 
@@ -30,8 +30,8 @@ torch::Tensor resize_nearest(const torch::Tensor& map, int64_t h, int64_t w) {
   return map.index_select(2, rows).index_select(3, cols);
 }
 
-Projected project_points(const torch::Tensor& points_cloud, const torch::Tensor& T_cam_cloud, const torch::Tensor& K,
-                         double min_depth_m) {
+Projected project_points(const torch::Tensor& points_cloud, const torch::Tensor& T_cam_cloud,
+                         const torch::Tensor& K, double min_depth_m) {
   auto R = T_cam_cloud.index({Slice(), Slice(0, 3), Slice(0, 3)});
   auto t = T_cam_cloud.index({Slice(), Slice(0, 3), 3});
   auto Xc = torch::matmul(points_cloud, R.transpose(1, 2)) + t.unsqueeze(1);  // [B, N, 3]
@@ -68,13 +68,14 @@ RmdeImpl::RmdeImpl(const ModelConfig& c, int level)
       eta_ = register_module("eta", torch::nn::Linear(C + 2, C));
       break;
     case RmdeVariant::kDepthRay:
-      phi_ = register_module("phi", torch::nn::Sequential(torch::nn::Linear(pe + 3 * pe + 1, C), torch::nn::ReLU(),
-                                                          torch::nn::Linear(C, C)));
+      phi_ = register_module("phi", torch::nn::Sequential(torch::nn::Linear(pe + 3 * pe + 1, C),
+                                                          torch::nn::ReLU(), torch::nn::Linear(C, C)));
       break;
     case RmdeVariant::kSurfacePoint:
     case RmdeVariant::kUniformRays:
     case RmdeVariant::kFull:
-      // h_ik = [gamma_p(p); gamma_d(d); gamma_z(dz); C-bar] (Eq. 7) -> phi (Eq. 8); gate eta([f; e; C-bar]) (Eq. 12).
+      // h_ik = [gamma_p(p); gamma_d(d); gamma_z(dz); C-bar] (Eq. 7) -> phi (Eq. 8); gate eta([f; e; C-bar])
+      // (Eq. 12).
       phi_ = register_module("phi", torch::nn::Sequential(torch::nn::Linear(3 * pe + 3 * pe + pe + 1, C),
                                                           torch::nn::ReLU(), torch::nn::Linear(C, C)));
       eta_ = register_module("eta", torch::nn::Linear(2 * C + 1, C));
@@ -93,14 +94,15 @@ torch::Tensor RmdeImpl::descriptor(const torch::Tensor& p, const torch::Tensor& 
   return torch::cat({gp, gd, gz, c}, -1);
 }
 
-RmdeOutput RmdeImpl::forward(const torch::Tensor& features, const torch::Tensor& depth_m, const torch::Tensor& confidence,
-                             const torch::Tensor& K_l) {
+RmdeOutput RmdeImpl::forward(const torch::Tensor& features, const torch::Tensor& depth_m,
+                             const torch::Tensor& confidence, const torch::Tensor& K_l) {
   RmdeOutput out;
   if (variant_ == RmdeVariant::kNone) {
     out.features = features;
     return out;
   }
-  const int64_t B = features.size(0), C = features.size(1), H = features.size(2), W = features.size(3), HW = H * W;
+  const int64_t B = features.size(0), C = features.size(1), H = features.size(2), W = features.size(3),
+                HW = H * W;
   auto opts = features.options();
   auto f = features.flatten(2).transpose(1, 2);  // [B, HW, C]
   auto D = depth_m.reshape({B, HW});
@@ -130,24 +132,26 @@ RmdeOutput RmdeImpl::forward(const torch::Tensor& features, const torch::Tensor&
 
   const bool full = variant_ == RmdeVariant::kFull;
   // Sampling radius s_i (Eq. 3); without confidence a fixed mid-range radius.
-  auto s = full ? s_min_ + (s_max_ - s_min_) * (1.0 - cbar) : torch::full({B, HW}, 0.5 * (s_min_ + s_max_), opts);
+  auto s =
+      full ? s_min_ + (s_max_ - s_min_) * (1.0 - cbar) : torch::full({B, HW}, 0.5 * (s_min_ + s_max_), opts);
   auto z = torch::clamp_min(D.unsqueeze(-1) + rho_.view({1, 1, -1}) * s.unsqueeze(-1), eps_);  // Eq. 4
-  auto p = z.unsqueeze(-1) * d_tilde.unsqueeze(2);                                               // Eq. 5
-  auto dz = torch::log(z + eps_) - torch::log(D + eps_).unsqueeze(-1);                           // Eq. 6
+  auto p = z.unsqueeze(-1) * d_tilde.unsqueeze(2);                                             // Eq. 5
+  auto dz = torch::log(z + eps_) - torch::log(D + eps_).unsqueeze(-1);                         // Eq. 6
   // Variants without confidence see C-bar = 1 wherever depth is valid.
   auto c_used = full ? cbar : valid;
   auto e_k = phi_->forward(descriptor(p, d_unit, dz, c_used));  // [B, HW, N, C] (Eq. 8)
   torch::Tensor w;
   if (full) {
-    auto w_tilde = cbar.unsqueeze(-1) * torch::exp(-dz.abs() / (tau_ + eps_)) + (1.0 - cbar.unsqueeze(-1));  // Eq. 10
-    w = w_tilde / w_tilde.sum(-1, true);                                                                      // Eq. 11
+    auto w_tilde =
+        cbar.unsqueeze(-1) * torch::exp(-dz.abs() / (tau_ + eps_)) + (1.0 - cbar.unsqueeze(-1));  // Eq. 10
+    w = w_tilde / w_tilde.sum(-1, true);                                                          // Eq. 11
   } else {
     w = torch::full_like(z, 1.0 / static_cast<double>(z.size(-1)));
   }
-  auto e = (w.unsqueeze(-1) * e_k).sum(2);  // Eq. 9 [B, HW, C]
+  auto e = (w.unsqueeze(-1) * e_k).sum(2);                                               // Eq. 9 [B, HW, C]
   auto g = torch::sigmoid(eta_->forward(torch::cat({f, e, c_used.unsqueeze(-1)}, -1)));  // Eq. 12
-  auto f_hat = f + c_used.unsqueeze(-1) * (g * e);                                        // Eq. 13
-  out.features = f_hat.transpose(1, 2).reshape({B, C, H, W});                             // Eq. 14
+  auto f_hat = f + c_used.unsqueeze(-1) * (g * e);                                       // Eq. 13
+  out.features = f_hat.transpose(1, 2).reshape({B, C, H, W});                            // Eq. 14
   out.radius = s;
   out.z = z;
   out.dz = dz;
@@ -166,16 +170,20 @@ PvlImpl::PvlImpl(int point_dim, int image_dim) {
 }
 
 torch::Tensor PvlImpl::forward(const torch::Tensor& point_features, const torch::Tensor& points_cloud,
-                               const torch::Tensor& point_mask, const torch::Tensor& image_tokens, int64_t h_l,
-                               int64_t w_l, const torch::Tensor& K_l, const torch::Tensor& T_coarse, bool delta) {
+                               const torch::Tensor& point_mask, const torch::Tensor& image_tokens,
+                               int64_t h_l, int64_t w_l, const torch::Tensor& K_l,
+                               const torch::Tensor& T_coarse, bool delta) {
   if (!delta) return point_features;  // delta^l = 0
   auto proj = project_points(points_cloud, T_coarse.detach(), K_l);
-  auto u = torch::round(proj.uv.index({Ellipsis, 0})), v = torch::round(proj.uv.index({Ellipsis, 1}));  // Eq. 15
+  auto u = torch::round(proj.uv.index({Ellipsis, 0})),
+       v = torch::round(proj.uv.index({Ellipsis, 1}));  // Eq. 15
   auto m = point_mask & (proj.z > 1e-3) & (u >= 0) & (u <= static_cast<double>(w_l - 1)) & (v >= 0) &
            (v <= static_cast<double>(h_l - 1));
-  auto idx = (v.clamp(0, static_cast<double>(h_l - 1)) * static_cast<double>(w_l) + u.clamp(0, static_cast<double>(w_l - 1)))
+  auto idx = (v.clamp(0, static_cast<double>(h_l - 1)) * static_cast<double>(w_l) +
+              u.clamp(0, static_cast<double>(w_l - 1)))
                  .to(torch::kLong);
-  auto z = torch::gather(image_tokens, 1, idx.unsqueeze(-1).expand({-1, -1, image_tokens.size(2)}));  // G(X_I, u)
+  auto z =
+      torch::gather(image_tokens, 1, idx.unsqueeze(-1).expand({-1, -1, image_tokens.size(2)}));  // G(X_I, u)
   auto z_bar = psi_->forward(z);
   auto update = m.unsqueeze(-1).to(point_features.dtype()) * (torch::tanh(w_) * z_bar);  // Eq. 16
   return point_features + update;
@@ -184,30 +192,36 @@ torch::Tensor PvlImpl::forward(const torch::Tensor& point_features, const torch:
 // ---------------------------------------------------------------------------------------------------------
 // CQP support prior
 
-torch::Tensor support_prior(const torch::Tensor& points_cloud, const torch::Tensor& point_mask, const torch::Tensor& T,
-                            const torch::Tensor& K_l, int64_t h_l, int64_t w_l, double sigma_cells) {
+torch::Tensor support_prior(const torch::Tensor& points_cloud, const torch::Tensor& point_mask,
+                            const torch::Tensor& T, const torch::Tensor& K_l, int64_t h_l, int64_t w_l,
+                            double sigma_cells) {
   torch::NoGradGuard no_grad;
   const int64_t B = points_cloud.size(0), N = points_cloud.size(1);
   auto opts = points_cloud.options();
   auto proj = project_points(points_cloud, T, K_l);
   auto uv = proj.uv;
-  auto inside = (uv.index({Ellipsis, 0}) >= -0.5) & (uv.index({Ellipsis, 0}) < static_cast<double>(w_l) - 0.5) &
-                (uv.index({Ellipsis, 1}) >= -0.5) & (uv.index({Ellipsis, 1}) < static_cast<double>(h_l) - 0.5);
+  auto inside =
+      (uv.index({Ellipsis, 0}) >= -0.5) & (uv.index({Ellipsis, 0}) < static_cast<double>(w_l) - 0.5) &
+      (uv.index({Ellipsis, 1}) >= -0.5) & (uv.index({Ellipsis, 1}) < static_cast<double>(h_l) - 0.5);
   auto m = (point_mask & (proj.z > 1e-3) & inside).to(opts.dtype());  // m_i
   const int64_t r = static_cast<int64_t>(std::ceil(3.0 * sigma_cells));
   auto range = torch::arange(-r, r + 1, opts);
   auto off = torch::stack(torch::meshgrid({range, range}, "ij"), -1).reshape({-1, 2}).flip(-1);  // (dx, dy)
-  auto centre = torch::round(uv).unsqueeze(2);                                            // [B, N, 1, 2]
-  auto cells = centre + off.view({1, 1, -1, 2});                                          // [B, N, Wn, 2]
+  auto centre = torch::round(uv).unsqueeze(2);    // [B, N, 1, 2]
+  auto cells = centre + off.view({1, 1, -1, 2});  // [B, N, Wn, 2]
   auto cx = cells.index({Ellipsis, 0}), cy = cells.index({Ellipsis, 1});
-  auto cell_ok = (cx >= 0) & (cx <= static_cast<double>(w_l - 1)) & (cy >= 0) & (cy <= static_cast<double>(h_l - 1));
+  auto cell_ok =
+      (cx >= 0) & (cx <= static_cast<double>(w_l - 1)) & (cy >= 0) & (cy <= static_cast<double>(h_l - 1));
   auto d2 = (cells - uv.unsqueeze(2)).pow(2).sum(-1);
-  auto weight = torch::exp(-d2 / (2.0 * sigma_cells * sigma_cells)) * cell_ok.to(opts.dtype()) * m.unsqueeze(-1);  // Eq. 19
+  auto weight = torch::exp(-d2 / (2.0 * sigma_cells * sigma_cells)) * cell_ok.to(opts.dtype()) *
+                m.unsqueeze(-1);  // Eq. 19
   auto b = torch::arange(B, opts.dtype(torch::kLong)).view({B, 1, 1}).expand({B, N, off.size(0)});
   auto flat = b * (h_l * w_l) + (cy.clamp(0, static_cast<double>(h_l - 1)) * static_cast<double>(w_l) +
                                  cx.clamp(0, static_cast<double>(w_l - 1)))
                                     .to(torch::kLong);
-  auto S = torch::zeros({B * h_l * w_l}, opts).index_add_(0, flat.reshape({-1}), weight.reshape({-1})).view({B, h_l * w_l});
+  auto S = torch::zeros({B * h_l * w_l}, opts)
+               .index_add_(0, flat.reshape({-1}), weight.reshape({-1}))
+               .view({B, h_l * w_l});
   return S / std::get<0>(S.max(1, true)).clamp_min(1e-12);
 }
 
@@ -218,7 +232,8 @@ namespace {
 torch::Tensor skew(const torch::Tensor& v) {  // [..., 3] -> [..., 3, 3]
   auto x = v.index({Ellipsis, 0}), y = v.index({Ellipsis, 1}), z = v.index({Ellipsis, 2});
   auto o = torch::zeros_like(x);
-  return torch::stack({torch::stack({o, -z, y}, -1), torch::stack({z, o, -x}, -1), torch::stack({-y, x, o}, -1)}, -2);
+  return torch::stack(
+      {torch::stack({o, -z, y}, -1), torch::stack({z, o, -x}, -1), torch::stack({-y, x, o}, -1)}, -2);
 }
 }  // namespace
 
@@ -234,7 +249,8 @@ torch::Tensor so3_exp(const torch::Tensor& phi) {
 }
 
 torch::Tensor weighted_pnp(const torch::Tensor& X_in, const torch::Tensor& u_in, const torch::Tensor& w_in,
-                           const torch::Tensor& K_in, const torch::Tensor& T_init, const PnpSettings& st, torch::Tensor* update) {
+                           const torch::Tensor& K_in, const torch::Tensor& T_init, const PnpSettings& st,
+                           torch::Tensor* update) {
   const auto dtype = X_in.scalar_type();
   auto X = X_in.to(torch::kDouble), u_obs = u_in.to(torch::kDouble), wq = w_in.to(torch::kDouble);
   auto K = K_in.to(torch::kDouble), T0 = T_init.to(torch::kDouble);
@@ -255,7 +271,8 @@ torch::Tensor weighted_pnp(const torch::Tensor& X_in, const torch::Tensor& u_in,
     auto Xc = torch::matmul(X, R.transpose(1, 2)) + t.unsqueeze(1);  // [B, Q, 3]
     auto z = Xc.index({Ellipsis, 2}).clamp_min(st.min_depth_m);
     auto x = Xc.index({Ellipsis, 0}), y = Xc.index({Ellipsis, 1});
-    auto r = torch::stack({fx * x / z + cx - u_obs.index({Ellipsis, 0}), fy * y / z + cy - u_obs.index({Ellipsis, 1})}, -1);
+    auto r = torch::stack(
+        {fx * x / z + cx - u_obs.index({Ellipsis, 0}), fy * y / z + cy - u_obs.index({Ellipsis, 1})}, -1);
     auto zero = torch::zeros_like(z);
     // d(u, v)/d(X_c) [B, Q, 2, 3]
     auto Jp = torch::stack({torch::stack({fx / z, zero, -fx * x / z.pow(2)}, -1),
@@ -266,9 +283,9 @@ torch::Tensor weighted_pnp(const torch::Tensor& X_in, const torch::Tensor& u_in,
     auto J = torch::matmul(Jp, Jx);  // [B, Q, 2, 6]
     auto rn = r.detach().norm(2, -1);
     auto huber = torch::where(rn <= st.huber_px, torch::ones_like(rn), st.huber_px / rn.clamp_min(1e-12));
-    auto W = (wq * huber).unsqueeze(-1).unsqueeze(-1);  // [B, Q, 1, 1]
-    auto JtW = J.transpose(-1, -2) * W;               // [B, Q, 6, 2]
-    auto H = torch::matmul(JtW, J).sum(1);           // [B, 6, 6]
+    auto W = (wq * huber).unsqueeze(-1).unsqueeze(-1);    // [B, Q, 1, 1]
+    auto JtW = J.transpose(-1, -2) * W;                   // [B, Q, 6, 2]
+    auto H = torch::matmul(JtW, J).sum(1);                // [B, 6, 6]
     auto g = torch::matmul(JtW, r.unsqueeze(-1)).sum(1);  // [B, 6, 1]
     auto trace = H.diagonal(0, -2, -1).sum(-1).view({B, 1, 1});
     H = H + (st.damping * trace / 6.0 + 1e-9) * I6;
@@ -313,7 +330,8 @@ torch::Tensor rotation_geodesic(const torch::Tensor& R1, const torch::Tensor& R2
 
 torch::Tensor pose_loss(const torch::Tensor& T, const torch::Tensor& T_gt, double lambda_R) {
   auto dt = (T.index({Slice(), Slice(0, 3), 3}) - T_gt.index({Slice(), Slice(0, 3), 3})).abs().sum(-1);
-  auto dR = rotation_geodesic(T.index({Slice(), Slice(0, 3), Slice(0, 3)}), T_gt.index({Slice(), Slice(0, 3), Slice(0, 3)}));
+  auto dR = rotation_geodesic(T.index({Slice(), Slice(0, 3), Slice(0, 3)}),
+                              T_gt.index({Slice(), Slice(0, 3), Slice(0, 3)}));
   return dt + lambda_R * dR;
 }
 

@@ -28,7 +28,9 @@ torch::Tensor to_padded(const torch::Tensor& packed, const NetworkInputs& in, in
 
 torch::Tensor padded_mask(const NetworkInputs& in, int l) {
   auto opts = torch::TensorOptions().dtype(torch::kBool).device(in.pad_index[l].device());
-  return torch::zeros({in.batch * in.max_len[l]}, opts).index_fill_(0, in.pad_index[l], true).view({in.batch, in.max_len[l]});
+  return torch::zeros({in.batch * in.max_len[l]}, opts)
+      .index_fill_(0, in.pad_index[l], true)
+      .view({in.batch, in.max_len[l]});
 }
 
 // Fixed 2D sine encoding of the token grid (DETR style), [h w, dim].
@@ -38,7 +40,8 @@ torch::Tensor grid_encoding(int64_t h, int64_t w, int64_t dim, const torch::Tens
   auto ys = (torch::arange(h, opts) + 0.5) / static_cast<double>(h) * 2.0 * M_PI;
   auto xs = (torch::arange(w, opts) + 0.5) / static_cast<double>(w) * 2.0 * M_PI;
   auto gy = ys.view({h, 1, 1}).expand({h, w, 1}) * freq, gx = xs.view({1, w, 1}).expand({h, w, 1}) * freq;
-  auto pe = torch::cat({torch::sin(gx), torch::cos(gx), torch::sin(gy), torch::cos(gy)}, -1).view({h * w, 4 * q});
+  auto pe =
+      torch::cat({torch::sin(gx), torch::cos(gx), torch::sin(gy), torch::cos(gy)}, -1).view({h * w, 4 * q});
   if (4 * q < dim) pe = torch::cat({pe, torch::zeros({h * w, dim - 4 * q}, opts)}, -1);
   return pe;
 }
@@ -84,7 +87,8 @@ NetworkInputs NetworkInputs::to(const torch::Device& device) const {
   return o;
 }
 
-Result<NetworkInputs> make_inputs(std::span<const SampleView> samples, const ModelConfig& c, std::uint64_t seed) {
+Result<NetworkInputs> make_inputs(std::span<const SampleView> samples, const ModelConfig& c,
+                                  std::uint64_t seed) {
   if (samples.empty()) return invalid_argument("batch: no samples");
   const int64_t B = static_cast<int64_t>(samples.size()), H = c.image_height, W = c.image_width;
   NetworkInputs in;
@@ -100,8 +104,9 @@ Result<NetworkInputs> make_inputs(std::span<const SampleView> samples, const Mod
     const std::string who = "sample " + std::to_string(b) + ": ";
     if (!s.rgb) return invalid_argument(who + "image: missing");
     if (s.camera.width != W || s.camera.height != H)
-      return invalid_argument(who + "image: " + std::to_string(s.camera.width) + "x" + std::to_string(s.camera.height) +
-                              ", the network expects " + std::to_string(W) + "x" + std::to_string(H));
+      return invalid_argument(who + "image: " + std::to_string(s.camera.width) + "x" +
+                              std::to_string(s.camera.height) + ", the network expects " + std::to_string(W) +
+                              "x" + std::to_string(H));
     if (!s.camera.valid() || !std::isfinite(s.camera.cx) || !std::isfinite(s.camera.cy))
       return invalid_argument(who + "intrinsics: not positive and finite");
     if (!s.xyz || s.num_points == 0) return invalid_argument(who + "cloud: no points");
@@ -119,7 +124,8 @@ Result<NetworkInputs> make_inputs(std::span<const SampleView> samples, const Mod
     Kb[0][2] = static_cast<float>(s.camera.cx);
     Kb[1][2] = static_cast<float>(s.camera.cy);
     Kb[2][2] = 1.0f;
-    Eigen::Matrix3Xf pts = sample_fixed_count(s.xyz, s.num_points, s.point_stride, c.num_points, seed + static_cast<std::uint64_t>(b));
+    Eigen::Matrix3Xf pts = sample_fixed_count(s.xyz, s.num_points, s.point_stride, c.num_points,
+                                              seed + static_cast<std::uint64_t>(b));
     if (!pts.allFinite()) return invalid_argument(who + "cloud: non-finite coordinates");
     pyramids.push_back(build_pyramid(pts, c, seed + static_cast<std::uint64_t>(b)));
   }
@@ -163,7 +169,8 @@ Result<NetworkInputs> make_inputs(std::span<const SampleView> samples, const Mod
         cv[i] = j == n ? totals[l] : j + off;
       }
       if (l > 0) {
-        const int64_t n_prev = pyramids[static_cast<size_t>(b)].levels[l - 1].count(), off_prev = offsets[l - 1][static_cast<size_t>(b)];
+        const int64_t n_prev = pyramids[static_cast<size_t>(b)].levels[l - 1].count(),
+                      off_prev = offsets[l - 1][static_cast<size_t>(b)];
         auto* pv = pool.data_ptr<int64_t>() + off * M;
         for (int64_t i = 0; i < n * M; ++i) {
           const int j = L.pool_neighbors[static_cast<size_t>(i)];
@@ -172,7 +179,8 @@ Result<NetworkInputs> make_inputs(std::span<const SampleView> samples, const Mod
       }
       if (l < kLevels - 1) {
         auto* pa = parent.data_ptr<int64_t>() + off;
-        for (int64_t i = 0; i < n; ++i) pa[i] = L.parent[static_cast<size_t>(i)] + offsets[l + 1][static_cast<size_t>(b)];
+        for (int64_t i = 0; i < n; ++i)
+          pa[i] = L.parent[static_cast<size_t>(i)] + offsets[l + 1][static_cast<size_t>(b)];
       }
       auto* bi = bidx.data_ptr<int64_t>() + off;
       auto* pi = pidx.data_ptr<int64_t>() + off;
@@ -190,15 +198,20 @@ Result<NetworkInputs> make_inputs(std::span<const SampleView> samples, const Mod
 
 // ---------------------------------------------------------------------------------------------------------
 
-DecoderStageImpl::DecoderStageImpl(int dim, int heads, int ffn_multiplier, double weight_bias) : scale_(1.0 / std::sqrt(static_cast<double>(dim))) {
+DecoderStageImpl::DecoderStageImpl(int dim, int heads, int ffn_multiplier, double weight_bias)
+    : scale_(1.0 / std::sqrt(static_cast<double>(dim))) {
   self1_ = register_module("self1", nn::MultiheadAttention(nn::MultiheadAttentionOptions(dim, heads)));
-  cross_image_ = register_module("cross_image", nn::MultiheadAttention(nn::MultiheadAttentionOptions(dim, heads)));
+  cross_image_ =
+      register_module("cross_image", nn::MultiheadAttention(nn::MultiheadAttentionOptions(dim, heads)));
   self2_ = register_module("self2", nn::MultiheadAttention(nn::MultiheadAttentionOptions(dim, heads)));
-  cross_points_ = register_module("cross_points", nn::MultiheadAttention(nn::MultiheadAttentionOptions(dim, heads)));
+  cross_points_ =
+      register_module("cross_points", nn::MultiheadAttention(nn::MultiheadAttentionOptions(dim, heads)));
   for (size_t i = 0; i < norms_.size(); ++i)
     norms_[i] = register_module("norm" + std::to_string(i), nn::LayerNorm(nn::LayerNormOptions({dim})));
-  ffn_ = register_module("ffn", nn::Sequential(nn::Linear(dim, dim * ffn_multiplier), nn::ReLU(), nn::Linear(dim * ffn_multiplier, dim)));
-  weight_head_ = register_module("weight_head", nn::Sequential(nn::Linear(dim, dim), nn::ReLU(), nn::Linear(dim, 1)));
+  ffn_ = register_module("ffn", nn::Sequential(nn::Linear(dim, dim * ffn_multiplier), nn::ReLU(),
+                                               nn::Linear(dim * ffn_multiplier, dim)));
+  weight_head_ =
+      register_module("weight_head", nn::Sequential(nn::Linear(dim, dim), nn::ReLU(), nn::Linear(dim, 1)));
   if (weight_bias != 0.0) {
     torch::NoGradGuard no_grad;
     weight_head_[2]->as<nn::Linear>()->bias.fill_(weight_bias);
@@ -208,14 +221,16 @@ DecoderStageImpl::DecoderStageImpl(int dim, int heads, int ffn_multiplier, doubl
 }
 
 DecoderStageOutput DecoderStageImpl::forward(const torch::Tensor& queries, const torch::Tensor& image_tokens,
-                                             const torch::Tensor& point_tokens, const torch::Tensor& point_mask,
-                                             const torch::Tensor& points, const torch::Tensor& grid,
-                                             const torch::Tensor& support, double beta, double eps,
-                                             const torch::Tensor& prune, const torch::Tensor& anchor_image,
+                                             const torch::Tensor& point_tokens,
+                                             const torch::Tensor& point_mask, const torch::Tensor& points,
+                                             const torch::Tensor& grid, const torch::Tensor& support,
+                                             double beta, double eps, const torch::Tensor& prune,
+                                             const torch::Tensor& anchor_image,
                                              const torch::Tensor& anchor_points) {
   // nn::MultiheadAttention takes (sequence, batch, dim).
   auto seq = [](const torch::Tensor& x) { return x.transpose(0, 1); };
-  auto attend = [&](nn::MultiheadAttention& m, const torch::Tensor& q, const torch::Tensor& kv, const torch::Tensor& pad) {
+  auto attend = [&](nn::MultiheadAttention& m, const torch::Tensor& q, const torch::Tensor& kv,
+                    const torch::Tensor& pad) {
     return std::get<0>(m->forward(seq(q), seq(kv), seq(kv), pad, /*need_weights=*/false)).transpose(0, 1);
   };
   auto q = queries;
@@ -256,30 +271,35 @@ DpaNetImpl::DpaNetImpl(const ModelConfig& c) : config_(c) {
   for (int l = 0; l < kLevels; ++l) rmde_[l] = register_module("rmde" + std::to_string(l), Rmde(c, l));
   global_ = register_module("global_image", nn::Linear(C, C));
   // Per point: in-frustum logit, camera-centre offset (dx, dz) and heading vote (h_x, h_z).
-  coarse_head_ = register_module("coarse", nn::Sequential(nn::Linear(2 * C, C), nn::ReLU(), nn::Linear(C, C), nn::ReLU(),
-                                                          nn::Linear(C, 5)));
+  coarse_head_ = register_module("coarse", nn::Sequential(nn::Linear(2 * C, C), nn::ReLU(), nn::Linear(C, C),
+                                                          nn::ReLU(), nn::Linear(C, 5)));
   // Cross-modal fusion before the coarse head: the coarse level's points attend to the coarsest image tokens.
-  coarse_attention_ = register_module("coarse_attention", nn::MultiheadAttention(nn::MultiheadAttentionOptions(C, c.num_heads)));
+  coarse_attention_ = register_module("coarse_attention",
+                                      nn::MultiheadAttention(nn::MultiheadAttentionOptions(C, c.num_heads)));
   coarse_norm1_ = register_module("coarse_norm1", nn::LayerNorm(nn::LayerNormOptions({C})));
   coarse_norm2_ = register_module("coarse_norm2", nn::LayerNorm(nn::LayerNormOptions({C})));
-  coarse_ffn_ = register_module("coarse_ffn", nn::Sequential(nn::Linear(C, 2 * C), nn::ReLU(), nn::Linear(2 * C, C)));
-  point_pe_ = register_module("point_pe", nn::Sequential(nn::Linear(3 * (1 + 2 * c.pe_frequencies), C), nn::ReLU(), nn::Linear(C, C)));
+  coarse_ffn_ =
+      register_module("coarse_ffn", nn::Sequential(nn::Linear(C, 2 * C), nn::ReLU(), nn::Linear(2 * C, C)));
+  point_pe_ = register_module("point_pe", nn::Sequential(nn::Linear(3 * (1 + 2 * c.pe_frequencies), C),
+                                                         nn::ReLU(), nn::Linear(C, C)));
   for (int s = 0; s < c.num_stages; ++s) {
     // PVL modules exist only where delta^l = 1, so every registered parameter is used.
-    pvl_.push_back(c.pvl && c.pvl_stages[s] ? register_module("pvl" + std::to_string(s), Pvl(C, C)) : Pvl(nullptr));
-    stages_.push_back(register_module("stage" + std::to_string(s), DecoderStage(C, c.num_heads, c.ffn_multiplier,
-                                                                                  // A good external start: the PnP weights
-                                                                                  // start at sigmoid(-5) = 0.007, so the
-                                                                                  // solver's prior (gn_prior_*, when set)
-                                                                                  // holds the start until correspondences
-                                                                                  // earn weight.
-                                                                                  c.external_coarse ? -5.0 : 0.0)));
+    pvl_.push_back(c.pvl && c.pvl_stages[s] ? register_module("pvl" + std::to_string(s), Pvl(C, C))
+                                            : Pvl(nullptr));
+    stages_.push_back(
+        register_module("stage" + std::to_string(s), DecoderStage(C, c.num_heads, c.ffn_multiplier,
+                                                                  // A good external start: the PnP weights
+                                                                  // start at sigmoid(-5) = 0.007, so the
+                                                                  // solver's prior (gn_prior_*, when set)
+                                                                  // holds the start until correspondences
+                                                                  // earn weight.
+                                                                  c.external_coarse ? -5.0 : 0.0)));
   }
   queries_ = register_parameter("queries", torch::randn({c.num_queries, C}) * 0.1);
   // External start (our hybrid): each stage's update is gated, T^l = Exp(sigmoid(a_l) xi^l) T^(l-1) with xi^l
   // the solver's update, so untrained correspondences cannot throw a good start away: a_l starts at -3 (gate
-  // 0.05) without query anchors, at 0 (gate 0.5) with them (their untrained correspondences already agree with
-  // the start); the pose loss opens or closes the gate.
+  // 0.05) without query anchors, at 0 (gate 0.5) with them (their untrained correspondences already agree
+  // with the start); the pose loss opens or closes the gate.
   if (c.external_coarse)
     gates_ = register_parameter("gates", torch::full({c.num_stages}, c.anchor_sigma_px > 0 ? 0.0 : -3.0));
 }
@@ -295,7 +315,8 @@ torch::Tensor coarse_pose(const torch::Tensor& centre_xz, const torch::Tensor& h
   auto s = h.index({Slice(), 0}), c = h.index({Slice(), 1});
   auto o = torch::zeros_like(s), one = torch::ones_like(s);
   // R_cloud_cam = R_y(psi); R_cam_cloud is its transpose.
-  auto R_cc = torch::stack({torch::stack({c, o, -s}, -1), torch::stack({o, one, o}, -1), torch::stack({s, o, c}, -1)}, -2);
+  auto R_cc = torch::stack(
+      {torch::stack({c, o, -s}, -1), torch::stack({o, one, o}, -1), torch::stack({s, o, c}, -1)}, -2);
   auto centre = torch::stack({centre_xz.index({Slice(), 0}), o, centre_xz.index({Slice(), 1})}, -1);
   return se3_matrix(R_cc, -torch::matmul(R_cc, centre.unsqueeze(-1)).squeeze(-1));
 }
@@ -309,7 +330,8 @@ void DpaNetImpl::forward_coarse(const NetworkInputs& in, const std::array<torch:
     // Each point of the coarse level looks at the image (coarsest tokens with their grid encoding): without
     // it the points could only learn the in-frustum base rate from a single global vector.
     const int64_t h3 = feats[kLevels - 1].size(2), w3 = feats[kLevels - 1].size(3);
-    auto X3 = feats[kLevels - 1].flatten(2).transpose(1, 2) + grid_encoding(h3, w3, c.feature_dim, feats[kLevels - 1].options()).unsqueeze(0);
+    auto X3 = feats[kLevels - 1].flatten(2).transpose(1, 2) +
+              grid_encoding(h3, w3, c.feature_dim, feats[kLevels - 1].options()).unsqueeze(0);
     auto P = to_padded(pfeats[lc], in, lc);
     auto q = coarse_norm1_(P).transpose(0, 1), kv = X3.transpose(0, 1);
     P = P + std::get<0>(coarse_attention_->forward(q, kv, kv, {}, /*need_weights=*/false)).transpose(0, 1);
@@ -322,7 +344,8 @@ void DpaNetImpl::forward_coarse(const NetworkInputs& in, const std::array<torch:
   // in-frustum loss alone (detached here), so the pose loss shapes the votes, not which points vote.
   auto prob = to_padded(torch::sigmoid(out.frustum_logits.detach()), in, lc);  // padding -> 0
   auto alpha = prob / prob.sum(1, true).clamp_min(1e-6);
-  auto xz = in.levels[lc].points.index({Slice(), torch::tensor({0, 2}, torch::TensorOptions().dtype(torch::kLong).device(h.device()))});
+  auto xz = in.levels[lc].points.index(
+      {Slice(), torch::tensor({0, 2}, torch::TensorOptions().dtype(torch::kLong).device(h.device()))});
   auto votes = to_padded(xz + c.coarse_offset_scale_m * h.index({Slice(), Slice(1, 3)}), in, lc);
   auto heading = to_padded(h.index({Slice(), Slice(3, 5)}), in, lc);
   out.T_coarse = coarse_pose((alpha.unsqueeze(-1) * votes).sum(1), (alpha.unsqueeze(-1) * heading).sum(1));
@@ -335,8 +358,12 @@ NetworkOutputs DpaNetImpl::forward(const NetworkInputs& in, bool coarse_only) {
   std::array<torch::Tensor, kLevels> K_l;
   for (int l = 0; l < kLevels; ++l) {
     const int64_t h = feats[l].size(2), w = feats[l].size(3);
-    K_l[l] = scale_intrinsics(in.K, static_cast<double>(w) / static_cast<double>(W), static_cast<double>(h) / static_cast<double>(H));
-    feats[l] = rmde_[l]->forward(feats[l], resize_nearest(in.depth_m, h, w), resize_nearest(in.confidence, h, w), K_l[l]).features;
+    K_l[l] = scale_intrinsics(in.K, static_cast<double>(w) / static_cast<double>(W),
+                              static_cast<double>(h) / static_cast<double>(H));
+    feats[l] =
+        rmde_[l]
+            ->forward(feats[l], resize_nearest(in.depth_m, h, w), resize_nearest(in.confidence, h, w), K_l[l])
+            .features;
   }
   auto pfeats = points_->forward(in.levels);
 
@@ -345,7 +372,8 @@ NetworkOutputs DpaNetImpl::forward(const NetworkInputs& in, bool coarse_only) {
   // averaged with the points' in-frustum probabilities.
   NetworkOutputs out;
   if (c.external_coarse) {
-    if (!in.T_init.defined() || in.T_init.dim() != 3 || in.T_init.size(0) != B || in.T_init.size(1) != 4 || in.T_init.size(2) != 4)
+    if (!in.T_init.defined() || in.T_init.dim() != 3 || in.T_init.size(0) != B || in.T_init.size(1) != 4 ||
+        in.T_init.size(2) != 4)
       throw std::invalid_argument("network: external_coarse needs inputs.T_init of shape [batch, 4, 4]");
     out.T_coarse = in.T_init.to(feats[0].options());
   } else {
@@ -353,7 +381,8 @@ NetworkOutputs DpaNetImpl::forward(const NetworkInputs& in, bool coarse_only) {
   }
   if (coarse_only) return out;
 
-  const PnpSettings pnp{c.gn_iterations, c.gn_damping, c.gn_min_depth_m, c.gn_huber_px, c.gn_prior_m, c.gn_prior_deg * M_PI / 180.0};
+  const PnpSettings pnp{c.gn_iterations, c.gn_damping, c.gn_min_depth_m,
+                        c.gn_huber_px,   c.gn_prior_m, c.gn_prior_deg * M_PI / 180.0};
   auto q = queries_.unsqueeze(0).expand({B, -1, -1});
   auto T_prev = out.T_coarse;
   auto T_f = out.T_coarse.detach();
@@ -365,16 +394,19 @@ NetworkOutputs DpaNetImpl::forward(const NetworkInputs& in, bool coarse_only) {
     const int l = c.stage_level[s];
     const int64_t h_l = feats[l].size(2), w_l = feats[l].size(3);
     auto opts = feats[l].options();
-    auto X_I = feats[l].flatten(2).transpose(1, 2) + grid_encoding(h_l, w_l, c.feature_dim, opts).unsqueeze(0);
+    auto X_I =
+        feats[l].flatten(2).transpose(1, 2) + grid_encoding(h_l, w_l, c.feature_dim, opts).unsqueeze(0);
     auto mask = padded_mask(in, l);
     auto pts = to_padded(in.levels[l].points, in, l);
     auto P = to_padded(pfeats[l], in, l);
     if (!pvl_[s].is_empty()) P = pvl_[s]->forward(P, pts, mask, X_I, h_l, w_l, K_l[l], T_f, /*delta=*/true);
     // Point tokens also see their position in the coarse camera frame (our addition; no gradient to T_f).
-    P = P + point_pe_->forward(positional_encoding(transform_points(pts, T_f) / c.position_scale_m, c.pe_frequencies));
+    P = P + point_pe_->forward(
+                positional_encoding(transform_points(pts, T_f) / c.position_scale_m, c.pe_frequencies));
 
     const bool bias = c.cqp && c.cqp_stages[s];
-    const bool prune_here = c.cqp && (c.prune == PruneSchedule::kAll || (c.prune == PruneSchedule::kEarly && c.cqp_stages[s]));
+    const bool prune_here =
+        c.cqp && (c.prune == PruneSchedule::kAll || (c.prune == PruneSchedule::kEarly && c.cqp_stages[s]));
     StageOutput so;
     so.level = l;
     torch::Tensor prune;
@@ -391,22 +423,27 @@ NetworkOutputs DpaNetImpl::forward(const NetworkInputs& in, bool coarse_only) {
     // row H / h_l), the convention of the scaled intrinsics.
     auto cols = torch::arange(w_l, opts) * (static_cast<double>(W) / static_cast<double>(w_l));
     auto rows = torch::arange(h_l, opts) * (static_cast<double>(H) / static_cast<double>(h_l));
-    auto grid = torch::stack({cols.view({1, w_l}).expand({h_l, w_l}), rows.view({h_l, 1}).expand({h_l, w_l})}, -1).view({h_l * w_l, 2});
-    // Query anchors (external_coarse with anchor_sigma_px > 0; our addition): query q prefers image cells near
-    // its anchor pixel a_q and points that project near a_q under this stage's start pose, a Gaussian logit
-    // bias -|x - a_q|^2 / (2 sigma^2). Untrained, each query then pairs a pixel with the point seen there, so
-    // the correspondences are spread over the image and agree with the start; training moves them to the truth.
+    auto grid =
+        torch::stack({cols.view({1, w_l}).expand({h_l, w_l}), rows.view({h_l, 1}).expand({h_l, w_l})}, -1)
+            .view({h_l * w_l, 2});
+    // Query anchors (external_coarse with anchor_sigma_px > 0; our addition): query q prefers image cells
+    // near its anchor pixel a_q and points that project near a_q under this stage's start pose, a Gaussian
+    // logit bias -|x - a_q|^2 / (2 sigma^2). Untrained, each query then pairs a pixel with the point seen
+    // there, so the correspondences are spread over the image and agree with the start; training moves them
+    // to the truth.
     torch::Tensor anchor_image, anchor_points;
     if (anchors.defined()) {
       const auto& a = anchors;  // [Q, 2]
       const double inv = 1.0 / (2.0 * c.anchor_sigma_px * c.anchor_sigma_px);
-      anchor_image = (-(grid.unsqueeze(0) - a.unsqueeze(1)).square().sum(-1) * inv).unsqueeze(0).expand({B, -1, -1});
+      anchor_image =
+          (-(grid.unsqueeze(0) - a.unsqueeze(1)).square().sum(-1) * inv).unsqueeze(0).expand({B, -1, -1});
       auto proj = project_points(pts, T_prev.detach(), in.K);
       auto d2 = (proj.uv.unsqueeze(1) - a.view({1, -1, 1, 2})).square().sum(-1);  // [B, Q, Np]
-      anchor_points = (-(d2 * inv).clamp_max(1e4)).masked_fill((proj.z <= c.gn_min_depth_m).unsqueeze(1), -1e4);
+      anchor_points =
+          (-(d2 * inv).clamp_max(1e4)).masked_fill((proj.z <= c.gn_min_depth_m).unsqueeze(1), -1e4);
     }
-    auto d = stages_[s]->forward(q, X_I, P, mask, pts, grid, so.support, bias ? c.support_beta[s] : 0.0, c.support_eps, prune,
-                                 anchor_image, anchor_points);
+    auto d = stages_[s]->forward(q, X_I, P, mask, pts, grid, so.support, bias ? c.support_beta[s] : 0.0,
+                                 c.support_eps, prune, anchor_image, anchor_points);
     q = d.queries;
     so.heat = d.heat;
     so.kp2d = d.kp2d;
@@ -425,7 +462,8 @@ NetworkOutputs DpaNetImpl::forward(const NetworkInputs& in, bool coarse_only) {
   return out;
 }
 
-LossTerms compute_loss(const NetworkOutputs& o, const NetworkInputs& in, const torch::Tensor& T_gt_in, const ModelConfig& c) {
+LossTerms compute_loss(const NetworkOutputs& o, const NetworkInputs& in, const torch::Tensor& T_gt_in,
+                       const ModelConfig& c) {
   LossTerms t;
   auto T_gt = T_gt_in.to(o.T_coarse.device(), o.T_coarse.scalar_type());
   auto coarse = pose_loss(o.T_coarse, T_gt, c.lambda_R).mean();
@@ -441,8 +479,8 @@ LossTerms compute_loss(const NetworkOutputs& o, const NetworkInputs& in, const t
       t.support += kl.item<double>();
     }
   }
-  // Reprojection of each stage's correspondences under T_gt (our addition): log(1 + |pi(T_gt X_q) - u_q| / s),
-  // depths clamped to gn_min_depth_m, averaged over queries and stages.
+  // Reprojection of each stage's correspondences under T_gt (our addition): log(1 + |pi(T_gt X_q) - u_q| /
+  // s), depths clamped to gn_min_depth_m, averaged over queries and stages.
   if (c.lambda_reproj > 0 && !o.stages.empty()) {
     auto K = in.K.to(T_gt.device(), T_gt.scalar_type());
     torch::Tensor sum;
@@ -462,7 +500,8 @@ LossTerms compute_loss(const NetworkOutputs& o, const NetworkInputs& in, const t
     auto pts = to_padded(in.levels[lc].points, in, lc);
     auto proj = project_points(pts, T_gt, in.K.to(T_gt.device()));
     auto u = proj.uv.index({Ellipsis, 0}), v = proj.uv.index({Ellipsis, 1});
-    auto inside = (proj.z > 0.1) & (u >= -0.5) & (u < c.image_width - 0.5) & (v >= -0.5) & (v < c.image_height - 0.5);
+    auto inside =
+        (proj.z > 0.1) & (u >= -0.5) & (u < c.image_width - 0.5) & (v >= -0.5) & (v < c.image_height - 0.5);
     auto labels = inside.to(o.frustum_logits.dtype()).view({-1}).index_select(0, in.pad_index[lc]);
     auto bce = F::binary_cross_entropy_with_logits(o.frustum_logits, labels);
     total = total + c.lambda_frustum * bce;
@@ -476,11 +515,13 @@ geometry::Pose perturb_start(const geometry::Pose& T_cam_cloud, const ModelConfi
   std::normal_distribution<double> n(0.0, 1.0);
   const double deg = M_PI / 180.0;
   const geometry::Pose T_cloud_cam = T_cam_cloud.inverse();
-  const Eigen::Vector3d dc(c.init_noise_ground_m * n(rng), c.init_noise_height_m * n(rng), c.init_noise_ground_m * n(rng));
+  const Eigen::Vector3d dc(c.init_noise_ground_m * n(rng), c.init_noise_height_m * n(rng),
+                           c.init_noise_ground_m * n(rng));
   const double yaw = c.init_noise_yaw_deg * deg * n(rng), pitch = c.init_noise_tilt_deg * deg * n(rng),
                roll = c.init_noise_tilt_deg * deg * n(rng);
   // R' = R_y(yaw) R R_x(pitch) R_z(roll): yaw on the cloud's vertical, tilt on the camera's own axes.
-  const Eigen::Matrix3d R = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitY()).toRotationMatrix() * T_cloud_cam.rotation() *
+  const Eigen::Matrix3d R = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitY()).toRotationMatrix() *
+                            T_cloud_cam.rotation() *
                             Eigen::AngleAxisd(pitch, Eigen::Vector3d::UnitX()).toRotationMatrix() *
                             Eigen::AngleAxisd(roll, Eigen::Vector3d::UnitZ()).toRotationMatrix();
   return geometry::Pose(R, T_cloud_cam.translation_m() + dc).inverse();

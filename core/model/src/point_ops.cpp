@@ -17,12 +17,15 @@ struct CellKey {
 // 21 bits per axis (cells of a few cm over +-50 km are far beyond any scan).
 std::uint64_t pack(const CellKey& k) {
   constexpr std::int64_t kOffset = 1 << 20;
-  auto f = [](std::int64_t v) { return static_cast<std::uint64_t>(std::clamp<std::int64_t>(v + kOffset, 0, (1 << 21) - 1)); };
+  auto f = [](std::int64_t v) {
+    return static_cast<std::uint64_t>(std::clamp<std::int64_t>(v + kOffset, 0, (1 << 21) - 1));
+  };
   return (f(k.x) << 42) | (f(k.y) << 21) | f(k.z);
 }
 
 CellKey cell_of(const Eigen::Vector3f& p, double cell_m) {
-  return {static_cast<std::int64_t>(std::floor(p.x() / cell_m)), static_cast<std::int64_t>(std::floor(p.y() / cell_m)),
+  return {static_cast<std::int64_t>(std::floor(p.x() / cell_m)),
+          static_cast<std::int64_t>(std::floor(p.y() / cell_m)),
           static_cast<std::int64_t>(std::floor(p.z() / cell_m))};
 }
 
@@ -73,12 +76,13 @@ GridSubsampling grid_subsample(const Eigen::Matrix3Xf& points, double cell_m) {
     out.cell_of_point[static_cast<size_t>(i)] = it->second;
   }
   out.centroids.resize(3, static_cast<Eigen::Index>(sum.size()));
-  for (size_t c = 0; c < sum.size(); ++c) out.centroids.col(static_cast<Eigen::Index>(c)) = (sum[c] / n[c]).cast<float>();
+  for (size_t c = 0; c < sum.size(); ++c)
+    out.centroids.col(static_cast<Eigen::Index>(c)) = (sum[c] / n[c]).cast<float>();
   return out;
 }
 
-std::vector<int> radius_neighbors(const Eigen::Matrix3Xf& queries, const Eigen::Matrix3Xf& supports, double radius_m,
-                                  int max_k) {
+std::vector<int> radius_neighbors(const Eigen::Matrix3Xf& queries, const Eigen::Matrix3Xf& supports,
+                                  double radius_m, int max_k) {
   const int pad = static_cast<int>(supports.cols());
   std::vector<int> out(static_cast<size_t>(queries.cols()) * static_cast<size_t>(max_k), pad);
   // Hash grid with cells of one radius: every neighbour of a query lies in the 27 cells around it.
@@ -104,7 +108,8 @@ std::vector<int> radius_neighbors(const Eigen::Matrix3Xf& queries, const Eigen::
         }
     const size_t k = std::min(found.size(), static_cast<size_t>(max_k));
     std::partial_sort(found.begin(), found.begin() + static_cast<std::ptrdiff_t>(k), found.end());
-    for (size_t m = 0; m < k; ++m) out[static_cast<size_t>(i) * static_cast<size_t>(max_k) + m] = found[m].second;
+    for (size_t m = 0; m < k; ++m)
+      out[static_cast<size_t>(i) * static_cast<size_t>(max_k) + m] = found[m].second;
   }
   return out;
 }
@@ -114,7 +119,8 @@ PointPyramid build_pyramid(const Eigen::Matrix3Xf& cloud, const ModelConfig& con
   pyr.max_neighbors = config.max_neighbors;
   Eigen::Matrix3Xf level0 = grid_subsample(cloud, config.point_grid_m[0]).centroids;
   if (level0.cols() > config.max_level0_points)
-    level0 = sample_fixed_count(level0.data(), static_cast<size_t>(level0.cols()), 3, config.max_level0_points, seed);
+    level0 = sample_fixed_count(level0.data(), static_cast<size_t>(level0.cols()), 3,
+                                config.max_level0_points, seed);
   pyr.levels[0].points = std::move(level0);
   for (int l = 1; l < kLevels; ++l) {
     auto sub = grid_subsample(pyr.levels[l - 1].points, config.point_grid_m[l]);
@@ -123,7 +129,8 @@ PointPyramid build_pyramid(const Eigen::Matrix3Xf& cloud, const ModelConfig& con
   }
   for (int l = 0; l < kLevels; ++l) {
     const double r = config.conv_radius * config.point_grid_m[l];
-    pyr.levels[l].conv_neighbors = radius_neighbors(pyr.levels[l].points, pyr.levels[l].points, r, config.max_neighbors);
+    pyr.levels[l].conv_neighbors =
+        radius_neighbors(pyr.levels[l].points, pyr.levels[l].points, r, config.max_neighbors);
     if (l > 0) {
       const double r_prev = config.conv_radius * config.point_grid_m[l - 1];
       // A coarse point is a barycentre of fine points within its cell; use at least the cell's half-diagonal.

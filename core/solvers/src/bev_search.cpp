@@ -2,12 +2,12 @@
 
 #include <algorithm>
 #include <cmath>
-
 #include <opencv2/imgproc.hpp>
 
 namespace i2p::solvers {
 
-cv::Mat BevGrid::raster(const std::vector<Eigen::Vector2f>& xz, const std::vector<float>& w, double blur, double highpass) const {
+cv::Mat BevGrid::raster(const std::vector<Eigen::Vector2f>& xz, const std::vector<float>& w, double blur,
+                        double highpass) const {
   cv::Mat m = cv::Mat::zeros(size_, size_, CV_32F);
   for (size_t i = 0; i < xz.size(); ++i) {
     const int c = static_cast<int>(std::floor(xz[i].x() / cell_)) + size_ / 2;
@@ -18,7 +18,8 @@ cv::Mat BevGrid::raster(const std::vector<Eigen::Vector2f>& xz, const std::vecto
   cv::exp(m * (-1.0 / 3.0), occ);
   occ = 1.0 - occ;
   if (blur > 0) cv::GaussianBlur(occ, occ, cv::Size(0, 0), blur);
-  if (highpass > 0) {  // band-pass: where structure is, relative to its surroundings (dense vegetation saturates)
+  if (highpass >
+      0) {  // band-pass: where structure is, relative to its surroundings (dense vegetation saturates)
     cv::Mat low;
     cv::GaussianBlur(occ, low, cv::Size(0, 0), highpass);
     occ -= low;
@@ -26,7 +27,8 @@ cv::Mat BevGrid::raster(const std::vector<Eigen::Vector2f>& xz, const std::vecto
   return occ;
 }
 
-std::vector<BevPeak> bev_search(const std::vector<Eigen::Vector2f>& cloud_xz, const std::vector<float>& cloud_w,
+std::vector<BevPeak> bev_search(const std::vector<Eigen::Vector2f>& cloud_xz,
+                                const std::vector<float>& cloud_w,
                                 const std::vector<Eigen::Vector2f>& surf_xz, const std::vector<float>& surf_w,
                                 const BevSearchSettings& s, int count) {
   const BevGrid grid(s.size, s.cell_m);
@@ -64,8 +66,8 @@ std::vector<BevPeak> bev_search(const std::vector<Eigen::Vector2f>& cloud_xz, co
     per_bin[static_cast<size_t>(b)] = first;
     per_bin_second[static_cast<size_t>(b)] = second;
   };
-  // With an even number of bins, bin b + bins/2 is bin b turned by 180 deg: its rotated points are exactly the
-  // negated ones, whose raster is t'(c) = t(-1 - c) (cells are floor(x / cell)), so its correlation is
+  // With an even number of bins, bin b + bins/2 is bin b turned by 180 deg: its rotated points are exactly
+  // the negated ones, whose raster is t'(c) = t(-1 - c) (cells are floor(x / cell)), so its correlation is
   // IDFT(M T)(u - (1, 1)) instead of IDFT(M conj(T))(u): one template and one forward DFT serve both bins.
   const bool paired = bins % 2 == 0;
   for (int b = 0; b < (paired ? bins / 2 : bins); ++b) {
@@ -83,8 +85,9 @@ std::vector<BevPeak> bev_search(const std::vector<Eigen::Vector2f>& cloud_xz, co
     if (paired) {
       cv::mulSpectrums(map_f, tmpl_f, prod, 0, false);
       cv::idft(prod, corr, cv::DFT_REAL_OUTPUT | cv::DFT_SCALE);
-      peaks_of_bin(b + bins / 2, -M_PI + (b + bins / 2 + 0.5) * 2 * M_PI / bins,
-                   [&](int dr, int dc) { return corr.at<float>((dr - 1 + 2 * n) % n, (dc - 1 + 2 * n) % n); });
+      peaks_of_bin(b + bins / 2, -M_PI + (b + bins / 2 + 0.5) * 2 * M_PI / bins, [&](int dr, int dc) {
+        return corr.at<float>((dr - 1 + 2 * n) % n, (dc - 1 + 2 * n) % n);
+      });
     }
   }
   // Non-maximum suppression in heading and translation jointly: a peak is dropped only when a stronger one
@@ -100,7 +103,8 @@ std::vector<BevPeak> bev_search(const std::vector<Eigen::Vector2f>& cloud_xz, co
     if (static_cast<int>(peaks.size()) >= count) break;
     bool suppressed = false;
     for (const auto& p : peaks)
-      if (std::abs(std::remainder(h.yaw - p.yaw, 2 * M_PI)) < yaw_window && (h.u - p.u).norm() < 4.0) suppressed = true;
+      if (std::abs(std::remainder(h.yaw - p.yaw, 2 * M_PI)) < yaw_window && (h.u - p.u).norm() < 4.0)
+        suppressed = true;
     if (!suppressed) peaks.push_back(h);
   }
   return peaks;

@@ -8,11 +8,16 @@ namespace {
 struct CloudAdaptor {
   const Eigen::Matrix3Xf& pts;
   size_t kdtree_get_point_count() const { return static_cast<size_t>(pts.cols()); }
-  float kdtree_get_pt(size_t i, size_t dim) const { return pts(static_cast<Eigen::Index>(dim), static_cast<Eigen::Index>(i)); }
+  float kdtree_get_pt(size_t i, size_t dim) const {
+    return pts(static_cast<Eigen::Index>(dim), static_cast<Eigen::Index>(i));
+  }
   template <class BBox>
-  bool kdtree_get_bbox(BBox&) const { return false; }
+  bool kdtree_get_bbox(BBox&) const {
+    return false;
+  }
 };
-using Tree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, CloudAdaptor>, CloudAdaptor, 3, int>;
+using Tree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, CloudAdaptor>,
+                                                 CloudAdaptor, 3, int>;
 
 // A nanoflann result set that ends the search at the first point closer than the radius.
 struct FirstWithin {
@@ -39,14 +44,16 @@ float distance_d2(const Eigen::Matrix3Xf& pts, int i, const Eigen::Vector3f& q) 
 }  // namespace
 
 struct PointIndex::Impl {
-  explicit Impl(const Eigen::Matrix3Xf& p) : adaptor{p}, tree(3, adaptor, nanoflann::KDTreeSingleIndexAdaptorParams(24)) {
+  explicit Impl(const Eigen::Matrix3Xf& p)
+      : adaptor{p}, tree(3, adaptor, nanoflann::KDTreeSingleIndexAdaptorParams(24)) {
     tree.buildIndex();
   }
   CloudAdaptor adaptor;
   Tree tree;
 };
 
-PointIndex::PointIndex(const Eigen::Matrix3Xf& points) : points_(points), impl_(std::make_unique<Impl>(points)) {}
+PointIndex::PointIndex(const Eigen::Matrix3Xf& points)
+    : points_(points), impl_(std::make_unique<Impl>(points)) {}
 PointIndex::~PointIndex() = default;
 
 std::pair<int, float> PointIndex::nearest(const Eigen::Vector3f& q) const {

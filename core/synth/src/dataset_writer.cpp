@@ -20,7 +20,8 @@ Status write_kitti_frame(const SyntheticFrame& f, const fs::path& root, const st
   {
     std::ofstream bin(t / "velodyne" / (id + ".bin"), std::ios::binary);
     for (Eigen::Index i = 0; i < f.cloud_velo.size(); ++i) {
-      const float p[4] = {f.cloud_velo.xyz_m(0, i), f.cloud_velo.xyz_m(1, i), f.cloud_velo.xyz_m(2, i), f.cloud_velo.intensity[i]};
+      const float p[4] = {f.cloud_velo.xyz_m(0, i), f.cloud_velo.xyz_m(1, i), f.cloud_velo.xyz_m(2, i),
+                          f.cloud_velo.intensity[i]};
       bin.write(reinterpret_cast<const char*>(p), sizeof p);
     }
     if (!bin) return io_error("cannot write " + (t / "velodyne" / (id + ".bin")).string());
@@ -31,12 +32,15 @@ Status write_kitti_frame(const SyntheticFrame& f, const fs::path& root, const st
     if (!calib) return io_error("cannot write " + (t / "calib" / (id + ".txt")).string());
   }
   const std::vector<long> shape = {f.depth_gt_m.height, f.depth_gt_m.width};
-  if (auto st = data::write_npy(t / "depth" / (id + ".npy"), shape, f.prior.prior.depth_m.values); !st) return st;
-  if (auto st = data::write_npy(t / "confidence" / (id + ".npy"), shape, f.prior.uncertainty.values); !st) return st;
+  if (auto st = data::write_npy(t / "depth" / (id + ".npy"), shape, f.prior.prior.depth_m.values); !st)
+    return st;
+  if (auto st = data::write_npy(t / "confidence" / (id + ".npy"), shape, f.prior.uncertainty.values); !st)
+    return st;
   return data::write_npy(t / "depth_gt" / (id + ".npy"), shape, f.depth_gt_m.values);
 }
 
-ScanStats scan_stats(const data::PointCloud& cloud, const geometry::Pose& T_cam_velo, const geometry::PinholeCamera& camera) {
+ScanStats scan_stats(const data::PointCloud& cloud, const geometry::Pose& T_cam_velo,
+                     const geometry::PinholeCamera& camera) {
   ScanStats s;
   s.points = static_cast<long>(cloud.size());
   if (s.points == 0) return s;
@@ -62,13 +66,14 @@ ScanStats scan_stats(const data::PointCloud& cloud, const geometry::Pose& T_cam_
   return s;
 }
 
-data::ImageRgb8 lidar_overlay(const data::ImageRgb8& image, const data::PointCloud& cloud, const geometry::Pose& T_cam_velo,
-                              const geometry::PinholeCamera& camera) {
+data::ImageRgb8 lidar_overlay(const data::ImageRgb8& image, const data::PointCloud& cloud,
+                              const geometry::Pose& T_cam_velo, const geometry::PinholeCamera& camera) {
   data::ImageRgb8 out = image;
   const auto proj = geometry::project_points(camera, T_cam_velo.apply(cloud.xyz_m), 0.5);
   for (Eigen::Index i = 0; i < cloud.size(); ++i) {
     if (!proj.valid[static_cast<size_t>(i)]) continue;
-    const int c = static_cast<int>(std::lround(proj.uv(0, i))), r = static_cast<int>(std::lround(proj.uv(1, i)));
+    const int c = static_cast<int>(std::lround(proj.uv(0, i))),
+              r = static_cast<int>(std::lround(proj.uv(1, i)));
     // Hue from red (near) to blue (far) on a log scale of 2..80 m.
     const double t = std::clamp(std::log(proj.depth_m[i] / 2.0) / std::log(40.0), 0.0, 1.0);
     const auto red = static_cast<std::uint8_t>(255 * std::clamp(2.0 - 3.0 * t, 0.0, 1.0));

@@ -1,10 +1,11 @@
 // Procedural street layouts. Every random choice comes from one seeded stream, so a seed is a scene.
+#include "i2p/synth/generator.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <iterator>
 
 #include "i2p/data/random.hpp"
-#include "i2p/synth/generator.hpp"
 
 namespace i2p::synth {
 
@@ -14,7 +15,7 @@ constexpr float kDegToRad = static_cast<float>(M_PI / 180.0);
 
 // Everyday colours (linear RGB): plaster, brick, sandstone, concrete, painted walls; and common car paints.
 const Eigen::Vector3f kFacadePalette[] = {{0.75f, 0.72f, 0.65f}, {0.55f, 0.3f, 0.22f}, {0.85f, 0.84f, 0.8f},
-                                          {0.5f, 0.5f, 0.5f},    {0.7f, 0.6f, 0.45f}, {0.55f, 0.6f, 0.62f},
+                                          {0.5f, 0.5f, 0.5f},    {0.7f, 0.6f, 0.45f},  {0.55f, 0.6f, 0.62f},
                                           {0.8f, 0.7f, 0.55f},   {0.4f, 0.36f, 0.33f}};
 const Eigen::Vector3f kCarPalette[] = {{0.85f, 0.85f, 0.85f}, {0.04f, 0.04f, 0.045f}, {0.6f, 0.6f, 0.62f},
                                        {0.3f, 0.3f, 0.32f},   {0.55f, 0.06f, 0.05f},  {0.08f, 0.14f, 0.4f},
@@ -85,20 +86,25 @@ Scene generate_scene(std::uint64_t seed, SceneInfo* info_out) {
   info.low_texture = b.chance(0.2);
   const float tex = info.low_texture ? 0.015f : 0.08f;
 
-  // Street cross-section (metres): the ego LiDAR drives in the right-hand lane, so the road's axis lies left of it.
+  // Street cross-section (metres): the ego LiDAR drives in the right-hand lane, so the road's axis lies left
+  // of it.
   GroundLayout& g = scene.ground;
   g.road_half_width_m = b.U(3.5, 7.0);
   g.road_centre_y_m = b.U(0.4, 0.5) * g.road_half_width_m;
   info.junction = g.has_junction = b.chance(0.35);
   g.junction_x_m = b.U(12, 45);
   g.junction_half_width_m = b.U(4, 7);
-  g.road = b.plain(b.colour(0.2f, 0.24f) * b.U(0.9, 1.3), b.U(0.18, 0.28), Pattern::kAsphalt, info.low_texture ? 0.02f : 0.1f);
+  g.road = b.plain(b.colour(0.2f, 0.24f) * b.U(0.9, 1.3), b.U(0.18, 0.28), Pattern::kAsphalt,
+                   info.low_texture ? 0.02f : 0.1f);
   g.marking = b.plain({0.85f, 0.85f, 0.82f}, 0.55f, Pattern::kPlain, 0.03f);
-  g.grass = b.plain(Eigen::Vector3f(0.18f, 0.3f, 0.1f) * b.U(0.8, 1.2), b.U(0.3, 0.45), Pattern::kGrass, tex * 2);
-  const int concrete = b.plain(Eigen::Vector3f::Constant(b.U(0.45, 0.6)), b.U(0.3, 0.45), Pattern::kConcrete, tex);
+  g.grass =
+      b.plain(Eigen::Vector3f(0.18f, 0.3f, 0.1f) * b.U(0.8, 1.2), b.U(0.3, 0.45), Pattern::kGrass, tex * 2);
+  const int concrete =
+      b.plain(Eigen::Vector3f::Constant(b.U(0.45, 0.6)), b.U(0.3, 0.45), Pattern::kConcrete, tex);
   const int glass = b.plain({0.08f, 0.1f, 0.13f}, 0.05f, Pattern::kGlass, 0.01f);
   const int bark = b.plain({0.25f, 0.18f, 0.12f}, 0.3f, Pattern::kBark, 0.1f);
-  const int foliage = b.plain(Eigen::Vector3f(0.12f, 0.25f, 0.08f) * b.U(0.8, 1.3), b.U(0.3, 0.45), Pattern::kFoliage, 0.25f);
+  const int foliage =
+      b.plain(Eigen::Vector3f(0.12f, 0.25f, 0.08f) * b.U(0.8, 1.3), b.U(0.3, 0.45), Pattern::kFoliage, 0.25f);
   const int metal = b.plain({0.45f, 0.46f, 0.48f}, 0.45f, Pattern::kMetal, 0.02f);
   const int sign = b.plain({0.1f, 0.25f, 0.7f}, 0.9f, Pattern::kPlain, 0.01f);  // retro-reflective
   const int tyre = b.plain({0.05f, 0.05f, 0.05f}, 0.05f, Pattern::kPlain, 0.02f);
@@ -141,7 +147,8 @@ Scene generate_scene(std::uint64_t seed, SceneInfo* info_out) {
     const float edge = yc + side * w;  // road edge on this side
     // Sidewalk (raised by the curb height).
     for (auto [x0, x1] : along(0))
-      b.box({(x0 + x1) / 2, edge + side * sidewalk / 2, curb / 2}, {(x1 - x0) / 2, sidewalk / 2, curb / 2}, 0, concrete);
+      b.box({(x0 + x1) / 2, edge + side * sidewalk / 2, curb / 2}, {(x1 - x0) / 2, sidewalk / 2, curb / 2}, 0,
+            concrete);
 
     const bool open_side = info.style == "open" && side == open_side_sign;
     const float setback = info.style == "urban" ? b.U(0, 1.5) : b.U(2, 8);
@@ -168,12 +175,15 @@ Scene generate_scene(std::uint64_t seed, SceneInfo* info_out) {
           const float floor_h = scene.materials[static_cast<size_t>(mat)].floor_m;
           for (float z = floor_h; z < h - 1; z += floor_h)
             if (b.chance(0.6))
-              b.box({x + len / 2, front - side * (0.45f - jitter), z}, {len / 2 * 0.8f, 0.45f, 0.08f}, 0, concrete);
+              b.box({x + len / 2, front - side * (0.45f - jitter), z}, {len / 2 * 0.8f, 0.45f, 0.08f}, 0,
+                    concrete);
         } else if (b.chance(0.3)) {
-          b.box({x + len * 0.5f, front - side * (0.5f - jitter), h * 0.4f}, {len * 0.15f, 0.5f, h * 0.4f}, 0, mat);
+          b.box({x + len * 0.5f, front - side * (0.5f - jitter), h * 0.4f}, {len * 0.15f, 0.5f, h * 0.4f}, 0,
+                mat);
         }
         // A door at street level.
-        b.box({x + len * b.U(0.2, 0.8), front - side * (0.02f - jitter), 1.1f}, {0.6f, 0.05f, 1.1f}, 0, glass);
+        b.box({x + len * b.U(0.2, 0.8), front - side * (0.02f - jitter), 1.1f}, {0.6f, 0.05f, 1.1f}, 0,
+              glass);
         x += len + gap;
       }
       // Front yards: bushes and a low fence.
@@ -182,11 +192,13 @@ Scene generate_scene(std::uint64_t seed, SceneInfo* info_out) {
           for (float xb = x0; xb < x1; xb += b.U(4, 14))
             if (b.chance(0.5)) {
               const float r = b.U(0.5, 1.2);
-              b.ellipsoid({xb, edge + side * (sidewalk + b.U(0.8, setback - 0.8)), r * 0.7f}, {r, r, r * 0.8f}, foliage);
+              b.ellipsoid({xb, edge + side * (sidewalk + b.U(0.8, setback - 0.8)), r * 0.7f},
+                          {r, r, r * 0.8f}, foliage);
             }
         if (b.chance(0.5))
           for (auto [x0, x1] : along(1))
-            b.box({(x0 + x1) / 2, edge + side * (sidewalk + 0.3f), 0.5f}, {(x1 - x0) / 2, 0.04f, 0.5f}, 0, wall);
+            b.box({(x0 + x1) / 2, edge + side * (sidewalk + 0.3f), 0.5f}, {(x1 - x0) / 2, 0.04f, 0.5f}, 0,
+                  wall);
       }
     } else {
       const float wall_h = b.U(1, 2.5);
@@ -232,7 +244,8 @@ Scene generate_scene(std::uint64_t seed, SceneInfo* info_out) {
       for (float xc = x0; xc + 6 < x1; xc += 6)
         if (b.chance(fill)) {
           const float y = edge - side * 1.15f;
-          if (std::abs(y) < 2.0f && std::abs(xc + 3) < 8) continue;  // keep the ego vehicle's surroundings free
+          if (std::abs(y) < 2.0f && std::abs(xc + 3) < 8)
+            continue;  // keep the ego vehicle's surroundings free
           const int paint = paints[static_cast<size_t>(rng.index(paints.size()))];
           const float yaw = b.U(-3, 3) * kDegToRad;
           const double kind = rng.uniform();
@@ -270,9 +283,11 @@ void clear_corridor(Scene& scene, float x0, float x1, float yc, float half_width
       ex = std::abs(p.cos_yaw) * p.half.x() + std::abs(p.sin_yaw) * p.half.y();
       ey = std::abs(p.sin_yaw) * p.half.x() + std::abs(p.cos_yaw) * p.half.y();
     }
-    return p.center.x() + ex >= x0 && p.center.x() - ex <= x1 && std::abs(p.center.y() - yc) - ey <= half_width;
+    return p.center.x() + ex >= x0 && p.center.x() - ex <= x1 &&
+           std::abs(p.center.y() - yc) - ey <= half_width;
   };
-  scene.primitives.erase(std::remove_if(scene.primitives.begin(), scene.primitives.end(), meets), scene.primitives.end());
+  scene.primitives.erase(std::remove_if(scene.primitives.begin(), scene.primitives.end(), meets),
+                         scene.primitives.end());
   scene.build();
 }
 

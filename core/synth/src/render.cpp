@@ -23,7 +23,8 @@ float value_noise(const Eigen::Vector3f& p) {
   const int x = static_cast<int>(fx), y = static_cast<int>(fy), z = static_cast<int>(fz);
   const float u = p.x() - fx, v = p.y() - fy, w = p.z() - fz;
   auto lerp = [](float a, float b, float t) { return a + (b - a) * t; };
-  const float c00 = lerp(hash3(x, y, z), hash3(x + 1, y, z), u), c10 = lerp(hash3(x, y + 1, z), hash3(x + 1, y + 1, z), u);
+  const float c00 = lerp(hash3(x, y, z), hash3(x + 1, y, z), u),
+              c10 = lerp(hash3(x, y + 1, z), hash3(x + 1, y + 1, z), u);
   const float c01 = lerp(hash3(x, y, z + 1), hash3(x + 1, y, z + 1), u),
               c11 = lerp(hash3(x, y + 1, z + 1), hash3(x + 1, y + 1, z + 1), u);
   return lerp(lerp(c00, c10, v), lerp(c01, c11, v), w);
@@ -39,18 +40,21 @@ Eigen::Vector3f albedo_at(const Material& m, const Hit& h) {
   switch (m.pattern) {
     case Pattern::kFacade: {
       const float u = fract(h.face_uv.x() / m.spacing_m), v = fract(h.face_uv.y() / m.floor_m);
-      const bool window = h.face_uv.y() > 0.8f && std::abs(h.normal.z()) < 0.5f && u > 0.25f && u < 0.75f && v > 0.35f && v < 0.8f;
+      const bool window = h.face_uv.y() > 0.8f && std::abs(h.normal.z()) < 0.5f && u > 0.25f && u < 0.75f &&
+                          v > 0.35f && v < 0.8f;
       if (window) return m.albedo2 * (1.0f + 0.6f * n1);
       const bool frame = std::abs(h.normal.z()) < 0.5f && ((u > 0.2f && u < 0.8f && v > 0.3f && v < 0.85f));
       return m.albedo * (frame ? 0.75f : 1.0f) * (1.0f + m.texture * (2 * n1 + n2));
     }
-    case Pattern::kAsphalt: return m.albedo * (1.0f + m.texture * (3 * n1 + 2 * n2));
+    case Pattern::kAsphalt:
+      return m.albedo * (1.0f + m.texture * (3 * n1 + 2 * n2));
     case Pattern::kGrass:
     case Pattern::kFoliage: {
       const float n3 = value_noise(p * 15.0f) - 0.5f;
       return m.albedo * std::max(0.2f, 1.0f + m.texture * (2 * n1 + 2 * n2 + 2 * n3));
     }
-    default: return m.albedo * (1.0f + m.texture * (2 * n1 + n2));
+    default:
+      return m.albedo * (1.0f + m.texture * (2 * n1 + n2));
   }
 }
 
@@ -64,9 +68,9 @@ Eigen::Vector3f sky(const Eigen::Vector3f& dir_unit, const Eigen::Vector3f& sun)
 
 }  // namespace
 
-void render_camera(const Scene& scene, const geometry::PinholeCamera& camera, const geometry::Pose& T_world_cam,
-                   const Eigen::Vector3f& sun, double pixel_noise, std::uint64_t seed, data::ImageRgb8& image,
-                   data::GridF& depth_m) {
+void render_camera(const Scene& scene, const geometry::PinholeCamera& camera,
+                   const geometry::Pose& T_world_cam, const Eigen::Vector3f& sun, double pixel_noise,
+                   std::uint64_t seed, data::ImageRgb8& image, data::GridF& depth_m) {
   const int W = camera.width, H = camera.height;
   image = data::ImageRgb8{W, H, std::vector<std::uint8_t>(static_cast<size_t>(W) * H * 3)};
   depth_m = data::GridF(W, H, 0.0f);
@@ -135,8 +139,8 @@ data::PointCloud simulate_scan(const Scene& scene, const LidarSettings& s, std::
   return simulate_scan(scene, s, geometry::Pose::from_translation({0, 0, s.mount_height_m}), seed);
 }
 
-data::PointCloud simulate_scan(const Scene& scene, const LidarSettings& s, const geometry::Pose& T_world_lidar,
-                               std::uint64_t seed) {
+data::PointCloud simulate_scan(const Scene& scene, const LidarSettings& s,
+                               const geometry::Pose& T_world_lidar, std::uint64_t seed) {
   const std::vector<double> elevations = s.beam_elevations_deg();
   const int steps = static_cast<int>(std::lround(360.0 / s.azimuth_step_deg));
   data::Rng rng(seed);
@@ -148,7 +152,8 @@ data::PointCloud simulate_scan(const Scene& scene, const LidarSettings& s, const
     const double el = el_deg * M_PI / 180.0;
     for (int a = 0; a < steps; ++a) {
       const double az = -M_PI + (a + 0.5) * 2 * M_PI / steps;
-      const Eigen::Vector3f d(static_cast<float>(std::cos(el) * std::cos(az)), static_cast<float>(std::cos(el) * std::sin(az)),
+      const Eigen::Vector3f d(static_cast<float>(std::cos(el) * std::cos(az)),
+                              static_cast<float>(std::cos(el) * std::sin(az)),
                               static_cast<float>(std::sin(el)));
       const Eigen::Vector3f d_world = R_world_lidar * d;
       Hit h;
@@ -159,7 +164,8 @@ data::PointCloud simulate_scan(const Scene& scene, const LidarSettings& s, const
       const double p_drop = s.dropout + 0.5 * std::pow(range / s.max_range_m, 2) * (1.0 - m.reflectance);
       if (rng.uniform() < p_drop || range < s.min_range_m) continue;
       const double incidence = std::abs(static_cast<double>(h.normal.dot(d_world)));
-      const double intensity = std::clamp(m.reflectance * (0.55 + 0.45 * incidence) + 0.03 * rng.normal(), 0.0, 1.0);
+      const double intensity =
+          std::clamp(m.reflectance * (0.55 + 0.45 * incidence) + 0.03 * rng.normal(), 0.0, 1.0);
       const Eigen::Vector3f p = d * static_cast<float>(range);  // LiDAR frame: origin at the sensor
       xyzi.insert(xyzi.end(), {p.x(), p.y(), p.z(), static_cast<float>(intensity)});
     }
@@ -169,7 +175,8 @@ data::PointCloud simulate_scan(const Scene& scene, const LidarSettings& s, const
   cloud.xyz_m.resize(3, n);
   cloud.intensity.resize(n);
   for (Eigen::Index i = 0; i < n; ++i) {
-    cloud.xyz_m.col(i) << xyzi[static_cast<size_t>(4 * i)], xyzi[static_cast<size_t>(4 * i + 1)], xyzi[static_cast<size_t>(4 * i + 2)];
+    cloud.xyz_m.col(i) << xyzi[static_cast<size_t>(4 * i)], xyzi[static_cast<size_t>(4 * i + 1)],
+        xyzi[static_cast<size_t>(4 * i + 2)];
     cloud.intensity[i] = xyzi[static_cast<size_t>(4 * i + 3)];
   }
   return cloud;

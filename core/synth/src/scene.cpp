@@ -13,9 +13,10 @@ constexpr float kEps = 1e-4f;
 bool hit_box(const Primitive& p, const Ray& r, float t_max, Hit& h) {
   // Into the box's frame: rotate by -yaw about z.
   const Eigen::Vector3f o = r.origin - p.center;
-  const Eigen::Vector3f lo(p.cos_yaw * o.x() + p.sin_yaw * o.y(), -p.sin_yaw * o.x() + p.cos_yaw * o.y(), o.z());
-  const Eigen::Vector3f ld(p.cos_yaw * r.dir.x() + p.sin_yaw * r.dir.y(), -p.sin_yaw * r.dir.x() + p.cos_yaw * r.dir.y(),
-                           r.dir.z());
+  const Eigen::Vector3f lo(p.cos_yaw * o.x() + p.sin_yaw * o.y(), -p.sin_yaw * o.x() + p.cos_yaw * o.y(),
+                           o.z());
+  const Eigen::Vector3f ld(p.cos_yaw * r.dir.x() + p.sin_yaw * r.dir.y(),
+                           -p.sin_yaw * r.dir.x() + p.cos_yaw * r.dir.y(), r.dir.z());
   float t0 = kEps, t1 = t_max;
   int axis = -1;
   float sign = 0;
@@ -43,7 +44,8 @@ bool hit_box(const Primitive& p, const Ray& r, float t_max, Hit& h) {
   h.t = t0;
   Eigen::Vector3f ln = Eigen::Vector3f::Zero();
   ln[axis] = sign;
-  h.normal = Eigen::Vector3f(p.cos_yaw * ln.x() - p.sin_yaw * ln.y(), p.sin_yaw * ln.x() + p.cos_yaw * ln.y(), ln.z());
+  h.normal = Eigen::Vector3f(p.cos_yaw * ln.x() - p.sin_yaw * ln.y(), p.sin_yaw * ln.x() + p.cos_yaw * ln.y(),
+                             ln.z());
   const Eigen::Vector3f lp = lo + t0 * ld;
   h.face_uv = Eigen::Vector2f(axis == 0 ? lp.y() : lp.x(), lp.z() + p.center.z());
   h.material = p.material;
@@ -103,9 +105,12 @@ bool hit_ellipsoid(const Primitive& p, const Ray& r, float t_max, Hit& h) {
 
 bool hit_primitive(const Primitive& p, const Ray& r, float t_max, Hit& h) {
   switch (p.kind) {
-    case Primitive::Kind::kBox: return hit_box(p, r, t_max, h);
-    case Primitive::Kind::kCylinder: return hit_cylinder(p, r, t_max, h);
-    case Primitive::Kind::kEllipsoid: return hit_ellipsoid(p, r, t_max, h);
+    case Primitive::Kind::kBox:
+      return hit_box(p, r, t_max, h);
+    case Primitive::Kind::kCylinder:
+      return hit_cylinder(p, r, t_max, h);
+    case Primitive::Kind::kEllipsoid:
+      return hit_ellipsoid(p, r, t_max, h);
   }
   return false;
 }
@@ -117,7 +122,8 @@ int ground_material(const GroundLayout& g, float x, float y) {
   if (!main_road && !cross) return g.grass;
   if (main_road && !cross) {
     const float ay = std::abs(y);
-    const bool centre = ay < 0.08f && std::fmod(std::abs(x) + 100.0f, 9.0f) < 3.0f;  // dashed: 3 m of every 9 m
+    const bool centre =
+        ay < 0.08f && std::fmod(std::abs(x) + 100.0f, 9.0f) < 3.0f;  // dashed: 3 m of every 9 m
     const bool edge = std::abs(ay - (g.road_half_width_m - 0.35f)) < 0.08f;
     if (centre || edge) return g.marking;
   }
@@ -138,7 +144,9 @@ void Scene::build(float cell_m, float half_extent_m) {
       ex = std::abs(p.cos_yaw) * p.half.x() + std::abs(p.sin_yaw) * p.half.y();
       ey = std::abs(p.sin_yaw) * p.half.x() + std::abs(p.cos_yaw) * p.half.y();
     }
-    auto cell = [&](float v) { return std::clamp(static_cast<int>(std::floor((v - origin_m_) / cell_m_)), 0, cells_ - 1); };
+    auto cell = [&](float v) {
+      return std::clamp(static_cast<int>(std::floor((v - origin_m_) / cell_m_)), 0, cells_ - 1);
+    };
     for (int iy = cell(p.center.y() - ey); iy <= cell(p.center.y() + ey); ++iy)
       for (int ix = cell(p.center.x() - ex); ix <= cell(p.center.x() + ex); ++ix)
         grid_[static_cast<size_t>(iy) * cells_ + ix].push_back(static_cast<int>(i));
@@ -185,8 +193,12 @@ bool Scene::trace(const Ray& r, float t_max, Hit* hit) const {
   const int sx = r.dir.x() > 0 ? 1 : -1, sy = r.dir.y() > 0 ? 1 : -1;
   const float dtx = std::abs(r.dir.x()) > 1e-12f ? cell_m_ / std::abs(r.dir.x()) : inf;
   const float dty = std::abs(r.dir.y()) > 1e-12f ? cell_m_ / std::abs(r.dir.y()) : inf;
-  float tx = std::abs(r.dir.x()) > 1e-12f ? ((sx > 0 ? (static_cast<float>(ix + 1) - fx) : (fx - static_cast<float>(ix))) * dtx) : inf;
-  float ty = std::abs(r.dir.y()) > 1e-12f ? ((sy > 0 ? (static_cast<float>(iy + 1) - fy) : (fy - static_cast<float>(iy))) * dty) : inf;
+  float tx = std::abs(r.dir.x()) > 1e-12f
+                 ? ((sx > 0 ? (static_cast<float>(ix + 1) - fx) : (fx - static_cast<float>(ix))) * dtx)
+                 : inf;
+  float ty = std::abs(r.dir.y()) > 1e-12f
+                 ? ((sy > 0 ? (static_cast<float>(iy + 1) - fy) : (fy - static_cast<float>(iy))) * dty)
+                 : inf;
   float t_entry = 0;
   while (t_entry < best) {
     for (int idx : grid_[static_cast<size_t>(iy) * cells_ + ix]) {

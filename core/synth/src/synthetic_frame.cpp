@@ -13,7 +13,8 @@ geometry::Pose kitti_like_T_cam0_velo(data::Rng& rng) {
   Eigen::Matrix3d R;
   R << 0, -1, 0, 0, 0, -1, 1, 0, 0;
   const Eigen::Vector3d jitter(rng.normal(0, 0.003), rng.normal(0, 0.003), rng.normal(0, 0.003));  // ~0.2 deg
-  const Eigen::Vector3d t(-0.004 + rng.normal(0, 0.01), -0.076 + rng.normal(0, 0.01), -0.272 + rng.normal(0, 0.01));
+  const Eigen::Vector3d t(-0.004 + rng.normal(0, 0.01), -0.076 + rng.normal(0, 0.01),
+                          -0.272 + rng.normal(0, 0.01));
   return geometry::Pose::from_axis_angle(jitter, Eigen::Vector3d::Zero()) * geometry::Pose(R, t);
 }
 
@@ -32,9 +33,10 @@ SyntheticFrame make_synthetic_frame(std::uint64_t seed, const SynthSettings& set
   // Sun: 20..65 deg above the horizon, any azimuth.
   const double sun_el = rng.uniform(20, 65) * M_PI / 180, sun_az = rng.uniform(-M_PI, M_PI);
   const Eigen::Vector3f sun(static_cast<float>(std::cos(sun_el) * std::cos(sun_az)),
-                            static_cast<float>(std::cos(sun_el) * std::sin(sun_az)), static_cast<float>(std::sin(sun_el)));
-  render_camera(scene, f.camera, T_world_cam, sun, settings.pixel_noise, data::derive_seed(seed, {0x1A6E}), f.image,
-                f.depth_gt_m);
+                            static_cast<float>(std::cos(sun_el) * std::sin(sun_az)),
+                            static_cast<float>(std::sin(sun_el)));
+  render_camera(scene, f.camera, T_world_cam, sun, settings.pixel_noise, data::derive_seed(seed, {0x1A6E}),
+                f.image, f.depth_gt_m);
   f.cloud_velo = simulate_scan(scene, settings.lidar, data::derive_seed(seed, {0x11DA2}));
   f.prior = data::simulate_prior(f.depth_gt_m, data::SimulatedPriorSettings::for_level(settings.prior_level),
                                  data::derive_seed(seed, {0xD397F}));

@@ -2,6 +2,8 @@
 // `i2p-client bench`, and the overlay picture of `i2p-client register --overlay`.
 #pragma once
 
+#include <grpcpp/grpcpp.h>
+
 #include <cstdint>
 #include <filesystem>
 #include <functional>
@@ -10,8 +12,6 @@
 #include <optional>
 #include <string>
 #include <vector>
-
-#include <grpcpp/grpcpp.h>
 
 #include "i2p/common/result.hpp"
 #include "i2p/data/image.hpp"
@@ -47,8 +47,8 @@ void authorize(grpc::ClientContext& context, const Security& security);
 // A channel to host:port (or any gRPC target, e.g. dns:///name:port) with send/receive limits of
 // max_message_bytes and round-robin load balancing over every address the name resolves to. Channels with
 // different `connection` numbers never share a TCP connection (a local subchannel pool each).
-std::shared_ptr<grpc::Channel> make_channel(const std::string& address, size_t max_message_bytes, int connection = 0,
-                                            const Security& security = {});
+std::shared_ptr<grpc::Channel> make_channel(const std::string& address, size_t max_message_bytes,
+                                            int connection = 0, const Security& security = {});
 
 enum class Arrival { kConstant, kPoisson };
 
@@ -58,14 +58,14 @@ struct BenchOptions {
   int connections = 1;               // channels (TCP connections)
   double rps = 0;                    // 0 = closed loop (each caller sends as soon as its last call returned)
   Arrival arrival = Arrival::kConstant;
-  double duration_s = 0;             // stop after this long (0 = use requests)
-  long requests = 0;                 // stop after this many measured calls (0 = use duration)
-  long warmup = 0;                   // calls made first and left out of every figure
-  int timeout_ms = 10000;            // deadline of every call
+  double duration_s = 0;   // stop after this long (0 = use requests)
+  long requests = 0;       // stop after this many measured calls (0 = use duration)
+  long warmup = 0;         // calls made first and left out of every figure
+  int timeout_ms = 10000;  // deadline of every call
   size_t max_message_bytes = 64ull << 20;
-  std::uint64_t seed = 1;            // Poisson arrivals
-  Security security;                 // TLS and token of every channel and call
-  bool stream = false;               // each caller sends its calls as frames of one RegisterStream
+  std::uint64_t seed = 1;  // Poisson arrivals
+  Security security;       // TLS and token of every channel and call
+  bool stream = false;     // each caller sends its calls as frames of one RegisterStream
 };
 
 struct CallRecord {

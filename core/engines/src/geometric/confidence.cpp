@@ -8,8 +8,8 @@
 
 namespace i2p::engines::geometric {
 
-PriorAgreement fit_agreement(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit, int max_points,
-                             const GeometricSettings& s) {
+PriorAgreement fit_agreement(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit,
+                             int max_points, const GeometricSettings& s) {
   if (fit.log_scale.size() == 0) return prior_agreement(in, fit.T_cam_cloud, max_points, 1.0, cloud_ground_y);
   if (!s.agreement_uses_field || fit.log_scale.size() == 1)
     return prior_agreement(in, fit.T_cam_cloud, max_points, std::exp(fit.log_scale[0]), cloud_ground_y);
@@ -17,13 +17,14 @@ PriorAgreement fit_agreement(const data::RegistrationInput& in, double cloud_gro
   if (fit.log_scale.size() != 1 + grid.nodes())
     return prior_agreement(in, fit.T_cam_cloud, max_points, std::exp(fit.log_scale[0]), cloud_ground_y);
   return prior_agreement(
-      in, fit.T_cam_cloud, max_points, [&](int col, int row) { return std::exp(field_log_scale(fit.log_scale, grid.taps(col, row))); },
+      in, fit.T_cam_cloud, max_points,
+      [&](int col, int row) { return std::exp(field_log_scale(fit.log_scale, grid.taps(col, row))); },
       cloud_ground_y);
 }
 
-bool flag_says_confident(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit, double share,
-                         const std::vector<std::pair<geometry::Pose, double>>& screened, const GeometricSettings& s,
-                         std::vector<std::pair<std::string, double>>* features) {
+bool flag_says_confident(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit,
+                         double share, const std::vector<std::pair<geometry::Pose, double>>& screened,
+                         const GeometricSettings& s, std::vector<std::pair<std::string, double>>* features) {
   // A near tie: the best distinct pose among the screened starts (at the screening's 2000 points).
   double rival = 0;
   for (const auto& [T, a] : screened) {
@@ -43,25 +44,34 @@ bool flag_says_confident(const data::RegistrationInput& in, double cloud_ground_
     for (double w : left) l += lo(w), h += hi(w);
     return h < -1e-9 || l > 1e-9;
   };
-  auto agreement_at = [&](const geometry::Pose& T) { return fit_agreement(in, cloud_ground_y, IcpResult{T, fit.log_scale}, 4000, s).share; };
+  auto agreement_at = [&](const geometry::Pose& T) {
+    return fit_agreement(in, cloud_ground_y, IcpResult{T, fit.log_scale}, 4000, s).share;
+  };
   // The higher agreement of each pair: turned by -+flag_turn_deg, slid by -+flag_slide_m.
   auto best_turned = [&] {
     double best = 0;
-    for (double sign : {-1.0, 1.0}) best = std::max(best, agreement_at(turned_about_camera(fit.T_cam_cloud, sign * s.flag_turn_deg)));
+    for (double sign : {-1.0, 1.0})
+      best = std::max(best, agreement_at(turned_about_camera(fit.T_cam_cloud, sign * s.flag_turn_deg)));
     return best;
   };
   auto best_slid = [&] {
     double best = 0;
-    for (double sign : {-1.0, 1.0}) best = std::max(best, agreement_at(slid_along_axis(fit.T_cam_cloud, sign * s.flag_slide_m)));
+    for (double sign : {-1.0, 1.0})
+      best = std::max(best, agreement_at(slid_along_axis(fit.T_cam_cloud, sign * s.flag_slide_m)));
     return best;
   };
   if (features) {
     const double turned = best_turned(), slid = best_slid();
-    features->insert(features->end(), {{"flag_agreement", share}, {"flag_turned", turned}, {"flag_slid", slid},
-                                       {"flag_rival", rival}, {"flag_fitness", fit.fitness}, {"flag_log_yaw_vif", log_yaw_vif}});
+    features->insert(features->end(), {{"flag_agreement", share},
+                                       {"flag_turned", turned},
+                                       {"flag_slid", slid},
+                                       {"flag_rival", rival},
+                                       {"flag_fitness", fit.fitness},
+                                       {"flag_log_yaw_vif", log_yaw_vif}});
     return known + s.flag_w_turned * turned / share + s.flag_w_slid * slid / share < 0;
   }
-  if (decided(known, {s.flag_w_turned, s.flag_w_slid})) return known + lo(s.flag_w_turned) + lo(s.flag_w_slid) < 0;
+  if (decided(known, {s.flag_w_turned, s.flag_w_slid}))
+    return known + lo(s.flag_w_turned) + lo(s.flag_w_slid) < 0;
   const double turned = s.flag_w_turned != 0 ? best_turned() : 0.0;
   const double with_turned = known + s.flag_w_turned * turned / share;
   if (decided(with_turned, {s.flag_w_slid})) return with_turned + lo(s.flag_w_slid) < 0;

@@ -15,15 +15,16 @@ namespace i2p::engines::geometric {
 // The prior's agreement with a refined pose (verification.hpp), its depths corrected by the estimated global
 // scale and, with agreement_uses_field, by the smooth scale field too; at most max_points points tested.
 // cloud_ground_y: ground_height_y of the input's cloud.
-PriorAgreement fit_agreement(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit, int max_points,
-                             const GeometricSettings& s);
+PriorAgreement fit_agreement(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit,
+                             int max_points, const GeometricSettings& s);
 
 // Whether the flag's failure score is below 0, i.e. the pose is to be called confident. `share`: the final
 // pose's agreement (> 0); `screened`: every screened start's pose and agreement (the nearest rival). With
 // `features`, every term is computed and appended to it (GeometricSettings::record_flag_features); without, a
 // term that cannot move the score across 0 is skipped (the flag is the same).
-bool flag_says_confident(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit, double share,
-                         const std::vector<std::pair<geometry::Pose, double>>& screened, const GeometricSettings& s,
+bool flag_says_confident(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit,
+                         double share, const std::vector<std::pair<geometry::Pose, double>>& screened,
+                         const GeometricSettings& s,
                          std::vector<std::pair<std::string, double>>* features = nullptr);
 
 }  // namespace i2p::engines::geometric

@@ -31,7 +31,8 @@ inline geometry::Pose turned_about_camera(const geometry::Pose& T, double yaw_de
 }
 
 // Whether T is within rte_m metres and rre_deg degrees (geodesic) of any of the poses.
-inline bool near_any(const geometry::Pose& T, const std::vector<geometry::Pose>& poses, double rte_m, double rre_deg) {
+inline bool near_any(const geometry::Pose& T, const std::vector<geometry::Pose>& poses, double rte_m,
+                     double rre_deg) {
   return std::any_of(poses.begin(), poses.end(), [&](const geometry::Pose& F) {
     const auto e = geometry::pose_error(T, F);
     return e.rte_m < rte_m && e.rre_geodesic_deg < rre_deg;

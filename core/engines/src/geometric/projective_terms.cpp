@@ -8,7 +8,8 @@ namespace i2p::engines::geometric {
 
 ProjectiveTerms::ProjectiveTerms(const data::RegistrationInput& in, const GeometricSettings& s)
     : cam_(in.camera),
-      scanner_cam_(s.edge_scanner_origin && in.scanner_origin_cam_m ? *in.scanner_origin_cam_m : Eigen::Vector3d::Zero()),
+      scanner_cam_(s.edge_scanner_origin && in.scanner_origin_cam_m ? *in.scanner_origin_cam_m
+                                                                    : Eigen::Vector3d::Zero()),
       grid_(s.scale_grid_cols, s.scale_grid_rows, in.camera.width, in.camera.height),
       s_(s) {
   const int w = in.prior.width(), h = in.prior.height();
@@ -32,7 +33,9 @@ ProjectiveTerms::ProjectiveTerms(const data::RegistrationInput& in, const Geomet
     for (int r = 0; r < h; ++r)
       for (int c = 0; c < w; ++c) {
         const float d = in.prior.depth_m.at(c, r);
-        usable.at<uchar>(r, c) = d >= s.min_depth_m && d <= s.max_depth_m && in.prior.confidence.at(c, r) >= s.min_confidence ? 255 : 0;
+        usable.at<uchar>(r, c) =
+            d >= s.min_depth_m && d <= s.max_depth_m && in.prior.confidence.at(c, r) >= s.min_confidence ? 255
+                                                                                                         : 0;
       }
     const float gmax = static_cast<float>(s.depth_term_max_gradient);
     const cv::Mat smooth = (cv::abs(gx_) <= gmax) & (cv::abs(gy_) <= gmax) & usable;
@@ -52,7 +55,8 @@ void ProjectiveTerms::select(const Eigen::Matrix3Xf& cloud, const geometry::Pose
     owner.assign(static_cast<size_t>(w) * h, -1);
   } else {
     for (int r = box_[0]; r <= box_[1]; ++r)
-      std::fill(owner.begin() + static_cast<std::ptrdiff_t>(r) * w + box_[2], owner.begin() + static_cast<std::ptrdiff_t>(r) * w + box_[3] + 1, -1);
+      std::fill(owner.begin() + static_cast<std::ptrdiff_t>(r) * w + box_[2],
+                owner.begin() + static_cast<std::ptrdiff_t>(r) * w + box_[3] + 1, -1);
   }
   int r0 = h, r1 = -1, c0 = w, c1 = -1;  // the box of pixels written by this call
   const Eigen::Matrix3Xf pc = T.apply(cloud);
@@ -100,7 +104,8 @@ void ProjectiveTerms::select(const Eigen::Matrix3Xf& cloud, const geometry::Pose
         // lies inside or outside the silhouette by the parallax of the camera-scanner offset).
         const Eigen::Vector3f a = cloud.col(owner[k]) - V, b = cloud.col(behind) - V;
         const float ra = a.norm();
-        edges_.push_back({V + ra * (a / ra + b.normalized()).normalized(), cloud.col(owner[k]), cloud.col(behind)});
+        edges_.push_back(
+            {V + ra * (a / ra + b.normalized()).normalized(), cloud.col(owner[k]), cloud.col(behind)});
       }
     }
   depth_points_.clear();
@@ -155,8 +160,8 @@ int ProjectiveTerms::accumulate_edges(const geometry::Pose& T, Eigen::MatrixXd& 
   return used;
 }
 
-void ProjectiveTerms::accumulate_depth(const geometry::Pose& T, const Eigen::VectorXd& log_scale, int scale_terms, Eigen::MatrixXd& H,
-                      Eigen::VectorXd& g) const {
+void ProjectiveTerms::accumulate_depth(const geometry::Pose& T, const Eigen::VectorXd& log_scale,
+                                       int scale_terms, Eigen::MatrixXd& H, Eigen::VectorXd& g) const {
   const double s2_rel = s_.prior_sigma_rel * s_.prior_sigma_rel;
   for (const Eigen::Vector3f& y : depth_points_) {
     const Eigen::Vector3d p = T * y.cast<double>();
@@ -166,7 +171,8 @@ void ProjectiveTerms::accumulate_depth(const geometry::Pose& T, const Eigen::Vec
     if (u < 1 || v < 1 || u > cam_.width - 2 || v > cam_.height - 2) continue;
     if (!depth_ok_.at<uchar>(static_cast<int>(std::lround(v)), static_cast<int>(std::lround(u)))) continue;
     const FieldTaps t = grid_.taps(u, v);
-    const double logk = scale_terms > 1 ? field_log_scale(log_scale, t) : (scale_terms == 1 ? log_scale[0] : 0.0);
+    const double logk =
+        scale_terms > 1 ? field_log_scale(log_scale, t) : (scale_terms == 1 ? log_scale[0] : 0.0);
     const double r = bilinear(logd_, u, v) - logk - std::log(p.z());
     const double sigma2 = s2_rel + (s_.prior_sigma0_m / p.z()) * (s_.prior_sigma0_m / p.z());
     const double zs = std::abs(r) / std::sqrt(sigma2);
@@ -199,8 +205,8 @@ double ProjectiveTerms::chamfer(const geometry::Pose& T) const {
 double ProjectiveTerms::bilinear(const cv::Mat& m, double u, double v) {
   const int c = static_cast<int>(u), r = static_cast<int>(v);
   const double a = u - c, b = v - r;
-  return (1 - a) * (1 - b) * m.at<float>(r, c) + a * (1 - b) * m.at<float>(r, c + 1) + (1 - a) * b * m.at<float>(r + 1, c) +
-         a * b * m.at<float>(r + 1, c + 1);
+  return (1 - a) * (1 - b) * m.at<float>(r, c) + a * (1 - b) * m.at<float>(r, c + 1) +
+         (1 - a) * b * m.at<float>(r + 1, c) + a * b * m.at<float>(r + 1, c + 1);
 }
 
 }  // namespace i2p::engines::geometric

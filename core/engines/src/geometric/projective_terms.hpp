@@ -2,9 +2,9 @@
 // projected under the current pose (one z-buffer per selection):
 // - Edges: occluding edges of the LiDAR cloud should fall on the depth edges of the prior, whose image
 //   positions are exact even where its depths are not (in the spirit of Levinson & Thrun, "Automatic online
-//   calibration of cameras and lasers", RSS 2013). The residual of an edge point is the distance (px) from its
-//   projection to the nearest prior edge, read from a distance transform; it constrains the pose through the
-//   image's angles rather than the prior's metric depth.
+//   calibration of cameras and lasers", RSS 2013). The residual of an edge point is the distance (px) from
+//   its projection to the nearest prior edge, read from a distance transform; it constrains the pose through
+//   the image's angles rather than the prior's metric depth.
 // - Depth (GeometricSettings::depth_term_weight): each visible LiDAR point y projects to a pixel u, where the
 //   prior predicts its log depth up to the scale field,
 //     r = log D(u) - log k(u) - log z,   z = (T y)_z,   log k(u) = s_0 + sum_j b_j(u) s_j,
@@ -26,12 +26,13 @@ namespace i2p::engines::geometric {
 
 class ProjectiveTerms {
  public:
-  // Reads the prior's log depth, its edges and (with the depth term) its usable pixels. `s` must outlive this.
+  // Reads the prior's log depth, its edges and (with the depth term) its usable pixels. `s` must outlive
+  // this.
   ProjectiveTerms(const data::RegistrationInput& in, const GeometricSettings& s);
 
-  // Foreground points at occluding edges of the cloud seen from pose T (a z-buffer at the image's size) and, with
-  // the depth term and with_depth, at most depth_term_points of the visible points on its usable pixels (evenly
-  // in the image).
+  // Foreground points at occluding edges of the cloud seen from pose T (a z-buffer at the image's size) and,
+  // with the depth term and with_depth, at most depth_term_points of the visible points on its usable pixels
+  // (evenly in the image).
   void select(const Eigen::Matrix3Xf& cloud, const geometry::Pose& T, bool with_depth = true);
 
   // Adds the edge residuals' normal equations for the left perturbation [w, v] of T (the first 6 unknowns);
@@ -42,13 +43,13 @@ class ProjectiveTerms {
   // Adds the depth residuals' normal equations: the pose (the first 6 unknowns) and, where the refinement
   // estimates the scale (scale_terms 1, or 1 + the field's nodes), s_0 and the nodes after it. Jacobians:
   // dr/dxi = (grad log D(u) du/dp - [0 0 1/z]) [-[p]x | I], dr/ds_0 = -1, dr/ds_j = -b_j(u).
-  void accumulate_depth(const geometry::Pose& T, const Eigen::VectorXd& log_scale, int scale_terms, Eigen::MatrixXd& H,
-                        Eigen::VectorXd& g) const;
+  void accumulate_depth(const geometry::Pose& T, const Eigen::VectorXd& log_scale, int scale_terms,
+                        Eigen::MatrixXd& H, Eigen::VectorXd& g) const;
 
   // Mean truncated distance (px) from the selected edges, projected under T, to the prior's edges: a chamfer
-  // score that reads bearings only, so the prior's scale error does not move its minimum. Edges that leave the
-  // image count as the truncation distance. It scores slides of metres (the slide search) at the midpoint of
-  // the two returns' projections, not at the contour point the refinement uses (docs/geometric-engine.md).
+  // score that reads bearings only, so the prior's scale error does not move its minimum. Edges that leave
+  // the image count as the truncation distance. It scores slides of metres (the slide search) at the midpoint
+  // of the two returns' projections, not at the contour point the refinement uses (docs/geometric-engine.md).
   double chamfer(const geometry::Pose& T) const;
 
  private:
@@ -66,8 +67,8 @@ class ProjectiveTerms {
     Eigen::Vector3f fg, bg;  // the two returns it lies between (cloud frame)
   };
   std::vector<Contour> edges_;
-  std::vector<float> zbuf_;              // select's z-buffer (m), one per pixel, valid where owner_ >= 0
-  std::vector<int> owner_;               // the cloud point seen at each pixel (-1: none)
+  std::vector<float> zbuf_;               // select's z-buffer (m), one per pixel, valid where owner_ >= 0
+  std::vector<int> owner_;                // the cloud point seen at each pixel (-1: none)
   std::array<int, 4> box_{0, -1, 0, -1};  // rows r0..r1, columns c0..c1 that select wrote last (empty)
 };
 

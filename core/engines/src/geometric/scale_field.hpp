@@ -1,10 +1,10 @@
 // The geometric engine's unknowns and their normal equations (private to the engine).
 //
-// Unknowns of the refinement: the left perturbation [w, v] of T_cam_cloud (6), the prior's global log scale s_0
-// (1) and, with smooth_scale, a field of log-scale offsets on a scale_grid_cols x scale_grid_rows grid of nodes
-// over the image, interpolated bilinearly: log k(u, v) = s_0 + sum_j b_j(u, v) s_j. The global term is the
-// prior's per-image scale error; the field absorbs its smooth low-frequency error, which otherwise bends the
-// lifted surface and biases the pose (BENCHMARK.md, "geometric engine").
+// Unknowns of the refinement: the left perturbation [w, v] of T_cam_cloud (6), the prior's global log scale
+// s_0 (1) and, with smooth_scale, a field of log-scale offsets on a scale_grid_cols x scale_grid_rows grid of
+// nodes over the image, interpolated bilinearly: log k(u, v) = s_0 + sum_j b_j(u, v) s_j. The global term is
+// the prior's per-image scale error; the field absorbs its smooth low-frequency error, which otherwise bends
+// the lifted surface and biases the pose (BENCHMARK.md, "geometric engine").
 #pragma once
 
 #include <Eigen/Core>
@@ -29,7 +29,8 @@ struct FieldTaps {
 // The scale field's layout: cols x rows nodes (at least 2 x 2) spread over an image of width_px x height_px.
 class ScaleGrid {
  public:
-  ScaleGrid(int cols, int rows, int width_px, int height_px) : cols_(std::max(cols, 2)), rows_(std::max(rows, 2)) {
+  ScaleGrid(int cols, int rows, int width_px, int height_px)
+      : cols_(std::max(cols, 2)), rows_(std::max(rows, 2)) {
     du_ = std::max(1.0, static_cast<double>(width_px - 1)) / (cols_ - 1);
     dv_ = std::max(1.0, static_cast<double>(height_px - 1)) / (rows_ - 1);
   }
@@ -75,17 +76,18 @@ struct PixelJacobians {
 };
 inline PixelJacobians pixel_jacobians(const geometry::PinholeCamera& cam, const Eigen::Vector3d& p) {
   PixelJacobians j;
-  j.du_dp << cam.fx / p.z(), 0, -cam.fx * p.x() / (p.z() * p.z()), 0, cam.fy / p.z(), -cam.fy * p.y() / (p.z() * p.z());
+  j.du_dp << cam.fx / p.z(), 0, -cam.fx * p.x() / (p.z() * p.z()), 0, cam.fy / p.z(),
+      -cam.fy * p.y() / (p.z() * p.z());
   j.dp_dxi << 0, p.z(), -p.y(), 1, 0, 0, -p.z(), 0, p.x(), 0, 1, 0, p.y(), -p.x(), 0, 0, 0, 1;
   return j;
 }
 
 // Adds one residual r with weight w to the normal equations H dx = -g: pose Jacobian J (the first 6 unknowns)
-// and, where the refinement estimates the scale (scale_terms > 0), d r / d s_0 = ds0 and d r / d s_j = ds0 b_j
-// at the field's taps (null: s_0 only). Only the pose-scale block above the diagonal is filled; the caller
-// mirrors it before solving.
-inline void add_residual(Eigen::MatrixXd& H, Eigen::VectorXd& g, const Eigen::Matrix<double, 6, 1>& J, double r,
-                         double w, int scale_terms, double ds0, const FieldTaps* taps) {
+// and, where the refinement estimates the scale (scale_terms > 0), d r / d s_0 = ds0 and d r / d s_j = ds0
+// b_j at the field's taps (null: s_0 only). Only the pose-scale block above the diagonal is filled; the
+// caller mirrors it before solving.
+inline void add_residual(Eigen::MatrixXd& H, Eigen::VectorXd& g, const Eigen::Matrix<double, 6, 1>& J,
+                         double r, double w, int scale_terms, double ds0, const FieldTaps* taps) {
   H.topLeftCorner<6, 6>() += w * J * J.transpose();
   g.head<6>() += w * J * r;
   if (scale_terms <= 0) return;

@@ -16,7 +16,8 @@ Eigen::Vector3f NormalCache::normal(int j) {
       const Eigen::Vector3d d = index_.points().col(k).cast<double>() - mean;
       cov += d * d.transpose();
     }
-    // The closed-form 3x3 solver (in double): the same normals as the iterative one at a fraction of its cost.
+    // The closed-form 3x3 solver (in double): the same normals as the iterative one at a fraction of its
+    // cost.
     Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
     es.computeDirect(cov);
     normals_.col(j) = es.eigenvectors().col(0).cast<float>();
@@ -26,9 +27,10 @@ Eigen::Vector3f NormalCache::normal(int j) {
   return normals_.col(j);
 }
 
-IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, const solvers::PointIndex& cloud,
-                 NormalCache& normals, const geometry::Pose& T0, const Eigen::VectorXd& log_scale0, int iterations,
-                 const GeometricSettings& s, ProjectiveTerms* projective) {
+IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset,
+                 const solvers::PointIndex& cloud, NormalCache& normals, const geometry::Pose& T0,
+                 const Eigen::VectorXd& log_scale0, int iterations, const GeometricSettings& s,
+                 ProjectiveTerms* projective) {
   // Scale unknowns: none, s_0, or s_0 and the field's nodes.
   const int scale_terms = s.estimate_scale ? 1 + surf.field_nodes : 0;
   IcpResult res{T0, Eigen::VectorXd::Zero(scale_terms), 0, 0};
@@ -36,11 +38,12 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, c
   const int P = kPoseParams + scale_terms;
   const double field_var = s.scale_field_log_std * s.scale_field_log_std;
   // Neighbouring node pairs of the field (its layout only; the image size does not matter here).
-  const auto field_pairs = surf.field_nodes > 0 ? ScaleGrid(s.scale_grid_cols, s.scale_grid_rows, 2, 2).edges()
-                                                : std::vector<std::pair<int, int>>{};
+  const auto field_pairs = surf.field_nodes > 0
+                               ? ScaleGrid(s.scale_grid_cols, s.scale_grid_rows, 2, 2).edges()
+                               : std::vector<std::pair<int, int>>{};
   Eigen::MatrixXd H_last;  // the last step's normal equations, undamped
-  // Each subset point's match in the previous step (-1: none), the seed of its next search (same answers, fewer
-  // tree cells visited: the pose moves little between steps).
+  // Each subset point's match in the previous step (-1: none), the seed of its next search (same answers,
+  // fewer tree cells visited: the pose moves little between steps).
   std::vector<int> match(subset.size(), -1);
   for (int it = 0; it < iterations; ++it) {
     const double frac = iterations > 1 ? static_cast<double>(it) / (iterations - 1) : 1.0;
@@ -71,13 +74,15 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, c
       Eigen::Matrix<double, 6, 1> Jp;
       Jp << n.cross(a), -n;
       // Scale Jacobians are sparse: d r / d s_m = -(n . a) b_m (b_0 = 1).
-      add_residual(H, g, Jp, r, w, scale_terms, -n.dot(a), surf.field_nodes > 0 ? &surf.taps[static_cast<size_t>(k)] : nullptr);
+      add_residual(H, g, Jp, r, w, scale_terms, -n.dot(a),
+                   surf.field_nodes > 0 ? &surf.taps[static_cast<size_t>(k)] : nullptr);
       ++used;
     }
     if (projective) {
       if (it % 3 == 0) projective->select(cloud.points(), res.T_cam_cloud);
       projective->accumulate_edges(res.T_cam_cloud, H, g);
-      if (s.depth_term_weight > 0) projective->accumulate_depth(res.T_cam_cloud, res.log_scale, scale_terms, H, g);
+      if (s.depth_term_weight > 0)
+        projective->accumulate_depth(res.T_cam_cloud, res.log_scale, scale_terms, H, g);
     }
     res.iterations = it + 1;
     if (used < 20) break;
@@ -101,7 +106,7 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, c
         g[k2] -= d / field_var;
       }
     }
-    H_last = H;  // for IcpResult::yaw_vif
+    H_last = H;                                                             // for IcpResult::yaw_vif
     H.diagonal() += 1e-6 * Eigen::VectorXd::Ones(P) + 1e-3 * H.diagonal();  // Levenberg damping
     const Eigen::VectorXd dx = -H.ldlt().solve(g);
     if (!dx.allFinite()) break;
@@ -113,7 +118,8 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, c
     }
     if (dx.head<6>().norm() < 1e-6) break;
   }
-  if (H_last.size() > 0) {  // dx's rotation is left-multiplied, so unknown 1 is the yaw about the camera's y axis
+  if (H_last.size() >
+      0) {  // dx's rotation is left-multiplied, so unknown 1 is the yaw about the camera's y axis
     Eigen::VectorXd e_yaw = Eigen::VectorXd::Zero(P);
     e_yaw[1] = 1;
     H_last.diagonal().array() += 1e-9;
@@ -126,7 +132,8 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, c
   for (size_t m = 0; m < subset.size(); ++m) {
     const Eigen::Index k = subset[m];
     if (!surf.structure[static_cast<size_t>(k)]) continue;
-    const Eigen::Vector3d a = surf.points.col(k).cast<double>() * std::exp(-log_scale_of(surf, res.log_scale, k));
+    const Eigen::Vector3d a =
+        surf.points.col(k).cast<double>() * std::exp(-log_scale_of(surf, res.log_scale, k));
     const double tol = s.inlier_m * std::max(1.0, a.norm() / 10.0);
     ++counted;
     if (cloud.any_within((Tinv * a).cast<float>(), static_cast<float>(tol * tol), match[m])) ++inliers;

@@ -23,19 +23,23 @@ struct IcpResult {
   int iterations = 0;
   // Variance inflation of the heading in the last step's normal equations: (H^-1)_yy H_yy with the field's
   // priors, i.e. how much the other unknowns (above all the scale field) can absorb a turn about the camera's
-  // y axis. 1: the heading is independent of them; a facade seen head-on reaches tens (docs/geometric-engine.md).
+  // y axis. 1: the heading is independent of them; a facade seen head-on reaches tens
+  // (docs/geometric-engine.md).
   double yaw_vif = 1;
 };
 
-// Unit normals of LiDAR points by PCA of their `neighbours` nearest points, computed on first use. A point whose
-// neighbourhood is a line (middle eigenvalue below min_ratio x the largest: a single scan ring, common beyond
-// ~20 m where rings lie further apart than the points along them) has no defined normal: normal() returns zero
-// and the refinement skips it. Not thread-safe (one per registration).
+// Unit normals of LiDAR points by PCA of their `neighbours` nearest points, computed on first use. A point
+// whose neighbourhood is a line (middle eigenvalue below min_ratio x the largest: a single scan ring, common
+// beyond ~20 m where rings lie further apart than the points along them) has no defined normal: normal()
+// returns zero and the refinement skips it. Not thread-safe (one per registration).
 class NormalCache {
  public:
   NormalCache(const solvers::PointIndex& index, int neighbours, double min_ratio)
-      : index_(index), neighbours_(std::max(3, neighbours)), min_ratio_(static_cast<float>(min_ratio)),
-        normals_(3, index.points().cols()), done_(static_cast<size_t>(index.points().cols()), 0) {}
+      : index_(index),
+        neighbours_(std::max(3, neighbours)),
+        min_ratio_(static_cast<float>(min_ratio)),
+        normals_(3, index.points().cols()),
+        done_(static_cast<size_t>(index.points().cols()), 0) {}
   // The unit normal of cloud point j in the cloud frame, or zero.
   Eigen::Vector3f normal(int j);
 
@@ -52,12 +56,13 @@ class NormalCache {
 // (normal n, both in the cloud frame) predicts p = R y + t in the camera frame, and
 //   r = n_cam . (a - p),   var(r) = (sigma_rel |a| (n_cam . d))^2 + sigma_0^2,
 // i.e. the prior errs along its ray d (monocular depth error grows with depth), little across it.
-// Unknowns: T_cam_cloud (left perturbation [w, v]) and s = log k; Jacobians J_w = n x a, J_v = -n, J_s = -n . a.
-// Residuals are Huber-weighted in units of their sigma and gated at gate_sigma (and at a shrinking metric gate).
-// `subset`: the surface points used; `log_scale0`: the start's scale unknowns when it has as many as this
-// refinement estimates (else zeros); at most `iterations` steps.
-IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset, const solvers::PointIndex& cloud,
-                 NormalCache& normals, const geometry::Pose& T0, const Eigen::VectorXd& log_scale0, int iterations,
-                 const GeometricSettings& s, ProjectiveTerms* projective = nullptr);
+// Unknowns: T_cam_cloud (left perturbation [w, v]) and s = log k; Jacobians J_w = n x a, J_v = -n, J_s = -n .
+// a. Residuals are Huber-weighted in units of their sigma and gated at gate_sigma (and at a shrinking metric
+// gate). `subset`: the surface points used; `log_scale0`: the start's scale unknowns when it has as many as
+// this refinement estimates (else zeros); at most `iterations` steps.
+IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset,
+                 const solvers::PointIndex& cloud, NormalCache& normals, const geometry::Pose& T0,
+                 const Eigen::VectorXd& log_scale0, int iterations, const GeometricSettings& s,
+                 ProjectiveTerms* projective = nullptr);
 
 }  // namespace i2p::engines::geometric

@@ -3,7 +3,8 @@
 namespace i2p::engines::geometric {
 
 void StartScreening::screen(const geometry::Pose& T, bool first, double margin) {
-  IcpResult fit = refine(c_.surf, c_.screen, c_.index, c_.normals, T, c_.start_log_scale, c_.s.screen_iterations, c_.s);
+  IcpResult fit =
+      refine(c_.surf, c_.screen, c_.index, c_.normals, T, c_.start_log_scale, c_.s.screen_iterations, c_.s);
   const PriorAgreement a = fit_agreement(c_.in, c_.cloud_ground_y, fit, 2000, c_.s);
   screened_.emplace_back(fit.T_cam_cloud, a.share);
   if (first || a.share > agreement_.share + margin) {

@@ -15,13 +15,13 @@ namespace i2p::engines::geometric {
 // What every screening of one registration shares. References must outlive the StartScreening.
 struct ScreeningContext {
   const data::RegistrationInput& in;
-  double cloud_ground_y = 0;                 // ground_height_y of the input's cloud
+  double cloud_ground_y = 0;  // ground_height_y of the input's cloud
   const Surface& surf;
   const solvers::PointIndex& index;
   NormalCache& normals;
-  const std::vector<Eigen::Index>& screen;   // surface points of a screening
-  const std::vector<Eigen::Index>& coarse;   // surface points of a quick (candidate's) refinement
-  Eigen::VectorXd start_log_scale;           // every screening's starting scale (the chosen candidate's)
+  const std::vector<Eigen::Index>& screen;  // surface points of a screening
+  const std::vector<Eigen::Index>& coarse;  // surface points of a quick (candidate's) refinement
+  Eigen::VectorXd start_log_scale;          // every screening's starting scale (the chosen candidate's)
   const GeometricSettings& s;
 };
 

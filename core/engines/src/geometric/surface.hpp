@@ -13,7 +13,7 @@ namespace i2p::engines::geometric {
 
 // Lifted surface points with their weights and a structure mask.
 struct Surface {
-  Eigen::Matrix3Xf points;      // camera frame, m
+  Eigen::Matrix3Xf points;  // camera frame, m
   Eigen::VectorXf weights;
   std::vector<char> structure;  // above the ground by band_low_m or more (set once the ground is known)
   std::vector<FieldTaps> taps;  // each point's scale-field nodes (from its pixel); empty without smooth_scale

@@ -1,5 +1,6 @@
 // Conversions between the i2p.v1 messages and the core types. Decoding checks everything a client can get
-// wrong and names the field in the error (INVALID_ARGUMENT); encoding is what the client tool and the tests send.
+// wrong and names the field in the error (INVALID_ARGUMENT); encoding is what the client tool and the tests
+// send.
 #pragma once
 
 #include <cstdint>
@@ -48,7 +49,8 @@ Result<data::GridF> decode_map(const v1::FloatMap& map, const std::string& field
 Result<data::DepthPrior> decode_depth_prior(const v1::DepthPrior& prior, const std::string& field);
 
 // A 128-bit content hash (XXH3) of an inline depth prior (maps and kind), stable across processes and
-// machines: the cache key of an inline prior ("h:" + 32 hex digits). Client-chosen keys may not start with "h:".
+// machines: the cache key of an inline prior ("h:" + 32 hex digits). Client-chosen keys may not start with
+// "h:".
 std::string content_key(const v1::DepthPrior& prior);
 
 // ------------------------------------------------------------------------------------------- encoding
@@ -58,8 +60,8 @@ enum class ImageEncoding { kRaw, kPng };
 // The image (raw RGB8 or PNG), intrinsics, the cloud as packed float32 (xyz, or xyzi when `with_intensity`
 // and the cloud has intensities; no engine uses them yet) and, when `with_prior` and the input has one, its
 // prior inline as raw float32 with a normalised confidence.
-v1::RegisterRequest make_request(const data::RegistrationInput& input, ImageEncoding encoding, bool with_prior,
-                                 bool with_intensity = false);
+v1::RegisterRequest make_request(const data::RegistrationInput& input, ImageEncoding encoding,
+                                 bool with_prior, bool with_intensity = false);
 void encode_depth_prior(const data::DepthPrior& prior, v1::DepthPrior* out);
 
 }  // namespace i2p::api

@@ -5,8 +5,8 @@
 // passed or whose call was cancelled is handed back as dropped when its batch is formed, never computed.
 //
 // No gRPC types: a request's deadline is a time point on the batcher's clock and its cancellation a callable.
-// The clock is injectable: decide() is the whole policy as a function of the time, so unit tests drive it with
-// a manual clock and no sleeps; next() is the blocking loop a lane runs on the real clock.
+// The clock is injectable: decide() is the whole policy as a function of the time, so unit tests drive it
+// with a manual clock and no sleeps; next() is the blocking loop a lane runs on the real clock.
 #pragma once
 
 #include <chrono>
@@ -52,7 +52,8 @@ class Batcher {
     bool empty() const { return batch.empty() && dropped.empty(); }
   };
 
-  explicit Batcher(BatcherOptions options, Now now = [] { return std::chrono::steady_clock::now(); })
+  explicit Batcher(
+      BatcherOptions options, Now now = [] { return std::chrono::steady_clock::now(); })
       : options_(options), now_(std::move(now)) {
     if (options_.max_batch == 0) options_.max_batch = 1;
   }

@@ -1,12 +1,17 @@
 // The service's Prometheus metrics. Names are a contract with the dashboards (deploy/grafana) and must not
-// change: i2p_requests_total{method,code,caller}, i2p_request_duration_seconds{method}, i2p_queue_duration_seconds,
-// i2p_stage_duration_seconds{stage}, i2p_batch_size, i2p_queue_depth, i2p_inflight_requests,
-// i2p_depth_cache_lookups_total{result}, i2p_depth_cache_evictions_total, i2p_depth_cache_bytes,
-// i2p_depth_cache_capacity_bytes, i2p_results_total{engine,confident}, i2p_prior_agreement{engine},
-// i2p_prior_pixel_noise{engine}, process_resident_memory_bytes; with a shared (Redis) tier also
-// i2p_depth_cache_remote_lookups_total{result}, i2p_depth_cache_remote_errors_total, i2p_depth_cache_remote_up.
-// Durations in seconds (base units).
+// change: i2p_requests_total{method,code,caller}, i2p_request_duration_seconds{method},
+// i2p_queue_duration_seconds, i2p_stage_duration_seconds{stage}, i2p_batch_size, i2p_queue_depth,
+// i2p_inflight_requests, i2p_depth_cache_lookups_total{result}, i2p_depth_cache_evictions_total,
+// i2p_depth_cache_bytes, i2p_depth_cache_capacity_bytes, i2p_results_total{engine,confident},
+// i2p_prior_agreement{engine}, i2p_prior_pixel_noise{engine}, process_resident_memory_bytes; with a shared
+// (Redis) tier also i2p_depth_cache_remote_lookups_total{result}, i2p_depth_cache_remote_errors_total,
+// i2p_depth_cache_remote_up. Durations in seconds (base units).
 #pragma once
+
+#include <prometheus/counter.h>
+#include <prometheus/family.h>
+#include <prometheus/histogram.h>
+#include <prometheus/registry.h>
 
 #include <array>
 #include <functional>
@@ -18,11 +23,6 @@
 #include <tuple>
 #include <vector>
 
-#include <prometheus/counter.h>
-#include <prometheus/family.h>
-#include <prometheus/histogram.h>
-#include <prometheus/registry.h>
-
 #include "i2p/service/depth_cache.hpp"
 
 namespace i2p::service {
@@ -31,9 +31,9 @@ enum class Stage { kDecode, kPrepare, kCompute, kPostprocess };
 
 // Values read at scrape time (gauges and the cache's own counters).
 struct StateSnapshot {
-  double queue_depth = 0;       // admitted, not yet in a batch
-  double inflight_requests = 0; // received, not yet answered
-  double ready_requests = 0;    // prepared and waiting for a lane (part of queue_depth)
+  double queue_depth = 0;        // admitted, not yet in a batch
+  double inflight_requests = 0;  // received, not yet answered
+  double ready_requests = 0;     // prepared and waiting for a lane (part of queue_depth)
   DepthCacheStats cache;
   bool remote_configured = false;
   std::uint64_t remote_hits = 0, remote_misses = 0, remote_errors = 0;

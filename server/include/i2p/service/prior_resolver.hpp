@@ -21,8 +21,8 @@ namespace i2p::service {
 struct PriorSources {
   data::ProtocolSettings protocol;  // priors are prepared for this input geometry
   api::RequestLimits limits;
-  size_t cache_bytes = 0;            // the in-process cache's byte budget
-  std::filesystem::path depth_dir;   // <key>.npy + <key>.confidence.npy; empty = none
+  size_t cache_bytes = 0;           // the in-process cache's byte budget
+  std::filesystem::path depth_dir;  // <key>.npy + <key>.confidence.npy; empty = none
   data::ConfidenceKind depth_dir_kind = data::ConfidenceKind::kUniDepthUncertainty;
 };
 
@@ -39,10 +39,10 @@ class PriorResolver {
   // True when resolving `request`'s prior needs no decoding or load: none, an inline prior at the input size
   // that is cached (its content key is stored in `*inline_key` then), or a cached key.
   bool is_cached(const v1::RegisterRequest& request, std::string* inline_key) const;
-  // The request's prior, checked to be the size of its image (image_width x image_height as sent). `inline_key`
-  // is the inline prior's content key when already computed (else empty).
-  Result<ResolvedPrior> resolve(const v1::RegisterRequest& request, const std::string& inline_key, int image_width,
-                                int image_height);
+  // The request's prior, checked to be the size of its image (image_width x image_height as sent).
+  // `inline_key` is the inline prior's content key when already computed (else empty).
+  Result<ResolvedPrior> resolve(const v1::RegisterRequest& request, const std::string& inline_key,
+                                int image_width, int image_height);
   // PutDepthPrior: decodes, prepares and stores the prior under its key (the content hash when empty).
   Status put(const v1::PutDepthPriorRequest& request, v1::PutDepthPriorResponse* response);
 

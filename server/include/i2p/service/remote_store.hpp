@@ -1,6 +1,6 @@
 // The second tier behind the in-process depth cache: a store shared by every replica (Redis), so a depth map
-// uploaded through one replica is found by another. Failures never fail a request: the store reports them, the
-// cache carries on with its local tier and the depth folder, and the store retries after a back-off.
+// uploaded through one replica is found by another. Failures never fail a request: the store reports them,
+// the cache carries on with its local tier and the depth folder, and the store retries after a back-off.
 #pragma once
 
 #include <atomic>
@@ -35,8 +35,10 @@ class RemoteStore {
 // `redis://HOST:PORT[/DB]`. Operations time out after `timeout`; after a failure the store is skipped for
 // `backoff` (one warning is logged per outage, one info line when it is back). Entries expire after `ttl`
 // (0 = never).
-Result<std::unique_ptr<RemoteStore>> make_redis_store(const std::string& url, std::chrono::milliseconds timeout,
-                                                      std::chrono::milliseconds backoff, std::chrono::seconds ttl);
+Result<std::unique_ptr<RemoteStore>> make_redis_store(const std::string& url,
+                                                      std::chrono::milliseconds timeout,
+                                                      std::chrono::milliseconds backoff,
+                                                      std::chrono::seconds ttl);
 
 // The byte format of an entry in the store: magic "I2PD", version, sizes, then depth and confidence float32.
 std::string serialize_prior(const CachedPrior& entry);

@@ -24,39 +24,40 @@
 namespace i2p::service {
 
 struct ServerOptions {
-  std::string listen = "0.0.0.0:50051";      // gRPC address; port 0 picks a free port (see Server::port)
+  std::string listen = "0.0.0.0:50051";  // gRPC address; port 0 picks a free port (see Server::port)
   std::string default_engine = "geometric";
-  std::string checkpoint;                    // engines with weights
-  std::string device = "cpu";                // "cpu" (this build has no CUDA lanes)
-  int max_batch = 8;                         // requests per engine call (Triton: max_batch_size)
-  std::int64_t max_queue_delay_us = 0;       // longest a request waits for its batch to fill (Triton's default 0)
-  int max_queue = 128;                       // admitted, not yet batched; beyond -> UNAVAILABLE at once
-  int lanes = 1;                             // execution lanes (CPU workers), each runs one batch at a time
-  int prepare_workers = 2;                   // threads that decode and prepare requests
-  size_t depth_cache_bytes = 256ull << 20;   // byte budget of the depth-prior cache
+  std::string checkpoint;               // engines with weights
+  std::string device = "cpu";           // "cpu" (this build has no CUDA lanes)
+  int max_batch = 8;                    // requests per engine call (Triton: max_batch_size)
+  std::int64_t max_queue_delay_us = 0;  // longest a request waits for its batch to fill (Triton's default 0)
+  int max_queue = 128;                  // admitted, not yet batched; beyond -> UNAVAILABLE at once
+  int lanes = 1;                        // execution lanes (CPU workers), each runs one batch at a time
+  int prepare_workers = 2;              // threads that decode and prepare requests
+  size_t depth_cache_bytes = 256ull << 20;  // byte budget of the depth-prior cache
   // Second tier shared by replicas ("redis://HOST:PORT[/DB]"; empty = in-process cache only): uploads are
   // written through, local misses of a key are looked up there before the depth folder.
   std::string depth_cache_remote;
   std::chrono::milliseconds remote_timeout{250};   // per Redis operation
   std::chrono::milliseconds remote_backoff{1000};  // after a failure, the store is skipped this long
   std::chrono::seconds remote_ttl{86400};          // entries expire (0 = never)
-  std::filesystem::path depth_dir;           // <key>.npy + <key>.confidence.npy looked up on a cache miss
+  std::filesystem::path depth_dir;  // <key>.npy + <key>.confidence.npy looked up on a cache miss
   data::ConfidenceKind depth_dir_kind = data::ConfidenceKind::kUniDepthUncertainty;
-  size_t max_message_bytes = 64ull << 20;    // gRPC receive and send limit
-  bool warm_up = true;                       // run each engine before reporting SERVING
-  data::ProtocolSettings protocol;           // input size, points, voxel size the server prepares with
-  std::string protocol_name = "kitti";       // the preset `protocol` came from (GetServerInfo reports it)
+  size_t max_message_bytes = 64ull << 20;  // gRPC receive and send limit
+  bool warm_up = true;                     // run each engine before reporting SERVING
+  data::ProtocolSettings protocol;         // input size, points, voxel size the server prepares with
+  std::string protocol_name = "kitti";     // the preset `protocol` came from (GetServerInfo reports it)
   // Security (docs/operations.md, "Security"). tls_cert + tls_key (PEM): the port serves TLS only;
   // tls_client_ca (PEM): clients must present a certificate it signed (mTLS). auth_tokens: a file of
   // `NAME TOKEN` lines; every i2p.v1.Registration call then needs `authorization: Bearer TOKEN`.
   std::filesystem::path tls_cert, tls_key, tls_client_ca, auth_tokens;
-  // A plaintext port serving grpc.health.v1 Check alone (host:port; empty = none), for probes that cannot speak
-  // TLS (Kubernetes' gRPC probes); it mirrors the main port's status and serves nothing else.
+  // A plaintext port serving grpc.health.v1 Check alone (host:port; empty = none), for probes that cannot
+  // speak TLS (Kubernetes' gRPC probes); it mirrors the main port's status and serves nothing else.
   std::string health_listen;
-  int max_inflight_per_caller = 0;           // requests of one caller in flight; beyond -> RESOURCE_EXHAUSTED (0 = off)
+  int max_inflight_per_caller =
+      0;  // requests of one caller in flight; beyond -> RESOURCE_EXHAUSTED (0 = off)
   // Refuse (UNAVAILABLE) at once a request whose deadline is shorter than the queue's predicted wait.
   bool admit_by_deadline = true;
-  double drain_grace_s = 5;                  // reported by GetServerInfo; the program waits it (begin_drain)
+  double drain_grace_s = 5;  // reported by GetServerInfo; the program waits it (begin_drain)
 
   Status validate() const;
 };

@@ -16,7 +16,7 @@ namespace i2p::data {
 
 struct DepthPrior {
   GridF depth_m;
-  GridF confidence;    // in [0, 1], larger = more reliable
+  GridF confidence;        // in [0, 1], larger = more reliable
   bool simulated = false;  // true when made by simulate_prior (reported results must say so)
 
   int width() const { return depth_m.width; }
@@ -26,7 +26,8 @@ struct DepthPrior {
 
 // What a confidence map handed in means. Told apart by this explicit field, never guessed from the values.
 enum class ConfidenceKind {
-  kUniDepthUncertainty,   // UniDepthV2's `confidence` output: exp(log-error), about [3.4e-4, 2981], larger = WORSE
+  kUniDepthUncertainty,   // UniDepthV2's `confidence` output: exp(log-error), about [3.4e-4, 2981], larger =
+                          // WORSE
   kNormalizedConfidence,  // already in [0, 1], larger = better
 };
 Result<ConfidenceKind> parse_confidence_kind(const std::string& name);  // "uncertainty" | "confidence"
@@ -45,13 +46,14 @@ inline constexpr double kMinPriorUsableFraction = 0.05;
 // Builds a prior from raw maps. Checks: same size, finite non-negative depth, positive finite uncertainty
 // or a normalised confidence within [0, 1], enough usable pixels (above) that do not all hold one depth.
 // `what` prefixes error messages (e.g. "depth_prior").
-Result<DepthPrior> make_depth_prior(GridF depth_m, GridF confidence_raw, ConfidenceKind kind, const std::string& what);
+Result<DepthPrior> make_depth_prior(GridF depth_m, GridF confidence_raw, ConfidenceKind kind,
+                                    const std::string& what);
 
 // A 2D map from a .npy array of shape (H, W), (1, H, W) or (1, 1, H, W).
 Result<GridF> grid_from_npy(const NpyArray& array, const std::string& what);
 // UniDepthV2 outputs saved with np.save: depth (metres) and confidence (of the stated kind).
-Result<DepthPrior> load_depth_prior_npy(const std::filesystem::path& depth_npy, const std::filesystem::path& confidence_npy,
-                                        ConfidenceKind kind);
+Result<DepthPrior> load_depth_prior_npy(const std::filesystem::path& depth_npy,
+                                        const std::filesystem::path& confidence_npy, ConfidenceKind kind);
 // KITTI's depth convention: 16-bit PNG holding depth * 256, 0 = no depth. Without a confidence map every
 // pixel with depth gets confidence 1.
 Result<GridF> read_kitti_depth_png(const std::filesystem::path& path);

@@ -21,7 +21,9 @@ struct Grid {
   const T& at(int col, int row) const { return values[static_cast<size_t>(row) * width + col]; }
   bool same_size(int w, int h) const { return width == w && height == h; }
   template <typename U>
-  bool same_size(const Grid<U>& other) const { return width == other.width && height == other.height; }
+  bool same_size(const Grid<U>& other) const {
+    return width == other.width && height == other.height;
+  }
 };
 
 using GridF = Grid<float>;

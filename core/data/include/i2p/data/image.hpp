@@ -19,7 +19,9 @@ struct ImageRgb8 {
   std::vector<std::uint8_t> rgb;  // width * height * 3
 
   bool empty() const { return rgb.empty(); }
-  const std::uint8_t* pixel(int col, int row) const { return &rgb[(static_cast<size_t>(row) * width + col) * 3]; }
+  const std::uint8_t* pixel(int col, int row) const {
+    return &rgb[(static_cast<size_t>(row) * width + col) * 3];
+  }
 };
 
 Result<ImageRgb8> read_image(const std::filesystem::path& path);
@@ -28,7 +30,8 @@ Result<ImageRgb8> decode_image(std::span<const std::uint8_t> bytes, long max_pix
 // Width and height from a PNG's IHDR or a JPEG's start-of-frame, without decoding; nullopt for anything else.
 std::optional<std::pair<long, long>> peek_image_size(std::span<const std::uint8_t> bytes);
 Status write_png(const std::filesystem::path& path, const ImageRgb8& image);
-Status write_jpeg(const std::filesystem::path& path, const ImageRgb8& image, int quality = 95);  // quality 1..100
+Status write_jpeg(const std::filesystem::path& path, const ImageRgb8& image,
+                  int quality = 95);                           // quality 1..100
 std::vector<std::uint8_t> encode_png(const ImageRgb8& image);  // a PNG file's bytes
 
 // Bilinear resampling to width x height (pixel-centre aligned, as cv::resize with INTER_LINEAR).

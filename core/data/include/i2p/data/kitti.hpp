@@ -17,10 +17,10 @@
 namespace i2p::data {
 
 struct KittiCalibration {
-  Eigen::Matrix<double, 3, 4> P2;   // cam 2 projection (rectified)
-  Eigen::Matrix3d K;                // P2[:, :3]
-  Eigen::Vector3d t_cam2_cam0_m;    // K^-1 P2[:, 3], cam 2's offset from the rectified cam 0
-  geometry::Pose T_cam2_velo;       // LiDAR -> camera 2
+  Eigen::Matrix<double, 3, 4> P2;  // cam 2 projection (rectified)
+  Eigen::Matrix3d K;               // P2[:, :3]
+  Eigen::Vector3d t_cam2_cam0_m;   // K^-1 P2[:, 3], cam 2's offset from the rectified cam 0
+  geometry::Pose T_cam2_velo;      // LiDAR -> camera 2
 };
 
 // Object split calib file: T_cam2_velo = [I | t_cam2_cam0] * R0_rect * Tr_velo_to_cam (each padded to 4x4).
@@ -39,10 +39,10 @@ struct KittiFrameRef {
 
 struct KittiFrame {
   std::string id;
-  ImageRgb8 image;                // full-size cam 2 image
-  geometry::PinholeCamera camera; // K at the full image size
-  PointCloud cloud_velo;          // full scan in the LiDAR frame
-  geometry::Pose T_cam_velo;      // = T_cam2_velo
+  ImageRgb8 image;                 // full-size cam 2 image
+  geometry::PinholeCamera camera;  // K at the full image size
+  PointCloud cloud_velo;           // full scan in the LiDAR frame
+  geometry::Pose T_cam_velo;       // = T_cam2_velo
 };
 
 class KittiDataset {

@@ -13,9 +13,9 @@
 namespace i2p::data {
 
 struct NpyArray {
-  std::string dtype;            // as stored: "<f4" or "<f2"
-  std::vector<long> shape;      // as stored
-  std::vector<float> values;    // C order, converted to float32
+  std::string dtype;          // as stored: "<f4" or "<f2"
+  std::vector<long> shape;    // as stored
+  std::vector<float> values;  // C order, converted to float32
 };
 
 // Bounds checked before anything is allocated: the header dict's length (numpy's own max_header_size for
@@ -29,7 +29,8 @@ inline constexpr size_t kMaxNpyValues = size_t{1} << 28;
 Result<NpyArray> parse_npy(std::span<const std::uint8_t> bytes, const std::string& what);
 Result<NpyArray> read_npy(const std::filesystem::path& path);
 // Writes float32 '<f4', C order.
-Status write_npy(const std::filesystem::path& path, const std::vector<long>& shape, const std::vector<float>& values);
+Status write_npy(const std::filesystem::path& path, const std::vector<long>& shape,
+                 const std::vector<float>& values);
 std::vector<std::uint8_t> encode_npy(const std::vector<long>& shape, const std::vector<float>& values);
 
 }  // namespace i2p::data

@@ -2,8 +2,8 @@
 //   image (and its depth prior) resized by image_scale, then cropped to crop_height x crop_width (centre crop
 //   for evaluation, random crop for training), K scaled and shifted accordingly;
 //   cloud in the camera frame, voxel grid of voxel_m, sampled to num_points;
-//   perturbation P: t_x, t_z ~ U(-max_translation_m, max_translation_m), t_y = 0, yaw about the camera's y axis
-//   ~ U(-max_yaw_rad, max_yaw_rad); the engine gets P * cloud and must return T_gt = P^-1.
+//   perturbation P: t_x, t_z ~ U(-max_translation_m, max_translation_m), t_y = 0, yaw about the camera's y
+//   axis ~ U(-max_yaw_rad, max_yaw_rad); the engine gets P * cloud and must return T_gt = P^-1.
 #pragma once
 
 #include <cmath>
@@ -56,8 +56,9 @@ struct RegistrationInput {
   PointCloud cloud;                // in the cloud's own frame
   std::optional<geometry::Pose> T_cam_cloud_init;  // optional initial guess
   // Where the scanner that took the cloud sat, in the camera frame (metres): the translation of the rig's
-  // T_cam_lidar calibration, e.g. KITTI's LiDAR ~0.27 m behind and 0.08 m above camera 2. It says nothing about
-  // the cloud's frame (the unknown), only the rig; absent for clouds without one viewpoint (maps, merged scans).
+  // T_cam_lidar calibration, e.g. KITTI's LiDAR ~0.27 m behind and 0.08 m above camera 2. It says nothing
+  // about the cloud's frame (the unknown), only the rig; absent for clouds without one viewpoint (maps,
+  // merged scans).
   std::optional<Eigen::Vector3d> scanner_origin_cam_m;
 };
 
@@ -81,11 +82,12 @@ struct ProtocolFrame {
   DepthPrior prior;
   PointCloud cloud_cam_voxelised;
   std::optional<Eigen::Vector3d> scanner_origin_cam_m;  // copied to every sample (RegistrationInput's field)
-  DataDiagnostics diagnostics;                           // copied to every sample
+  DataDiagnostics diagnostics;                          // copied to every sample
 };
 
 ProtocolFrame make_protocol_frame(std::string id, ImageRgb8 image, const geometry::PinholeCamera& camera,
-                                  DepthPrior prior, const PointCloud& cloud_cam, const ProtocolSettings& settings);
+                                  DepthPrior prior, const PointCloud& cloud_cam,
+                                  const ProtocolSettings& settings);
 
 // Where the protocol's crop window lies for an image of width x height: the image is resized to
 // resized_width x resized_height (image_scale, rounded like cv2.resize) and cropped at (x0, y0) to
@@ -94,7 +96,8 @@ struct ViewWindow {
   int resized_width = 0, resized_height = 0;
   int x0 = 0, y0 = 0;
 };
-Result<ViewWindow> view_window(int width, int height, const ProtocolSettings& settings, CropMode mode, Rng& rng);
+Result<ViewWindow> view_window(int width, int height, const ProtocolSettings& settings, CropMode mode,
+                               Rng& rng);
 
 // The image-side preparation: resize by image_scale and crop (the prior exactly like the image).
 struct PreparedView {
@@ -103,12 +106,14 @@ struct PreparedView {
   DepthPrior prior;
   int crop_x0 = 0, crop_y0 = 0;  // in the resized image
 };
-Result<PreparedView> prepare_view(const ImageRgb8& image, const geometry::PinholeCamera& camera, const DepthPrior& prior,
-                                  const ProtocolSettings& settings, CropMode mode, Rng& rng);
+Result<PreparedView> prepare_view(const ImageRgb8& image, const geometry::PinholeCamera& camera,
+                                  const DepthPrior& prior, const ProtocolSettings& settings, CropMode mode,
+                                  Rng& rng);
 
 geometry::Pose random_perturbation(const ProtocolSettings& settings, Rng& rng);
 
 // A full sample; deterministic in (frame, settings, mode, seed).
-Result<Sample> make_sample(const ProtocolFrame& frame, const ProtocolSettings& settings, CropMode mode, std::uint64_t seed);
+Result<Sample> make_sample(const ProtocolFrame& frame, const ProtocolSettings& settings, CropMode mode,
+                           std::uint64_t seed);
 
 }  // namespace i2p::data

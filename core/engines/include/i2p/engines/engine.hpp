@@ -22,22 +22,22 @@ struct StageTiming {
 
 // Names of RegistrationResult::diagnostics that more than one layer reads (the server's metrics among them).
 inline constexpr const char* kDiagnosticPriorPixelNoise = "prior_pixel_noise_log";  // surface_lifting.hpp
-inline constexpr const char* kDiagnosticPriorSmoothed = "prior_smoothed";           // 1: the lifting smoothed it
+inline constexpr const char* kDiagnosticPriorSmoothed = "prior_smoothed";  // 1: the lifting smoothed it
 
 struct RegistrationResult {
-  Status status;                   // per-input failure (the rest of the batch is unaffected)
-  geometry::Pose T_cam_cloud;      // maps the input cloud into the camera frame
-  double fitness = 0;              // engine-defined agreement in [0, 1] (e.g. inlier share)
+  Status status;               // per-input failure (the rest of the batch is unaffected)
+  geometry::Pose T_cam_cloud;  // maps the input cloud into the camera frame
+  double fitness = 0;          // engine-defined agreement in [0, 1] (e.g. inlier share)
   int iterations = 0;
-  bool confident = false;          // false when the result is probably wrong
+  bool confident = false;  // false when the result is probably wrong
   // The depth prior's agreement with the pose in [0, 1] (verification.hpp: the share of the cloud's visible
   // points whose depth agrees with the prior), the figure `confident` is based on; absent for engines whose
   // flag is not (pcl-fpfh, identity, oracle). geometric corrects the prior by its estimated scale first.
   std::optional<double> agreement;
   std::vector<StageTiming> stages;
   // Engine-defined named figures for diagnosis and tuning: geometric's prior_pixel_noise_log and
-  // prior_smoothed on every result that got as far as the lifting (surface_lifting.hpp), and its confident-flag
-  // features with GeometricSettings::record_flag_features.
+  // prior_smoothed on every result that got as far as the lifting (surface_lifting.hpp), and its
+  // confident-flag features with GeometricSettings::record_flag_features.
   std::vector<std::pair<std::string, double>> diagnostics;
 };
 
@@ -47,28 +47,31 @@ class Engine {
   virtual std::string name() const = 0;
   // Must be safe to call concurrently from several threads (execution lanes).
   // Returns exactly batch.size() results, in order.
-  virtual std::vector<RegistrationResult> register_batch(std::span<const data::RegistrationInput* const> batch) const = 0;
+  virtual std::vector<RegistrationResult> register_batch(
+      std::span<const data::RegistrationInput* const> batch) const = 0;
 };
 
-// An engine that registers the inputs of a batch one after the other. An exception thrown for one input becomes
-// that input's INTERNAL error (never an escape); the others are unaffected.
+// An engine that registers the inputs of a batch one after the other. An exception thrown for one input
+// becomes that input's INTERNAL error (never an escape); the others are unaffected.
 class SequentialEngine : public Engine {
  public:
-  std::vector<RegistrationResult> register_batch(std::span<const data::RegistrationInput* const> batch) const final;
+  std::vector<RegistrationResult> register_batch(
+      std::span<const data::RegistrationInput* const> batch) const final;
 
  protected:
   virtual RegistrationResult register_one(const data::RegistrationInput& input) const = 0;
 };
 
-// INVALID_ARGUMENT unless the input carries a depth prior of its image's size (for engines that lift the prior).
+// INVALID_ARGUMENT unless the input carries a depth prior of its image's size (for engines that lift the
+// prior).
 Status require_prior(const data::RegistrationInput& input, const std::string& engine);
 
 // Ground truth by input id, known only to an evaluation harness; only the oracle engine uses it.
 using GroundTruthLookup = std::function<std::optional<geometry::Pose>(const std::string& input_id)>;
 
 struct EngineOptions {
-  std::string checkpoint;          // engines with weights (dpa)
-  bool ransac_pnp = false;         // dpa: final pose by OpenCV solvePnPRansac on the network's correspondences
+  std::string checkpoint;   // engines with weights (dpa)
+  bool ransac_pnp = false;  // dpa: final pose by OpenCV solvePnPRansac on the network's correspondences
   GroundTruthLookup ground_truth;  // oracle
   // Engine settings as "key=value" overrides of its defaults (geometric: the fields of GeometricSettings).
   // An unknown key, a bad value or settings for an engine that has none are INVALID_ARGUMENT.

@@ -1,14 +1,15 @@
 // The weights-free, depth-guided engine ("geometric"): the depth prior lifts the image to a surface in the
-// camera frame (the paper's RMDE surface points, Sec. III-B: p = D(u,v) [r_x, r_y, 1]), which is aligned to the
-// LiDAR cloud by a global bird's-eye-view search over heading and ground-plane translation, a slide search along
-// the optical axis scored by projected edges, then a robust Gauss-Newton refinement that absorbs the prior's
-// global scale and smooth scale-field error, chosen among starts by the prior's agreement (more starts, slid
-// along the optical axis, turned, or further peaks of the search, when the prior disagrees with the winner;
-// turned starts also where the scale field can absorb a turn, slid ones where the prior agrees only just),
-// then a projective edge term.
+// camera frame (the paper's RMDE surface points, Sec. III-B: p = D(u,v) [r_x, r_y, 1]), which is aligned to
+// the LiDAR cloud by a global bird's-eye-view search over heading and ground-plane translation, a slide
+// search along the optical axis scored by projected edges, then a robust Gauss-Newton refinement that absorbs
+// the prior's global scale and smooth scale-field error, chosen among starts by the prior's agreement (more
+// starts, slid along the optical axis, turned, or further peaks of the search, when the prior disagrees with
+// the winner; turned starts also where the scale field can absorb a turn, slid ones where the prior agrees
+// only just), then a projective edge term.
 //
-// Precondition (gravity alignment): the cloud's y axis is the camera's y axis (down), up to a small tilt, as in
-// the KITTI protocol and for any cloud levelled by an IMU; the heading and the ground-plane offset are free.
+// Precondition (gravity alignment): the cloud's y axis is the camera's y axis (down), up to a small tilt, as
+// in the KITTI protocol and for any cloud levelled by an IMU; the heading and the ground-plane offset are
+// free.
 #pragma once
 
 #include <memory>
@@ -23,8 +24,8 @@ namespace i2p::engines {
 // docs/geometric-engine.md ("Why the defaults"). Fields are set by name (set_geometric_setting below).
 struct GeometricSettings {
   // ---- lift (geometric/surface.hpp): the prior to camera-frame surface points
-  int lift_stride_px = 2;              // one surface point every lift_stride_px pixels in both directions
-  float min_confidence = 0.3f;         // pixels of lower prior confidence are not lifted (0..1)
+  int lift_stride_px = 2;       // one surface point every lift_stride_px pixels in both directions
+  float min_confidence = 0.3f;  // pixels of lower prior confidence are not lifted (0..1)
   float min_depth_m = 1.0f, max_depth_m = 50.0f;  // prior depths outside [min, max] (m) are not lifted
   // Edge-preserving smoothing before lifting where the prior's pixel noise (robust std of log depth against
   // its neighbours) is above lift_smooth_above_noise: spatial std lift_smooth_px (px, 0: off), range std
@@ -32,80 +33,91 @@ struct GeometricSettings {
   double lift_smooth_px = 2.5, lift_smooth_log = 0.2, lift_smooth_above_noise = 0.021;
 
   // ---- search (solvers/bev_search.hpp): heading and ground-plane offset by bird's-eye-view correlation
-  bool global_search = true;              // false: refine only the input's initial guess (T_cam_cloud_init)
-  double band_low_m = 0.3, band_high_m = 3.0;  // "structure": height above each one's ground in [low, high] (m)
-  double bev_cell_m = 1.0;                // raster cell (m)
-  int bev_size = 128;                     // raster cells per side
-  double yaw_step_deg = 4.0;              // heading bin (deg)
-  double search_radius_m = 15.0;          // |offset| searched on the ground plane (m); the protocol's +-10 m needs 14.1
-  double bev_blur_cells = 1.0;            // Gaussian blur of both rasters (cells)
-  double bev_highpass_cells = 2.5;        // the cloud's raster minus its blur at this scale (cells; 0: off)
-  int candidates = 6;                     // peaks refined as candidates
-  int rescue_peaks = 3;                   // further peaks kept for the wider rescue (0: off)
+  bool global_search = true;  // false: refine only the input's initial guess (T_cam_cloud_init)
+  double band_low_m = 0.3,
+         band_high_m = 3.0;   // "structure": height above each one's ground in [low, high] (m)
+  double bev_cell_m = 1.0;    // raster cell (m)
+  int bev_size = 128;         // raster cells per side
+  double yaw_step_deg = 4.0;  // heading bin (deg)
+  double search_radius_m =
+      15.0;                     // |offset| searched on the ground plane (m); the protocol's +-10 m needs 14.1
+  double bev_blur_cells = 1.0;  // Gaussian blur of both rasters (cells)
+  double bev_highpass_cells = 2.5;  // the cloud's raster minus its blur at this scale (cells; 0: off)
+  int candidates = 6;               // peaks refined as candidates
+  int rescue_peaks = 3;             // further peaks kept for the wider rescue (0: off)
 
   // ---- icp (geometric/scaled_icp.hpp): point-to-plane Gauss-Newton with the prior's error model
-  int candidate_iterations = 4, candidate_points = 500;  // a candidate's (quick) refinement: steps, surface points
-  int screen_iterations = 10, screen_points = 1000;      // a screened start's refinement: steps, surface points
-  int icp_points = 1000;                  // surface points of the final (projective) refinement
-  double icp_gate_start_m = 2.0, icp_gate_end_m = 0.4;  // correspondence gate over the steps (m, x depth/10 m beyond 10 m)
-  // Residual sigma = prior_sigma_rel x depth along the pixel's ray (+) prior_sigma0_m (m): the error left once
-  // scale and field are estimated, not the prior's raw error.
+  int candidate_iterations = 4,
+      candidate_points = 500;  // a candidate's (quick) refinement: steps, surface points
+  int screen_iterations = 10, screen_points = 1000;  // a screened start's refinement: steps, surface points
+  int icp_points = 1000;                             // surface points of the final (projective) refinement
+  double icp_gate_start_m = 2.0,
+         icp_gate_end_m = 0.4;  // correspondence gate over the steps (m, x depth/10 m beyond 10 m)
+  // Residual sigma = prior_sigma_rel x depth along the pixel's ray (+) prior_sigma0_m (m): the error left
+  // once scale and field are estimated, not the prior's raw error.
   double prior_sigma_rel = 0.03, prior_sigma0_m = 0.05;
   double huber_sigma = 1.5, gate_sigma = 4.0;  // Huber threshold and gate, in units of sigma
-  int normal_neighbours = 20;             // LiDAR normals by PCA of this many nearest points
-  double normal_min_ratio = 0.05;         // no normal where the middle eigenvalue < this x the largest (a ring)
-  bool estimate_scale = true;             // estimate the prior's global log scale s_0
-  double min_scale = 0.8, max_scale = 1.25;  // bounds of the global scale k = exp(s_0)
-  bool smooth_scale = true;               // estimate a smooth log-scale field over the image too
+  int normal_neighbours = 20;                  // LiDAR normals by PCA of this many nearest points
+  double normal_min_ratio = 0.05;  // no normal where the middle eigenvalue < this x the largest (a ring)
+  bool estimate_scale = true;      // estimate the prior's global log scale s_0
+  double min_scale = 0.8, max_scale = 1.25;      // bounds of the global scale k = exp(s_0)
+  bool smooth_scale = true;                      // estimate a smooth log-scale field over the image too
   int scale_grid_cols = 7, scale_grid_rows = 5;  // the field's nodes (bilinear between them)
-  double scale_field_log_std = 0.03;      // Gaussian prior of each node and of neighbours' difference (log)
-  double inlier_m = 0.4;                  // fitness: share of structure points within this of the cloud (m, x depth/10 m)
+  double scale_field_log_std = 0.03;  // Gaussian prior of each node and of neighbours' difference (log)
+  double inlier_m = 0.4;  // fitness: share of structure points within this of the cloud (m, x depth/10 m)
 
   // ---- screening (geometric/start_screening.hpp): starts refined in full, chosen by the prior's agreement
-  double slide_search_m = 6.0, slide_step_m = 0.5;  // the best candidate slid along the optical axis to the lowest edge chamfer (m; 0: off)
-  int final_candidates = 3;               // starts screened first: the best candidate, its slide, the next distinct ones
-  double min_agreement = 0.70;            // below: the rescue runs; at or above: the turn and slide checks may
-  bool agreement_uses_field = true;       // the agreement corrects the prior by the scale field, not only s_0
-  int rescue_starts = 10;                 // the rescue's starts at most (0: off)
-  int rescue_slides = 6;                  // of them slides by -+1, -+2, -+4 x rescue_slide_m
-  double rescue_slide_m = 1.5;            // (m)
-  double rescue_yaw_deg = 4.0;            // the rescue's and the turn check's turns about the camera (deg)
-  double rescue_margin = 0.06;            // a rescued start wins only by this much more agreement
-  double rescue_quick_slack = 0.05;       // screened in full only within this of the winner's agreement (< 0: every start)
-  double turn_check_vif = 12.0;           // turn check where the heading's variance inflation is at least this
-  double turn_check_margin = 0.0;         // a turned start wins by this much more agreement
-  double slide_check_below = 0.85;        // slide check where the agreement is in [min_agreement, this)
-  double slide_check_m = 3.0;             // its slides (m)
+  double slide_search_m = 6.0,
+         slide_step_m =
+             0.5;  // the best candidate slid along the optical axis to the lowest edge chamfer (m; 0: off)
+  int final_candidates = 3;  // starts screened first: the best candidate, its slide, the next distinct ones
+  double min_agreement = 0.70;       // below: the rescue runs; at or above: the turn and slide checks may
+  bool agreement_uses_field = true;  // the agreement corrects the prior by the scale field, not only s_0
+  int rescue_starts = 10;            // the rescue's starts at most (0: off)
+  int rescue_slides = 6;             // of them slides by -+1, -+2, -+4 x rescue_slide_m
+  double rescue_slide_m = 1.5;       // (m)
+  double rescue_yaw_deg = 4.0;       // the rescue's and the turn check's turns about the camera (deg)
+  double rescue_margin = 0.06;       // a rescued start wins only by this much more agreement
+  double rescue_quick_slack =
+      0.05;  // screened in full only within this of the winner's agreement (< 0: every start)
+  double turn_check_vif = 12.0;     // turn check where the heading's variance inflation is at least this
+  double turn_check_margin = 0.0;   // a turned start wins by this much more agreement
+  double slide_check_below = 0.85;  // slide check where the agreement is in [min_agreement, this)
+  double slide_check_m = 3.0;       // its slides (m)
 
   // ---- projective (geometric/projective_terms.hpp): edge and depth terms of the final refinement
-  int edge_iterations = 14;               // joint steps of ICP, edge and depth terms (0: one plain ICP step)
-  double edge_log_gradient = 0.05;        // prior depth edges: |d log D / du| >= this per px
-  float edge_truncate_px = 12.0f;         // distance to the nearest edge is truncated here (px)
-  double edge_sigma_px = 1.5, edge_huber_px = 3.0, edge_weight = 1.0;  // the edge residual's sigma, Huber (px), weight
-  bool edge_scanner_origin = true;        // contour points between the returns as the scanner saw them (else the camera)
-  double depth_term_weight = 0.6;         // weight of the depth term against the error model (0: off)
-  double depth_term_max_gradient = 0.2;   // its pixels: |grad log D| <= this per px
-  int depth_term_points = 2000;           // its LiDAR points at most
-  int depth_term_window_px = 2;           // a point with one nearer by 25 % + 0.5 m within this window is hidden (px)
+  int edge_iterations = 14;         // joint steps of ICP, edge and depth terms (0: one plain ICP step)
+  double edge_log_gradient = 0.05;  // prior depth edges: |d log D / du| >= this per px
+  float edge_truncate_px = 12.0f;   // distance to the nearest edge is truncated here (px)
+  double edge_sigma_px = 1.5, edge_huber_px = 3.0,
+         edge_weight = 1.0;  // the edge residual's sigma, Huber (px), weight
+  bool edge_scanner_origin =
+      true;  // contour points between the returns as the scanner saw them (else the camera)
+  double depth_term_weight = 0.6;        // weight of the depth term against the error model (0: off)
+  double depth_term_max_gradient = 0.2;  // its pixels: |grad log D| <= this per px
+  int depth_term_points = 2000;          // its LiDAR points at most
+  int depth_term_window_px = 2;  // a point with one nearer by 25 % + 0.5 m within this window is hidden (px)
 
   // ---- flag (geometric/confidence.hpp): the confident flag's failure score
   //   z = flag_bias + flag_w_agreement a + flag_w_turned a_turned / a + flag_w_slid a_slid / a
   //       + flag_w_rival a_rival / a + flag_w_fitness fitness + flag_w_log_yaw_vif ln(yaw_vif)
   // confident when z < 0 and the agreement a was tested on at least min_agreement_points points. a_turned /
-  // a_slid: the higher agreement of the pose turned by -+flag_turn_deg / slid by -+flag_slide_m (no refinement);
-  // a_rival: the best screened agreement of a start that ended >= 2 m or >= 4 deg away. The agreement alone is
-  // flag_bias = min_agreement, flag_w_agreement = -1, other weights 0. Fitted by tools/fit_flag.py.
+  // a_slid: the higher agreement of the pose turned by -+flag_turn_deg / slid by -+flag_slide_m (no
+  // refinement); a_rival: the best screened agreement of a start that ended >= 2 m or >= 4 deg away. The
+  // agreement alone is flag_bias = min_agreement, flag_w_agreement = -1, other weights 0. Fitted by
+  // tools/fit_flag.py.
   int min_agreement_points = 100;
   double flag_bias = -1.3844, flag_w_agreement = -13.5439, flag_w_turned = 5.5906, flag_w_slid = 7.7461;
   double flag_w_rival = 2.4928, flag_w_fitness = -4.5336, flag_w_log_yaw_vif = 0.5390;
   double flag_turn_deg = 5.0, flag_slide_m = 1.0;
   // Compute every term (no early decision, ~2 ms more) and return them in RegistrationResult::diagnostics as
-  // flag_agreement, flag_turned, flag_slid, flag_rival, flag_fitness, flag_log_yaw_vif (tools/fit_flag.py's input).
+  // flag_agreement, flag_turned, flag_slid, flag_rival, flag_fitness, flag_log_yaw_vif (tools/fit_flag.py's
+  // input).
   bool record_flag_features = false;
 };
 
-// Sets one field by its name in this struct ("edge_weight", "candidates", ...) from text; INVALID_ARGUMENT naming
-// the key when it is unknown or the value does not parse as the field's type.
+// Sets one field by its name in this struct ("edge_weight", "candidates", ...) from text; INVALID_ARGUMENT
+// naming the key when it is unknown or the value does not parse as the field's type.
 Status set_geometric_setting(GeometricSettings& settings, const std::string& key, const std::string& value);
 // The defaults with "key=value" overrides applied in order; INVALID_ARGUMENT naming the first bad one.
 Result<GeometricSettings> parse_geometric_settings(const std::vector<std::string>& overrides);

@@ -16,21 +16,23 @@ namespace i2p::engines {
 // ground agrees under any yaw and ground-plane shift. Only the visible surface counts: per 4 x 4 pixel cell,
 // the nearest projected point and those within max(0.3 m, 3 %) behind it (a LiDAR sees through foliage and
 // fences, and round corners, where the camera does not).
-// A correct pose scores about 0.65-0.9 on the protocol's data and a wrong one well below. Every projected point
-// takes part in the z-buffer; at most max_points of them (every k-th) are tested, the visible ones of those.
+// A correct pose scores about 0.65-0.9 on the protocol's data and a wrong one well below. Every projected
+// point takes part in the z-buffer; at most max_points of them (every k-th) are tested, the visible ones of
+// those.
 struct PriorAgreement {
   double share = 0;  // in [0, 1]
   int tested = 0;    // points in the image with prior depth
 };
 // prior_scale: the prior's estimated global scale error k (prior depth = k * true depth), when the caller has
 // one: the cloud's depths are multiplied by it before the comparison (a 5 % scale error would otherwise fail
-// every point beyond 10 m). cloud_ground_y_m: ground_height_y(input.cloud.xyz_m) when the caller has it already
-// (an engine checks many poses of one cloud); computed when absent.
-PriorAgreement prior_agreement(const data::RegistrationInput& input, const geometry::Pose& T_cam_cloud, int max_points = 4000,
-                               double prior_scale = 1.0, std::optional<double> cloud_ground_y_m = std::nullopt);
+// every point beyond 10 m). cloud_ground_y_m: ground_height_y(input.cloud.xyz_m) when the caller has it
+// already (an engine checks many poses of one cloud); computed when absent.
+PriorAgreement prior_agreement(const data::RegistrationInput& input, const geometry::Pose& T_cam_cloud,
+                               int max_points = 4000, double prior_scale = 1.0,
+                               std::optional<double> cloud_ground_y_m = std::nullopt);
 // The same with a per-pixel scale k(col, row) (e.g. a smooth scale field an engine estimated).
-PriorAgreement prior_agreement(const data::RegistrationInput& input, const geometry::Pose& T_cam_cloud, int max_points,
-                               const std::function<double(int col, int row)>& prior_scale_at,
+PriorAgreement prior_agreement(const data::RegistrationInput& input, const geometry::Pose& T_cam_cloud,
+                               int max_points, const std::function<double(int col, int row)>& prior_scale_at,
                                std::optional<double> cloud_ground_y_m = std::nullopt);
 
 }  // namespace i2p::engines

@@ -49,12 +49,13 @@ Result<std::unique_ptr<SampleSource>> make_kitti_source(const KittiSourceOptions
 // nuScenes samples (data/nuscenes.hpp), one per key frame; the frame id is the sample token. Each sample's
 // diagnostics carry {"sweeps", merged} and {"sweeps_requested", asked}.
 struct NuscenesSourceOptions {
-  std::filesystem::path root;          // holds <version>/, samples/, sweeps/
-  data::NuscenesOptions dataset;       // version, camera, scenes, sweeps
-  std::vector<std::string> frames;     // sample tokens; empty = every sample
+  std::filesystem::path root;       // holds <version>/, samples/, sweeps/
+  data::NuscenesOptions dataset;    // version, camera, scenes, sweeps
+  std::vector<std::string> frames;  // sample tokens; empty = every sample
   int perturbations = 1;
   std::uint64_t seed = 0;
-  PriorSource prior = PriorSource::kSimulated;  // simulated: from the merged LiDAR; npy: ROOT/depth/<camera token>.npy
+  PriorSource prior =
+      PriorSource::kSimulated;  // simulated: from the merged LiDAR; npy: ROOT/depth/<camera token>.npy
   data::PriorLevel prior_level = data::PriorLevel::kDefault;
   data::ConfidenceKind npy_confidence_kind = data::ConfidenceKind::kUniDepthUncertainty;
   data::ProtocolSettings protocol = data::ProtocolSettings::nuscenes();
@@ -63,8 +64,8 @@ struct NuscenesSourceOptions {
 Result<std::unique_ptr<SampleSource>> make_nuscenes_source(const NuscenesSourceOptions& options);
 
 // Synthetic scenes generated on the fly: scene f is scene f of `i2p-synth --seed S` (id "%06d"), perturbed
-// like a KITTI frame with the same id, so `--data synthetic --seed S` and `--data kitti --root DIR --prior npy`
-// on `i2p-synth --out DIR --seed S` give the same samples.
+// like a KITTI frame with the same id, so `--data synthetic --seed S` and `--data kitti --root DIR --prior
+// npy` on `i2p-synth --out DIR --seed S` give the same samples.
 struct SyntheticSourceOptions {
   int count = 1;
   std::vector<std::string> frames;  // scene ids ("000098") among the count; empty = all of them, in order
@@ -97,8 +98,8 @@ struct EvalOptions {
   int batch = 1;    // inputs per register_batch call
   bool progress = false;
   geometry::SuccessThresholds thresholds;
-  // Diagnostic only: hand each engine the ground truth as its initial guess (T_cam_cloud_init), which measures
-  // what an engine's refinement does from the true pose (its bias), not the protocol's accuracy.
+  // Diagnostic only: hand each engine the ground truth as its initial guess (T_cam_cloud_init), which
+  // measures what an engine's refinement does from the true pose (its bias), not the protocol's accuracy.
   bool init_from_ground_truth = false;
 };
 
@@ -108,8 +109,8 @@ struct SampleRecord {
   // Predicted minus true camera centre, in the true camera's frame (x right, y down, z forward), m: tells a
   // slide along the optical axis (z) from a lateral one.
   Eigen::Vector3d centre_error_cam_m = Eigen::Vector3d::Zero();
-  // Rotation error R_pred R_gt^T as an axis-angle vector in the true camera's frame, deg: its y component is the
-  // heading error, x the pitch, z the roll; its norm is the geodesic RRE.
+  // Rotation error R_pred R_gt^T as an axis-angle vector in the true camera's frame, deg: its y component is
+  // the heading error, x the pitch, z the roll; its norm is the geodesic RRE.
   Eigen::Vector3d rotation_error_cam_deg = Eigen::Vector3d::Zero();
   engines::RegistrationResult result;
   double latency_ms = 0;  // engine time per input (batch time / batch size)
@@ -124,8 +125,8 @@ struct EvalReport {
   std::vector<SampleRecord> records;  // in sample order
 };
 
-Result<EvalReport> evaluate(const engines::Engine& engine, const SampleSource& source, GroundTruthTable& ground_truth,
-                            const EvalOptions& options);
+Result<EvalReport> evaluate(const engines::Engine& engine, const SampleSource& source,
+                            GroundTruthTable& ground_truth, const EvalOptions& options);
 
 // Linear-interpolated percentile (numpy's default), q in [0, 100].
 double percentile(std::vector<double> values, double q);

@@ -21,7 +21,8 @@ struct PinholeCamera {
   // The paper's scaling of intrinsics to a feature (or resized image) resolution W_l x H_l (Sec. III-B):
   // f_x^l = f_x W_l / W, f_y^l = f_y H_l / H, c_x^l = c_x W_l / W, c_y^l = c_y H_l / H.
   PinholeCamera scaled_to(int width_l, int height_l) const;
-  // Crop of a width x height window whose top-left pixel is (x0, y0): the principal point moves by the offset.
+  // Crop of a width x height window whose top-left pixel is (x0, y0): the principal point moves by the
+  // offset.
   PinholeCamera cropped(int x0, int y0, int crop_width, int crop_height) const;
 
   // The pixel transform matching scaled_to (u' = u W_l / W, v' = v H_l / H) and cropped (u' = u - x0).
@@ -35,8 +36,8 @@ struct PinholeCamera {
 
   // Camera-frame point at z-depth depth_m along the ray of pixel (u, v): depth * [r_x, r_y, 1].
   Eigen::Vector3d unproject(const Eigen::Vector2d& uv, double depth_m) const;
-  // The paper's ray coordinate (Eq. 1-2): unnormalised [r_x, r_y, 1] with r_x = (u - c_x)/f_x, r_y = (v - c_y)/f_y,
-  // and its unit-length version d = d~ / ||d~||.
+  // The paper's ray coordinate (Eq. 1-2): unnormalised [r_x, r_y, 1] with r_x = (u - c_x)/f_x, r_y = (v -
+  // c_y)/f_y, and its unit-length version d = d~ / ||d~||.
   Eigen::Vector3d ray_unnormalised(const Eigen::Vector2d& uv) const;
   Eigen::Vector3d ray_unit(const Eigen::Vector2d& uv) const;
   // Rays for every pixel centre, row-major (index = row * width + col), 3 x (width*height).
@@ -51,6 +52,7 @@ struct Projection {
   std::vector<bool> valid;  // z > min_depth_m and inside the image
   int count_valid() const;
 };
-Projection project_points(const PinholeCamera& camera, const Eigen::Matrix3Xf& points_cam, double min_depth_m = 0.1);
+Projection project_points(const PinholeCamera& camera, const Eigen::Matrix3Xf& points_cam,
+                          double min_depth_m = 0.1);
 
 }  // namespace i2p::geometry

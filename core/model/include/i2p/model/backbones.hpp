@@ -21,19 +21,20 @@ class ResNetFpnImpl : public torch::nn::Module {
  private:
   torch::nn::Sequential stem_{nullptr};
   std::array<torch::nn::Sequential, kLevels> stages_{nullptr, nullptr, nullptr, nullptr};
-  std::array<torch::nn::Conv2d, kLevels> lateral_{nullptr, nullptr, nullptr, nullptr}, smooth_{nullptr, nullptr, nullptr, nullptr};
+  std::array<torch::nn::Conv2d, kLevels> lateral_{nullptr, nullptr, nullptr, nullptr},
+      smooth_{nullptr, nullptr, nullptr, nullptr};
 };
 TORCH_MODULE(ResNetFpn);
 
 // Rigid kernel point convolution: out_i = sum_k sum_j h(y_j - x_i, k) W_k f_j / |N(i)|, with the linear
-// correlation h = max(0, 1 - ||y_j - x_i - x_k|| / sigma) (KPConv Eq. 2-3). Neighbour lists are padded with the
-// support count (a shadow point far away with zero features).
+// correlation h = max(0, 1 - ||y_j - x_i - x_k|| / sigma) (KPConv Eq. 2-3). Neighbour lists are padded with
+// the support count (a shadow point far away with zero features).
 class KpConvImpl : public torch::nn::Module {
  public:
   KpConvImpl(int in_channels, int out_channels, int kernel_points, double kernel_radius_m, double sigma_m);
   // queries [Nq, 3], supports [Ns, 3], neighbors [Nq, M] (long), features [Ns, Cin] -> [Nq, Cout]
-  torch::Tensor forward(const torch::Tensor& queries, const torch::Tensor& supports, const torch::Tensor& neighbors,
-                        const torch::Tensor& features);
+  torch::Tensor forward(const torch::Tensor& queries, const torch::Tensor& supports,
+                        const torch::Tensor& neighbors, const torch::Tensor& features);
 
  private:
   torch::Tensor kernel_, weight_;
@@ -42,10 +43,10 @@ class KpConvImpl : public torch::nn::Module {
 TORCH_MODULE(KpConv);
 
 struct PackedLevel {
-  torch::Tensor points;     // [N, 3] cloud frame, all samples of the batch concatenated
-  torch::Tensor conv_nb;    // [N, M] long into this level (pad = N)
-  torch::Tensor pool_nb;    // level > 0: [N, M] long into level l-1 (pad = N_{l-1})
-  torch::Tensor parent;     // level < 3: [N] long into level l+1
+  torch::Tensor points;   // [N, 3] cloud frame, all samples of the batch concatenated
+  torch::Tensor conv_nb;  // [N, M] long into this level (pad = N)
+  torch::Tensor pool_nb;  // level > 0: [N, M] long into level l-1 (pad = N_{l-1})
+  torch::Tensor parent;   // level < 3: [N] long into level l+1
 };
 
 class KpFcnnImpl : public torch::nn::Module {

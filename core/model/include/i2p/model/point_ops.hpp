@@ -26,14 +26,14 @@ GridSubsampling grid_subsample(const Eigen::Matrix3Xf& points, double cell_m);
 
 // For every query, the indices of up to max_k support points within radius_m, nearest first, padded with
 // supports.cols() (the "shadow" index). Row-major queries.cols() x max_k.
-std::vector<int> radius_neighbors(const Eigen::Matrix3Xf& queries, const Eigen::Matrix3Xf& supports, double radius_m,
-                                  int max_k);
+std::vector<int> radius_neighbors(const Eigen::Matrix3Xf& queries, const Eigen::Matrix3Xf& supports,
+                                  double radius_m, int max_k);
 
 struct PointLevel {
-  Eigen::Matrix3Xf points;               // 3 x N_l
-  std::vector<int> conv_neighbors;       // N_l x max_neighbors into this level (pad = N_l)
-  std::vector<int> pool_neighbors;       // level > 0: N_l x max_neighbors into level l-1 (pad = N_{l-1})
-  std::vector<int> parent;               // level < 3: for each point, its cell's point on level l+1
+  Eigen::Matrix3Xf points;          // 3 x N_l
+  std::vector<int> conv_neighbors;  // N_l x max_neighbors into this level (pad = N_l)
+  std::vector<int> pool_neighbors;  // level > 0: N_l x max_neighbors into level l-1 (pad = N_{l-1})
+  std::vector<int> parent;          // level < 3: for each point, its cell's point on level l+1
   int count() const { return static_cast<int>(points.cols()); }
 };
 
@@ -43,8 +43,9 @@ struct PointPyramid {
 };
 
 // Level 0: grid_subsample(cloud, point_grid_m[0]), capped at max_level0_points (deterministic random subset);
-// level l: grid_subsample(level l-1, point_grid_m[l]). Radii: conv_radius * point_grid_m[l] on each level, and
-// for pooling into level l the radius of level l-1 (KPConv's strided convolution). cloud must be non-empty.
+// level l: grid_subsample(level l-1, point_grid_m[l]). Radii: conv_radius * point_grid_m[l] on each level,
+// and for pooling into level l the radius of level l-1 (KPConv's strided convolution). cloud must be
+// non-empty.
 PointPyramid build_pyramid(const Eigen::Matrix3Xf& cloud, const ModelConfig& config, std::uint64_t seed);
 
 }  // namespace i2p::model

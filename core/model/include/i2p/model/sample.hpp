@@ -16,7 +16,7 @@ struct SampleView {
   geometry::PinholeCamera camera;     // intrinsics of this image
   const float* xyz = nullptr;         // cloud in its own frame, metres
   size_t num_points = 0;
-  int point_stride = 3;               // floats between consecutive points (3 for xyz, 4 for xyzi)
+  int point_stride = 3;  // floats between consecutive points (3 for xyz, 4 for xyzi)
 };
 
 }  // namespace i2p::model

@@ -4,9 +4,8 @@
 #pragma once
 
 #include <Eigen/Core>
-#include <vector>
-
 #include <opencv2/core.hpp>
+#include <vector>
 
 namespace i2p::solvers {
 
@@ -15,8 +14,10 @@ class BevGrid {
  public:
   // size x size cells of `cell` m, centred on the origin.
   BevGrid(int size, double cell) : size_(size), cell_(cell) {}
-  // Occupancy of weighted (x, z) positions, blurred by `blur` cells and band-passed at `highpass` cells (0: off).
-  cv::Mat raster(const std::vector<Eigen::Vector2f>& xz, const std::vector<float>& w, double blur, double highpass) const;
+  // Occupancy of weighted (x, z) positions, blurred by `blur` cells and band-passed at `highpass` cells (0:
+  // off).
+  cv::Mat raster(const std::vector<Eigen::Vector2f>& xz, const std::vector<float>& w, double blur,
+                 double highpass) const;
   int size() const { return size_; }
   double cell() const { return cell_; }
 
@@ -27,25 +28,26 @@ class BevGrid {
 
 // No defaults here: the caller's settings hold them (GeometricSettings for the geometric engine).
 struct BevSearchSettings {
-  int size = 0;                 // raster cells per side
-  double cell_m = 0;            // raster cell (m)
-  double yaw_step_deg = 0;      // heading bins of 360 / yaw_step_deg
-  double radius_m = 0;          // |translation| searched on the ground plane (m)
-  double blur_cells = 0;        // Gaussian blur of both rasters (cells)
-  double highpass_cells = 0;    // the reference raster minus its blur at this scale (0: off)
+  int size = 0;               // raster cells per side
+  double cell_m = 0;          // raster cell (m)
+  double yaw_step_deg = 0;    // heading bins of 360 / yaw_step_deg
+  double radius_m = 0;        // |translation| searched on the ground plane (m)
+  double blur_cells = 0;      // Gaussian blur of both rasters (cells)
+  double highpass_cells = 0;  // the reference raster minus its blur at this scale (0: off)
 };
 
 // One peak of the correlation: the template's heading and the offset that place it on the reference.
 struct BevPeak {
-  double yaw = 0;                               // rotation about y (rad) taking the template into the reference
+  double yaw = 0;  // rotation about y (rad) taking the template into the reference
   Eigen::Vector2d u = Eigen::Vector2d::Zero();  // the template origin's (x, z) position in the reference (m)
   double score = 0;                             // correlation (occupancy overlap)
 };
 
 // The `count` strongest peaks, strongest first, after non-maximum suppression in heading and translation
 // jointly. reference_xz / template_xz: positions with their weights.
-std::vector<BevPeak> bev_search(const std::vector<Eigen::Vector2f>& reference_xz, const std::vector<float>& reference_w,
-                                const std::vector<Eigen::Vector2f>& template_xz, const std::vector<float>& template_w,
-                                const BevSearchSettings& s, int count);
+std::vector<BevPeak> bev_search(const std::vector<Eigen::Vector2f>& reference_xz,
+                                const std::vector<float>& reference_w,
+                                const std::vector<Eigen::Vector2f>& template_xz,
+                                const std::vector<float>& template_w, const BevSearchSettings& s, int count);
 
 }  // namespace i2p::solvers

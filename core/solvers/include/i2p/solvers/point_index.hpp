@@ -1,4 +1,5 @@
-// Nearest-neighbour index over a 3 x N float point set (nanoflann k-d tree). The points must outlive the index.
+// Nearest-neighbour index over a 3 x N float point set (nanoflann k-d tree). The points must outlive the
+// index.
 #pragma once
 
 #include <Eigen/Core>
@@ -21,7 +22,8 @@ class PointIndex {
   std::pair<int, float> nearest(const Eigen::Vector3f& query, float max_d2) const;
   // The same, seeded with a point that may be the answer (the previous ICP step's match; -1: none): a seed
   // within the gate bounds the search at its distance from the start, so a query whose answer barely moved
-  // visits fewer cells. The answer is the unseeded one's (of points at exactly equal distance, the seed wins).
+  // visits fewer cells. The answer is the unseeded one's (of points at exactly equal distance, the seed
+  // wins).
   std::pair<int, float> nearest(const Eigen::Vector3f& query, float max_d2, int seed) const;
   // Whether any point lies closer than sqrt(max_d2) (m): the search stops at the first one found, and a seed
   // (an index, or -1) that is within the radius answers without a search.

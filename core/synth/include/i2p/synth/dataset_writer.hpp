@@ -10,9 +10,11 @@
 
 namespace i2p::synth {
 
-// ROOT/training/{image_2/ID.png, velodyne/ID.bin, calib/ID.txt, depth/ID.npy, confidence/ID.npy, depth_gt/ID.npy}.
-// depth is the simulated prior (metres), confidence its UniDepthV2-style uncertainty, depth_gt the exact depth.
-Status write_kitti_frame(const SyntheticFrame& frame, const std::filesystem::path& root, const std::string& id);
+// ROOT/training/{image_2/ID.png, velodyne/ID.bin, calib/ID.txt, depth/ID.npy, confidence/ID.npy,
+// depth_gt/ID.npy}. depth is the simulated prior (metres), confidence its UniDepthV2-style uncertainty,
+// depth_gt the exact depth.
+Status write_kitti_frame(const SyntheticFrame& frame, const std::filesystem::path& root,
+                         const std::string& id);
 
 struct ScanStats {
   long points = 0;

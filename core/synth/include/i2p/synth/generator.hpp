@@ -25,8 +25,8 @@ struct LidarSettings {
   double azimuth_step_deg = 0.17;
   double max_range_m = 120.0, min_range_m = 2.5;
   double range_noise_m = 0.02;
-  double dropout = 0.04;          // random loss of returns
-  double mount_height_m = 1.73;   // above the road, as KITTI's Velodyne
+  double dropout = 0.04;         // random loss of returns
+  double mount_height_m = 1.73;  // above the road, as KITTI's Velodyne
 
   // nuScenes' LIDAR_TOP, an HDL-32E: 32 beams from +10.67 to -30.67 deg (1.33 deg apart), 20 Hz, so about
   // 1,090 firings per turn (0.33 deg) and ~35k points per sweep; 1.84 m above the road.
@@ -42,7 +42,7 @@ struct SynthSettings {
 };
 
 struct SceneInfo {
-  std::string style;     // "urban", "suburban" or "open"
+  std::string style;  // "urban", "suburban" or "open"
   bool repetitive = false, low_texture = false, junction = false;
   int primitives = 0;
 };
@@ -50,27 +50,27 @@ struct SceneInfo {
 struct SyntheticFrame {
   data::ImageRgb8 image;
   geometry::PinholeCamera camera;
-  data::GridF depth_gt_m;        // exact z-depth of every pixel, 0 = sky
-  data::PointCloud cloud_velo;   // the scan in the LiDAR frame, with intensity
-  geometry::Pose T_cam_velo;     // LiDAR -> camera 2
-  Eigen::Vector3d t_cam2_cam0_m; // cam 2's offset from cam 0 (KITTI's P2 offset)
-  data::SimulatedPrior prior;    // from depth_gt_m at settings.prior_level
+  data::GridF depth_gt_m;         // exact z-depth of every pixel, 0 = sky
+  data::PointCloud cloud_velo;    // the scan in the LiDAR frame, with intensity
+  geometry::Pose T_cam_velo;      // LiDAR -> camera 2
+  Eigen::Vector3d t_cam2_cam0_m;  // cam 2's offset from cam 0 (KITTI's P2 offset)
+  data::SimulatedPrior prior;     // from depth_gt_m at settings.prior_level
   SceneInfo info;
 };
 
 Scene generate_scene(std::uint64_t seed, SceneInfo* info = nullptr);
-// Removes the primitives whose ground footprint meets the corridor x0 <= x <= x1, |y - y_centre| <= half_width
-// and rebuilds the scene's grid: a free path for a vehicle driving along the street.
+// Removes the primitives whose ground footprint meets the corridor x0 <= x <= x1, |y - y_centre| <=
+// half_width and rebuilds the scene's grid: a free path for a vehicle driving along the street.
 void clear_corridor(Scene& scene, float x0_m, float x1_m, float y_centre_m, float half_width_m);
 // The scan of `scene` from a LiDAR at (0, 0, mount_height_m), points in the LiDAR frame, ring-major order.
 data::PointCloud simulate_scan(const Scene& scene, const LidarSettings& settings, std::uint64_t seed);
 // The same from a LiDAR at T_world_lidar (mount_height_m unused): one instantaneous sweep.
-data::PointCloud simulate_scan(const Scene& scene, const LidarSettings& settings, const geometry::Pose& T_world_lidar,
-                               std::uint64_t seed);
+data::PointCloud simulate_scan(const Scene& scene, const LidarSettings& settings,
+                               const geometry::Pose& T_world_lidar, std::uint64_t seed);
 // Camera image and exact depth of `scene` seen from T_world_cam.
-void render_camera(const Scene& scene, const geometry::PinholeCamera& camera, const geometry::Pose& T_world_cam,
-                   const Eigen::Vector3f& sun_dir_world, double pixel_noise, std::uint64_t seed, data::ImageRgb8& image,
-                   data::GridF& depth_m);
+void render_camera(const Scene& scene, const geometry::PinholeCamera& camera,
+                   const geometry::Pose& T_world_cam, const Eigen::Vector3f& sun_dir_world,
+                   double pixel_noise, std::uint64_t seed, data::ImageRgb8& image, data::GridF& depth_m);
 
 SyntheticFrame make_synthetic_frame(std::uint64_t seed, const SynthSettings& settings = {});
 

@@ -10,25 +10,36 @@
 
 namespace i2p::synth {
 
-enum class Pattern : std::uint8_t { kPlain, kFacade, kAsphalt, kConcrete, kGrass, kFoliage, kCarPaint, kGlass, kBark, kMetal };
+enum class Pattern : std::uint8_t {
+  kPlain,
+  kFacade,
+  kAsphalt,
+  kConcrete,
+  kGrass,
+  kFoliage,
+  kCarPaint,
+  kGlass,
+  kBark,
+  kMetal
+};
 
 struct Material {
-  Eigen::Vector3f albedo{0.5f, 0.5f, 0.5f};   // linear RGB in [0, 1]
-  Eigen::Vector3f albedo2{0.1f, 0.1f, 0.12f}; // secondary colour (windows of a facade, ...)
-  float reflectance = 0.3f;                   // LiDAR reflectance in [0, 1], KITTI-like
+  Eigen::Vector3f albedo{0.5f, 0.5f, 0.5f};    // linear RGB in [0, 1]
+  Eigen::Vector3f albedo2{0.1f, 0.1f, 0.12f};  // secondary colour (windows of a facade, ...)
+  float reflectance = 0.3f;                    // LiDAR reflectance in [0, 1], KITTI-like
   Pattern pattern = Pattern::kPlain;
-  float spacing_m = 3.0f;   // facade: window spacing along the wall
-  float floor_m = 3.0f;     // facade: storey height
-  float texture = 0.08f;    // strength of the value-noise texture
+  float spacing_m = 3.0f;  // facade: window spacing along the wall
+  float floor_m = 3.0f;    // facade: storey height
+  float texture = 0.08f;   // strength of the value-noise texture
 };
 
 struct Primitive {
   enum class Kind : std::uint8_t { kBox, kCylinder, kEllipsoid };
   Kind kind = Kind::kBox;
   Eigen::Vector3f center = Eigen::Vector3f::Zero();
-  Eigen::Vector3f half = Eigen::Vector3f::Ones();  // box: half extents (local axes); cylinder: (r, r, half height);
-                                                   // ellipsoid: radii
-  float cos_yaw = 1, sin_yaw = 0;                  // box only: local x axis = (cos, sin, 0)
+  // Box: half extents (local axes); cylinder: (r, r, half height); ellipsoid: radii.
+  Eigen::Vector3f half = Eigen::Vector3f::Ones();
+  float cos_yaw = 1, sin_yaw = 0;  // box only: local x axis = (cos, sin, 0)
   int material = 0;
 };
 
@@ -43,8 +54,8 @@ struct Hit {
   int material = 0;
 };
 
-// The ground: z = 0 everywhere; its material is `road` inside the street (|y - c| < road_half_width_m) and the
-// cross street (|x - junction_x_m| < junction_half_width_m when has_junction), `grass` elsewhere; lane
+// The ground: z = 0 everywhere; its material is `road` inside the street (|y - c| < road_half_width_m) and
+// the cross street (|x - junction_x_m| < junction_half_width_m when has_junction), `grass` elsewhere; lane
 // markings (dashed centre line, solid edge lines) on the main road.
 struct GroundLayout {
   float road_centre_y_m = 0.0f;  // the street's axis is the line y = road_centre_y_m
