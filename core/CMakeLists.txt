@@ -27,6 +27,7 @@ add_library(i2p_data
   data/src/npy.cpp
   data/src/depth_prior.cpp
   data/src/simulated_prior.cpp
+  data/src/prior_models.cpp
   data/src/kitti.cpp
   data/src/json_table.cpp
   data/src/nuscenes.cpp

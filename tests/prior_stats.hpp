@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "i2p/data/prior_models.hpp"
 #include "i2p/data/simulated_prior.hpp"
 
 namespace i2p::test {
@@ -47,12 +48,11 @@ struct PriorStats {
 
 // `truths` are the true depths to compare with; `inputs` what the simulator starts from.
 inline PriorStats measure_prior(const std::vector<GridF>& inputs, const std::vector<GridF>& truths,
-                                PriorLevel level) {
+                                PriorLevel level, data::PriorModel model = data::PriorModel::kLayered) {
   PriorStats s;
   std::vector<double> scales;
   for (size_t i = 0; i < inputs.size(); ++i) {
-    const auto sim =
-        data::simulate_prior(inputs[i], data::SimulatedPriorSettings::for_level(level), 1000 + i);
+    const auto sim = data::simulate_prior_model(model, inputs[i], level, 1000 + i);
     s.abs_rel += data::abs_rel(sim.prior.depth_m, truths[i]);
     std::vector<double> logerr, unc;
     for (size_t k = 0; k < truths[i].size(); k += 3)
@@ -75,19 +75,25 @@ inline PriorStats measure_prior(const std::vector<GridF>& inputs, const std::vec
   return s;
 }
 
+// The layered model is held to UniDepthV2-on-KITTI's AbsRel (0.05..0.07, or max_abs_rel) and a doubling at
+// poor; the independent models to the band (0.05..0.08), "about twice" (1.6..2.6) and an uncertainty
+// that knows less of their error (rank correlation > 0.15).
 inline void check_prior_levels(const std::vector<GridF>& inputs, const std::vector<GridF>& truths,
-                               const std::string& what, double max_abs_rel = 0.07) {
-  const PriorStats d = measure_prior(inputs, truths, PriorLevel::kDefault);
-  const PriorStats p = measure_prior(inputs, truths, PriorLevel::kPoor);
-  std::printf("%s: AbsRel default %.4f poor %.4f (x%.2f), log-scale std %.4f, uncertainty rank corr %.3f\n",
-              what.c_str(), d.abs_rel, p.abs_rel, p.abs_rel / d.abs_rel, d.log_scale_std,
-              d.uncertainty_rank_corr);
+                               const std::string& what, double max_abs_rel = 0.07,
+                               data::PriorModel model = data::PriorModel::kLayered) {
+  const bool layered = model == data::PriorModel::kLayered;
+  const PriorStats d = measure_prior(inputs, truths, PriorLevel::kDefault, model);
+  const PriorStats p = measure_prior(inputs, truths, PriorLevel::kPoor, model);
+  std::printf(
+      "%s, %s: AbsRel default %.4f poor %.4f (x%.2f), log-scale std %.4f, uncertainty rank corr %.3f\n",
+      what.c_str(), data::prior_model_name(model).c_str(), d.abs_rel, p.abs_rel, p.abs_rel / d.abs_rel,
+      d.log_scale_std, d.uncertainty_rank_corr);
   EXPECT_GE(d.abs_rel, 0.05) << what;
-  EXPECT_LE(d.abs_rel, max_abs_rel) << what;
+  EXPECT_LE(d.abs_rel, layered ? max_abs_rel : 0.08) << what;
   EXPECT_GE(d.log_scale_std, 0.03) << what;
-  EXPECT_GE(p.abs_rel / d.abs_rel, 1.8) << what;
-  EXPECT_LE(p.abs_rel / d.abs_rel, 2.2) << what;
-  EXPECT_GT(d.uncertainty_rank_corr, 0.3) << what;
+  EXPECT_GE(p.abs_rel / d.abs_rel, layered ? 1.8 : 1.6) << what;
+  EXPECT_LE(p.abs_rel / d.abs_rel, layered ? 2.2 : 2.6) << what;
+  EXPECT_GT(d.uncertainty_rank_corr, layered ? 0.3 : 0.15) << what;
 }
 
 }  // namespace i2p::test

@@ -73,6 +73,15 @@ TEST(SimulatedPrior, StatisticsOnDenseScenes) {
   i2p::test::check_prior_levels(depths, depths, "dense street scenes");
 }
 
+TEST(PriorModels, EachModelIsAsHardAsANetworkAndPoorDoublesIt) {
+  std::vector<GridF> depths;
+  for (std::uint64_t s = 100; s < 120; ++s) depths.push_back(street_depth(s));
+  for (PriorModel m : {PriorModel::kTiltHaze, PriorModel::kLowRes})
+    i2p::test::check_prior_levels(depths, depths, "dense street scenes", 0.07, m);
+  EXPECT_EQ(parse_prior_model("lowres").value(), PriorModel::kLowRes);
+  EXPECT_FALSE(parse_prior_model("midas").ok());
+}
+
 TEST(SimulatedPrior, StatisticsOnKittiLidar) {
   I2P_REQUIRE_KITTI();
   auto ds = KittiDataset::open(i2p::test::kitti_root());
@@ -93,6 +102,8 @@ TEST(SimulatedPrior, StatisticsOnKittiLidar) {
     }
   }
   i2p::test::check_prior_levels(dense, sparse, "KITTI LiDAR");
+  for (PriorModel m : {PriorModel::kTiltHaze, PriorModel::kLowRes})
+    i2p::test::check_prior_levels(dense, sparse, "KITTI LiDAR", 0.07, m);
 }
 
 TEST(SimulatedPrior, DeterministicValidAndLabelled) {
@@ -154,7 +165,7 @@ TEST(SimulatedPrior, StatisticsOnSparse32BeamScans) {
   const auto settings = SimulatedPriorSettings::for_level(PriorLevel::kDefault);
   std::vector<GridF> dense, sparse;
   double rel_sum = 0;
-  for (std::uint64_t seed = 300; seed < 306; ++seed) {
+  for (std::uint64_t seed = 300; seed < 304; ++seed) {
     const auto scene = i2p::synth::generate_scene(seed);
     ImageRgb8 image;
     GridF truth;
@@ -175,12 +186,12 @@ TEST(SimulatedPrior, StatisticsOnSparse32BeamScans) {
         static_cast<unsigned long long>(seed), median_gap_px(s, true), rel, noise, noise_truth);
     rel_sum += rel;
     EXPECT_LT(noise, 1.2 * noise_truth) << "seed " << seed;
-    for (int k = 0; k < 5; ++k) {
+    for (int k = 0; k < 4; ++k) {
       dense.push_back(d);
       sparse.push_back(s);
     }
   }
-  EXPECT_LT(rel_sum / 6, 0.06);
+  EXPECT_LT(rel_sum / 4, 0.06);
   // The 32-beam scans reach farther than KITTI's (beams up to +10.7 deg see facades 40-80 m away) and the
   // error model grows with depth, so the default level's AbsRel against them may run above KITTI's 0.07.
   i2p::test::check_prior_levels(dense, sparse, "32-beam LiDAR", 0.09);

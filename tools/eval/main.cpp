@@ -76,6 +76,10 @@ int main(int argc, char** argv) {
                  "depth prior: simulated (from the LiDAR), npy (depth/ID.npy + confidence/ID.npy; nuscenes: "
                  "ID = the camera's sample_data token), none")
       ->capture_default_str();
+  std::string prior_model = "layered";
+  app.add_option("--prior-model", prior_model,
+                 "simulated prior's error model: layered, tilt-haze or lowres (docs/data-and-protocol.md)")
+      ->capture_default_str();
   app.add_option("--prior-level", prior_level, "simulated prior level: default or poor")
       ->capture_default_str();
   app.add_option(
@@ -133,6 +137,8 @@ int main(int argc, char** argv) {
   if (!prior_source) return fail(prior_source.error());
   auto level = i2p::data::parse_prior_level(prior_level);
   if (!level) return fail(level.error());
+  auto model = i2p::data::parse_prior_model(prior_model);
+  if (!model) return fail(model.error());
   if (crop != "centre" && crop != "random")
     return fail(i2p::invalid_argument("--crop must be centre or random"));
   const auto crop_mode = crop == "centre" ? i2p::data::CropMode::kCentre : i2p::data::CropMode::kRandom;
@@ -147,6 +153,7 @@ int main(int argc, char** argv) {
     so.seed = seed;
     so.prior = *prior_source;
     so.prior_level = *level;
+    so.prior_model = *model;
     so.protocol = protocol;
     so.crop = crop_mode;
     source = i2p::eval::make_synthetic_source(so);
@@ -161,6 +168,7 @@ int main(int argc, char** argv) {
     so.protocol = protocol;
     so.prior = *prior_source;
     so.prior_level = *level;
+    so.prior_model = *model;
     auto kind = i2p::data::parse_confidence_kind(confidence_kind);
     if (!kind) return fail(kind.error());
     so.npy_confidence_kind = *kind;
@@ -178,6 +186,7 @@ int main(int argc, char** argv) {
     so.protocol = protocol;
     so.prior = *prior_source;
     so.prior_level = *level;
+    so.prior_model = *model;
     auto kind = i2p::data::parse_confidence_kind(confidence_kind);
     if (!kind) return fail(kind.error());
     so.npy_confidence_kind = *kind;

@@ -61,6 +61,9 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--seed", seed, "dataset seed")->capture_default_str();
   app.add_option("--prior", prior, "simulated prior level: default or poor")->capture_default_str();
+  std::string prior_model = "layered";
+  app.add_option("--prior-model", prior_model, "simulated prior's error model: layered, tilt-haze or lowres")
+      ->capture_default_str();
   app.add_option("--threads", threads, "scenes generated in parallel")->capture_default_str();
   app.add_option("--figures", figures,
                  "write preview pictures (image, LiDAR overlay) of the scenes to this folder");
@@ -71,6 +74,8 @@ int main(int argc, char** argv) {
 
   auto level = data::parse_prior_level(prior);
   if (!level) return fail(level.error());
+  auto model = data::parse_prior_model(prior_model);
+  if (!model) return fail(model.error());
   if (layout != "kitti" && layout != "nuscenes")
     return fail(invalid_argument("--layout must be kitti or nuscenes"));
   if (layout == "nuscenes") {
@@ -78,6 +83,7 @@ int main(int argc, char** argv) {
       return fail(
           invalid_argument("--layout nuscenes writes a dataset: give --out (and no --figures or --stats)"));
     nus.prior_level = *level;
+    nus.prior_model = *model;
     const auto t0 = std::chrono::steady_clock::now();
     auto st = synth::write_nuscenes_dataset(
         out, count, seed, nus, threads, [&](int k, const synth::SceneInfo& info) {
@@ -126,6 +132,7 @@ int main(int argc, char** argv) {
 
   synth::SynthSettings settings;
   settings.prior_level = *level;
+  settings.prior_model = *model;
   std::atomic<int> next{0}, done{0};
   std::atomic<bool> failed{false};
   std::mutex print_mutex;

@@ -273,8 +273,8 @@ int main(int argc, char** argv) {
   if (data == "synthetic") {
     if (*prior_source != eval::PriorSource::kSimulated)
       return fail(
-          "--data synthetic simulates its prior; for files write them with i2p-synth and train on that "
-          "layout");
+          "--data synthetic simulates its prior; for prior files write a layout (i2p-synth --layout "
+          "nuscenes --out DIR) and train with --data nuscenes --root DIR --prior npy");
     eval::SyntheticSourceOptions o;
     o.count = count;
     o.seed = seed;

@@ -106,14 +106,14 @@ std::string level_name(data::PriorLevel level) {
 // A prior for a frame: simulated from its LiDAR (camera frame), or read from the files beside the data.
 Result<data::DepthPrior> frame_prior(PriorSource kind, const data::PointCloud& cloud_cam,
                                      const data::ImageRgb8& image, const geometry::PinholeCamera& camera,
-                                     data::PriorLevel level, data::ConfidenceKind npy_kind,
-                                     const std::filesystem::path& depth_npy,
+                                     data::PriorLevel level, data::PriorModel model,
+                                     data::ConfidenceKind npy_kind, const std::filesystem::path& depth_npy,
                                      const std::filesystem::path& confidence_npy, const std::string& id,
                                      std::uint64_t seed) {
   if (kind == PriorSource::kNone) return data::DepthPrior{};
   if (kind == PriorSource::kSimulated)
-    return data::simulate_prior_from_lidar(cloud_cam, camera, data::SimulatedPriorSettings::for_level(level),
-                                           seed)
+    return data::simulate_prior_model(model, data::densify_depth(data::sparse_lidar_depth(cloud_cam, camera)),
+                                      level, seed)
         .prior;
   auto loaded = data::load_depth_prior_npy(depth_npy, confidence_npy, npy_kind);
   if (!loaded) return Error{loaded.error().code, "--prior npy, frame " + id + ": " + loaded.error().message};
@@ -124,10 +124,16 @@ Result<data::DepthPrior> frame_prior(PriorSource kind, const data::PointCloud& c
   return std::move(*loaded);
 }
 
-std::string prior_text(PriorSource kind, data::PriorLevel level, data::ConfidenceKind npy_kind) {
+// "simulated layered (default) from LiDAR": every table says which model and level made a simulated prior.
+std::string simulated_text(data::PriorModel model, data::PriorLevel level) {
+  return "simulated " + data::prior_model_name(model) + " (" + level_name(level) + ")";
+}
+
+std::string prior_text(PriorSource kind, data::PriorLevel level, data::PriorModel model,
+                       data::ConfidenceKind npy_kind) {
   switch (kind) {
     case PriorSource::kSimulated:
-      return "simulated (" + level_name(level) + ") from LiDAR";
+      return simulated_text(model, level) + " from LiDAR";
     case PriorSource::kNpy:
       return npy_kind == data::ConfidenceKind::kUniDepthUncertainty ? "npy (uncertainty)"
                                                                     : "npy (confidence)";
@@ -148,7 +154,7 @@ class KittiSource final : public FrameSampleSource {
     return ds_.layout() == data::KittiLayout::kObject ? "kitti" : "kitti-odometry";
   }
   std::string prior_label() const override {
-    return prior_text(o_.prior, o_.prior_level, o_.npy_confidence_kind);
+    return prior_text(o_.prior, o_.prior_level, o_.prior_model, o_.npy_confidence_kind);
   }
 
  protected:
@@ -159,7 +165,7 @@ class KittiSource final : public FrameSampleSource {
     auto kf = data::KittiDataset::load(ref);
     if (!kf) return kf.error();
     const data::PointCloud cloud_cam{kf->T_cam_velo.apply(kf->cloud_velo.xyz_m), kf->cloud_velo.intensity};
-    auto prior = frame_prior(o_.prior, cloud_cam, kf->image, kf->camera, o_.prior_level,
+    auto prior = frame_prior(o_.prior, cloud_cam, kf->image, kf->camera, o_.prior_level, o_.prior_model,
                              o_.npy_confidence_kind, ref.depth_npy, ref.confidence_npy, ref.id,
                              data::derive_seed(seed(), {hash_id(ref.id), 0xD397Full}));
     if (!prior) return prior.error();
@@ -181,7 +187,7 @@ class NuscenesSource final : public FrameSampleSource {
         o_(std::move(o)) {}
   std::string data_name() const override { return "nuscenes"; }
   std::string prior_label() const override {
-    return prior_text(o_.prior, o_.prior_level, o_.npy_confidence_kind);
+    return prior_text(o_.prior, o_.prior_level, o_.prior_model, o_.npy_confidence_kind);
   }
 
  protected:
@@ -191,7 +197,7 @@ class NuscenesSource final : public FrameSampleSource {
     auto nf = ds_.load(ref);
     if (!nf) return nf.error();
     const data::PointCloud cloud_cam{nf->T_cam_lidar.apply(nf->cloud_lidar.xyz_m), nf->cloud_lidar.intensity};
-    auto prior = frame_prior(o_.prior, cloud_cam, nf->image, nf->camera, o_.prior_level,
+    auto prior = frame_prior(o_.prior, cloud_cam, nf->image, nf->camera, o_.prior_level, o_.prior_model,
                              o_.npy_confidence_kind, ref.depth_npy, ref.confidence_npy, ref.sample_token,
                              data::derive_seed(seed(), {hash_id(ref.sample_token), 0xD397Full}));
     if (!prior) return prior.error();
@@ -217,7 +223,7 @@ class SyntheticSource final : public FrameSampleSource {
   }
   std::string data_name() const override { return "synthetic"; }
   std::string prior_label() const override {
-    return o_.prior == PriorSource::kNone ? "none" : "simulated (" + level_name(o_.prior_level) + ")";
+    return o_.prior == PriorSource::kNone ? "none" : simulated_text(o_.prior_model, o_.prior_level);
   }
 
  protected:
@@ -228,6 +234,7 @@ class SyntheticSource final : public FrameSampleSource {
     const size_t f = scenes_.empty() ? k : scenes_[k];
     synth::SynthSettings settings;
     settings.prior_level = o_.prior_level;
+    settings.prior_model = o_.prior_model;
     // Scene f of seed S is scene f of `i2p-synth --seed S`.
     auto frame =
         synth::make_synthetic_frame(data::derive_seed(seed(), {static_cast<std::uint64_t>(f)}), settings);

@@ -234,8 +234,8 @@ class SceneWriter {
                   data::derive_seed(seed_, {0x1A6E, static_cast<std::uint64_t>(k)}), image, depth);
     if (auto st = data::write_jpeg(root_ / file, image); !st) return st;
     const auto prior =
-        data::simulate_prior(depth, data::SimulatedPriorSettings::for_level(s_.prior_level),
-                             data::derive_seed(seed_, {0xD397F, static_cast<std::uint64_t>(k)}));
+        data::simulate_prior_model(s_.prior_model, depth, s_.prior_level,
+                                   data::derive_seed(seed_, {0xD397F, static_cast<std::uint64_t>(k)}));
     const std::vector<long> shape = {depth.height, depth.width};
     if (auto st = data::write_npy(root_ / "depth" / (tok + ".npy"), shape, prior.prior.depth_m.values); !st)
       return st;

@@ -38,8 +38,8 @@ SyntheticFrame make_synthetic_frame(std::uint64_t seed, const SynthSettings& set
   render_camera(scene, f.camera, T_world_cam, sun, settings.pixel_noise, data::derive_seed(seed, {0x1A6E}),
                 f.image, f.depth_gt_m);
   f.cloud_velo = simulate_scan(scene, settings.lidar, data::derive_seed(seed, {0x11DA2}));
-  f.prior = data::simulate_prior(f.depth_gt_m, data::SimulatedPriorSettings::for_level(settings.prior_level),
-                                 data::derive_seed(seed, {0xD397F}));
+  f.prior = data::simulate_prior_model(settings.prior_model, f.depth_gt_m, settings.prior_level,
+                                       data::derive_seed(seed, {0xD397F}));
   return f;
 }
 

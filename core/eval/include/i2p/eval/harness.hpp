@@ -12,6 +12,7 @@
 
 #include "i2p/common/result.hpp"
 #include "i2p/data/nuscenes.hpp"
+#include "i2p/data/prior_models.hpp"
 #include "i2p/data/protocol.hpp"
 #include "i2p/data/simulated_prior.hpp"
 #include "i2p/engines/engine.hpp"
@@ -40,6 +41,7 @@ struct KittiSourceOptions {
   std::uint64_t seed = 0;
   PriorSource prior = PriorSource::kSimulated;
   data::PriorLevel prior_level = data::PriorLevel::kDefault;
+  data::PriorModel prior_model = data::PriorModel::kLayered;  // of the simulated prior (prior_models.hpp)
   data::ConfidenceKind npy_confidence_kind = data::ConfidenceKind::kUniDepthUncertainty;
   data::ProtocolSettings protocol;
   data::CropMode crop = data::CropMode::kCentre;
@@ -57,6 +59,7 @@ struct NuscenesSourceOptions {
   PriorSource prior =
       PriorSource::kSimulated;  // simulated: from the merged LiDAR; npy: ROOT/depth/<camera token>.npy
   data::PriorLevel prior_level = data::PriorLevel::kDefault;
+  data::PriorModel prior_model = data::PriorModel::kLayered;  // of the simulated prior (prior_models.hpp)
   data::ConfidenceKind npy_confidence_kind = data::ConfidenceKind::kUniDepthUncertainty;
   data::ProtocolSettings protocol = data::ProtocolSettings::nuscenes();
   data::CropMode crop = data::CropMode::kCentre;
@@ -73,6 +76,7 @@ struct SyntheticSourceOptions {
   std::uint64_t seed = 0;
   PriorSource prior = PriorSource::kSimulated;  // kSimulated or kNone
   data::PriorLevel prior_level = data::PriorLevel::kDefault;
+  data::PriorModel prior_model = data::PriorModel::kLayered;  // of the simulated prior (prior_models.hpp)
   data::ProtocolSettings protocol;
   data::CropMode crop = data::CropMode::kCentre;
 };

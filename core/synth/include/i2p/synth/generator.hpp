@@ -8,6 +8,7 @@
 
 #include "i2p/data/image.hpp"
 #include "i2p/data/point_cloud.hpp"
+#include "i2p/data/prior_models.hpp"
 #include "i2p/data/simulated_prior.hpp"
 #include "i2p/geometry/camera.hpp"
 #include "i2p/geometry/pose.hpp"
@@ -38,7 +39,8 @@ struct SynthSettings {
   geometry::PinholeCamera camera{721.5377, 721.5377, 609.5593, 172.854, 1242, 375};  // KITTI cam 2
   LidarSettings lidar;
   data::PriorLevel prior_level = data::PriorLevel::kDefault;
-  double pixel_noise = 2.0;  // std of the image noise in 8-bit levels
+  data::PriorModel prior_model = data::PriorModel::kLayered;  // prior_models.hpp
+  double pixel_noise = 2.0;                                   // std of the image noise in 8-bit levels
 };
 
 struct SceneInfo {

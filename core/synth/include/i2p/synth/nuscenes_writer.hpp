@@ -26,6 +26,7 @@ struct NuscenesSynthSettings {
   // CAM_FRONT of nuScenes' calibration (fx = fy = 1266.4 px, 1600x900).
   geometry::PinholeCamera camera{1266.417, 1266.417, 816.267, 491.507, 1600, 900};
   data::PriorLevel prior_level = data::PriorLevel::kDefault;
+  data::PriorModel prior_model = data::PriorModel::kLayered;
   double pixel_noise = 2.0;                          // image noise std, 8-bit levels
   double min_speed_mps = 0.0, max_speed_mps = 12.0;  // ego speed ~ U(min, max)
   double max_camera_offset_s = 0.02;                 // |t_camera - t_lidar| of a key frame <= this

@@ -1,0 +1,176 @@
+#include "i2p/data/prior_models.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <opencv2/imgproc.hpp>
+
+#include "i2p/data/random.hpp"
+
+namespace i2p::data {
+
+namespace {
+
+constexpr float kMinUncertainty = 3.4e-4f, kMaxUncertainty = 2981.0f;  // UniDepthV2's range
+
+// Per-pixel lognormal factor exp(N(0, sigma)) smoothed over a few pixels: the uncertainty's own error.
+cv::Mat jitter(int w, int h, double sigma, Rng& rng) {
+  cv::Mat n(h, w, CV_32F);
+  for (int r = 0; r < h; ++r)
+    for (int c = 0; c < w; ++c) n.at<float>(r, c) = static_cast<float>(rng.normal());
+  cv::GaussianBlur(n, n, cv::Size(0, 0), 3.0);
+  cv::Scalar mean, sd;
+  cv::meanStdDev(n, mean, sd);
+  cv::Mat out;
+  cv::exp((n - mean[0]) * (sigma / std::max(sd[0], 1e-12)), out);
+  return out;
+}
+
+SimulatedPrior finish(const cv::Mat& log_pred, cv::Mat uncertainty) {
+  const int w = log_pred.cols, h = log_pred.rows;
+  cv::min(cv::max(uncertainty, kMinUncertainty), kMaxUncertainty, uncertainty);
+  SimulatedPrior out;
+  out.prior.depth_m = GridF(w, h);
+  out.uncertainty = GridF(w, h);
+  cv::Mat depth(h, w, CV_32F, out.prior.depth_m.values.data());
+  cv::exp(log_pred, depth);
+  uncertainty.copyTo(cv::Mat(h, w, CV_32F, out.uncertainty.values.data()));
+  out.prior.confidence = normalize_uncertainty(out.uncertainty, out.prior.depth_m);
+  out.prior.simulated = true;
+  return out;
+}
+
+// Depth where the truth has none (sky, or above a LiDAR's top beam): a network continues the surface below
+// upwards, as the column's nearest known pixel beneath; a column with nothing known gets none_m.
+GridF extended_upward(const GridF& truth, float none_m) {
+  GridF out(truth.width, truth.height, none_m);
+  for (int c = 0; c < truth.width; ++c) {
+    float below = -1;
+    for (int r = truth.height - 1; r >= 0; --r) {
+      if (truth.at(c, r) > 0) below = truth.at(c, r);
+      if (below > 0) out.at(c, r) = below;
+    }
+    if (below > 0)  // above the column's top known pixel: its depth
+      for (int r = 0; r < truth.height && truth.at(c, r) <= 0; ++r) out.at(c, r) = below;
+  }
+  return out;
+}
+
+SimulatedPrior tilt_haze(const GridF& truth, PriorLevel level, std::uint64_t seed) {
+  const double k = level == PriorLevel::kPoor ? 2.0 : 1.0;
+  Rng rng(seed);
+  const int w = truth.width, h = truth.height;
+  const float sky_m = static_cast<float>(rng.uniform(60, 200));  // for columns where nothing is known
+  const double g = rng.normal(0, 0.065 * k), tilt = rng.normal(0, 0.10 * k),
+               compress = rng.uniform(0, 0.10 * k);
+  const GridF filled = extended_upward(truth, sky_m);
+  cv::Mat inv(h, w, CV_32F), known(h, w, CV_8U);
+  for (int r = 0; r < h; ++r)
+    for (int c = 0; c < w; ++c) {
+      known.at<uchar>(r, c) = truth.at(c, r) > 0 ? 1 : 0;
+      inv.at<float>(r, c) = 1.0f / filled.at(c, r);
+    }
+  // Thin near structures (poles, posts) narrower than the kernel take the background: a grey opening of the
+  // inverse depth, whose near things are its peaks. Then depth edges haloed: inverse depth blurred (a plane's
+  // inverse depth is affine, so only edges and curved surfaces change).
+  const int open_px = level == PriorLevel::kPoor ? 5 : 3;
+  cv::Mat opened, halo;
+  cv::morphologyEx(inv, opened, cv::MORPH_OPEN,
+                   cv::getStructuringElement(cv::MORPH_RECT, cv::Size(open_px, open_px)));
+  cv::GaussianBlur(opened, halo, cv::Size(0, 0), 1.5 * k);
+  cv::Mat log_pred(h, w, CV_32F), unc(h, w, CV_32F);
+  const float log_far = std::log(15.0f);
+  for (int r = 0; r < h; ++r)
+    for (int c = 0; c < w; ++c) {
+      float lp = -std::log(halo.at<float>(r, c));
+      const float lost = std::abs(std::log(opened.at<float>(r, c) / inv.at<float>(r, c)));
+      const float smear = std::abs(std::log(halo.at<float>(r, c) / opened.at<float>(r, c)));
+      lp -= static_cast<float>(compress) * std::max(0.0f, lp - log_far);  // far range compressed
+      const double noise_std = k * (0.010 + 0.0003 * std::min(std::exp(static_cast<double>(lp)), 80.0));
+      const double ramp = tilt * (static_cast<double>(r) / h - 0.5);
+      lp += static_cast<float>(g + ramp + rng.normal(0, noise_std));
+      log_pred.at<float>(r, c) = lp;
+      const float sky = known.at<uchar>(r, c) ? 0.0f : 0.3f;
+      // Half of the ramp: it senses that its ground is less sure away from the image's middle row.
+      unc.at<float>(r, c) =
+          lost + smear + static_cast<float>(noise_std + 0.5 * std::abs(ramp)) + sky + 0.003f;
+    }
+  cv::Mat u = unc.mul(jitter(w, h, 0.5, rng)) * 10.0;
+  return finish(log_pred, u);
+}
+
+SimulatedPrior lowres(const GridF& truth, PriorLevel level, std::uint64_t seed) {
+  const double k = level == PriorLevel::kPoor ? 2.0 : 1.0;
+  const int cell = level == PriorLevel::kPoor ? 16 : 8;
+  Rng rng(seed);
+  const int w = truth.width, h = truth.height;
+  const int cw = std::max(2, (w + cell - 1) / cell), ch = std::max(2, (h + cell - 1) / cell);
+  const float log_sky = static_cast<float>(std::log(100.0) + rng.normal(0, 0.2));
+  const GridF filled = extended_upward(truth, std::exp(log_sky));
+  cv::Mat logd(h, w, CV_32F);
+  for (int r = 0; r < h; ++r)
+    for (int c = 0; c < w; ++c) logd.at<float>(r, c) = std::log(filled.at(c, r));
+  cv::Mat coarse, field_grid(3, 4, CV_32F), field;
+  cv::resize(logd, coarse, cv::Size(cw, ch), 0, 0, cv::INTER_AREA);
+  for (int r = 0; r < ch; ++r)
+    for (int c = 0; c < cw; ++c)
+      coarse.at<float>(r, c) += static_cast<float>(rng.normal(0, 0.012 * k));  // blocky noise
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 4; ++c) field_grid.at<float>(r, c) = static_cast<float>(rng.normal(0, 0.04 * k));
+  cv::resize(field_grid, field, cv::Size(cw, ch), 0, 0, cv::INTER_CUBIC);
+  cv::Mat up;
+  cv::resize(coarse + field, up, cv::Size(w, h), 0, 0, cv::INTER_LINEAR);
+  cv::Mat field_up;
+  cv::resize(field, field_up, cv::Size(w, h), 0, 0, cv::INTER_LINEAR);
+  const double g = rng.normal(0, 0.05 * k);
+  cv::Mat log_pred = up + g;
+  // What the network can see of its own error: the edges of its output and the far range.
+  cv::Mat gx, gy, grad, far;
+  cv::Sobel(up, gx, CV_32F, 1, 0, 3, 0.125);
+  cv::Sobel(up, gy, CV_32F, 0, 1, 3, 0.125);
+  cv::magnitude(gx, gy, grad);
+  cv::exp(up, far);
+  cv::Mat unc = grad * static_cast<float>(cell) + cv::min(far, 80.0f) * (0.02f / 80.0f) +
+                0.5 * cv::abs(field_up) + 0.012 * k + 0.003;
+  cv::Mat u = unc.mul(jitter(w, h, 0.4, rng)) * 10.0;
+  return finish(log_pred, u);
+}
+
+}  // namespace
+
+Result<PriorModel> parse_prior_model(const std::string& name) {
+  for (PriorModel m : all_prior_models())
+    if (prior_model_name(m) == name) return m;
+  return invalid_argument("prior model '" + name.substr(0, 32) +
+                          "' is unknown (expected layered, tilt-haze or lowres)");
+}
+
+std::string prior_model_name(PriorModel model) {
+  switch (model) {
+    case PriorModel::kLayered:
+      return "layered";
+    case PriorModel::kTiltHaze:
+      return "tilt-haze";
+    case PriorModel::kLowRes:
+      return "lowres";
+  }
+  return "";
+}
+
+std::vector<PriorModel> all_prior_models() {
+  return {PriorModel::kLayered, PriorModel::kTiltHaze, PriorModel::kLowRes};
+}
+
+SimulatedPrior simulate_prior_model(PriorModel model, const GridF& truth, PriorLevel level,
+                                    std::uint64_t seed) {
+  switch (model) {
+    case PriorModel::kTiltHaze:
+      return tilt_haze(truth, level, seed);
+    case PriorModel::kLowRes:
+      return lowres(truth, level, seed);
+    case PriorModel::kLayered:
+      break;
+  }
+  return simulate_prior(truth, SimulatedPriorSettings::for_level(level), seed);
+}
+
+}  // namespace i2p::data
