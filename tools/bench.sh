@@ -2,9 +2,11 @@
 # `make bench`: the heavy measurements, kept out of the tests. Every registration engine of this build on the
 # issue's benchmark sets, one thread each (latency is per pair on one core), side by side:
 #   synthetic --seed 7 --count 200 at the default and the poor simulated prior, and the shared KITTI frames
-#   x 50 perturbations with the simulated prior from the LiDAR (when ../shared/data/kitti exists); and nuScenes:
+#   x 50 perturbations with the simulated prior from the LiDAR (when ../shared/data/kitti exists), there also by the
+#   other prior models (geometric only); and nuScenes:
 #   a synthetic devkit layout (i2p-synth --layout nuscenes --count 100 --seed 2027, a seed nothing was tuned on)
-#   x 2 perturbations, with its npy prior and with the prior simulated from the LiDAR, each at 10 sweeps and 1.
+#   x 2 perturbations, with its npy prior and with the prior simulated from the LiDAR, each at 10 sweeps and 1, and
+#   the prior from the LiDAR by each of the other prior models (--prior-model tilt-haze, lowres).
 # Prints the table rows, the confident flag's rates, the pcl-fpfh / geometric latency ratio and, as a reference for
 # the machine's speed during each row, the geometric engine's global-search stage median (a fixed cost).
 # Then the serving overhead: i2p-server --engine identity against i2p-null-server (same API, answers at once)
@@ -138,6 +140,11 @@ if [[ $part == all || $part == engines ]]; then
   run synthetic_poor --data synthetic --seed 7 --count 200 --prior-level poor
   if [[ -d "$kitti/training/velodyne" ]]; then
     run kitti --data kitti --root "$kitti" --perturbations 50 --seed 7
+    engines=(geometric)  # the other prior models (docs/data-and-protocol.md, "Prior models"): nothing was fitted on them
+    for model in tilt-haze lowres; do
+      run "kitti_$model" --data kitti --root "$kitti" --perturbations 50 --seed 7 --prior-model "$model"
+    done
+    engines=(geometric pcl-fpfh)
   else
     echo "bench: no KITTI frames at $kitti; the KITTI row is skipped"
   fi
@@ -152,6 +159,10 @@ if [[ $part == all || $part == engines || $part == nuscenes ]]; then
   run nuscenes_npy_1sweep --data nuscenes --root "$nus" --prior npy --perturbations 2 --seed 7 --sweeps 1
   run nuscenes_lidarprior_10sweeps --data nuscenes --root "$nus" --prior simulated --perturbations 2 --seed 7
   run nuscenes_lidarprior_1sweep --data nuscenes --root "$nus" --prior simulated --perturbations 2 --seed 7 --sweeps 1
+  for model in tilt-haze lowres; do
+    run "nuscenes_lidarprior_${model}_10sweeps" --data nuscenes --root "$nus" --prior simulated --prior-model "$model" \
+      --perturbations 2 --seed 7
+  done
   engines=(geometric pcl-fpfh)
   echo "paper, nuScenes: DPA-I2P RTE 0.54 m, RRE 1.92 deg, Acc 92.02 %; RayI2P 0.39 m / 1.48 deg / 96.61 %; GraphI2P Acc 99.48 %"
 fi
