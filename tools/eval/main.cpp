@@ -219,6 +219,23 @@ int main(int argc, char** argv) {
   if (!report) return fail(report.error());
 
   std::cout << i2p::eval::format_table(*report);
+  // nuScenes: say how many samples merged fewer LiDAR sweeps than asked (the diagnostics carry each
+  // sample's).
+  int short_of_sweeps = 0;
+  for (const auto& r : report->records) {
+    double used = -1, asked = -1;
+    for (const auto& [name, value] : r.result.diagnostics) {
+      if (name == "sweeps") used = value;
+      if (name == "sweeps_requested") asked = value;
+    }
+    if (used >= 0 && used < asked) ++short_of_sweeps;
+  }
+  if (short_of_sweeps > 0)  // on stderr: stdout's last line stays the table row
+    std::fprintf(
+        stderr,
+        "i2p-eval: %d of %zu samples merged fewer sweeps than --sweeps (a scene's first key frames, or "
+        "sweep files missing): the CSV's diagnostics say how many each\n",
+        short_of_sweeps, report->records.size());
   if (!json_path.empty())
     if (auto st = i2p::eval::write_json(json_path, *report); !st) return fail(st.error());
   if (!csv_path.empty())
