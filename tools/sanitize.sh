@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# `make test-asan` / `make test-tsan`: the suites that do not need LibTorch (geometry, data, KITTI, solvers,
-# surface lifting, geometric engine, service and client, deployment, the server as a process) in a tree of
+# `make test-asan` / `make test-tsan`: the suites that do not need LibTorch (geometry, data, KITTI, nuScenes,
+# solvers, surface lifting, geometric engine, service and client, deployment, the server as a process) in a tree of
 # their own, built with GCC's sanitizers and I2P_WITH_MODEL=OFF. Any report fails the run.
 #   asan  AddressSanitizer + UndefinedBehaviorSanitizer (leaks too), build-asan/
 #   tsan  ThreadSanitizer, build-tsan/
@@ -33,5 +33,5 @@ if [ ! -f "$build/CMakeCache.txt" ]; then
     -DCMAKE_EXE_LINKER_FLAGS="$flags" -DCMAKE_SHARED_LINKER_FLAGS="$flags"
 fi
 cmake --build "$build" -j "$jobs"
-labels="^(test_geometry|test_data|test_kitti|test_solvers|test_surface_lifting|test_geometric_engine|test_service|test_service_units|test_deploy|service_e2e)$"
+labels="^(test_geometry|test_data|test_kitti|test_nuscenes|test_solvers|test_surface_lifting|test_geometric_engine|test_service|test_service_units|test_deploy|service_e2e)$"
 ctest --test-dir "$build" -L "$labels" -j "$jobs" --output-on-failure --timeout 1200
