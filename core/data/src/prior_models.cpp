@@ -89,10 +89,10 @@ SimulatedPrior tilt_haze(const GridF& truth, PriorLevel level, std::uint64_t see
       const double ramp = tilt * (static_cast<double>(r) / h - 0.5);
       lp += static_cast<float>(g + ramp + rng.normal(0, noise_std));
       log_pred.at<float>(r, c) = lp;
-      const float sky = known.at<uchar>(r, c) ? 0.0f : 0.3f;
+      const float unknown = known.at<uchar>(r, c) ? 0.0f : 0.3f;  // continued upwards, no truth beneath
       // Half of the ramp: it senses that its ground is less sure away from the image's middle row.
       unc.at<float>(r, c) =
-          lost + smear + static_cast<float>(noise_std + 0.5 * std::abs(ramp)) + sky + 0.003f;
+          lost + smear + static_cast<float>(noise_std + 0.5 * std::abs(ramp)) + unknown + 0.003f;
     }
   cv::Mat u = unc.mul(jitter(w, h, 0.5, rng)) * 10.0;
   return finish(log_pred, u);
