@@ -171,19 +171,129 @@ void plot_losses(const fs::path& path, const std::vector<double>& total, const s
   cv::imwrite(path.string(), img);
 }
 
+// What i2p-train reads its samples from (the --data options).
+struct DataArgs {
+  std::string data = "synthetic", root, sequences = "00,01,02,03,04,05,06,07,08", val_sequences = "09,10";
+  std::string prior = "simulated", version = "v1.0-mini", scenes, val_scenes, camera = "CAM_FRONT";
+  int count = 64, val_count = 16, sweeps = data::kNuscenesDefaultSweeps;
+  std::uint64_t seed = 1, val_seed = 1000;
+};
+
+// Training samples: random crops, a fresh perturbation of every frame in every epoch (perturbation e of frame
+// f is sample f * epochs + e, so `perturbations` = epochs). Validation: centre crops, one perturbation,
+// frames kept apart (another seed, sequences or scenes).
+struct TrainData {
+  std::unique_ptr<eval::SampleSource> train, val;
+  std::string label;  // recorded in the checkpoints
+};
+
+Result<TrainData> synthetic_data(const DataArgs& a, int perturbations, eval::PriorSource prior) {
+  if (prior != eval::PriorSource::kSimulated)
+    return invalid_argument(
+        "--data synthetic simulates its prior; for prior files write a layout (i2p-synth --layout "
+        "nuscenes --out DIR) and train with --data nuscenes --root DIR --prior npy");
+  eval::SyntheticSourceOptions o;
+  o.count = a.count;
+  o.seed = a.seed;
+  o.perturbations = perturbations;
+  o.crop = data::CropMode::kRandom;
+  auto s = eval::make_synthetic_source(o);
+  if (!s) return s.error();
+  o.count = a.val_count;
+  o.seed = a.val_seed;
+  o.perturbations = 1;
+  o.crop = data::CropMode::kCentre;
+  auto v = eval::make_synthetic_source(o);
+  if (!v) return v.error();
+  return TrainData{std::move(*s), std::move(*v),
+                   "synthetic --seed " + std::to_string(a.seed) + " --count " + std::to_string(a.count) +
+                       " (simulated prior)"};
+}
+
+Result<TrainData> kitti_odometry_data(const DataArgs& a, int perturbations, eval::PriorSource prior) {
+  if (a.root.empty()) return invalid_argument("--data kitti-odometry needs --root DIR (holding sequences/)");
+  eval::KittiSourceOptions o;
+  o.root = a.root;
+  o.sequences = i2p::tools::split_csv(a.sequences);
+  o.seed = a.seed;
+  o.prior = prior;
+  o.perturbations = perturbations;
+  o.crop = data::CropMode::kRandom;
+  auto s = eval::make_kitti_source(o);
+  if (!s) return s.error();
+  o.sequences = i2p::tools::split_csv(a.val_sequences);
+  o.perturbations = 1;
+  o.crop = data::CropMode::kCentre;
+  auto v = eval::make_kitti_source(o);
+  if (!v) return v.error();
+  std::string label =
+      "kitti-odometry " + a.root + " sequences " + a.sequences + " (" + (*s)->prior_label() + " prior)";
+  return TrainData{std::move(*s), std::move(*v), std::move(label)};
+}
+
+Result<TrainData> nuscenes_data(const DataArgs& a, int perturbations, eval::PriorSource prior) {
+  if (a.root.empty()) return invalid_argument("--data nuscenes needs --root DIR (the devkit root)");
+  if (a.val_scenes.empty())
+    return invalid_argument("--data nuscenes needs --val-scenes (scenes kept apart for validation)");
+  eval::NuscenesSourceOptions o;
+  o.root = a.root;
+  o.dataset.version = a.version;
+  o.dataset.camera = a.camera;
+  o.dataset.sweeps = a.sweeps;
+  o.seed = a.seed;
+  o.prior = prior;
+  const auto val = i2p::tools::split_csv(a.val_scenes);
+  auto all = data::NuscenesDataset::open(a.root, o.dataset);
+  if (!all) return all.error();
+  std::vector<std::string> train_scenes = i2p::tools::split_csv(a.scenes);
+  if (train_scenes.empty())  // every scene not kept for validation
+    for (const auto& ref : all->samples())
+      if (std::find(val.begin(), val.end(), ref.scene_name) == val.end() &&
+          std::find(train_scenes.begin(), train_scenes.end(), ref.scene_name) == train_scenes.end())
+        train_scenes.push_back(ref.scene_name);
+  for (const auto& v : val)
+    if (std::find(train_scenes.begin(), train_scenes.end(), v) != train_scenes.end())
+      return invalid_argument("--scenes and --val-scenes share " + v + ": keep validation apart");
+  if (train_scenes.empty())
+    return invalid_argument("--data nuscenes: no training scene is left besides --val-scenes");
+  o.dataset.scenes = train_scenes;
+  o.perturbations = perturbations;
+  o.crop = data::CropMode::kRandom;
+  auto s = eval::make_nuscenes_source(o);
+  if (!s) return s.error();
+  o.dataset.scenes = val;
+  o.perturbations = 1;
+  o.crop = data::CropMode::kCentre;
+  auto v = eval::make_nuscenes_source(o);
+  if (!v) return v.error();
+  std::string label = "nuscenes " + a.root + " " + a.version + ", " + std::to_string(train_scenes.size()) +
+                      " training scene(s) (" + (*s)->prior_label() + " prior, " + std::to_string(a.sweeps) +
+                      " sweeps)";
+  return TrainData{std::move(*s), std::move(*v), std::move(label)};
+}
+
+Result<TrainData> make_sources(const DataArgs& a, int perturbations, eval::PriorSource prior) {
+  if (a.data == "synthetic") return synthetic_data(a, perturbations, prior);
+  if (a.data == "kitti-odometry") return kitti_odometry_data(a, perturbations, prior);
+  if (a.data == "nuscenes") return nuscenes_data(a, perturbations, prior);
+  return invalid_argument("--data: '" + a.data + "' is not one of synthetic, kitti-odometry, nuscenes");
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   CLI::App app{"Train the DPA-I2P network (core/model) on protocol samples"};
-  std::string data = "synthetic", root, sequences = "00,01,02,03,04,05,06,07,08", val_sequences = "09,10";
+  DataArgs d;
+  std::string &data = d.data, &root = d.root, &sequences = d.sequences, &val_sequences = d.val_sequences;
+  std::string &prior = d.prior, &version = d.version, &scenes = d.scenes, &val_scenes = d.val_scenes,
+              &camera = d.camera;
+  int &count = d.count, &val_count = d.val_count, &sweeps = d.sweeps;
+  std::uint64_t &seed = d.seed, &val_seed = d.val_seed;
   std::string preset = "small", config_path, out_dir = "runs/dpa", resume;
-  int count = 64, val_count = 16, epochs = -1, batch = -1, threads = 2, coarse_epochs = -1, max_minutes = 0;
+  int epochs = -1, batch = -1, threads = 2, coarse_epochs = -1, max_minutes = 0;
   double lr = -1;
-  std::uint64_t seed = 1, val_seed = 1000;
   bool no_progress = false, external_coarse = false;
   double reproj = -1;
-  std::string prior = "simulated", version = "v1.0-mini", scenes, val_scenes, camera = "CAM_FRONT";
-  int sweeps = data::kNuscenesDefaultSweeps;
   app.add_option("--data", data, "synthetic, kitti-odometry or nuscenes")->capture_default_str();
   app.add_option("--prior", prior,
                  "depth prior: simulated (synthetic: from the rendered depth; kitti-odometry, nuscenes: from "
@@ -265,95 +375,12 @@ int main(int argc, char** argv) {
   torch::set_num_threads(threads);
   torch::manual_seed(seed);
 
-  // Training samples: random crops, a fresh perturbation of every frame in every epoch (perturbation e of
-  // frame f is sample f * epochs + e). Validation: centre crops, one perturbation, a separate seed.
-  const int P = std::max(1, c.epochs);
-  std::unique_ptr<eval::SampleSource> train_src, val_src;
-  std::string data_label;
-  if (data == "synthetic") {
-    if (*prior_source != eval::PriorSource::kSimulated)
-      return fail(
-          "--data synthetic simulates its prior; for prior files write a layout (i2p-synth --layout "
-          "nuscenes --out DIR) and train with --data nuscenes --root DIR --prior npy");
-    eval::SyntheticSourceOptions o;
-    o.count = count;
-    o.seed = seed;
-    o.perturbations = P;
-    o.crop = data::CropMode::kRandom;
-    auto s = eval::make_synthetic_source(o);
-    if (!s) return fail(s.error().message);
-    train_src = std::move(*s);
-    o.count = val_count;
-    o.seed = val_seed;
-    o.perturbations = 1;
-    o.crop = data::CropMode::kCentre;
-    auto v = eval::make_synthetic_source(o);
-    if (!v) return fail(v.error().message);
-    val_src = std::move(*v);
-    data_label = "synthetic --seed " + std::to_string(seed) + " --count " + std::to_string(count) +
-                 " (simulated prior)";
-  } else if (data == "kitti-odometry") {
-    if (root.empty()) return fail("--data kitti-odometry needs --root DIR (holding sequences/)");
-    eval::KittiSourceOptions o;
-    o.root = root;
-    o.sequences = i2p::tools::split_csv(sequences);
-    o.seed = seed;
-    o.prior = *prior_source;
-    o.perturbations = P;
-    o.crop = data::CropMode::kRandom;
-    auto s = eval::make_kitti_source(o);
-    if (!s) return fail(s.error().message);
-    train_src = std::move(*s);
-    o.sequences = i2p::tools::split_csv(val_sequences);
-    o.perturbations = 1;
-    o.crop = data::CropMode::kCentre;
-    auto v = eval::make_kitti_source(o);
-    if (!v) return fail(v.error().message);
-    val_src = std::move(*v);
-    data_label =
-        "kitti-odometry " + root + " sequences " + sequences + " (" + train_src->prior_label() + " prior)";
-  } else if (data == "nuscenes") {
-    if (root.empty()) return fail("--data nuscenes needs --root DIR (the devkit root)");
-    if (val_scenes.empty())
-      return fail("--data nuscenes needs --val-scenes (scenes kept apart for validation)");
-    eval::NuscenesSourceOptions o;
-    o.root = root;
-    o.dataset.version = version;
-    o.dataset.camera = camera;
-    o.dataset.sweeps = sweeps;
-    o.seed = seed;
-    o.prior = *prior_source;
-    const auto val = i2p::tools::split_csv(val_scenes);
-    auto all = data::NuscenesDataset::open(root, o.dataset);
-    if (!all) return fail(all.error().message);
-    std::vector<std::string> train_scenes = i2p::tools::split_csv(scenes);
-    if (train_scenes.empty())
-      for (const auto& ref : all->samples())
-        if (std::find(val.begin(), val.end(), ref.scene_name) == val.end() &&
-            std::find(train_scenes.begin(), train_scenes.end(), ref.scene_name) == train_scenes.end())
-          train_scenes.push_back(ref.scene_name);
-    for (const auto& v : val)
-      if (std::find(train_scenes.begin(), train_scenes.end(), v) != train_scenes.end())
-        return fail("--scenes and --val-scenes share " + v + ": keep validation apart");
-    if (train_scenes.empty()) return fail("--data nuscenes: no training scene is left besides --val-scenes");
-    o.dataset.scenes = train_scenes;
-    o.perturbations = P;
-    o.crop = data::CropMode::kRandom;
-    auto s = eval::make_nuscenes_source(o);
-    if (!s) return fail(s.error().message);
-    train_src = std::move(*s);
-    o.dataset.scenes = val;
-    o.perturbations = 1;
-    o.crop = data::CropMode::kCentre;
-    auto v = eval::make_nuscenes_source(o);
-    if (!v) return fail(v.error().message);
-    val_src = std::move(*v);
-    data_label = "nuscenes " + root + " " + version + ", " + std::to_string(train_scenes.size()) +
-                 " training scene(s) (" + train_src->prior_label() + " prior, " + std::to_string(sweeps) +
-                 " sweeps)";
-  } else {
-    return fail("--data: '" + data + "' is not one of synthetic, kitti-odometry, nuscenes");
-  }
+  const int P = std::max(1, c.epochs);  // perturbations per training frame: one per epoch
+  auto sources = make_sources(d, P, *prior_source);
+  if (!sources) return fail(sources.error().message);
+  std::unique_ptr<eval::SampleSource> train_src = std::move(sources->train),
+                                      val_src = std::move(sources->val);
+  const std::string data_label = sources->label;
   const size_t frames = train_src->size() / static_cast<size_t>(P);
 
   model::DpaNet net(c);
