@@ -21,6 +21,7 @@
 #include "i2p/service/request_prep.hpp"
 #include "i2p/service/response.hpp"
 #include "pipeline.hpp"
+#include "worker_pool.hpp"
 
 #ifndef I2P_VERSION
 #define I2P_VERSION "0.0.0"
@@ -39,52 +40,6 @@ double seconds(std::int64_t us) { return static_cast<double>(us) * 1e-6; }
 std::string code_name(const Status& st) {
   return st ? "OK" : api::status_code_name(api::grpc_code(st.error().code));
 }
-
-class WorkerPool {
- public:
-  explicit WorkerPool(int threads) {
-    for (int i = 0; i < threads; ++i) threads_.emplace_back([this] { run(); });
-  }
-  ~WorkerPool() { stop(); }
-  void post(std::function<void()> task) {
-    {
-      std::lock_guard lock(mutex_);
-      tasks_.push_back(std::move(task));
-    }
-    cv_.notify_one();
-  }
-  // Runs what is queued, then joins.
-  void stop() {
-    {
-      std::lock_guard lock(mutex_);
-      stopping_ = true;
-    }
-    cv_.notify_all();
-    for (auto& t : threads_)
-      if (t.joinable()) t.join();
-    threads_.clear();
-  }
-
- private:
-  void run() {
-    for (;;) {
-      std::function<void()> task;
-      {
-        std::unique_lock lock(mutex_);
-        cv_.wait(lock, [&] { return stopping_ || !tasks_.empty(); });
-        if (tasks_.empty()) return;
-        task = std::move(tasks_.front());
-        tasks_.pop_front();
-      }
-      task();
-    }
-  }
-  std::mutex mutex_;
-  std::condition_variable cv_;
-  std::deque<std::function<void()>> tasks_;
-  std::vector<std::thread> threads_;
-  bool stopping_ = false;
-};
 
 PriorSources prior_sources(const ServerOptions& o, const api::RequestLimits& limits) {
   return {o.protocol, limits, o.depth_cache_bytes, o.depth_dir, o.depth_dir_kind};

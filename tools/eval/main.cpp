@@ -143,6 +143,19 @@ int main(int argc, char** argv) {
     return fail(i2p::invalid_argument("--crop must be centre or random"));
   const auto crop_mode = crop == "centre" ? i2p::data::CropMode::kCentre : i2p::data::CropMode::kRandom;
 
+  auto kind = i2p::data::parse_confidence_kind(confidence_kind);
+  if (!kind) return fail(kind.error());
+  // The fields every file dataset's source options share (KITTI's and nuScenes').
+  auto set_sampling = [&](auto& so) {
+    so.perturbations = perturbations;
+    so.seed = seed;
+    so.protocol = protocol;
+    so.prior = *prior_source;
+    so.prior_level = *level;
+    so.prior_model = *model;
+    so.npy_confidence_kind = *kind;
+    so.crop = crop_mode;
+  };
   i2p::Result<std::unique_ptr<i2p::eval::SampleSource>> source = i2p::invalid_argument("");
   if (data == "synthetic") {
     if (count < 1) return fail(i2p::invalid_argument("--count is required (>= 1) with --data synthetic"));
@@ -163,16 +176,7 @@ int main(int argc, char** argv) {
     so.root = root;
     so.frames = i2p::tools::split_csv(frames);
     so.sequences = i2p::tools::split_csv(sequences);
-    so.perturbations = perturbations;
-    so.seed = seed;
-    so.protocol = protocol;
-    so.prior = *prior_source;
-    so.prior_level = *level;
-    so.prior_model = *model;
-    auto kind = i2p::data::parse_confidence_kind(confidence_kind);
-    if (!kind) return fail(kind.error());
-    so.npy_confidence_kind = *kind;
-    so.crop = crop_mode;
+    set_sampling(so);
     source = i2p::eval::make_kitti_source(so);
   } else if (data == "nuscenes") {
     if (root.empty()) return fail(i2p::invalid_argument("--root is required with --data nuscenes"));
@@ -181,16 +185,7 @@ int main(int argc, char** argv) {
     so.dataset = nuscenes;
     so.dataset.scenes = i2p::tools::split_csv(scenes);
     so.frames = i2p::tools::split_csv(frames);
-    so.perturbations = perturbations;
-    so.seed = seed;
-    so.protocol = protocol;
-    so.prior = *prior_source;
-    so.prior_level = *level;
-    so.prior_model = *model;
-    auto kind = i2p::data::parse_confidence_kind(confidence_kind);
-    if (!kind) return fail(kind.error());
-    so.npy_confidence_kind = *kind;
-    so.crop = crop_mode;
+    set_sampling(so);
     source = i2p::eval::make_nuscenes_source(so);
   } else {
     return fail(

@@ -36,7 +36,7 @@ struct NuscenesDataset::Tables {
       return invalid_argument(what + ": sample_data token " + token + " points nowhere");
     return &it->second;
   }
-  // T_global_sensor of one sample_data record.
+  // (T_global_ego, T_ego_sensor) of one sample_data record.
   Result<std::pair<Pose, Pose>> ego_and_sensor(const SampleData& sd, const std::string& token) const {
     auto cal = calibrations.find(sd.calibration_token);
     if (cal == calibrations.end())
