@@ -92,6 +92,9 @@ i2p_target_warnings(i2p_engines)
 add_library(i2p_synth
   synth/src/scene.cpp
   synth/src/generator.cpp
+  synth/src/street_urban.cpp
+  synth/src/street_highway.cpp
+  synth/src/street_families.cpp
   synth/src/render.cpp
   synth/src/synthetic_frame.cpp
   synth/src/dataset_writer.cpp
@@ -106,7 +109,7 @@ add_library(i2p_eval
   eval/src/harness.cpp)
 add_library(i2p::eval ALIAS i2p_eval)
 target_include_directories(i2p_eval PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/eval/include)
-target_link_libraries(i2p_eval PUBLIC i2p::engines PRIVATE i2p::synth nlohmann_json::nlohmann_json Threads::Threads)
+target_link_libraries(i2p_eval PUBLIC i2p::engines i2p::synth PRIVATE nlohmann_json::nlohmann_json Threads::Threads)
 i2p_target_warnings(i2p_eval)
 # GCC 12 reports false -Warray-bounds positives inside Eigen's SSE loads as PCL instantiates them.
 set_source_files_properties(engines/src/pcl_fpfh_engine.cpp PROPERTIES COMPILE_OPTIONS "-Wno-array-bounds")

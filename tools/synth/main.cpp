@@ -61,6 +61,12 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--seed", seed, "dataset seed")->capture_default_str();
   app.add_option("--prior", prior, "simulated prior level: default or poor")->capture_default_str();
+  std::string scene = synth::scene_family_name(synth::kDefaultSceneFamily);
+  app.add_option(
+         "--scene", scene,
+         "scene family: urban, highway, rural, suburban, corridor or mixed (a seeded draw of the first "
+         "four)")
+      ->capture_default_str();
   std::string prior_model = "layered";
   app.add_option("--prior-model", prior_model, "simulated prior's error model: layered, tilt-haze or lowres")
       ->capture_default_str();
@@ -76,6 +82,8 @@ int main(int argc, char** argv) {
   if (!level) return fail(level.error());
   auto model = data::parse_prior_model(prior_model);
   if (!model) return fail(model.error());
+  auto family = synth::parse_scene_family(scene);
+  if (!family) return fail(family.error());
   if (layout != "kitti" && layout != "nuscenes")
     return fail(invalid_argument("--layout must be kitti or nuscenes"));
   if (layout == "nuscenes") {
@@ -84,11 +92,12 @@ int main(int argc, char** argv) {
           invalid_argument("--layout nuscenes writes a dataset: give --out (and no --figures or --stats)"));
     nus.prior_level = *level;
     nus.prior_model = *model;
+    nus.scene_family = *family;
     const auto t0 = std::chrono::steady_clock::now();
     auto st = synth::write_nuscenes_dataset(
         out, count, seed, nus, threads, [&](int k, const synth::SceneInfo& info) {
-          std::fprintf(stderr, "i2p-synth: %s (%s%s%s)\n", synth::nuscenes_scene_name(k).c_str(),
-                       info.style.c_str(), info.repetitive ? ", repetitive" : "",
+          std::fprintf(stderr, "i2p-synth: %s (%s: %s%s%s)\n", synth::nuscenes_scene_name(k).c_str(),
+                       info.family.c_str(), info.style.c_str(), info.repetitive ? ", repetitive" : "",
                        info.junction ? ", junction" : "");
         });
     if (!st) return fail(st.error());
@@ -133,6 +142,7 @@ int main(int argc, char** argv) {
   synth::SynthSettings settings;
   settings.prior_level = *level;
   settings.prior_model = *model;
+  settings.scene_family = *family;
   std::atomic<int> next{0}, done{0};
   std::atomic<bool> failed{false};
   std::mutex print_mutex;
@@ -156,7 +166,8 @@ int main(int argc, char** argv) {
                           synth::lidar_overlay(f.image, f.cloud_velo, f.T_cam_velo, f.camera));
       }
       std::lock_guard<std::mutex> lock(print_mutex);
-      print_stats_row("synthetic " + id + " (" + f.info.style + (f.info.repetitive ? ", repetitive" : "") +
+      print_stats_row("synthetic " + id + " (" + f.info.family + ": " + f.info.style +
+                          (f.info.repetitive ? ", repetitive" : "") +
                           (f.info.low_texture ? ", low texture" : "") +
                           (f.info.junction ? ", junction" : "") + ")",
                       synth::scan_stats(f.cloud_velo, f.T_cam_velo, f.camera));

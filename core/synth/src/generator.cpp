@@ -1,274 +1,78 @@
-// Procedural street layouts. Every random choice comes from one seeded stream, so a seed is a scene.
+// Procedural road scenes by family. Every random choice comes from one seeded stream per family, so a
+// (seed, family) is a scene.
 #include "i2p/synth/generator.hpp"
 
 #include <algorithm>
 #include <cmath>
-#include <iterator>
 
 #include "i2p/data/random.hpp"
+#include "street_families.hpp"
 
 namespace i2p::synth {
 
-namespace {
+Result<SceneFamily> parse_scene_family(const std::string& name) {
+  for (SceneFamily f : all_scene_families())
+    if (scene_family_name(f) == name) return f;
+  if (name == "mixed") return SceneFamily::kMixed;
+  return invalid_argument("scene family '" + name.substr(0, 32) +
+                          "' is unknown (expected urban, highway, rural, suburban, corridor or mixed)");
+}
 
-constexpr float kDegToRad = static_cast<float>(M_PI / 180.0);
-
-// Everyday colours (linear RGB): plaster, brick, sandstone, concrete, painted walls; and common car paints.
-const Eigen::Vector3f kFacadePalette[] = {{0.75f, 0.72f, 0.65f}, {0.55f, 0.3f, 0.22f}, {0.85f, 0.84f, 0.8f},
-                                          {0.5f, 0.5f, 0.5f},    {0.7f, 0.6f, 0.45f},  {0.55f, 0.6f, 0.62f},
-                                          {0.8f, 0.7f, 0.55f},   {0.4f, 0.36f, 0.33f}};
-const Eigen::Vector3f kCarPalette[] = {{0.85f, 0.85f, 0.85f}, {0.04f, 0.04f, 0.045f}, {0.6f, 0.6f, 0.62f},
-                                       {0.3f, 0.3f, 0.32f},   {0.55f, 0.06f, 0.05f},  {0.08f, 0.14f, 0.4f},
-                                       {0.1f, 0.25f, 0.15f},  {0.7f, 0.65f, 0.55f}};
-
-class Builder {
- public:
-  Builder(Scene& scene, data::Rng& rng) : s_(scene), rng_(rng) {}
-
-  float U(double a, double b) { return static_cast<float>(rng_.uniform(a, b)); }
-  bool chance(double p) { return rng_.uniform() < p; }
-
-  int material(Material m) {
-    s_.materials.push_back(m);
-    return static_cast<int>(s_.materials.size() - 1);
+std::string scene_family_name(SceneFamily family) {
+  switch (family) {
+    case SceneFamily::kUrban:
+      return "urban";
+    case SceneFamily::kHighway:
+      return "highway";
+    case SceneFamily::kRural:
+      return "rural";
+    case SceneFamily::kSuburban:
+      return "suburban";
+    case SceneFamily::kCorridor:
+      return "corridor";
+    case SceneFamily::kMixed:
+      return "mixed";
   }
-  int plain(Eigen::Vector3f albedo, float reflectance, Pattern pattern, float texture) {
-    Material m;
-    m.albedo = albedo;
-    m.reflectance = reflectance;
-    m.pattern = pattern;
-    m.texture = texture;
-    return material(m);
-  }
-  void box(Eigen::Vector3f centre, Eigen::Vector3f half, float yaw, int mat) {
-    Primitive p;
-    p.kind = Primitive::Kind::kBox;
-    p.center = centre;
-    p.half = half;
-    p.cos_yaw = std::cos(yaw);
-    p.sin_yaw = std::sin(yaw);
-    p.material = mat;
-    s_.primitives.push_back(p);
-  }
-  void cylinder(float x, float y, float z0, float height, float radius, int mat) {
-    Primitive p;
-    p.kind = Primitive::Kind::kCylinder;
-    p.center = {x, y, z0 + height / 2};
-    p.half = {radius, radius, height / 2};
-    p.material = mat;
-    s_.primitives.push_back(p);
-  }
-  void ellipsoid(Eigen::Vector3f centre, Eigen::Vector3f radii, int mat) {
-    Primitive p;
-    p.kind = Primitive::Kind::kEllipsoid;
-    p.center = centre;
-    p.half = radii;
-    p.material = mat;
-    s_.primitives.push_back(p);
-  }
-  Eigen::Vector3f colour(float lo, float hi) { return {U(lo, hi), U(lo, hi), U(lo, hi)}; }
+  return "";
+}
 
- private:
-  Scene& s_;
-  data::Rng& rng_;
-};
+std::vector<SceneFamily> all_scene_families() {
+  return {SceneFamily::kUrban, SceneFamily::kHighway, SceneFamily::kRural, SceneFamily::kSuburban,
+          SceneFamily::kCorridor};
+}
 
-}  // namespace
+SceneFamily resolve_scene_family(SceneFamily family, std::uint64_t seed) {
+  if (family != SceneFamily::kMixed) return family;
+  constexpr SceneFamily kDrawn[] = {SceneFamily::kUrban, SceneFamily::kHighway, SceneFamily::kRural,
+                                    SceneFamily::kSuburban};
+  data::Rng rng(data::derive_seed(seed, {0xFA5117}));
+  return kDrawn[rng.index(std::size(kDrawn))];
+}
 
-Scene generate_scene(std::uint64_t seed, SceneInfo* info_out) {
-  data::Rng rng(data::derive_seed(seed, {0x5CE7E}));
+Scene generate_scene(std::uint64_t seed, SceneInfo* info_out, SceneFamily family) {
+  family = resolve_scene_family(family, seed);
+  // Each family its own stream: the urban family keeps the generator's original one.
+  const std::uint64_t salt = family == SceneFamily::kUrban ? 0x5CE7E : 0x5CE7E0 + static_cast<int>(family);
+  data::Rng rng(data::derive_seed(seed, {salt}));
   Scene scene;
-  Builder b(scene, rng);
   SceneInfo info;
-  const double style_draw = rng.uniform();
-  info.style = style_draw < 0.45 ? "urban" : style_draw < 0.8 ? "suburban" : "open";
-  info.repetitive = b.chance(0.3);
-  info.low_texture = b.chance(0.2);
-  const float tex = info.low_texture ? 0.015f : 0.08f;
-
-  // Street cross-section (metres): the ego LiDAR drives in the right-hand lane, so the road's axis lies left
-  // of it.
-  GroundLayout& g = scene.ground;
-  g.road_half_width_m = b.U(3.5, 7.0);
-  g.road_centre_y_m = b.U(0.4, 0.5) * g.road_half_width_m;
-  info.junction = g.has_junction = b.chance(0.35);
-  g.junction_x_m = b.U(12, 45);
-  g.junction_half_width_m = b.U(4, 7);
-  g.road = b.plain(b.colour(0.2f, 0.24f) * b.U(0.9, 1.3), b.U(0.18, 0.28), Pattern::kAsphalt,
-                   info.low_texture ? 0.02f : 0.1f);
-  g.marking = b.plain({0.85f, 0.85f, 0.82f}, 0.55f, Pattern::kPlain, 0.03f);
-  g.grass =
-      b.plain(Eigen::Vector3f(0.18f, 0.3f, 0.1f) * b.U(0.8, 1.2), b.U(0.3, 0.45), Pattern::kGrass, tex * 2);
-  const int concrete =
-      b.plain(Eigen::Vector3f::Constant(b.U(0.45, 0.6)), b.U(0.3, 0.45), Pattern::kConcrete, tex);
-  const int glass = b.plain({0.08f, 0.1f, 0.13f}, 0.05f, Pattern::kGlass, 0.01f);
-  const int bark = b.plain({0.25f, 0.18f, 0.12f}, 0.3f, Pattern::kBark, 0.1f);
-  const int foliage =
-      b.plain(Eigen::Vector3f(0.12f, 0.25f, 0.08f) * b.U(0.8, 1.3), b.U(0.3, 0.45), Pattern::kFoliage, 0.25f);
-  const int metal = b.plain({0.45f, 0.46f, 0.48f}, 0.45f, Pattern::kMetal, 0.02f);
-  const int sign = b.plain({0.1f, 0.25f, 0.7f}, 0.9f, Pattern::kPlain, 0.01f);  // retro-reflective
-  const int tyre = b.plain({0.05f, 0.05f, 0.05f}, 0.05f, Pattern::kPlain, 0.02f);
-  const int wall = b.plain(b.colour(0.35f, 0.65f), b.U(0.2, 0.4), Pattern::kConcrete, tex);
-  std::vector<int> facades;
-  for (int k = 0; k < (info.repetitive ? 1 : 5); ++k) {
-    Material m;
-    m.albedo = kFacadePalette[rng.index(std::size(kFacadePalette))] * b.U(0.85, 1.1);
-    m.albedo2 = b.colour(0.05f, 0.15f);
-    m.reflectance = b.U(0.2, 0.5);
-    m.pattern = info.low_texture ? Pattern::kPlain : Pattern::kFacade;
-    m.spacing_m = b.U(2.2, 4.0);
-    m.floor_m = b.U(2.8, 3.6);
-    m.texture = tex;
-    facades.push_back(b.material(m));
+  info.family = scene_family_name(family);
+  switch (family) {
+    case SceneFamily::kHighway:
+      detail::build_highway(scene, rng, info);
+      break;
+    case SceneFamily::kRural:
+      detail::build_rural_road(scene, rng, info);
+      break;
+    case SceneFamily::kSuburban:
+      detail::build_suburban_street(scene, rng, info);
+      break;
+    case SceneFamily::kCorridor:
+      detail::build_corridor(scene, rng, info);
+      break;
+    default:
+      detail::build_urban_street(scene, rng, info);
   }
-  std::vector<int> paints;
-  for (int k = 0; k < 6; ++k)
-    paints.push_back(b.plain(kCarPalette[rng.index(std::size(kCarPalette))] * b.U(0.9, 1.1), b.U(0.1, 0.3),
-                             Pattern::kCarPaint, 0.02f));
-
-  const float w = g.road_half_width_m, yc = g.road_centre_y_m;
-  const float sidewalk = b.U(1.5, 4.0), curb = b.U(0.1, 0.18);
-  const float x_min = -110, x_max = 120;
-  auto in_junction = [&](float x0, float x1, float margin) {
-    return g.has_junction && x1 > g.junction_x_m - g.junction_half_width_m - margin &&
-           x0 < g.junction_x_m + g.junction_half_width_m + margin;
-  };
-  // Pieces of [x_min, x_max] outside the junction (with a margin), for things that run along the street.
-  auto along = [&](float margin) {
-    std::vector<std::pair<float, float>> spans;
-    if (!g.has_junction) return std::vector<std::pair<float, float>>{{x_min, x_max}};
-    spans.push_back({x_min, g.junction_x_m - g.junction_half_width_m - margin});
-    spans.push_back({g.junction_x_m + g.junction_half_width_m + margin, x_max});
-    return spans;
-  };
-
-  const float open_side_sign = b.chance(0.5) ? 1.0f : -1.0f;
-  for (float side : {-1.0f, 1.0f}) {
-    const float edge = yc + side * w;  // road edge on this side
-    // Sidewalk (raised by the curb height).
-    for (auto [x0, x1] : along(0))
-      b.box({(x0 + x1) / 2, edge + side * sidewalk / 2, curb / 2}, {(x1 - x0) / 2, sidewalk / 2, curb / 2}, 0,
-            concrete);
-
-    const bool open_side = info.style == "open" && side == open_side_sign;
-    const float setback = info.style == "urban" ? b.U(0, 1.5) : b.U(2, 8);
-    const float front = edge + side * (sidewalk + setback);
-    // Facades, or an open field with a wall or fence.
-    if (!open_side) {
-      const float rep_len = b.U(10, 25), rep_h = b.U(6, 20), rep_d = b.U(8, 16);
-      float x = x_min;
-      while (x < x_max) {
-        const float len = info.repetitive ? rep_len : b.U(8, 30);
-        const float gap = info.style == "urban" ? (b.chance(0.7) ? 0.0f : b.U(1, 6)) : b.U(3, 12);
-        if (in_junction(x, x + len, sidewalk + 1)) {  // skip past the cross street (always moving forward)
-          x = std::max(x + 1.0f, g.junction_x_m + g.junction_half_width_m + sidewalk + 1.01f);
-          continue;
-        }
-        const float h = info.repetitive ? rep_h : (info.style == "urban" ? b.U(8, 25) : b.U(4, 9));
-        const float depth = info.repetitive ? rep_d : b.U(8, 20);
-        const float jitter = info.repetitive ? 0.0f : b.U(-0.6, 0.6);
-        const int mat = facades[static_cast<size_t>(rng.index(facades.size()))];
-        b.box({x + len / 2, front + side * (depth / 2 + jitter), h / 2}, {len / 2, depth / 2, h / 2},
-              b.U(-2, 2) * kDegToRad, mat);
-        // Relief: balconies or a bay along the facade.
-        if (!info.low_texture && b.chance(0.5)) {
-          const float floor_h = scene.materials[static_cast<size_t>(mat)].floor_m;
-          for (float z = floor_h; z < h - 1; z += floor_h)
-            if (b.chance(0.6))
-              b.box({x + len / 2, front - side * (0.45f - jitter), z}, {len / 2 * 0.8f, 0.45f, 0.08f}, 0,
-                    concrete);
-        } else if (b.chance(0.3)) {
-          b.box({x + len * 0.5f, front - side * (0.5f - jitter), h * 0.4f}, {len * 0.15f, 0.5f, h * 0.4f}, 0,
-                mat);
-        }
-        // A door at street level.
-        b.box({x + len * b.U(0.2, 0.8), front - side * (0.02f - jitter), 1.1f}, {0.6f, 0.05f, 1.1f}, 0,
-              glass);
-        x += len + gap;
-      }
-      // Front yards: bushes and a low fence.
-      if (setback > 2.5f) {
-        for (auto [x0, x1] : along(1))
-          for (float xb = x0; xb < x1; xb += b.U(4, 14))
-            if (b.chance(0.5)) {
-              const float r = b.U(0.5, 1.2);
-              b.ellipsoid({xb, edge + side * (sidewalk + b.U(0.8, setback - 0.8)), r * 0.7f},
-                          {r, r, r * 0.8f}, foliage);
-            }
-        if (b.chance(0.5))
-          for (auto [x0, x1] : along(1))
-            b.box({(x0 + x1) / 2, edge + side * (sidewalk + 0.3f), 0.5f}, {(x1 - x0) / 2, 0.04f, 0.5f}, 0,
-                  wall);
-      }
-    } else {
-      const float wall_h = b.U(1, 2.5);
-      for (auto [x0, x1] : along(1))
-        b.box({(x0 + x1) / 2, front, wall_h / 2}, {(x1 - x0) / 2, 0.1f, wall_h / 2}, 0, wall);
-      for (int k = 0; k < 15; ++k) {  // trees in the field behind
-        const float tx = b.U(x_min, x_max), ty = front + side * b.U(3, 40);
-        const float th = b.U(2, 4), cr = b.U(2, 4);
-        b.cylinder(tx, ty, 0, th + cr * 0.5f, 0.25f, bark);
-        b.ellipsoid({tx, ty, th + cr}, {cr, cr, cr * 1.2f}, foliage);
-      }
-    }
-
-    // Street trees: a row on the sidewalk (the repetitive case the paper says breaks matching).
-    if (info.repetitive || b.chance(0.5)) {
-      const float spacing = b.U(6, 12), th = b.U(2, 3.5), cr = b.U(1.2, 2.5);
-      for (auto [x0, x1] : along(2))
-        for (float xt = x0 + b.U(0, spacing); xt < x1; xt += spacing) {
-          const float ty = edge + side * sidewalk * 0.6f;
-          b.cylinder(xt, ty, curb, th + cr * 0.5f, b.U(0.12, 0.25), bark);
-          b.ellipsoid({xt, ty, curb + th + cr}, {cr, cr, cr * b.U(1.0, 1.4)}, foliage);
-        }
-    }
-    // Street lights and signs.
-    const float light_spacing = b.U(18, 35);
-    for (auto [x0, x1] : along(1))
-      for (float xl = x0 + b.U(0, light_spacing); xl < x1; xl += light_spacing) {
-        const float h = b.U(5, 8), y = edge + side * 0.4f;
-        b.cylinder(xl, y, curb, h, 0.1f, metal);
-        b.box({xl, y - side * 0.8f, curb + h}, {0.1f, 0.8f, 0.06f}, 0, metal);
-      }
-    for (int k = 0; k < 2; ++k)
-      if (b.chance(0.6)) {
-        const float xs = b.U(-40, 60), y = edge + side * 0.3f;
-        if (in_junction(xs - 1, xs + 1, 1)) continue;
-        b.cylinder(xs, y, curb, 2.4f, 0.04f, metal);
-        b.box({xs, y, curb + 2.6f}, {0.03f, 0.35f, 0.35f}, 0, sign);
-      }
-
-    // Parked cars along this side's curb.
-    const float fill = b.U(0.1, 0.8);
-    for (auto [x0, x1] : along(3))
-      for (float xc = x0; xc + 6 < x1; xc += 6)
-        if (b.chance(fill)) {
-          const float y = edge - side * 1.15f;
-          if (std::abs(y) < 2.0f && std::abs(xc + 3) < 8)
-            continue;  // keep the ego vehicle's surroundings free
-          const int paint = paints[static_cast<size_t>(rng.index(paints.size()))];
-          const float yaw = b.U(-3, 3) * kDegToRad;
-          const double kind = rng.uniform();
-          const float len = kind < 0.7 ? b.U(4.0, 4.8) : b.U(4.8, 5.6), wid = b.U(1.7, 1.95);
-          const float body_top = kind < 0.7 ? b.U(0.95, 1.1) : b.U(1.8, 2.2);
-          b.box({xc + 3, y, 0.17f}, {len / 2 * 0.85f, wid / 2 * 0.9f, 0.17f}, yaw, tyre);
-          b.box({xc + 3, y, (0.32f + body_top) / 2}, {len / 2, wid / 2, (body_top - 0.32f) / 2}, yaw, paint);
-          if (kind < 0.7)
-            b.box({xc + 3 - 0.2f, y, body_top + 0.27f}, {len * 0.26f, wid / 2 * 0.85f, 0.27f}, yaw, glass);
-        }
-  }
-  // Moving cars in the lanes (not on top of the ego vehicle).
-  const int moving = static_cast<int>(rng.index(5));
-  for (int k = 0; k < moving; ++k) {
-    const float xc = b.U(-60, 80), lane = yc + (b.chance(0.5) ? -1.0f : 1.0f) * w * 0.5f;
-    if (std::abs(xc) < 7 && std::abs(lane) < 2.5f) continue;
-    const int paint = paints[static_cast<size_t>(rng.index(paints.size()))];
-    const float len = b.U(4.0, 4.8), wid = b.U(1.7, 1.9), top = b.U(0.95, 1.1);
-    b.box({xc, lane, 0.17f}, {len / 2 * 0.85f, wid / 2 * 0.9f, 0.17f}, 0, tyre);
-    b.box({xc, lane, (0.32f + top) / 2}, {len / 2, wid / 2, (top - 0.32f) / 2}, 0, paint);
-    b.box({xc - 0.2f, lane, top + 0.27f}, {len * 0.26f, wid / 2 * 0.85f, 0.27f}, 0, glass);
-  }
-
   scene.max_height_m = 30.0f;
   scene.build();
   info.primitives = static_cast<int>(scene.primitives.size());

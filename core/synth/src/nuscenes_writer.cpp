@@ -120,7 +120,7 @@ class SceneWriter {
         camera_sensor_(camera_sensor) {}
 
   Result<SceneRecords> write(SceneInfo& info) {
-    scene_ = generate_scene(seed_, &info);
+    scene_ = generate_scene(seed_, &info, s_.scene_family);
     data::Rng rng(data::derive_seed(seed_, {0x5CE2E}));
     const int sweeps = s_.lead_in_sweeps + (samples_ - 1) * s_.sweeps_per_sample + 1;
     const double duration = (sweeps - 1) * kLidarPeriodS;

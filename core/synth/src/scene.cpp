@@ -117,15 +117,16 @@ bool hit_primitive(const Primitive& p, const Ray& r, float t_max, Hit& h) {
 
 int ground_material(const GroundLayout& g, float x, float y) {
   y -= g.road_centre_y_m;
-  const bool main_road = std::abs(y) < g.road_half_width_m;
+  const float ay = std::abs(y);
+  const bool main_road = ay < g.road_half_width_m;
   const bool cross = g.has_junction && std::abs(x - g.junction_x_m) < g.junction_half_width_m;
   if (!main_road && !cross) return g.grass;
   if (main_road && !cross) {
-    const float ay = std::abs(y);
-    const bool centre =
-        ay < 0.08f && std::fmod(std::abs(x) + 100.0f, 9.0f) < 3.0f;  // dashed: 3 m of every 9 m
-    const bool edge = std::abs(ay - (g.road_half_width_m - 0.35f)) < 0.08f;
-    if (centre || edge) return g.marking;
+    if (ay < g.median_half_width_m) return g.grass;
+    for (const LaneLine& line : g.lines)
+      if (std::abs(y - line.offset_m) < line.half_width_m &&
+          (line.dash_period_m <= 0 || std::fmod(std::abs(x) + 100.0f, line.dash_period_m) < line.dash_on_m))
+        return g.marking;
   }
   return g.road;
 }

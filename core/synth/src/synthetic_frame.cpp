@@ -21,8 +21,15 @@ geometry::Pose kitti_like_T_cam0_velo(data::Rng& rng) {
 }  // namespace
 
 SyntheticFrame make_synthetic_frame(std::uint64_t seed, const SynthSettings& settings) {
+  SceneInfo info;
+  const Scene scene = generate_scene(seed, &info, settings.scene_family);
+  return render_synthetic_frame(scene, info, seed, settings);
+}
+
+SyntheticFrame render_synthetic_frame(const Scene& scene, const SceneInfo& info, std::uint64_t seed,
+                                      const SynthSettings& settings) {
   SyntheticFrame f;
-  const Scene scene = generate_scene(seed, &f.info);
+  f.info = info;
   data::Rng rng(data::derive_seed(seed, {0xCA11B}));
   const geometry::Pose T_cam0_velo = kitti_like_T_cam0_velo(rng);
   f.t_cam2_cam0_m = Eigen::Vector3d(0.0599, 0.0003, 0.0027);  // K^-1 P2[:, 3] of KITTI's object calibration

@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "i2p/common/result.hpp"
 #include "i2p/data/image.hpp"
 #include "i2p/data/point_cloud.hpp"
 #include "i2p/data/prior_models.hpp"
@@ -15,6 +16,23 @@
 #include "i2p/synth/scene.hpp"
 
 namespace i2p::synth {
+
+// Kinds of road scene (docs/data-and-protocol.md, "Scene families", has a picture of each).
+//   urban     the original generator: facades, sidewalks, street trees, parked cars, a cross street
+//   highway   two carriageways of 2-3 lanes, guard rails, continuous hedges, tree lines or noise walls,
+//             dashed lane lines, sparse posts, signs and gantries, a few vehicles
+//   rural     a two-lane road lined by trees with gaps, fields, fences, far houses, delineator posts
+//   suburban  an open street of detached houses with gaps, front yards, parked cars with gaps
+//   corridor  built to be ambiguous: one straight road between continuous uniform walls or hedges, solid
+//             lines only, nothing along it (every cross-section alike)
+//   mixed     a seeded draw of urban, highway, rural and suburban (corridor is never drawn)
+enum class SceneFamily { kUrban, kHighway, kRural, kSuburban, kCorridor, kMixed };
+inline constexpr SceneFamily kDefaultSceneFamily = SceneFamily::kUrban;
+Result<SceneFamily> parse_scene_family(const std::string& name);
+std::string scene_family_name(SceneFamily family);
+std::vector<SceneFamily> all_scene_families();  // every family except kMixed, in the order above
+// The family a seed's scene is drawn from: `family` itself unless kMixed.
+SceneFamily resolve_scene_family(SceneFamily family, std::uint64_t seed);
 
 struct LidarSettings {
   // Beams in two evenly spaced blocks. HDL-64E (KITTI): an upper block of 32 beams from +2.0 to -8.33 deg
@@ -38,13 +56,15 @@ struct LidarSettings {
 struct SynthSettings {
   geometry::PinholeCamera camera{721.5377, 721.5377, 609.5593, 172.854, 1242, 375};  // KITTI cam 2
   LidarSettings lidar;
+  SceneFamily scene_family = kDefaultSceneFamily;
   data::PriorLevel prior_level = data::PriorLevel::kDefault;
   data::PriorModel prior_model = data::PriorModel::kLayered;  // prior_models.hpp
   double pixel_noise = 2.0;                                   // std of the image noise in 8-bit levels
 };
 
 struct SceneInfo {
-  std::string style;  // "urban", "suburban" or "open"
+  std::string family;  // scene_family_name of the resolved family
+  std::string style;   // the family's variant, e.g. urban: "urban", "suburban" or "open"
   bool repetitive = false, low_texture = false, junction = false;
   int primitives = 0;
 };
@@ -60,7 +80,8 @@ struct SyntheticFrame {
   SceneInfo info;
 };
 
-Scene generate_scene(std::uint64_t seed, SceneInfo* info = nullptr);
+// Deterministic in (seed, family); the urban family's scenes are those of the generator before families.
+Scene generate_scene(std::uint64_t seed, SceneInfo* info = nullptr, SceneFamily family = kDefaultSceneFamily);
 // Removes the primitives whose ground footprint meets the corridor x0 <= x <= x1, |y - y_centre| <=
 // half_width and rebuilds the scene's grid: a free path for a vehicle driving along the street.
 void clear_corridor(Scene& scene, float x0_m, float x1_m, float y_centre_m, float half_width_m);
@@ -75,6 +96,10 @@ void render_camera(const Scene& scene, const geometry::PinholeCamera& camera,
                    double pixel_noise, std::uint64_t seed, data::ImageRgb8& image, data::GridF& depth_m);
 
 SyntheticFrame make_synthetic_frame(std::uint64_t seed, const SynthSettings& settings = {});
+// The frame of a given scene (e.g. a generated one with primitives added): what make_synthetic_frame does
+// after generate_scene(seed, &info, settings.scene_family); settings.scene_family is not read.
+SyntheticFrame render_synthetic_frame(const Scene& scene, const SceneInfo& info, std::uint64_t seed,
+                                      const SynthSettings& settings = {});
 
 // The frame's calibration in KITTI's object format (P0..P3, R0_rect, Tr_velo_to_cam, Tr_imu_to_velo), so
 // the KITTI loaders read it unchanged.

@@ -25,6 +25,7 @@ struct NuscenesSynthSettings {
   LidarSettings lidar = LidarSettings::hdl32e();
   // CAM_FRONT of nuScenes' calibration (fx = fy = 1266.4 px, 1600x900).
   geometry::PinholeCamera camera{1266.417, 1266.417, 816.267, 491.507, 1600, 900};
+  SceneFamily scene_family = kDefaultSceneFamily;  // of every scene (kMixed: drawn per scene)
   data::PriorLevel prior_level = data::PriorLevel::kDefault;
   data::PriorModel prior_model = data::PriorModel::kLayered;
   double pixel_noise = 2.0;                          // image noise std, 8-bit levels

@@ -54,14 +54,25 @@ struct Hit {
   int material = 0;
 };
 
+// A painted line parallel to the road's axis, `offset_m` from it (y = road_centre_y_m + offset_m), 2 x
+// half_width_m wide; solid when dash_period_m is 0, else painted where fmod(|x| + 100, period) < dash_on_m.
+struct LaneLine {
+  float offset_m = 0.0f;
+  float dash_on_m = 0.0f, dash_period_m = 0.0f;
+  float half_width_m = 0.08f;
+};
+
 // The ground: z = 0 everywhere; its material is `road` inside the street (|y - c| < road_half_width_m) and
-// the cross street (|x - junction_x_m| < junction_half_width_m when has_junction), `grass` elsewhere; lane
-// markings (dashed centre line, solid edge lines) on the main road.
+// the cross street (|x - junction_x_m| < junction_half_width_m when has_junction), `grass` elsewhere and in a
+// central reservation (|y - c| < median_half_width_m); `lines` are painted on the main road outside the
+// junction.
 struct GroundLayout {
   float road_centre_y_m = 0.0f;  // the street's axis is the line y = road_centre_y_m
   float road_half_width_m = 4.0f;
+  float median_half_width_m = 0.0f;
   bool has_junction = false;
   float junction_x_m = 30.0f, junction_half_width_m = 4.0f;
+  std::vector<LaneLine> lines;
   int road = 0, marking = 0, grass = 0;  // material indices
 };
 
