@@ -324,6 +324,8 @@ int cmd_register(const Common& c, const RegisterArgs& a) {
         ms_of(resp.timings().prepare_us()), ms_of(resp.timings().compute_us()));
     print_pose(*T);
     std::printf("fitness %.3f, confident %s", resp.fitness(), resp.confident() ? "yes" : "no");
+    if (!resp.confident() && !resp.uncertain_reason().empty())
+      std::printf(" (%s)", resp.uncertain_reason().substr(0, 64).c_str());
     if (resp.has_agreement()) std::printf(" (prior agreement %.3f)", resp.agreement());
     std::printf(", iterations %d\n", resp.iterations());
     if (!resp.diagnostics().empty()) {

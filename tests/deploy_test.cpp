@@ -87,6 +87,7 @@ std::set<std::string> exported_names() {
   // Every method/stage/histogram family is registered up front; request counters appear with the first call.
   metrics->request_done("Register", "OK", 0.01);
   metrics->result("identity", true, 0.8, 0.015);
+  metrics->result("identity", false, 0.5, 0.015, "prior_disagrees");
   std::set<std::string> names;
   std::istringstream text(metrics->text());
   for (std::string line; std::getline(text, line);)
@@ -129,13 +130,26 @@ TEST(Dashboard, UsesOnlyExportedMetricsAndCoversTheOperatorsList) {
         EXPECT_TRUE(exported.count(n)) << n << " in " << e << " is not exported by the server";
       }
     }
-  for (const char* n :
-       {"i2p_requests_total", "i2p_request_duration_seconds", "i2p_queue_duration_seconds",
-        "i2p_stage_duration_seconds", "i2p_batch_size", "i2p_queue_depth", "i2p_inflight_requests",
-        "i2p_depth_cache_lookups_total", "i2p_depth_cache_evictions_total", "i2p_depth_cache_bytes",
-        "i2p_depth_cache_capacity_bytes", "process_resident_memory_bytes", "i2p_gpu_memory_used_bytes",
-        "i2p_depth_cache_remote_lookups_total", "i2p_depth_cache_remote_errors_total",
-        "i2p_depth_cache_remote_up", "i2p_results_total", "i2p_prior_agreement", "i2p_prior_pixel_noise"})
+  for (const char* n : {"i2p_requests_total",
+                        "i2p_request_duration_seconds",
+                        "i2p_queue_duration_seconds",
+                        "i2p_stage_duration_seconds",
+                        "i2p_batch_size",
+                        "i2p_queue_depth",
+                        "i2p_inflight_requests",
+                        "i2p_depth_cache_lookups_total",
+                        "i2p_depth_cache_evictions_total",
+                        "i2p_depth_cache_bytes",
+                        "i2p_depth_cache_capacity_bytes",
+                        "process_resident_memory_bytes",
+                        "i2p_gpu_memory_used_bytes",
+                        "i2p_depth_cache_remote_lookups_total",
+                        "i2p_depth_cache_remote_errors_total",
+                        "i2p_depth_cache_remote_up",
+                        "i2p_results_total",
+                        "i2p_uncertain_total",
+                        "i2p_prior_agreement",
+                        "i2p_prior_pixel_noise"})
     EXPECT_TRUE(used.count(n)) << "no panel shows " << n;
 }
 

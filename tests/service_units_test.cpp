@@ -11,6 +11,7 @@
 #include "i2p/api/convert.hpp"
 #include "i2p/data/npy.hpp"
 #include "i2p/service/admission.hpp"
+#include "i2p/service/metrics.hpp"
 #include "i2p/service/prior_resolver.hpp"
 #include "i2p/service/response.hpp"
 
@@ -19,6 +20,7 @@ namespace {
 using namespace i2p;
 using namespace i2p::service;
 using ::testing::HasSubstr;
+using ::testing::Not;
 
 TEST(QueueGate, RefusesBeyondItsCapacityAndAdmitsAgainWhenOneLeaves) {
   QueueGate q(2);
@@ -92,13 +94,43 @@ TEST(Response, CarriesTheResultAndTheServiceFields) {
   EXPECT_TRUE(out.depth_from_cache());
   EXPECT_EQ(out.timings().total_us(), 15);
   EXPECT_EQ(out.timings().postprocess_us(), 5);
+  EXPECT_EQ(out.uncertain_reason(), "");  // confident
   engines::RegistrationResult no_agreement;
   fill_response(no_agreement, c, &out);
-  EXPECT_FALSE(out.has_agreement());  // unset, not 0
+  EXPECT_FALSE(out.has_agreement());                   // unset, not 0
+  EXPECT_EQ(out.uncertain_reason(), "not_confident");  // no reason given
+  engines::RegistrationResult ambiguous;
+  ambiguous.reason = engines::UncertainReason::kAmbiguousAlongAxis;
+  fill_response(ambiguous, c, &out);
+  EXPECT_EQ(out.uncertain_reason(), "ambiguous_along_axis");
+  ambiguous.confident = true;  // a reason left on a confident result is not one
+  fill_response(ambiguous, c, &out);
+  EXPECT_EQ(out.uncertain_reason(), "");
+  engines::RegistrationResult failed;
+  failed.status = invalid_argument("x");
+  fill_response(failed, c, &out);
+  EXPECT_EQ(out.uncertain_reason(), "engine_error");
   fill_error_response("id-2", 3, "image: bad", &out);
   EXPECT_EQ(out.request_id(), "id-2");
   EXPECT_EQ(out.error().code(), 3);
   EXPECT_FALSE(out.has_t_cam_cloud());
+}
+
+// Not-confident results are counted by engine and reason; confident ones are not; a result without a reason
+// is counted as not_confident.
+TEST(Metrics, CountsNotConfidentResultsByReason) {
+  Metrics m;
+  m.result("geometric", false, 0.9, std::nullopt, "ambiguous_along_axis");
+  m.result("geometric", false, 0.9, std::nullopt, "ambiguous_along_axis");
+  m.result("geometric", false, 0.4, std::nullopt, "prior_disagrees");
+  m.result("geometric", true, 0.9, std::nullopt, "");
+  m.result("identity", false, std::nullopt, std::nullopt, "");
+  const std::string text = m.text();
+  EXPECT_THAT(text, HasSubstr("i2p_uncertain_total{engine=\"geometric\",reason=\"ambiguous_along_axis\"} 2"));
+  EXPECT_THAT(text, HasSubstr("i2p_uncertain_total{engine=\"geometric\",reason=\"prior_disagrees\"} 1"));
+  EXPECT_THAT(text, HasSubstr("i2p_uncertain_total{engine=\"identity\",reason=\"not_confident\"} 1"));
+  EXPECT_THAT(text, HasSubstr("i2p_results_total{confident=\"true\",engine=\"geometric\"} 1"));
+  EXPECT_THAT(text, Not(HasSubstr("reason=\"\"")));
 }
 
 // A depth map of the protocol's input size with some structure (a constant map is refused).

@@ -28,7 +28,7 @@ if grep -q "epoch 1 validation" "$dir/resume.log"; then echo "resume started aga
 
 "$eval_bin" --no-progress --engine dpa --checkpoint "$dir/run/last.pt" --data synthetic --count 2 --batch 2 >"$dir/eval.txt" 2>&1 \
   || { cat "$dir/eval.txt"; exit 1; }
-grep -q "^| dpa | synthetic | simulated layered (default) | 2 |" "$dir/eval.txt" || { cat "$dir/eval.txt"; exit 1; }
+grep -q "^| dpa | synthetic (urban) | simulated layered (default) | 2 |" "$dir/eval.txt" || { cat "$dir/eval.txt"; exit 1; }
 
 # The hybrid: refinement trained from starts about the truth, served after the geometric engine.
 "$train" --data synthetic --count 4 --val-count 2 --epochs 1 --batch 2 --external-coarse --reproj 1 --out "$dir/ext" --no-progress \
@@ -38,7 +38,7 @@ grep -q "^external_coarse = true" "$dir/ext/config.txt" || { cat "$dir/ext/confi
 [[ "$(grep -c '^[0-9]*,[0-9]*,coarse,' "$dir/ext/log.csv")" == 0 ]] || { echo "coarse-only steps with --external-coarse"; exit 1; }
 "$eval_bin" --no-progress --engine dpa --checkpoint "$dir/ext/last.pt" --data synthetic --count 2 --batch 2 --csv "$dir/ext.csv" \
   >"$dir/ext_eval.txt" 2>&1 || { cat "$dir/ext_eval.txt"; exit 1; }
-grep -q "^| dpa | synthetic | simulated layered (default) | 2 |" "$dir/ext_eval.txt" || { cat "$dir/ext_eval.txt"; exit 1; }
+grep -q "^| dpa | synthetic (urban) | simulated layered (default) | 2 |" "$dir/ext_eval.txt" || { cat "$dir/ext_eval.txt"; exit 1; }
 # Resume may change what only training reads (a fine-tune from smaller starts), not the network.
 printf 'init_noise_ground_m = 0.3\ninit_noise_yaw_deg = 1\n' >"$dir/fine.cfg"
 "$train" --data synthetic --count 4 --val-count 2 --epochs 2 --batch 2 --resume "$dir/ext/last.pt" --config "$dir/fine.cfg" \

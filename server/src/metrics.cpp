@@ -138,6 +138,12 @@ Metrics::Metrics()
                   .Name("i2p_results_total")
                   .Help("Poses computed, by engine and whether the engine was confident in them")
                   .Register(*registry_);
+  uncertain_ = &prometheus::BuildCounter()
+                    .Name("i2p_uncertain_total")
+                    .Help(
+                        "Poses the engine was not confident in, by engine and reason (the response's "
+                        "uncertain_reason: too_few_points, prior_disagrees, ambiguous_along_axis, ...)")
+                    .Register(*registry_);
   agreement_ = &prometheus::BuildHistogram()
                     .Name("i2p_prior_agreement")
                     .Help(
@@ -155,7 +161,7 @@ Metrics::Metrics()
 }
 
 void Metrics::result(const std::string& engine, bool confident, std::optional<double> agreement,
-                     std::optional<double> pixel_noise_log) {
+                     std::optional<double> pixel_noise_log, const std::string& uncertain_reason) {
   prometheus::Counter* counter;
   prometheus::Histogram* histogram = nullptr;
   prometheus::Histogram* noise_histogram = nullptr;
@@ -166,6 +172,16 @@ void Metrics::result(const std::string& engine, bool confident, std::optional<do
         result_counters_.emplace(std::pair{engine, c},
                                  &results_->Add({{"engine", engine}, {"confident", c ? "true" : "false"}}));
     counter = result_counters_.at({engine, confident});
+    if (!confident) {  // reasons are engines::UncertainReason's names: a bounded set
+      const std::string reason = uncertain_reason.empty() ? "not_confident" : uncertain_reason;
+      auto hit = uncertain_counters_.find({engine, reason});
+      if (hit == uncertain_counters_.end())
+        hit = uncertain_counters_
+                  .emplace(std::pair{engine, reason},
+                           &uncertain_->Add({{"engine", engine}, {"reason", reason}}))
+                  .first;
+      hit->second->Increment();
+    }
     // The engine's series of a per-engine histogram family, added on its first observation.
     auto series = [&](std::map<std::string, prometheus::Histogram*>& made,
                       prometheus::Family<prometheus::Histogram>& family,

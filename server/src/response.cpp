@@ -11,6 +11,7 @@ void fill_response(const engines::RegistrationResult& r, const ResponseContext& 
   api::to_proto(r.T_cam_cloud, out->mutable_t_cam_cloud());
   out->set_fitness(r.fitness);
   out->set_confident(r.confident);
+  out->set_uncertain_reason(engines::uncertain_reason_name(engines::uncertain_reason(r)));
   if (r.agreement) out->set_agreement(*r.agreement);
   for (const auto& [name, value] : r.diagnostics) (*out->mutable_diagnostics())[name] = value;
   out->set_iterations(r.iterations);

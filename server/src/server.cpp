@@ -359,7 +359,8 @@ void Server::Impl::answer(Job& j, const engines::RegistrationResult& r, std::siz
   std::optional<double> pixel_noise;
   for (const auto& [name, value] : r.diagnostics)
     if (name == engines::kDiagnosticPriorPixelNoise) pixel_noise = value;
-  metrics_->result(j.engine_name, r.confident, r.agreement, pixel_noise);
+  metrics_->result(j.engine_name, r.confident, r.agreement, pixel_noise,
+                   engines::uncertain_reason_name(engines::uncertain_reason(r)));
   const auto t2 = Clock::now();
   ResponseContext c;
   c.request_id = j.id;

@@ -76,6 +76,12 @@ int main(int argc, char** argv) {
                  "depth prior: simulated (from the LiDAR), npy (depth/ID.npy + confidence/ID.npy; nuscenes: "
                  "ID = the camera's sample_data token), none")
       ->capture_default_str();
+  std::string scene = i2p::synth::scene_family_name(i2p::synth::kDefaultSceneFamily);
+  app.add_option(
+         "--scene", scene,
+         "synthetic: scene family urban, highway, rural, suburban, corridor or mixed (a seeded draw of "
+         "the first four; docs/data-and-protocol.md)")
+      ->capture_default_str();
   std::string prior_model = "layered";
   app.add_option("--prior-model", prior_model,
                  "simulated prior's error model: layered, tilt-haze or lowres (docs/data-and-protocol.md)")
@@ -139,6 +145,10 @@ int main(int argc, char** argv) {
   if (!level) return fail(level.error());
   auto model = i2p::data::parse_prior_model(prior_model);
   if (!model) return fail(model.error());
+  auto family = i2p::synth::parse_scene_family(scene);
+  if (!family) return fail(family.error());
+  if (app.count("--scene") && data != "synthetic")
+    return fail(i2p::invalid_argument("--scene applies to --data synthetic only"));
   if (crop != "centre" && crop != "random")
     return fail(i2p::invalid_argument("--crop must be centre or random"));
   const auto crop_mode = crop == "centre" ? i2p::data::CropMode::kCentre : i2p::data::CropMode::kRandom;
@@ -167,6 +177,7 @@ int main(int argc, char** argv) {
     so.prior = *prior_source;
     so.prior_level = *level;
     so.prior_model = *model;
+    so.scene_family = *family;
     so.protocol = protocol;
     so.crop = crop_mode;
     source = i2p::eval::make_synthetic_source(so);

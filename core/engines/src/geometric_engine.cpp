@@ -255,11 +255,25 @@ struct Registration {
     res.fitness = final_fit.fitness;
     res.iterations = final_fit.iterations;
     t0 = Clock::now();
-    res.confident = agree.tested >= s.min_agreement_points && agree.share > 0 &&
-                    flag_says_confident(in, gy_cloud, final_fit, agree.share, screening.screened(), s,
+    res.agreement = agree.share;
+    res.reason = UncertainReason::kNone;
+    if (agree.tested < s.min_agreement_points || agree.share <= 0) {
+      res.reason = UncertainReason::kTooFewPoints;
+      return;
+    }
+    res.confident = flag_says_confident(in, gy_cloud, final_fit, agree.share, screening.screened(), s,
                                         s.record_flag_features ? &res.diagnostics : nullptr);
     stage("flag", t0);
-    res.agreement = agree.share;
+    if (!res.confident) {
+      res.reason = UncertainReason::kPriorDisagrees;
+      return;
+    }
+    t0 = Clock::now();
+    if (axis_ambiguity(in, gy_cloud, final_fit, agree.share, s).ambiguous) {
+      res.confident = false;
+      res.reason = UncertainReason::kAmbiguousAlongAxis;
+    }
+    stage("axis_check", t0);
   }
 };
 
@@ -273,7 +287,8 @@ class GeometricEngine final : public SequentialEngine {
     RegistrationResult res;
     res.T_cam_cloud = in.T_cam_cloud_init.value_or(geometry::Pose{});
     if (res.status = require_prior(in, name()); !res.status.ok()) return res;
-    if (in.cloud.size() < 100) return res;  // too little to register: not confident
+    res.reason = UncertainReason::kTooFewPoints;  // until the pipeline gets far enough to judge
+    if (in.cloud.size() < 100) return res;        // too little to register: not confident
     Registration r(in, s_, res);
     auto t0 = Clock::now();
     r.surf = lift(in, s_);

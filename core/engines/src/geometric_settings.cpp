@@ -95,6 +95,11 @@ const std::vector<std::pair<std::string, Field>>& fields() {
       I2P_FIELD(flag_w_log_yaw_vif),
       I2P_FIELD(flag_turn_deg),
       I2P_FIELD(flag_slide_m),
+      I2P_FIELD(axis_check_min_m),
+      I2P_FIELD(axis_check_step_m),
+      I2P_FIELD(axis_check_range_m),
+      I2P_FIELD(axis_check_margin),
+      I2P_FIELD(axis_check_points),
       I2P_FIELD(record_flag_features),
   };
   return table;

@@ -49,6 +49,30 @@ class OracleEngine final : public Engine {
 
 }  // namespace
 
+const char* uncertain_reason_name(UncertainReason reason) {
+  switch (reason) {
+    case UncertainReason::kNone:
+      return "";
+    case UncertainReason::kNotConfident:
+      return "not_confident";
+    case UncertainReason::kEngineError:
+      return "engine_error";
+    case UncertainReason::kTooFewPoints:
+      return "too_few_points";
+    case UncertainReason::kPriorDisagrees:
+      return "prior_disagrees";
+    case UncertainReason::kAmbiguousAlongAxis:
+      return "ambiguous_along_axis";
+  }
+  return "not_confident";
+}
+
+UncertainReason uncertain_reason(const RegistrationResult& r) {
+  if (r.confident) return UncertainReason::kNone;
+  if (!r.status.ok()) return UncertainReason::kEngineError;
+  return r.reason == UncertainReason::kNone ? UncertainReason::kNotConfident : r.reason;
+}
+
 std::vector<RegistrationResult> SequentialEngine::register_batch(
     std::span<const data::RegistrationInput* const> batch) const {
   std::vector<RegistrationResult> out;

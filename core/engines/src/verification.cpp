@@ -18,7 +18,15 @@ PriorAgreement prior_agreement(const data::RegistrationInput& input, const geome
 PriorAgreement prior_agreement(const data::RegistrationInput& input, const geometry::Pose& T_cam_cloud,
                                int max_points, const std::function<double(int col, int row)>& prior_scale_at,
                                std::optional<double> cloud_ground_y_m) {
-  PriorAgreement out;
+  return prior_agreement_slid(input, T_cam_cloud, {0.0}, max_points, prior_scale_at, cloud_ground_y_m)
+      .front();
+}
+
+std::vector<PriorAgreement> prior_agreement_slid(
+    const data::RegistrationInput& input, const geometry::Pose& T_cam_cloud,
+    const std::vector<double>& slides_m, int max_points,
+    const std::function<double(int col, int row)>& prior_scale_at, std::optional<double> cloud_ground_y_m) {
+  std::vector<PriorAgreement> out(slides_m.size());
   const auto& prior = input.prior;
   if (prior.empty() || prior.width() != input.camera.width || prior.height() != input.camera.height ||
       input.cloud.size() == 0)
@@ -28,43 +36,54 @@ PriorAgreement prior_agreement(const data::RegistrationInput& input, const geome
   const Eigen::Vector3d t = T_cam_cloud.translation_m();
   // Ground points agree with the prior's ground under any yaw and ground-plane shift: only structure counts.
   const double ground_y = cloud_ground_y_m ? *cloud_ground_y_m : ground_height_y(input.cloud.xyz_m);
+  std::vector<Eigen::Vector3d> structure;  // the cloud's structure points in the camera frame
+  structure.reserve(static_cast<size_t>(n / 2));
+  for (Eigen::Index i = 0; i < n; ++i)
+    if (input.cloud.xyz_m(1, i) <= ground_y - 0.3)
+      structure.push_back(R * input.cloud.xyz_m.col(i).cast<double>() + t);
   // Only the visible surface is compared: the cloud's nearest point per kCell x kCell pixel cell (a
   // z-buffer), and the points within max(0.3 m, 3 %) behind it. A LiDAR sees through foliage and fences and
   // round corners that the camera does not; those points are not evidence against a pose.
   constexpr int kCell = 4;
   const int cw = (prior.width() + kCell - 1) / kCell, ch = (prior.height() + kCell - 1) / kCell;
-  std::vector<float> zmin(static_cast<size_t>(cw) * ch, std::numeric_limits<float>::infinity());
+  std::vector<float> zmin(static_cast<size_t>(cw) * ch);
   struct Hit {
     int col, row;
     float z;
   };
   std::vector<Hit> hits;
-  hits.reserve(static_cast<size_t>(n / 4));
-  for (Eigen::Index i = 0; i < n; ++i) {
-    if (input.cloud.xyz_m(1, i) > ground_y - 0.3) continue;
-    const Eigen::Vector3d p = R * input.cloud.xyz_m.col(i).cast<double>() + t;
-    if (!(p.z() > 0.5)) continue;  // behind the camera (project's own test, without the call)
-    auto uv = input.camera.project(p, 0.5);
-    if (!uv) continue;
-    const int col = static_cast<int>(std::lround((*uv).x())), row = static_cast<int>(std::lround((*uv).y()));
-    if (col < 0 || row < 0 || col >= prior.width() || row >= prior.height()) continue;
-    const size_t cell = static_cast<size_t>(row / kCell) * cw + static_cast<size_t>(col / kCell);
-    zmin[cell] = std::min(zmin[cell], static_cast<float>(p.z()));
-    hits.push_back({col, row, static_cast<float>(p.z())});
+  hits.reserve(structure.size() / 2);
+  for (size_t k = 0; k < slides_m.size(); ++k) {
+    std::fill(zmin.begin(), zmin.end(), std::numeric_limits<float>::infinity());
+    hits.clear();
+    const double dz = slides_m[k];
+    for (const Eigen::Vector3d& p0 : structure) {
+      const Eigen::Vector3d p(p0.x(), p0.y(), p0.z() - dz);
+      if (!(p.z() > 0.5)) continue;  // behind the camera (project's own test, without the call)
+      auto uv = input.camera.project(p, 0.5);
+      if (!uv) continue;
+      const int col = static_cast<int>(std::lround((*uv).x())),
+                row = static_cast<int>(std::lround((*uv).y()));
+      if (col < 0 || row < 0 || col >= prior.width() || row >= prior.height()) continue;
+      const size_t cell = static_cast<size_t>(row / kCell) * cw + static_cast<size_t>(col / kCell);
+      zmin[cell] = std::min(zmin[cell], static_cast<float>(p.z()));
+      hits.push_back({col, row, static_cast<float>(p.z())});
+    }
+    const size_t stride = std::max<size_t>(1, hits.size() / static_cast<size_t>(std::max(1, max_points)));
+    int agree = 0;
+    PriorAgreement& o = out[k];
+    for (size_t h_i = 0; h_i < hits.size(); h_i += stride) {
+      const Hit& h = hits[h_i];
+      const float front = zmin[static_cast<size_t>(h.row / kCell) * cw + static_cast<size_t>(h.col / kCell)];
+      if (h.z > front + std::max(0.3f, 0.03f * front)) continue;  // hidden behind the visible surface
+      const double d = prior.depth_m.values[static_cast<size_t>(h.row) * static_cast<size_t>(prior.width()) +
+                                            static_cast<size_t>(h.col)];
+      if (!(d > 0)) continue;
+      ++o.tested;
+      if (std::abs(prior_scale_at(h.col, h.row) * h.z - d) < std::max(0.5, 0.1 * d)) ++agree;
+    }
+    o.share = o.tested ? static_cast<double>(agree) / o.tested : 0.0;
   }
-  const size_t stride = std::max<size_t>(1, hits.size() / static_cast<size_t>(std::max(1, max_points)));
-  int agree = 0;
-  for (size_t k = 0; k < hits.size(); k += stride) {
-    const Hit& h = hits[k];
-    const float front = zmin[static_cast<size_t>(h.row / kCell) * cw + static_cast<size_t>(h.col / kCell)];
-    if (h.z > front + std::max(0.3f, 0.03f * front)) continue;  // hidden behind the visible surface
-    const double d = prior.depth_m.values[static_cast<size_t>(h.row) * static_cast<size_t>(prior.width()) +
-                                          static_cast<size_t>(h.col)];
-    if (!(d > 0)) continue;
-    ++out.tested;
-    if (std::abs(prior_scale_at(h.col, h.row) * h.z - d) < std::max(0.5, 0.1 * d)) ++agree;
-  }
-  out.share = out.tested ? static_cast<double>(agree) / out.tested : 0.0;
   return out;
 }
 

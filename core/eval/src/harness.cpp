@@ -143,19 +143,27 @@ Result<EvalReport> evaluate(const engines::Engine& engine, const SampleSource& s
   rep.engine = engine.name();
   rep.data = source.data_name();
   rep.prior = source.prior_label();
+  rep.scene = source.scene_label();
   std::vector<geometry::PoseError> errors;
   std::vector<double> latencies;
-  int confident = 0;
+  int confident = 0, confidently_wrong = 0, succeeded = 0, successes_not_confident = 0;
   for (const auto& r : records) {
     errors.push_back(r.error);
     latencies.push_back(r.latency_ms);
     rep.engine_errors += r.result.status.ok() ? 0 : 1;
     confident += r.result.confident ? 1 : 0;
+    confidently_wrong += r.result.confident && !r.error.success;
+    succeeded += r.error.success;
+    successes_not_confident += r.error.success && !r.result.confident;
+    if (!r.result.confident)
+      ++rep.uncertain_reasons[engines::uncertain_reason_name(engines::uncertain_reason(r.result))];
   }
   rep.summary = geometry::summarize(errors);
   rep.latency_ms_median = percentile(latencies, 50);
   rep.latency_ms_p95 = percentile(latencies, 95);
   rep.confident_percent = 100.0 * confident / static_cast<double>(n);
+  rep.confidently_wrong_percent = 100.0 * confidently_wrong / static_cast<double>(n);
+  rep.successes_not_confident_percent = succeeded ? 100.0 * successes_not_confident / succeeded : 0.0;
   rep.records = std::move(records);
   return rep;
 }
@@ -166,12 +174,17 @@ std::string format_table(const EvalReport& r) {
   o << "| engine | data | prior | n | RTE (m) | RRE (deg) | RRE geodesic (deg) | Acc (%) | latency ms median "
        "/ p95 |\n";
   o << "|---|---|---|---|---|---|---|---|---|\n";
-  o << "| " << r.engine << " | " << r.data << " | " << r.prior << " | " << r.summary.n << " | "
-    << std::setprecision(3) << r.summary.rte_m.mean << " +- " << r.summary.rte_m.std << " | "
-    << std::setprecision(2) << r.summary.rre_deg.mean << " +- " << r.summary.rre_deg.std << " | "
-    << r.summary.rre_geodesic_deg.mean << " +- " << r.summary.rre_geodesic_deg.std << " | "
-    << r.summary.acc_percent << " | " << std::setprecision(3) << r.latency_ms_median << " / "
-    << r.latency_ms_p95 << " |\n";
+  o << "| " << r.engine << " | " << r.data << (r.scene.empty() ? "" : " (" + r.scene + ")") << " | "
+    << r.prior << " | " << r.summary.n << " | " << std::setprecision(3) << r.summary.rte_m.mean << " +- "
+    << r.summary.rte_m.std << " | " << std::setprecision(2) << r.summary.rre_deg.mean << " +- "
+    << r.summary.rre_deg.std << " | " << r.summary.rre_geodesic_deg.mean << " +- "
+    << r.summary.rre_geodesic_deg.std << " | " << r.summary.acc_percent << " | " << std::setprecision(3)
+    << r.latency_ms_median << " / " << r.latency_ms_p95 << " |\n";
+  o << std::setprecision(1) << "confident " << r.confident_percent << " %: confidently wrong "
+    << r.confidently_wrong_percent << " % of the samples, " << r.successes_not_confident_percent
+    << " % of the successes not confident";
+  for (const auto& [reason, count] : r.uncertain_reasons) o << "; " << reason << " " << count;
+  o << "\n";
   if (r.engine_errors > 0) {
     o << "engine errors: " << r.engine_errors << " inputs (counted as failures)";
     for (const auto& rec : r.records)
@@ -190,6 +203,7 @@ std::string report_json(const EvalReport& r) {
   j["engine"] = r.engine;
   j["data"] = r.data;
   j["prior"] = r.prior;
+  if (!r.scene.empty()) j["scene"] = r.scene;
   j["n"] = r.summary.n;
   j["rte_mean_m"] = r.summary.rte_m.mean;
   j["rte_std_m"] = r.summary.rte_m.std;
@@ -202,6 +216,9 @@ std::string report_json(const EvalReport& r) {
   j["latency_ms_p95"] = r.latency_ms_p95;
   j["engine_errors"] = r.engine_errors;
   j["confident_percent"] = r.confident_percent;
+  j["confidently_wrong_percent"] = r.confidently_wrong_percent;
+  j["successes_not_confident_percent"] = r.successes_not_confident_percent;
+  j["uncertain_reasons"] = r.uncertain_reasons;
   return j.dump(2);
 }
 
@@ -217,7 +234,7 @@ Status write_csv(const std::filesystem::path& path, const EvalReport& report) {
   if (!out) return io_error("--csv: cannot write " + path.string());
   out << "id,frame,rte_m,rre_deg,rre_geodesic_deg,success,latency_ms,fitness,confident,iterations,stages_us,"
          "error,centre_dx_cam_m,centre_dy_cam_m,centre_dz_cam_m,rot_x_cam_deg,rot_y_cam_deg,rot_z_cam_deg,"
-         "agreement,diagnostics\n";
+         "agreement,uncertain_reason,diagnostics\n";
   out << std::setprecision(9);
   for (const auto& r : report.records) {
     std::string err = r.result.status.ok() ? "" : r.result.status.error().message;
@@ -231,7 +248,8 @@ Status write_csv(const std::filesystem::path& path, const EvalReport& report) {
         << stages << "," << err << "," << r.centre_error_cam_m.x() << "," << r.centre_error_cam_m.y() << ","
         << r.centre_error_cam_m.z() << "," << r.rotation_error_cam_deg.x() << ","
         << r.rotation_error_cam_deg.y() << "," << r.rotation_error_cam_deg.z() << ","
-        << (r.result.agreement ? std::to_string(*r.result.agreement) : std::string()) << ",";
+        << (r.result.agreement ? std::to_string(*r.result.agreement) : std::string()) << ","
+        << engines::uncertain_reason_name(engines::uncertain_reason(r.result)) << ",";
     for (size_t k = 0; k < r.result.diagnostics.size(); ++k)  // "name=value;name=value"
       out << (k ? ";" : "") << r.result.diagnostics[k].first << "=" << r.result.diagnostics[k].second;
     out << "\n";

@@ -222,6 +222,7 @@ class SyntheticSource final : public FrameSampleSource {
     scenes_ = std::move(scenes);
   }
   std::string data_name() const override { return "synthetic"; }
+  std::string scene_label() const override { return synth::scene_family_name(o_.scene_family); }
   std::string prior_label() const override {
     return o_.prior == PriorSource::kNone ? "none" : simulated_text(o_.prior_model, o_.prior_level);
   }
@@ -235,6 +236,7 @@ class SyntheticSource final : public FrameSampleSource {
     synth::SynthSettings settings;
     settings.prior_level = o_.prior_level;
     settings.prior_model = o_.prior_model;
+    settings.scene_family = o_.scene_family;
     // Scene f of seed S is scene f of `i2p-synth --seed S`.
     auto frame =
         synth::make_synthetic_frame(data::derive_seed(seed(), {static_cast<std::uint64_t>(f)}), settings);
@@ -242,9 +244,10 @@ class SyntheticSource final : public FrameSampleSource {
                                      frame.cloud_velo.intensity};
     data::DepthPrior prior =
         o_.prior == PriorSource::kNone ? data::DepthPrior{} : std::move(frame.prior.prior);
-    return rig_frame(data::make_protocol_frame(synthetic_frame_id(f), std::move(frame.image), frame.camera,
-                                               std::move(prior), cloud_cam, protocol()),
-                     frame.T_cam_velo);
+    auto pf = data::make_protocol_frame(synthetic_frame_id(f), std::move(frame.image), frame.camera,
+                                        std::move(prior), cloud_cam, protocol());
+    pf.diagnostics.push_back({"scene_" + frame.info.family, 1.0});  // the drawn family (under mixed)
+    return rig_frame(std::move(pf), frame.T_cam_velo);
   }
 
  private:

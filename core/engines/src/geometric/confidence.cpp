@@ -10,14 +10,22 @@ namespace i2p::engines::geometric {
 
 PriorAgreement fit_agreement(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit,
                              int max_points, const GeometricSettings& s) {
-  if (fit.log_scale.size() == 0) return prior_agreement(in, fit.T_cam_cloud, max_points, 1.0, cloud_ground_y);
-  if (!s.agreement_uses_field || fit.log_scale.size() == 1)
-    return prior_agreement(in, fit.T_cam_cloud, max_points, std::exp(fit.log_scale[0]), cloud_ground_y);
+  return fit_agreement_slid(in, cloud_ground_y, fit, {0.0}, max_points, s).front();
+}
+
+std::vector<PriorAgreement> fit_agreement_slid(const data::RegistrationInput& in, double cloud_ground_y,
+                                               const IcpResult& fit, const std::vector<double>& slides_m,
+                                               int max_points, const GeometricSettings& s) {
+  auto with_scale = [&](double k) {
+    return prior_agreement_slid(
+        in, fit.T_cam_cloud, slides_m, max_points, [k](int, int) { return k; }, cloud_ground_y);
+  };
+  if (fit.log_scale.size() == 0) return with_scale(1.0);
+  if (!s.agreement_uses_field || fit.log_scale.size() == 1) return with_scale(std::exp(fit.log_scale[0]));
   const ScaleGrid grid(s.scale_grid_cols, s.scale_grid_rows, in.camera.width, in.camera.height);
-  if (fit.log_scale.size() != 1 + grid.nodes())
-    return prior_agreement(in, fit.T_cam_cloud, max_points, std::exp(fit.log_scale[0]), cloud_ground_y);
-  return prior_agreement(
-      in, fit.T_cam_cloud, max_points,
+  if (fit.log_scale.size() != 1 + grid.nodes()) return with_scale(std::exp(fit.log_scale[0]));
+  return prior_agreement_slid(
+      in, fit.T_cam_cloud, slides_m, max_points,
       [&](int col, int row) { return std::exp(field_log_scale(fit.log_scale, grid.taps(col, row))); },
       cloud_ground_y);
 }
@@ -77,6 +85,24 @@ bool flag_says_confident(const data::RegistrationInput& in, double cloud_ground_
   if (decided(with_turned, {s.flag_w_slid})) return with_turned + lo(s.flag_w_slid) < 0;
   const double slid = s.flag_w_slid != 0 ? best_slid() : 0.0;
   return with_turned + s.flag_w_slid * slid / share < 0;
+}
+
+AxisAmbiguity axis_ambiguity(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit,
+                             double share, const GeometricSettings& s) {
+  AxisAmbiguity out;
+  if (s.axis_check_range_m <= 0 || s.axis_check_step_m <= 0) return out;
+  std::vector<double> slides;
+  for (double d = std::max(0.0, s.axis_check_min_m); d <= s.axis_check_range_m + 1e-9;
+       d += s.axis_check_step_m)
+    slides.insert(slides.end(), {d, -d});
+  const auto agreements = fit_agreement_slid(in, cloud_ground_y, fit, slides, s.axis_check_points, s);
+  for (size_t k = 0; k < slides.size(); ++k)
+    if (agreements[k].share > out.best_share) {
+      out.best_share = agreements[k].share;
+      out.best_slide_m = slides[k];
+    }
+  out.ambiguous = !slides.empty() && out.best_share >= share - s.axis_check_margin;
+  return out;
 }
 
 }  // namespace i2p::engines::geometric

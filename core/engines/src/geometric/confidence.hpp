@@ -17,6 +17,10 @@ namespace i2p::engines::geometric {
 // cloud_ground_y: ground_height_y of the input's cloud.
 PriorAgreement fit_agreement(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit,
                              int max_points, const GeometricSettings& s);
+// The same for the fit's pose slid along the camera's optical axis by each of slides_m (m, + = forward).
+std::vector<PriorAgreement> fit_agreement_slid(const data::RegistrationInput& in, double cloud_ground_y,
+                                               const IcpResult& fit, const std::vector<double>& slides_m,
+                                               int max_points, const GeometricSettings& s);
 
 // Whether the flag's failure score is below 0, i.e. the pose is to be called confident. `share`: the final
 // pose's agreement (> 0); `screened`: every screened start's pose and agreement (the nearest rival). With
@@ -26,5 +30,16 @@ bool flag_says_confident(const data::RegistrationInput& in, double cloud_ground_
                          double share, const std::vector<std::pair<geometry::Pose, double>>& screened,
                          const GeometricSettings& s,
                          std::vector<std::pair<std::string, double>>* features = nullptr);
+
+// The axis check (GeometricSettings::axis_check_*): the best agreement of the pose slid along the camera's
+// optical axis by -+d over the checked slides, and whether it comes within axis_check_margin of `share`, the
+// pose's own agreement.
+struct AxisAmbiguity {
+  bool ambiguous = false;
+  double best_share = 0;    // the best slid agreement found
+  double best_slide_m = 0;  // its slide (m, + = forward)
+};
+AxisAmbiguity axis_ambiguity(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit,
+                             double share, const GeometricSettings& s);
 
 }  // namespace i2p::engines::geometric

@@ -3,6 +3,7 @@
 // i2p_queue_duration_seconds, i2p_stage_duration_seconds{stage}, i2p_batch_size, i2p_queue_depth,
 // i2p_inflight_requests, i2p_depth_cache_lookups_total{result}, i2p_depth_cache_evictions_total,
 // i2p_depth_cache_bytes, i2p_depth_cache_capacity_bytes, i2p_results_total{engine,confident},
+// i2p_uncertain_total{engine,reason},
 // i2p_prior_agreement{engine}, i2p_prior_pixel_noise{engine}, process_resident_memory_bytes; with a shared
 // (Redis) tier also i2p_depth_cache_remote_lookups_total{result}, i2p_depth_cache_remote_errors_total,
 // i2p_depth_cache_remote_up. Durations in seconds (base units).
@@ -57,8 +58,10 @@ class Metrics {
   // the engine reports one). A rising share of not-confident results is the first sign of a drifting depth
   // prior or a broken calibration. pixel_noise_log: the prior's measured pixel noise (geometric's
   // prior_pixel_noise_log diagnostic), where the engine reports it.
+  // uncertain_reason: engines::uncertain_reason_name of the result ("" when confident), counted in
+  // i2p_uncertain_total{engine,reason}.
   void result(const std::string& engine, bool confident, std::optional<double> agreement,
-              std::optional<double> pixel_noise_log = std::nullopt);
+              std::optional<double> pixel_noise_log = std::nullopt, const std::string& uncertain_reason = "");
   void set_state_source(std::function<StateSnapshot()> source);
 
   // The registry behind the exposer (histograms and counters) and a collectable for the scrape-time values.
@@ -82,6 +85,8 @@ class Metrics {
   prometheus::Family<prometheus::Counter>* results_;
   prometheus::Family<prometheus::Histogram>* agreement_;
   std::map<std::pair<std::string, bool>, prometheus::Counter*> result_counters_;
+  prometheus::Family<prometheus::Counter>* uncertain_;
+  std::map<std::pair<std::string, std::string>, prometheus::Counter*> uncertain_counters_;
   std::map<std::string, prometheus::Histogram*> agreement_histograms_;
   prometheus::Family<prometheus::Histogram>* pixel_noise_;
   std::map<std::string, prometheus::Histogram*> pixel_noise_histograms_;

@@ -24,12 +24,30 @@ struct StageTiming {
 inline constexpr const char* kDiagnosticPriorPixelNoise = "prior_pixel_noise_log";  // surface_lifting.hpp
 inline constexpr const char* kDiagnosticPriorSmoothed = "prior_smoothed";  // 1: the lifting smoothed it
 
+// Why a result is not confident. The names (uncertain_reason_name) are API: the gRPC response's
+// uncertain_reason, the eval CSV's column and the i2p_uncertain_total metric's label carry them.
+enum class UncertainReason {
+  kNone,                // confident
+  kNotConfident,        // the engine gave no reason (its own score is below its threshold)
+  kEngineError,         // the input failed (status)
+  kTooFewPoints,        // too few cloud, surface or tested points to judge
+  kPriorDisagrees,      // the depth prior does not agree with the pose well enough (geometric's flag)
+  kAmbiguousAlongAxis,  // the pose slid metres along the camera's axis agrees as well (a corridor)
+};
+inline constexpr UncertainReason kAllUncertainReasons[] = {
+    UncertainReason::kNotConfident, UncertainReason::kEngineError, UncertainReason::kTooFewPoints,
+    UncertainReason::kPriorDisagrees, UncertainReason::kAmbiguousAlongAxis};
+// "" for kNone, else e.g. "ambiguous_along_axis".
+const char* uncertain_reason_name(UncertainReason reason);
+
 struct RegistrationResult {
   Status status;               // per-input failure (the rest of the batch is unaffected)
   geometry::Pose T_cam_cloud;  // maps the input cloud into the camera frame
   double fitness = 0;          // engine-defined agreement in [0, 1] (e.g. inlier share)
   int iterations = 0;
   bool confident = false;  // false when the result is probably wrong
+  // Set by engines that know why they are not confident; read it through uncertain_reason() below.
+  UncertainReason reason = UncertainReason::kNone;
   // The depth prior's agreement with the pose in [0, 1] (verification.hpp: the share of the cloud's visible
   // points whose depth agrees with the prior), the figure `confident` is based on; absent for engines whose
   // flag is not (pcl-fpfh, identity, oracle). geometric corrects the prior by its estimated scale first.
@@ -41,6 +59,10 @@ struct RegistrationResult {
   std::vector<std::pair<std::string, double>> diagnostics;
 };
 
+// The result's reason: kNone when confident, else the engine's reason, kEngineError for a failed input, or
+// kNotConfident when the engine gave none.
+UncertainReason uncertain_reason(const RegistrationResult& result);
+
 class Engine {
  public:
   virtual ~Engine() = default;
@@ -51,8 +73,9 @@ class Engine {
       std::span<const data::RegistrationInput* const> batch) const = 0;
 };
 
-// An engine that registers the inputs of a batch one after the other. An exception thrown for one input
-// becomes that input's INTERNAL error (never an escape); the others are unaffected.
+// An engine that registers the inputs of a batch one after the other. An input whose cloud holds a non-finite
+// coordinate is INVALID_ARGUMENT (require_finite_cloud) before register_one sees it; an exception thrown for
+// one input becomes that input's INTERNAL error (never an escape); the others are unaffected.
 class SequentialEngine : public Engine {
  public:
   std::vector<RegistrationResult> register_batch(

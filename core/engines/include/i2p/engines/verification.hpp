@@ -3,6 +3,7 @@
 
 #include <functional>
 #include <optional>
+#include <vector>
 
 #include "i2p/data/protocol.hpp"
 #include "i2p/geometry/pose.hpp"
@@ -34,5 +35,13 @@ PriorAgreement prior_agreement(const data::RegistrationInput& input, const geome
 PriorAgreement prior_agreement(const data::RegistrationInput& input, const geometry::Pose& T_cam_cloud,
                                int max_points, const std::function<double(int col, int row)>& prior_scale_at,
                                std::optional<double> cloud_ground_y_m = std::nullopt);
+
+// The same for the pose slid along the camera's optical axis by each of slides_m (m, + = the camera moves
+// forward: camera-frame points move by -d along z), one result per slide, the cloud transformed once.
+std::vector<PriorAgreement> prior_agreement_slid(
+    const data::RegistrationInput& input, const geometry::Pose& T_cam_cloud,
+    const std::vector<double>& slides_m, int max_points,
+    const std::function<double(int col, int row)>& prior_scale_at,
+    std::optional<double> cloud_ground_y_m = std::nullopt);
 
 }  // namespace i2p::engines

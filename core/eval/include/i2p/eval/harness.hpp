@@ -4,6 +4,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -17,6 +18,7 @@
 #include "i2p/data/simulated_prior.hpp"
 #include "i2p/engines/engine.hpp"
 #include "i2p/geometry/metrics.hpp"
+#include "i2p/synth/generator.hpp"
 
 namespace i2p::eval {
 
@@ -28,6 +30,7 @@ class SampleSource {
   virtual Result<data::Sample> sample(size_t index) const = 0;
   virtual std::string data_name() const = 0;    // "kitti", "kitti-odometry", "nuscenes", "synthetic"
   virtual std::string prior_label() const = 0;  // e.g. "simulated (default) from LiDAR", "npy (uncertainty)"
+  virtual std::string scene_label() const { return {}; }  // synthetic: the scene family, e.g. "highway"
 };
 
 enum class PriorSource { kSimulated, kNpy, kNone };
@@ -76,7 +79,8 @@ struct SyntheticSourceOptions {
   std::uint64_t seed = 0;
   PriorSource prior = PriorSource::kSimulated;  // kSimulated or kNone
   data::PriorLevel prior_level = data::PriorLevel::kDefault;
-  data::PriorModel prior_model = data::PriorModel::kLayered;  // of the simulated prior (prior_models.hpp)
+  data::PriorModel prior_model = data::PriorModel::kLayered;     // of the simulated prior (prior_models.hpp)
+  synth::SceneFamily scene_family = synth::kDefaultSceneFamily;  // kMixed: drawn per scene
   data::ProtocolSettings protocol;
   data::CropMode crop = data::CropMode::kCentre;
 };
@@ -122,11 +126,16 @@ struct SampleRecord {
 
 struct EvalReport {
   std::string engine, data, prior;
+  std::string scene;  // the source's scene_label() (synthetic: the family), empty for recorded data
   geometry::ErrorSummary summary;
   double latency_ms_median = 0, latency_ms_p95 = 0;
   int engine_errors = 0;  // inputs the engine answered with an error (counted as failures, pose = identity)
   double confident_percent = 0;
-  std::vector<SampleRecord> records;  // in sample order
+  // The flag's two errors, in % of all samples and of the successes: a failure called confident (the worst
+  // answer a client can get), a success not called confident.
+  double confidently_wrong_percent = 0, successes_not_confident_percent = 0;
+  std::map<std::string, int> uncertain_reasons;  // not-confident samples by engines::uncertain_reason_name
+  std::vector<SampleRecord> records;             // in sample order
 };
 
 Result<EvalReport> evaluate(const engines::Engine& engine, const SampleSource& source,

@@ -1,0 +1,98 @@
+// The geometric engine where the scene cannot tell it where along the road the camera is: the corridor family
+// (i2p-synth --scene corridor: every cross-section alike) must come back not confident with the reason
+// ambiguous_along_axis; the check must not take confidence from poses that are right on ordinary streets.
+#include <gtest/gtest.h>
+
+#include "i2p/data/random.hpp"
+#include "i2p/engines/geometric_engine.hpp"
+#include "i2p/geometry/metrics.hpp"
+#include "i2p/synth/generator.hpp"
+
+using namespace i2p;
+
+namespace {
+
+// One protocol sample (KITTI's crop and perturbation) of a frame.
+data::Sample sample_of(const synth::SyntheticFrame& f, std::uint64_t index) {
+  const data::PointCloud cam{f.T_cam_velo.apply(f.cloud_velo.xyz_m), f.cloud_velo.intensity};
+  auto frame =
+      data::make_protocol_frame("s", f.image, f.camera, f.prior.prior, cam, data::ProtocolSettings::kitti());
+  frame.scanner_origin_cam_m = f.T_cam_velo.translation_m();
+  auto s = data::make_sample(frame, data::ProtocolSettings::kitti(), data::CropMode::kCentre, index);
+  EXPECT_TRUE(s.ok());
+  return std::move(*s);
+}
+
+data::Sample family_sample(synth::SceneFamily family, std::uint64_t k) {
+  synth::SynthSettings settings;
+  settings.scene_family = family;
+  return sample_of(synth::make_synthetic_frame(data::derive_seed(31, {k}), settings), k);
+}
+
+engines::RegistrationResult run(const engines::GeometricSettings& s, const data::Sample& smp) {
+  auto engine = engines::make_geometric_engine(s);
+  const data::RegistrationInput* in = &smp.input;
+  return engine->register_batch({&in, 1}).front();
+}
+
+constexpr int kScenes = 8;
+
+}  // namespace
+
+TEST(AxisCheck, ACorridorComesBackNotConfidentAndSaysWhy) {
+  engines::GeometricSettings off;
+  off.axis_check_range_m = 0;
+  int ambiguous = 0, confident_without_check = 0;
+  for (std::uint64_t k = 0; k < kScenes; ++k) {
+    const auto smp = family_sample(synth::SceneFamily::kCorridor, k);
+    const auto r = run({}, smp);
+    EXPECT_FALSE(r.confident) << "corridor " << k << ": a corridor cannot be located along its axis";
+    EXPECT_NE(engines::uncertain_reason(r), engines::UncertainReason::kNone);
+    ambiguous += engines::uncertain_reason(r) == engines::UncertainReason::kAmbiguousAlongAxis;
+    // Without the check the prior agrees so well everywhere along the corridor that the score is confident:
+    // the check is what says no (and this test fails without it).
+    confident_without_check += run(off, smp).confident;
+  }
+  EXPECT_GE(ambiguous, kScenes - 1) << "the reason is the axis, not the prior";
+  EXPECT_GE(confident_without_check, kScenes / 2);
+}
+
+TEST(AxisCheck, RightPosesOnOrdinaryStreetsKeepTheirConfidence) {
+  int right = 0, right_and_confident = 0;
+  for (std::uint64_t k = 0; k < kScenes; ++k) {
+    const auto smp = family_sample(synth::SceneFamily::kSuburban, k);
+    const auto r = run({}, smp);
+    if (!geometry::pose_error(r.T_cam_cloud, smp.T_cam_cloud_gt).success) continue;
+    ++right;
+    right_and_confident += r.confident;
+    EXPECT_FALSE(engines::uncertain_reason(r) == engines::UncertainReason::kAmbiguousAlongAxis)
+        << "suburban " << k;
+  }
+  EXPECT_GE(right, kScenes - 1);
+  EXPECT_GE(right_and_confident, right - 1);
+}
+
+// One distinct object beside the corridor (a kiosk on the sidewalk) fixes where along it the camera is: the
+// engine finds the pose and the check does not call it ambiguous.
+TEST(AxisCheck, ACorridorWithOneKioskIsLocated) {
+  int right_and_confident = 0;
+  for (std::uint64_t k = 0; k < kScenes; ++k) {
+    synth::SceneInfo info;
+    const std::uint64_t seed = data::derive_seed(32, {k});
+    synth::Scene scene = synth::generate_scene(seed, &info, synth::SceneFamily::kCorridor);
+    const float side = k % 2 ? 1.0f : -1.0f;
+    const float y = scene.ground.road_centre_y_m + side * (scene.ground.road_half_width_m + 1.0f);
+    synth::Primitive kiosk;
+    kiosk.center = {12.0f + 2.0f * static_cast<float>(k), y, 1.3f};
+    kiosk.half = {1.2f, 0.7f, 1.3f};
+    kiosk.material = scene.primitives.front().material;
+    scene.primitives.push_back(kiosk);
+    scene.build();
+    const auto smp = sample_of(synth::render_synthetic_frame(scene, info, seed), k);
+    const auto r = run({}, smp);
+    const bool right = geometry::pose_error(r.T_cam_cloud, smp.T_cam_cloud_gt).success;
+    right_and_confident += right && r.confident;
+    EXPECT_FALSE(!right && r.confident) << "kiosk corridor " << k << ": confidently wrong";
+  }
+  EXPECT_GE(right_and_confident, kScenes - 1);
+}
