@@ -9,6 +9,8 @@
 #include <pcl/search/kdtree.h>
 
 #include <chrono>
+#include <cstdlib>
+#include <mutex>
 
 namespace i2p::engines {
 
@@ -16,6 +18,16 @@ namespace {
 
 using Cloud = pcl::PointCloud<pcl::PointXYZ>;
 using Clock = std::chrono::steady_clock;
+
+// PCL's SampleConsensusPrerejective draws its samples from the C library's rand(), one stream shared by the
+// process: unseeded, an input's result depended on what ran before it and on other lanes. Each consensus
+// run reseeds it under this lock, so a result depends on its input alone (the runs of several lanes take
+// turns; pcl-fpfh is the baseline, not the served engine).
+std::mutex& consensus_mutex() {
+  static std::mutex m;
+  return m;
+}
+constexpr unsigned kConsensusSeed = 1;  // the C library's initial state: a fresh process's first run is as before
 double us_since(Clock::time_point t0) {
   return std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
 }
@@ -93,7 +105,11 @@ class PclFpfhEngine final : public SequentialEngine {
     sac.setMaxCorrespondenceDistance(s_.max_correspondence_m);
     sac.setInlierFraction(s_.inlier_fraction);
     Cloud aligned;
-    sac.align(aligned);
+    {
+      std::lock_guard lock(consensus_mutex());
+      std::srand(kConsensusSeed);
+      sac.align(aligned);
+    }
     res.stages.push_back({"consensus", us_since(t0)});
     if (!sac.hasConverged()) return res;
     const double inliers = static_cast<double>(sac.getInliers().size()) / static_cast<double>(src->size());

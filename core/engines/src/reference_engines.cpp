@@ -79,6 +79,13 @@ std::vector<RegistrationResult> SequentialEngine::register_batch(
   out.reserve(batch.size());
   for (const auto* in : batch) {
     try {
+      if (Status st = require_finite_cloud(*in, name()); !st.ok()) {
+        RegistrationResult r;
+        r.status = st;
+        r.T_cam_cloud = in->T_cam_cloud_init.value_or(geometry::Pose{});
+        out.push_back(r);
+        continue;
+      }
       out.push_back(register_one(*in));
     } catch (const std::exception& e) {
       RegistrationResult r;
@@ -87,6 +94,14 @@ std::vector<RegistrationResult> SequentialEngine::register_batch(
     }
   }
   return out;
+}
+
+Status require_finite_cloud(const data::RegistrationInput& in, const std::string& engine) {
+  const auto& xyz = in.cloud.xyz_m;
+  for (Eigen::Index i = 0; i < xyz.cols(); ++i)
+    if (!xyz.col(i).allFinite())
+      return invalid_argument(engine + ": cloud point " + std::to_string(i) + " has a non-finite coordinate");
+  return {};
 }
 
 Status require_prior(const data::RegistrationInput& in, const std::string& engine) {

@@ -85,6 +85,8 @@ class SequentialEngine : public Engine {
   virtual RegistrationResult register_one(const data::RegistrationInput& input) const = 0;
 };
 
+// INVALID_ARGUMENT naming the first cloud point with a NaN or infinite coordinate.
+Status require_finite_cloud(const data::RegistrationInput& input, const std::string& engine);
 // INVALID_ARGUMENT unless the input carries a depth prior of its image's size (for engines that lift the
 // prior).
 Status require_prior(const data::RegistrationInput& input, const std::string& engine);
