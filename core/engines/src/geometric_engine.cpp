@@ -269,7 +269,7 @@ struct Registration {
       return;
     }
     t0 = Clock::now();
-    if (axis_ambiguity(in, gy_cloud, final_fit, agree.share, s).ambiguous) {
+    if (axis_ambiguity(in, gy_cloud, final_fit, s).ambiguous) {
       res.confident = false;
       res.reason = UncertainReason::kAmbiguousAlongAxis;
     }

@@ -27,7 +27,8 @@ std::mutex& consensus_mutex() {
   static std::mutex m;
   return m;
 }
-constexpr unsigned kConsensusSeed = 1;  // the C library's initial state: a fresh process's first run is as before
+constexpr unsigned kConsensusSeed =
+    1;  // the C library's initial state: a fresh process's first run is as before
 double us_since(Clock::time_point t0) {
   return std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
 }

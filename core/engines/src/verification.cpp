@@ -25,7 +25,8 @@ PriorAgreement prior_agreement(const data::RegistrationInput& input, const geome
 std::vector<PriorAgreement> prior_agreement_slid(
     const data::RegistrationInput& input, const geometry::Pose& T_cam_cloud,
     const std::vector<double>& slides_m, int max_points,
-    const std::function<double(int col, int row)>& prior_scale_at, std::optional<double> cloud_ground_y_m) {
+    const std::function<double(int col, int row)>& prior_scale_at, std::optional<double> cloud_ground_y_m,
+    int max_projected) {
   std::vector<PriorAgreement> out(slides_m.size());
   const auto& prior = input.prior;
   if (prior.empty() || prior.width() != input.camera.width || prior.height() != input.camera.height ||
@@ -41,6 +42,12 @@ std::vector<PriorAgreement> prior_agreement_slid(
   for (Eigen::Index i = 0; i < n; ++i)
     if (input.cloud.xyz_m(1, i) <= ground_y - 0.3)
       structure.push_back(R * input.cloud.xyz_m.col(i).cast<double>() + t);
+  if (max_projected > 0 && structure.size() > static_cast<size_t>(max_projected)) {
+    const size_t every = (structure.size() + max_projected - 1) / static_cast<size_t>(max_projected);
+    size_t kept = 0;
+    for (size_t i = 0; i < structure.size(); i += every) structure[kept++] = structure[i];
+    structure.resize(kept);
+  }
   // Only the visible surface is compared: the cloud's nearest point per kCell x kCell pixel cell (a
   // z-buffer), and the points within max(0.3 m, 3 %) behind it. A LiDAR sees through foliage and fences and
   // round corners that the camera does not; those points are not evidence against a pose.

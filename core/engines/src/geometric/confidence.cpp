@@ -15,10 +15,12 @@ PriorAgreement fit_agreement(const data::RegistrationInput& in, double cloud_gro
 
 std::vector<PriorAgreement> fit_agreement_slid(const data::RegistrationInput& in, double cloud_ground_y,
                                                const IcpResult& fit, const std::vector<double>& slides_m,
-                                               int max_points, const GeometricSettings& s) {
+                                               int max_points, const GeometricSettings& s,
+                                               int max_projected) {
   auto with_scale = [&](double k) {
     return prior_agreement_slid(
-        in, fit.T_cam_cloud, slides_m, max_points, [k](int, int) { return k; }, cloud_ground_y);
+        in, fit.T_cam_cloud, slides_m, max_points, [k](int, int) { return k; }, cloud_ground_y,
+        max_projected);
   };
   if (fit.log_scale.size() == 0) return with_scale(1.0);
   if (!s.agreement_uses_field || fit.log_scale.size() == 1) return with_scale(std::exp(fit.log_scale[0]));
@@ -27,7 +29,7 @@ std::vector<PriorAgreement> fit_agreement_slid(const data::RegistrationInput& in
   return prior_agreement_slid(
       in, fit.T_cam_cloud, slides_m, max_points,
       [&](int col, int row) { return std::exp(field_log_scale(fit.log_scale, grid.taps(col, row))); },
-      cloud_ground_y);
+      cloud_ground_y, max_projected);
 }
 
 bool flag_says_confident(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit,
@@ -88,20 +90,21 @@ bool flag_says_confident(const data::RegistrationInput& in, double cloud_ground_
 }
 
 AxisAmbiguity axis_ambiguity(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit,
-                             double share, const GeometricSettings& s) {
+                             const GeometricSettings& s) {
   AxisAmbiguity out;
   if (s.axis_check_range_m <= 0 || s.axis_check_step_m <= 0) return out;
-  std::vector<double> slides;
-  for (double d = std::max(0.0, s.axis_check_min_m); d <= s.axis_check_range_m + 1e-9;
+  std::vector<double> slides = {0.0};  // the pose itself, measured alike
+  for (double d = std::max(s.axis_check_step_m, s.axis_check_min_m); d <= s.axis_check_range_m + 1e-9;
        d += s.axis_check_step_m)
     slides.insert(slides.end(), {d, -d});
-  const auto agreements = fit_agreement_slid(in, cloud_ground_y, fit, slides, s.axis_check_points, s);
-  for (size_t k = 0; k < slides.size(); ++k)
+  const auto agreements =
+      fit_agreement_slid(in, cloud_ground_y, fit, slides, s.axis_check_points, s, s.axis_check_projected);
+  for (size_t k = 1; k < slides.size(); ++k)
     if (agreements[k].share > out.best_share) {
       out.best_share = agreements[k].share;
       out.best_slide_m = slides[k];
     }
-  out.ambiguous = !slides.empty() && out.best_share >= share - s.axis_check_margin;
+  out.ambiguous = slides.size() > 1 && out.best_share >= agreements[0].share - s.axis_check_margin;
   return out;
 }
 

@@ -20,7 +20,8 @@ PriorAgreement fit_agreement(const data::RegistrationInput& in, double cloud_gro
 // The same for the fit's pose slid along the camera's optical axis by each of slides_m (m, + = forward).
 std::vector<PriorAgreement> fit_agreement_slid(const data::RegistrationInput& in, double cloud_ground_y,
                                                const IcpResult& fit, const std::vector<double>& slides_m,
-                                               int max_points, const GeometricSettings& s);
+                                               int max_points, const GeometricSettings& s,
+                                               int max_projected = 0);
 
 // Whether the flag's failure score is below 0, i.e. the pose is to be called confident. `share`: the final
 // pose's agreement (> 0); `screened`: every screened start's pose and agreement (the nearest rival). With
@@ -40,6 +41,6 @@ struct AxisAmbiguity {
   double best_slide_m = 0;  // its slide (m, + = forward)
 };
 AxisAmbiguity axis_ambiguity(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit,
-                             double share, const GeometricSettings& s);
+                             const GeometricSettings& s);
 
 }  // namespace i2p::engines::geometric

@@ -117,7 +117,8 @@ struct GeometricSettings {
   // along the road the camera is: not confident, reason ambiguous_along_axis. axis_check_range_m = 0: off.
   double axis_check_min_m = 3.0, axis_check_step_m = 3.0, axis_check_range_m = 27.0;
   double axis_check_margin = 0.01;
-  int axis_check_points = 2000;  // cloud points tested per slide at most
+  int axis_check_points = 2000;     // cloud points tested per slide at most
+  int axis_check_projected = 8000;  // structure points projected per slide at most (0: all)
   // Compute every term (no early decision, ~2 ms more) and return them in RegistrationResult::diagnostics as
   // flag_agreement, flag_turned, flag_slid, flag_rival, flag_fitness, flag_log_yaw_vif (tools/fit_flag.py's
   // input).

@@ -38,10 +38,12 @@ PriorAgreement prior_agreement(const data::RegistrationInput& input, const geome
 
 // The same for the pose slid along the camera's optical axis by each of slides_m (m, + = the camera moves
 // forward: camera-frame points move by -d along z), one result per slide, the cloud transformed once.
+// max_projected > 0: only about that many of the cloud's structure points (every k-th) take part at all, the
+// z-buffer included (a coarser, cheaper figure: compare only figures made alike).
 std::vector<PriorAgreement> prior_agreement_slid(
     const data::RegistrationInput& input, const geometry::Pose& T_cam_cloud,
     const std::vector<double>& slides_m, int max_points,
     const std::function<double(int col, int row)>& prior_scale_at,
-    std::optional<double> cloud_ground_y_m = std::nullopt);
+    std::optional<double> cloud_ground_y_m = std::nullopt, int max_projected = 0);
 
 }  // namespace i2p::engines
