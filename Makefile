@@ -5,7 +5,7 @@ JOBS ?= $(shell nproc 2>/dev/null || echo 2)
 KITTI_ROOT ?= $(abspath ../shared/data/kitti)
 GENERATOR := $(shell command -v ninja >/dev/null 2>&1 && echo "-G Ninja")
 
-.PHONY: all deps configure build test test-asan test-tsan fuzz demo bench bench-serving bench-nuscenes bench-model dashboard-snapshot format format-check clean
+.PHONY: all deps configure build test test-asan test-tsan fuzz demo bench bench-serving bench-nuscenes bench-robustness bench-model dashboard-snapshot format format-check clean
 
 all: build
 
@@ -43,6 +43,10 @@ bench: build
 # Only the serving-overhead figure of `make bench` (about 1 minute).
 bench-serving: build
 	@tools/bench.sh $(BUILD_DIR) "$(KITTI_ROOT)" serving
+
+# Only the robustness table of `make bench` (scene families x prior models x levels; about 10 minutes).
+bench-robustness: build
+	@tools/bench.sh $(BUILD_DIR) "$(KITTI_ROOT)" robustness
 
 # Only the nuScenes rows of `make bench` (a synthetic devkit layout; a few minutes).
 bench-nuscenes: build

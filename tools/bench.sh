@@ -17,7 +17,9 @@
 # protocol-sized inputs; one process per measurement); with DPA_CHECKPOINT=FILE also the dpa engine's row on a
 # held-out synthetic set beside identity.
 # Then a two-minute soak (tools/soak.sh 2): RSS, open files and answers by code under mixed load.
-# The third argument picks a part: all (default), engines, nuscenes, serving (`make bench-serving`), model or soak.
+# Then the robustness table (`make bench-robustness`): every scene family x prior model x level, held-out seed.
+# The third argument picks a part: all (default), engines, nuscenes, robustness, serving (`make bench-serving`),
+# model or soak.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${1:-build}"
@@ -76,6 +78,35 @@ start_and_port() {  # log file, then the command; prints the gRPC port once it l
 }
 
 json_number() { sed -n "s/.*\"$2\": \([0-9.e+-]*\).*/\1/p" "$1" | head -n 1; }
+
+# The robustness table (issue 23): the geometric engine on every scene family x every prior model, at the
+# default and the poor level, --count 100 on --seed 2027 (held out: the axis check's margin was chosen on
+# --seed 4242 of highway, corridor and urban with the layered prior; nothing was fitted on tilt-haze, lowres,
+# rural or suburban). Two threads: the table is about accuracy and the flag, not latency.
+robustness() {
+  local seed=2027 count=100
+  echo "| family | prior model | level | n | Acc % | RTE m | RRE deg | confident % | confidently wrong % | successes not confident % | not confident by reason |"
+  echo "|---|---|---|---|---|---|---|---|---|---|---|"
+  for family in urban highway rural suburban corridor; do
+    for model in layered tilt-haze lowres; do
+      for level in default poor; do
+        local name="robust_${family}_${model}_${level}"
+        "$eval_bin" --no-progress --engine geometric --threads 2 --data synthetic --scene "$family" \
+          --prior-model "$model" --prior-level "$level" --count "$count" --seed "$seed" \
+          --json "$out/$name.json" --csv "$out/$name.csv" > /dev/null
+        local reasons
+        reasons=$(awk -F, "$csv_header"' $col["confident"] == 0 { r[$col["uncertain_reason"]]++ }
+                   END { for (k in r) printf "%s %d, ", k, r[k] }' "$out/$name.csv" | sed 's/, $//')
+        printf "| %s | %s | %s | %s | %.1f | %.3f | %.2f | %.1f | %.1f | %.1f | %s |\n" "$family" "$model" "$level" \
+          "$(json_number "$out/$name.json" n)" "$(json_number "$out/$name.json" acc_percent)" \
+          "$(json_number "$out/$name.json" rte_mean_m)" "$(json_number "$out/$name.json" rre_mean_deg)" \
+          "$(json_number "$out/$name.json" confident_percent)" \
+          "$(json_number "$out/$name.json" confidently_wrong_percent)" \
+          "$(json_number "$out/$name.json" successes_not_confident_percent)" "${reasons:-none}"
+      done
+    done
+  done
+}
 
 serving() {
   local client="$build/client/i2p-client"
@@ -165,6 +196,9 @@ if [[ $part == all || $part == engines || $part == nuscenes ]]; then
   done
   engines=(geometric pcl-fpfh)
   echo "paper, nuScenes: DPA-I2P RTE 0.54 m, RRE 1.92 deg, Acc 92.02 %; RayI2P 0.39 m / 1.48 deg / 96.61 %; GraphI2P Acc 99.48 %"
+fi
+if [[ $part == all || $part == robustness ]]; then
+  robustness
 fi
 if [[ $part == all || $part == serving ]]; then
   serving
