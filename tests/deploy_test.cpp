@@ -23,6 +23,7 @@
 #include <thread>
 
 #include "i2p/engines/engine.hpp"
+#include "i2p/engines/geometric_engine.hpp"
 #include "i2p/service/server.hpp"
 #include "i2p/tools/http.hpp"
 
@@ -117,6 +118,22 @@ TEST(Dashboard, IsGrafanaDashboardJsonWithTheSchemaFields) {
   const auto ds = YAML::LoadFile((kDeploy / "grafana/provisioning/datasources/prometheus.yml").string());
   EXPECT_EQ(d["templating"]["list"][0]["current"]["value"].get<std::string>(),
             ds["datasources"][0]["uid"].as<std::string>());
+}
+
+// The pixel-noise panel's line is the geometric engine's smoothing threshold: the value is the setting's
+// default (a copy the JSON cannot avoid; this test keeps the two one).
+TEST(Dashboard, PixelNoiseLineIsTheEnginesSmoothingThreshold) {
+  bool found = false;
+  const auto d = dashboard();
+  for (const auto& p : d["panels"])
+    if (p.value("title", "").rfind("Prior pixel noise", 0) == 0) {
+      found = true;
+      const auto& steps = p["fieldConfig"]["defaults"]["thresholds"]["steps"];
+      ASSERT_EQ(steps.size(), 2u);
+      EXPECT_DOUBLE_EQ(steps[1]["value"].get<double>(),
+                       i2p::engines::GeometricSettings{}.lift_smooth_above_noise);
+    }
+  EXPECT_TRUE(found);
 }
 
 TEST(Dashboard, UsesOnlyExportedMetricsAndCoversTheOperatorsList) {

@@ -6,7 +6,21 @@
 #include <fstream>
 #include <sstream>
 
+#include "i2p/engines/geometric_engine.hpp"
+
 namespace i2p::service {
+
+namespace {
+
+// The geometric engine's smoothing threshold of the prior's pixel noise (one definition: its settings).
+const double kSmoothAboveNoise = engines::GeometricSettings{}.lift_smooth_above_noise;
+std::string smooth_above_text() {
+  std::ostringstream o;
+  o << kSmoothAboveNoise;
+  return o.str();
+}
+
+}  // namespace
 
 namespace {
 
@@ -156,7 +170,8 @@ Metrics::Metrics()
            .Name("i2p_prior_pixel_noise")
            .Help(
                "The depth prior's measured pixel noise per request (robust std of log depth against its "
-               "neighbours; the geometric engine smooths the prior above 0.021)")
+               "neighbours; the geometric engine smooths the prior above its lift_smooth_above_noise, " +
+               smooth_above_text() + ")")
            .Register(*registry_);
 }
 
@@ -193,10 +208,12 @@ void Metrics::result(const std::string& engine, bool confident, std::optional<do
     if (agreement)
       histogram = series(agreement_histograms_, *agreement_,
                          {0.3, 0.4, 0.5, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95});
-    // Simulated priors: default 0.012-0.015, KITTI's 0.015-0.019, poor 0.024-0.030; smoothing above 0.021.
+    // Simulated priors: default 0.012-0.015, KITTI's 0.015-0.019, poor 0.024-0.030; a bucket edge at the
+    // geometric engine's smoothing threshold.
     if (pixel_noise_log)
-      noise_histogram = series(pixel_noise_histograms_, *pixel_noise_,
-                               {0.005, 0.01, 0.0125, 0.015, 0.0175, 0.021, 0.025, 0.03, 0.04, 0.06});
+      noise_histogram =
+          series(pixel_noise_histograms_, *pixel_noise_,
+                 {0.005, 0.01, 0.0125, 0.015, 0.0175, kSmoothAboveNoise, 0.025, 0.03, 0.04, 0.06});
   }
   counter->Increment();
   if (histogram) histogram->Observe(*agreement);
