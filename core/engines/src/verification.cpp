@@ -37,17 +37,6 @@ std::vector<PriorAgreement> prior_agreement_slid(
   const Eigen::Vector3d t = T_cam_cloud.translation_m();
   // Ground points agree with the prior's ground under any yaw and ground-plane shift: only structure counts.
   const double ground_y = cloud_ground_y_m ? *cloud_ground_y_m : ground_height_y(input.cloud.xyz_m);
-  std::vector<Eigen::Vector3d> structure;  // the cloud's structure points in the camera frame
-  structure.reserve(static_cast<size_t>(n / 2));
-  for (Eigen::Index i = 0; i < n; ++i)
-    if (input.cloud.xyz_m(1, i) <= ground_y - 0.3)
-      structure.push_back(R * input.cloud.xyz_m.col(i).cast<double>() + t);
-  if (max_projected > 0 && structure.size() > static_cast<size_t>(max_projected)) {
-    const size_t every = (structure.size() + max_projected - 1) / static_cast<size_t>(max_projected);
-    size_t kept = 0;
-    for (size_t i = 0; i < structure.size(); i += every) structure[kept++] = structure[i];
-    structure.resize(kept);
-  }
   // Only the visible surface is compared: the cloud's nearest point per kCell x kCell pixel cell (a
   // z-buffer), and the points within max(0.3 m, 3 %) behind it. A LiDAR sees through foliage and fences and
   // round corners that the camera does not; those points are not evidence against a pose.
@@ -59,28 +48,28 @@ std::vector<PriorAgreement> prior_agreement_slid(
     float z;
   };
   std::vector<Hit> hits;
-  hits.reserve(structure.size() / 2);
-  for (size_t k = 0; k < slides_m.size(); ++k) {
+  hits.reserve(static_cast<size_t>(n / 4));
+  // One pose's figure: for_each_point(visit) calls visit(p) with every structure point p in the camera frame.
+  auto measure = [&](auto&& for_each_point, double dz) {
     std::fill(zmin.begin(), zmin.end(), std::numeric_limits<float>::infinity());
     hits.clear();
-    const double dz = slides_m[k];
-    for (const Eigen::Vector3d& p0 : structure) {
+    for_each_point([&](const Eigen::Vector3d& p0) {
       const Eigen::Vector3d p(p0.x(), p0.y(), p0.z() - dz);
-      if (!(p.z() > 0.5)) continue;  // behind the camera (project's own test, without the call)
+      if (!(p.z() > 0.5)) return;  // behind the camera (project's own test, without the call)
       auto uv = input.camera.project(p, 0.5);
-      if (!uv) continue;
+      if (!uv) return;
       const int col = static_cast<int>(std::lround((*uv).x())),
                 row = static_cast<int>(std::lround((*uv).y()));
-      if (col < 0 || row < 0 || col >= prior.width() || row >= prior.height()) continue;
+      if (col < 0 || row < 0 || col >= prior.width() || row >= prior.height()) return;
       const size_t cell = static_cast<size_t>(row / kCell) * cw + static_cast<size_t>(col / kCell);
       zmin[cell] = std::min(zmin[cell], static_cast<float>(p.z()));
       hits.push_back({col, row, static_cast<float>(p.z())});
-    }
+    });
     const size_t stride = std::max<size_t>(1, hits.size() / static_cast<size_t>(std::max(1, max_points)));
     int agree = 0;
-    PriorAgreement& o = out[k];
-    for (size_t h_i = 0; h_i < hits.size(); h_i += stride) {
-      const Hit& h = hits[h_i];
+    PriorAgreement o;
+    for (size_t k = 0; k < hits.size(); k += stride) {
+      const Hit& h = hits[k];
       const float front = zmin[static_cast<size_t>(h.row / kCell) * cw + static_cast<size_t>(h.col / kCell)];
       if (h.z > front + std::max(0.3f, 0.03f * front)) continue;  // hidden behind the visible surface
       const double d = prior.depth_m.values[static_cast<size_t>(h.row) * static_cast<size_t>(prior.width()) +
@@ -90,7 +79,34 @@ std::vector<PriorAgreement> prior_agreement_slid(
       if (std::abs(prior_scale_at(h.col, h.row) * h.z - d) < std::max(0.5, 0.1 * d)) ++agree;
     }
     o.share = o.tested ? static_cast<double>(agree) / o.tested : 0.0;
+    return o;
+  };
+  auto is_structure = [&](Eigen::Index i) { return input.cloud.xyz_m(1, i) <= ground_y - 0.3; };
+  if (slides_m.size() == 1 && max_projected <= 0) {  // one pose: transform the points as they are visited
+    out[0] = measure(
+        [&](auto&& visit) {
+          for (Eigen::Index i = 0; i < n; ++i)
+            if (is_structure(i)) visit(R * input.cloud.xyz_m.col(i).cast<double>() + t);
+        },
+        slides_m[0]);
+    return out;
   }
+  std::vector<Eigen::Vector3d> structure;  // the cloud's structure points in the camera frame, once
+  structure.reserve(static_cast<size_t>(n / 2));
+  for (Eigen::Index i = 0; i < n; ++i)
+    if (is_structure(i)) structure.push_back(R * input.cloud.xyz_m.col(i).cast<double>() + t);
+  if (max_projected > 0 && structure.size() > static_cast<size_t>(max_projected)) {
+    const size_t every = (structure.size() + max_projected - 1) / static_cast<size_t>(max_projected);
+    size_t kept = 0;
+    for (size_t i = 0; i < structure.size(); i += every) structure[kept++] = structure[i];
+    structure.resize(kept);
+  }
+  for (size_t k = 0; k < slides_m.size(); ++k)
+    out[k] = measure(
+        [&](auto&& visit) {
+          for (const Eigen::Vector3d& p : structure) visit(p);
+        },
+        slides_m[k]);
   return out;
 }
 
