@@ -3,6 +3,7 @@
 #include <prometheus/text_serializer.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <fstream>
 #include <sstream>
 
@@ -14,15 +15,19 @@ namespace {
 
 // The geometric engine's smoothing threshold of the prior's pixel noise (one definition: its settings).
 const double kSmoothAboveNoise = engines::GeometricSettings{}.lift_smooth_above_noise;
+// Bucket edges of i2p_prior_pixel_noise, one of them the threshold (sorted, whatever its value).
+prometheus::Histogram::BucketBoundaries pixel_noise_buckets() {
+  prometheus::Histogram::BucketBoundaries b{0.005, 0.01, 0.0125, 0.015, 0.0175, kSmoothAboveNoise,
+                                            0.025, 0.03, 0.04,   0.06};
+  std::sort(b.begin(), b.end());
+  b.erase(std::unique(b.begin(), b.end()), b.end());
+  return b;
+}
 std::string smooth_above_text() {
   std::ostringstream o;
   o << kSmoothAboveNoise;
   return o.str();
 }
-
-}  // namespace
-
-namespace {
 
 prometheus::MetricFamily gauge_family(const std::string& name, const std::string& help, double value,
                                       prometheus::MetricType type = prometheus::MetricType::Gauge) {
@@ -211,9 +216,7 @@ void Metrics::result(const std::string& engine, bool confident, std::optional<do
     // Simulated priors: default 0.012-0.015, KITTI's 0.015-0.019, poor 0.024-0.030; a bucket edge at the
     // geometric engine's smoothing threshold.
     if (pixel_noise_log)
-      noise_histogram =
-          series(pixel_noise_histograms_, *pixel_noise_,
-                 {0.005, 0.01, 0.0125, 0.015, 0.0175, kSmoothAboveNoise, 0.025, 0.03, 0.04, 0.06});
+      noise_histogram = series(pixel_noise_histograms_, *pixel_noise_, pixel_noise_buckets());
   }
   counter->Increment();
   if (histogram) histogram->Observe(*agreement);
