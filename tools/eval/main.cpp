@@ -155,7 +155,7 @@ int main(int argc, char** argv) {
 
   auto kind = i2p::data::parse_confidence_kind(confidence_kind);
   if (!kind) return fail(kind.error());
-  // The fields every file dataset's source options share (KITTI's and nuScenes').
+  // The fields every dataset's source options share (the npy confidence kind: the file datasets').
   auto set_sampling = [&](auto& so) {
     so.perturbations = perturbations;
     so.seed = seed;
@@ -163,7 +163,7 @@ int main(int argc, char** argv) {
     so.prior = *prior_source;
     so.prior_level = *level;
     so.prior_model = *model;
-    so.npy_confidence_kind = *kind;
+    if constexpr (requires { so.npy_confidence_kind; }) so.npy_confidence_kind = *kind;
     so.crop = crop_mode;
   };
   i2p::Result<std::unique_ptr<i2p::eval::SampleSource>> source = i2p::invalid_argument("");
@@ -172,14 +172,8 @@ int main(int argc, char** argv) {
     i2p::eval::SyntheticSourceOptions so;
     so.count = count;
     so.frames = i2p::tools::split_csv(frames);
-    so.perturbations = perturbations;
-    so.seed = seed;
-    so.prior = *prior_source;
-    so.prior_level = *level;
-    so.prior_model = *model;
+    set_sampling(so);
     so.scene_family = *family;
-    so.protocol = protocol;
-    so.crop = crop_mode;
     source = i2p::eval::make_synthetic_source(so);
   } else if (data == "kitti") {
     if (root.empty()) return fail(i2p::invalid_argument("--root is required with --data kitti"));

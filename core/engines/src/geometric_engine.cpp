@@ -269,7 +269,7 @@ struct Registration {
       return;
     }
     t0 = Clock::now();
-    if (axis_ambiguity(in, gy_cloud, final_fit, s).ambiguous) {
+    if (ambiguous_along_axis(in, gy_cloud, final_fit, s)) {
       res.confident = false;
       res.reason = UncertainReason::kAmbiguousAlongAxis;
     }

@@ -11,6 +11,9 @@
 namespace i2p::synth::detail {
 
 constexpr float kDegToRad = static_cast<float>(M_PI / 180.0);
+// Along-road extent of the families built after the urban one (m): beyond the protocol's perturbation and the
+// LiDAR's range.
+constexpr float kXMin = -130, kXMax = 140;
 
 // Everyday colours (linear RGB): plaster, brick, sandstone, concrete, painted walls; and common car paints.
 inline const Eigen::Vector3f kFacadePalette[] = {

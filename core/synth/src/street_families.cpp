@@ -11,8 +11,6 @@ namespace i2p::synth::detail {
 
 namespace {
 
-constexpr float kXMin = -130, kXMax = 140;  // beyond the protocol's perturbation and the LiDAR's range
-
 struct Common {
   int foliage, bark, metal, tyre, glass, post;
   std::vector<int> paints;
@@ -151,10 +149,7 @@ void build_suburban_street(Scene& scene, data::Rng& rng, SceneInfo& info) {
   }
   const float yc = g.road_centre_y_m, w = g.road_half_width_m;
   const float curb = b.U(0.1, 0.15), strip = b.chance(0.5) ? b.U(1, 2.5) : 0.0f, walk = b.U(1.5, 2.2);
-  auto in_junction = [&](float x0, float x1, float margin) {
-    return g.has_junction && x1 > g.junction_x_m - g.junction_half_width_m - margin &&
-           x0 < g.junction_x_m + g.junction_half_width_m + margin;
-  };
+  auto in_junction = [&](float x0, float x1, float margin) { return g.meets_junction(x0, x1, margin); };
   for (float side : {-1.0f, 1.0f}) {
     const float edge = yc + side * w;
     // The sidewalk behind an optional planting strip, cut at the cross street.

@@ -12,8 +12,6 @@ namespace i2p::synth::detail {
 
 namespace {
 
-constexpr float kXMin = -130, kXMax = 140;  // beyond the protocol's perturbation and the LiDAR's range
-
 struct HighwayMaterials {
   int metal, concrete, foliage, bark, post, sign, tyre, glass;
   std::vector<int> paints;

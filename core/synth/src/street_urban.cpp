@@ -62,10 +62,7 @@ void build_urban_street(Scene& scene, data::Rng& rng, SceneInfo& info) {
   const float w = g.road_half_width_m, yc = g.road_centre_y_m;
   const float sidewalk = b.U(1.5, 4.0), curb = b.U(0.1, 0.18);
   const float x_min = -110, x_max = 120;
-  auto in_junction = [&](float x0, float x1, float margin) {
-    return g.has_junction && x1 > g.junction_x_m - g.junction_half_width_m - margin &&
-           x0 < g.junction_x_m + g.junction_half_width_m + margin;
-  };
+  auto in_junction = [&](float x0, float x1, float margin) { return g.meets_junction(x0, x1, margin); };
   // Pieces of [x_min, x_max] outside the junction (with a margin), for things that run along the street.
   auto along = [&](float margin) {
     std::vector<std::pair<float, float>> spans;
@@ -196,10 +193,7 @@ void build_urban_street(Scene& scene, data::Rng& rng, SceneInfo& info) {
     const float xc = b.U(-60, 80), lane = yc + (b.chance(0.5) ? -1.0f : 1.0f) * w * 0.5f;
     if (std::abs(xc) < 7 && std::abs(lane) < 2.5f) continue;
     const int paint = paints[static_cast<size_t>(rng.index(paints.size()))];
-    const float len = b.U(4.0, 4.8), wid = b.U(1.7, 1.9), top = b.U(0.95, 1.1);
-    b.box({xc, lane, 0.17f}, {len / 2 * 0.85f, wid / 2 * 0.9f, 0.17f}, 0, tyre);
-    b.box({xc, lane, (0.32f + top) / 2}, {len / 2, wid / 2, (top - 0.32f) / 2}, 0, paint);
-    b.box({xc - 0.2f, lane, top + 0.27f}, {len * 0.26f, wid / 2 * 0.85f, 0.27f}, 0, glass);
+    b.vehicle(xc, lane, 0, false, paint, tyre, glass);
   }
 }
 

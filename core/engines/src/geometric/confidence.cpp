@@ -89,23 +89,19 @@ bool flag_says_confident(const data::RegistrationInput& in, double cloud_ground_
   return with_turned + s.flag_w_slid * slid / share < 0;
 }
 
-AxisAmbiguity axis_ambiguity(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit,
-                             const GeometricSettings& s) {
-  AxisAmbiguity out;
-  if (s.axis_check_range_m <= 0 || s.axis_check_step_m <= 0) return out;
+bool ambiguous_along_axis(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit,
+                          const GeometricSettings& s) {
+  if (s.axis_check_range_m <= 0 || s.axis_check_step_m <= 0) return false;
   std::vector<double> slides = {0.0};  // the pose itself, measured alike
   for (double d = std::max(s.axis_check_step_m, s.axis_check_min_m); d <= s.axis_check_range_m + 1e-9;
        d += s.axis_check_step_m)
     slides.insert(slides.end(), {d, -d});
+  if (slides.size() == 1) return false;
   const auto agreements =
       fit_agreement_slid(in, cloud_ground_y, fit, slides, s.axis_check_points, s, s.axis_check_projected);
-  for (size_t k = 1; k < slides.size(); ++k)
-    if (agreements[k].share > out.best_share) {
-      out.best_share = agreements[k].share;
-      out.best_slide_m = slides[k];
-    }
-  out.ambiguous = slides.size() > 1 && out.best_share >= agreements[0].share - s.axis_check_margin;
-  return out;
+  return std::any_of(agreements.begin() + 1, agreements.end(), [&](const PriorAgreement& a) {
+    return a.share >= agreements[0].share - s.axis_check_margin;
+  });
 }
 
 }  // namespace i2p::engines::geometric

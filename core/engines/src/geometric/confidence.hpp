@@ -32,15 +32,10 @@ bool flag_says_confident(const data::RegistrationInput& in, double cloud_ground_
                          const GeometricSettings& s,
                          std::vector<std::pair<std::string, double>>* features = nullptr);
 
-// The axis check (GeometricSettings::axis_check_*): the best agreement of the pose slid along the camera's
-// optical axis by -+d over the checked slides, and whether it comes within axis_check_margin of `share`, the
-// pose's own agreement.
-struct AxisAmbiguity {
-  bool ambiguous = false;
-  double best_share = 0;    // the best slid agreement found
-  double best_slide_m = 0;  // its slide (m, + = forward)
-};
-AxisAmbiguity axis_ambiguity(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit,
-                             const GeometricSettings& s);
+// The axis check (GeometricSettings::axis_check_*): whether the pose slid along the camera's optical axis by
+// one of the checked slides agrees with the prior within axis_check_margin of the pose's own agreement,
+// both measured alike (on axis_check_projected of the cloud's structure points).
+bool ambiguous_along_axis(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit,
+                          const GeometricSettings& s);
 
 }  // namespace i2p::engines::geometric

@@ -34,9 +34,6 @@ enum class UncertainReason {
   kPriorDisagrees,      // the depth prior does not agree with the pose well enough (geometric's flag)
   kAmbiguousAlongAxis,  // the pose slid metres along the camera's axis agrees as well (a corridor)
 };
-inline constexpr UncertainReason kAllUncertainReasons[] = {
-    UncertainReason::kNotConfident, UncertainReason::kEngineError, UncertainReason::kTooFewPoints,
-    UncertainReason::kPriorDisagrees, UncertainReason::kAmbiguousAlongAxis};
 // "" for kNone, else e.g. "ambiguous_along_axis".
 const char* uncertain_reason_name(UncertainReason reason);
 

@@ -110,8 +110,8 @@ struct GeometricSettings {
   double flag_bias = -1.3844, flag_w_agreement = -13.5439, flag_w_turned = 5.5906, flag_w_slid = 7.7461;
   double flag_w_rival = 2.4928, flag_w_fitness = -4.5336, flag_w_log_yaw_vif = 0.5390;
   double flag_turn_deg = 5.0, flag_slide_m = 1.0;
-  // Axis check (geometric/confidence.hpp, axis_ambiguity), on poses the score calls confident: the pose slid
-  // along the camera's optical axis by -+d, d = axis_check_min_m, + axis_check_step_m, .. <=
+  // Axis check (geometric/confidence.hpp, ambiguous_along_axis), on poses the score calls confident: the pose
+  // slid along the camera's optical axis by -+d, d = axis_check_min_m, + axis_check_step_m, .. <=
   // axis_check_range_m (m; the range is twice the protocol's largest camera offset), same scale field, no
   // refinement; when one agrees within axis_check_margin (share) of the pose, the prior cannot tell where
   // along the road the camera is: not confident, reason ambiguous_along_axis. axis_check_range_m = 0: off.

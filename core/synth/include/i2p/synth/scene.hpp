@@ -74,6 +74,12 @@ struct GroundLayout {
   float junction_x_m = 30.0f, junction_half_width_m = 4.0f;
   std::vector<LaneLine> lines;
   int road = 0, marking = 0, grass = 0;  // material indices
+
+  // Whether [x0, x1] comes within margin_m of the cross street (false without one).
+  bool meets_junction(float x0, float x1, float margin_m) const {
+    return has_junction && x1 > junction_x_m - junction_half_width_m - margin_m &&
+           x0 < junction_x_m + junction_half_width_m + margin_m;
+  }
 };
 
 class Scene {
