@@ -72,27 +72,59 @@ TEST(AxisCheck, RightPosesOnOrdinaryStreetsKeepTheirConfidence) {
   EXPECT_GE(right_and_confident, right - 1);
 }
 
-// One distinct object beside the corridor (a kiosk on the sidewalk) fixes where along it the camera is: the
-// engine finds the pose and the check does not call it ambiguous.
+// A corridor with one distinct object beside it (a kiosk on the sidewalk, 12 + 2k m ahead): where along it
+// the camera is, is fixed by the kiosk alone.
+data::Sample kiosk_corridor_sample(std::uint64_t k) {
+  synth::SceneInfo info;
+  const std::uint64_t seed = data::derive_seed(32, {k});
+  synth::Scene scene = synth::generate_scene(seed, &info, synth::SceneFamily::kCorridor);
+  const float side = k % 2 ? 1.0f : -1.0f;
+  const float y = scene.ground.road_centre_y_m + side * (scene.ground.road_half_width_m + 1.0f);
+  synth::Primitive kiosk;
+  kiosk.center = {12.0f + 2.0f * static_cast<float>(k), y, 1.3f};
+  kiosk.half = {1.2f, 0.7f, 1.3f};
+  kiosk.material = scene.primitives.front().material;
+  scene.primitives.push_back(kiosk);
+  scene.build();
+  return sample_of(synth::render_synthetic_frame(scene, info, seed), k);
+}
+
+// The engine finds the pose and the check does not call it ambiguous.
 TEST(AxisCheck, ACorridorWithOneKioskIsLocated) {
   int right_and_confident = 0;
   for (std::uint64_t k = 0; k < kScenes; ++k) {
-    synth::SceneInfo info;
-    const std::uint64_t seed = data::derive_seed(32, {k});
-    synth::Scene scene = synth::generate_scene(seed, &info, synth::SceneFamily::kCorridor);
-    const float side = k % 2 ? 1.0f : -1.0f;
-    const float y = scene.ground.road_centre_y_m + side * (scene.ground.road_half_width_m + 1.0f);
-    synth::Primitive kiosk;
-    kiosk.center = {12.0f + 2.0f * static_cast<float>(k), y, 1.3f};
-    kiosk.half = {1.2f, 0.7f, 1.3f};
-    kiosk.material = scene.primitives.front().material;
-    scene.primitives.push_back(kiosk);
-    scene.build();
-    const auto smp = sample_of(synth::render_synthetic_frame(scene, info, seed), k);
+    const auto smp = kiosk_corridor_sample(k);
     const auto r = run({}, smp);
     const bool right = geometry::pose_error(r.T_cam_cloud, smp.T_cam_cloud_gt).success;
     right_and_confident += right && r.confident;
     EXPECT_FALSE(!right && r.confident) << "kiosk corridor " << k << ": confidently wrong";
   }
   EXPECT_GE(right_and_confident, kScenes - 1);
+}
+
+// The corridor search: started only from the true pose slid 6-13 m along the optical axis (no global search,
+// no rescue, no slide search or check), the walls hold the ICP where it starts; the profile of the prior's
+// agreement along the axis peaks at the kiosk, and the search goes there. Without it the pose stays wrong.
+TEST(CorridorSearch, FindsTheKioskFromAStartSlidAlongTheAxis) {
+  engines::GeometricSettings s;
+  s.global_search = false;
+  s.rescue_starts = 0;
+  s.slide_search_m = 0;
+  s.slide_check_m = 0;
+  engines::GeometricSettings without = s;
+  without.corridor_starts = 0;
+  int right = 0, right_without = 0;
+  for (std::uint64_t k = 0; k < kScenes; ++k) {
+    auto smp = kiosk_corridor_sample(k);
+    const double d = (k % 2 ? 1.0 : -1.0) * (6.0 + static_cast<double>(k));
+    smp.input.T_cam_cloud_init =
+        geometry::Pose(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, -d)) * smp.T_cam_cloud_gt;
+    const auto r = run(s, smp);
+    const bool ok = geometry::pose_error(r.T_cam_cloud, smp.T_cam_cloud_gt).success;
+    right += ok;
+    right_without += geometry::pose_error(run(without, smp).T_cam_cloud, smp.T_cam_cloud_gt).success;
+    EXPECT_FALSE(!ok && r.confident) << "kiosk corridor " << k << " slid " << d << " m: confidently wrong";
+  }
+  EXPECT_GE(right, kScenes - 1);
+  EXPECT_LE(right_without, kScenes / 4);
 }

@@ -356,7 +356,7 @@ TEST(PclFpfhEngine, RecoversThePoseFromExactDepth) {
 // The stage tests below use cases found with the engine of 2026-12-14 (the ICP's error model at
 // prior_sigma_rel = 0.06, LiDAR normals from 10 neighbours without the scan-ring test, the rescue's slides of
 // 3 and 6 m each screened in full, no slide check, a final refinement of 10 steps on 2000 ICP points without
-// the depth term), where the ICP ends where the stage is needed; with today's
+// the depth term, no corridor search), where the ICP ends where the stage is needed; with today's
 // defaults most of them no longer do. Each test compares the stage off and on in that configuration.
 namespace {
 engines::GeometricSettings earlier_engine() {
@@ -372,6 +372,7 @@ engines::GeometricSettings earlier_engine() {
   s.depth_term_weight = 0.0;
   s.edge_iterations = 10;
   s.icp_points = 2000;
+  s.corridor_starts = 0;
   return s;
 }
 
@@ -473,6 +474,7 @@ TEST(GeometricEngine, RescueShortSlideReachesTheTruthOnKitti) {
   long_slides.rescue_slide_m = 3.0;
   long_slides.rescue_slides = 4;  // 3 and 6 m, as before
   long_slides.rescue_starts = 8;
+  long_slides.corridor_starts = 0;  // the corridor search finds these too (CorridorSearch.*)
   const auto before_engine = engines::make_geometric_engine(long_slides),
              engine = engines::make_geometric_engine();
   for (size_t k : {13u, 41u}) {
@@ -487,6 +489,33 @@ TEST(GeometricEngine, RescueShortSlideReachesTheTruthOnKitti) {
     const auto e = geometry::pose_error(r.T_cam_cloud, smp->T_cam_cloud_gt);
     EXPECT_LT(e.rte_m, 0.7) << "sample " << k << ": RRE " << e.rre_deg << " deg";
     EXPECT_TRUE(r.confident) << "sample " << k;
+  }
+}
+
+// The corridor search (GeometricSettings::corridor_*) on the same real road between hedges: with the rescue's
+// slides of 3 and 6 m only, the pose stays 1-1.9 m back; the prior's agreement profile along the axis peaks
+// at the truth, and the search alone goes there, confidently (the prior agrees clearly more there).
+TEST(CorridorSearch, ReachesTheTruthOnKittisHedgedRoad) {
+  I2P_REQUIRE_KITTI();
+  auto src = kitti_bench_frame("000001");
+  ASSERT_TRUE(src.ok()) << src.error().message;
+  engines::GeometricSettings with;
+  with.rescue_slide_m = 3.0;
+  with.rescue_slides = 4;
+  with.rescue_starts = 8;
+  engines::GeometricSettings without = with;
+  without.corridor_starts = 0;
+  for (size_t k : {13u, 41u}) {
+    auto smp = (*src)->sample(k);
+    ASSERT_TRUE(smp.ok()) << smp.error().message;
+    const auto before = run(*engines::make_geometric_engine(without), smp->input);
+    EXPECT_GT(geometry::pose_error(before.T_cam_cloud, smp->T_cam_cloud_gt).rte_m, 1.0)
+        << "sample " << k << ": the case no longer needs the corridor search";
+    const auto r = run(*engines::make_geometric_engine(with), smp->input);
+    const auto e = geometry::pose_error(r.T_cam_cloud, smp->T_cam_cloud_gt);
+    EXPECT_LT(e.rte_m, 0.7) << "sample " << k << ": RRE " << e.rre_deg << " deg";
+    EXPECT_TRUE(r.confident) << "sample " << k;
+    EXPECT_GT(r.agreement.value_or(0.0), before.agreement.value_or(1.0)) << "sample " << k;
   }
 }
 

@@ -70,6 +70,7 @@ struct Registration {
   geometry::Pose T_slid;                           // the best candidate after the slide search
   std::unique_ptr<ProjectiveTerms> projective;
   std::vector<geometry::Pose> finals;  // the starts screened in full first
+  bool corridor_unsure = false;        // the corridor search moved the winner by a small gain
 
   void stage(const char* name, Clock::time_point t0) { res.stages.push_back({name, us_since(t0)}); }
 
@@ -187,6 +188,21 @@ struct Registration {
     return extra_starts;
   }
 
+  // Corridor search (GeometricSettings::corridor_*): where the prior agrees clearly more with the winner slid
+  // along the optical axis than with the winner itself, the highest such slides are refined and screened.
+  // Returns whether it moved the winner by less than corridor_confident_gain of agreement.
+  bool corridor_search(StartScreening& screening) {
+    const IcpResult w = screening.winner();  // a copy: a screening below may replace the winner
+    const double share0 = screening.winner_agreement().share;
+    const AxisProfile p = axis_profile(in, gy_cloud, w, s.corridor_step_m, s.corridor_step_m,
+                                       s.axis_check_range_m, s.axis_check_points, s.corridor_projected, s);
+    bool moved = false;
+    for (double d : profile_maxima_above(p, s.corridor_gain, s.corridor_starts))
+      moved |= screening.quick_then_screen(slid_along_axis(w.T_cam_cloud, d),
+                                           screening.winner_agreement().share, s.corridor_margin);
+    return moved && screening.winner_agreement().share < share0 + s.corridor_confident_gain;
+  }
+
   // Wider rescue (GeometricSettings::rescue_peaks): the global search's next peaks, refined like the
   // candidates, then the distinct ones screened where the prior nearly agrees.
   void rescue_peaks(StartScreening& screening, const std::vector<geometry::Pose>& extra_starts) {
@@ -234,6 +250,11 @@ struct Registration {
                                     screening.winner_agreement().share);
       stage("slide_check", t0);
     }
+    if (s.corridor_starts > 0 && s.corridor_step_m > 0) {
+      t0 = Clock::now();
+      corridor_unsure = corridor_search(screening);
+      stage("corridor_search", t0);
+    }
     if (s.rescue_starts > 0 && screening.winner_agreement().share < s.min_agreement) {
       t0 = Clock::now();
       const auto extra_starts = rescue(screening);
@@ -269,7 +290,7 @@ struct Registration {
       return;
     }
     t0 = Clock::now();
-    if (ambiguous_along_axis(in, gy_cloud, final_fit, s)) {
+    if (corridor_unsure || ambiguous_along_axis(in, gy_cloud, final_fit, s)) {
       res.confident = false;
       res.reason = UncertainReason::kAmbiguousAlongAxis;
     }

@@ -89,19 +89,45 @@ bool flag_says_confident(const data::RegistrationInput& in, double cloud_ground_
   return with_turned + s.flag_w_slid * slid / share < 0;
 }
 
+AxisProfile axis_profile(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit,
+                         double min_m, double step_m, double range_m, int max_points, int max_projected,
+                         const GeometricSettings& s) {
+  AxisProfile p;
+  if (range_m <= 0 || step_m <= 0) return p;
+  p.slides_m = {0.0};  // the pose itself, measured alike
+  for (double d = std::max(step_m, min_m); d <= range_m + 1e-9; d += step_m)
+    p.slides_m.insert(p.slides_m.end(), {d, -d});
+  for (const PriorAgreement& a :
+       fit_agreement_slid(in, cloud_ground_y, fit, p.slides_m, max_points, s, max_projected))
+    p.shares.push_back(a.share);
+  return p;
+}
+
+std::vector<double> profile_maxima_above(const AxisProfile& p, double gain, int count) {
+  // slides_m is 0, +d1, -d1, +d2, -d2, ..: along the axis, index i >= 1 lies between i - 2 (0 for the
+  // innermost pair) and i + 2.
+  const auto n = static_cast<long>(p.shares.size());
+  auto share = [&](long i) { return i >= 0 && i < n ? p.shares[static_cast<size_t>(i)] : 0.0; };
+  std::vector<std::pair<double, double>> maxima;  // (share, slide)
+  for (long i = 1; i < n; ++i) {
+    const double a = share(i);
+    if (a >= share(0) + gain && a >= share(i <= 2 ? 0 : i - 2) && a >= share(i + 2))
+      maxima.emplace_back(a, p.slides_m[static_cast<size_t>(i)]);
+  }
+  std::sort(maxima.begin(), maxima.end(), std::greater<>());
+  std::vector<double> slides;
+  for (size_t k = 0; k < maxima.size() && static_cast<int>(k) < count; ++k)
+    slides.push_back(maxima[k].second);
+  return slides;
+}
+
 bool ambiguous_along_axis(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit,
                           const GeometricSettings& s) {
-  if (s.axis_check_range_m <= 0 || s.axis_check_step_m <= 0) return false;
-  std::vector<double> slides = {0.0};  // the pose itself, measured alike
-  for (double d = std::max(s.axis_check_step_m, s.axis_check_min_m); d <= s.axis_check_range_m + 1e-9;
-       d += s.axis_check_step_m)
-    slides.insert(slides.end(), {d, -d});
-  if (slides.size() == 1) return false;
-  const auto agreements =
-      fit_agreement_slid(in, cloud_ground_y, fit, slides, s.axis_check_points, s, s.axis_check_projected);
-  return std::any_of(agreements.begin() + 1, agreements.end(), [&](const PriorAgreement& a) {
-    return a.share >= agreements[0].share - s.axis_check_margin;
-  });
+  const AxisProfile p = axis_profile(in, cloud_ground_y, fit, s.axis_check_min_m, s.axis_check_step_m,
+                                     s.axis_check_range_m, s.axis_check_points, s.axis_check_projected, s);
+  if (p.shares.size() < 2) return false;
+  return std::any_of(p.shares.begin() + 1, p.shares.end(),
+                     [&](double a) { return a >= p.shares[0] - s.axis_check_margin; });
 }
 
 }  // namespace i2p::engines::geometric

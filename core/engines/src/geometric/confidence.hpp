@@ -32,6 +32,21 @@ bool flag_says_confident(const data::RegistrationInput& in, double cloud_ground_
                          const GeometricSettings& s,
                          std::vector<std::pair<std::string, double>>* features = nullptr);
 
+// The agreement profile along the camera's optical axis: the fit's pose slid by 0 (first), then +d, -d for
+// d = min_m, min_m + step_m, .. <= range_m (m, + = forward), same scale field, no refinement, each on at most
+// max_points tested and max_projected projected points (fit_agreement_slid). Empty when step_m or range_m
+// <= 0.
+struct AxisProfile {
+  std::vector<double> slides_m;
+  std::vector<double> shares;
+};
+AxisProfile axis_profile(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit,
+                         double min_m, double step_m, double range_m, int max_points, int max_projected,
+                         const GeometricSettings& s);
+// The slides (m) of the profile's local maxima along the axis that agree by at least `gain` more than the
+// pose itself, highest first, at most `count`.
+std::vector<double> profile_maxima_above(const AxisProfile& p, double gain, int count);
+
 // The axis check (GeometricSettings::axis_check_*): whether the pose slid along the camera's optical axis by
 // one of the checked slides agrees with the prior within axis_check_margin of the pose's own agreement,
 // both measured alike (on axis_check_projected of the cloud's structure points).

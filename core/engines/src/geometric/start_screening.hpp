@@ -30,11 +30,13 @@ class StartScreening {
   explicit StartScreening(ScreeningContext c) : c_(std::move(c)) {}
 
   // Screens start T; it replaces the winner when it is the first or the prior agrees with it by more than
-  // `margin` over the winner.
-  void screen(const geometry::Pose& T, bool first, double margin);
+  // `margin` over the winner. Returns whether it did.
+  bool screen(const geometry::Pose& T, bool first, double margin);
   // A candidate's quick refinement from T (from the winner's scale); the result is screened (replacing the
-  // winner by rescue_margin) when the prior then agrees with it by more than `threshold`.
-  void quick_then_screen(const geometry::Pose& T, double threshold);
+  // winner by `margin`: rescue_margin when not given) when the prior then agrees with it by more than
+  // `threshold`. Returns whether it replaced the winner.
+  bool quick_then_screen(const geometry::Pose& T, double threshold);
+  bool quick_then_screen(const geometry::Pose& T, double threshold, double margin);
 
   const IcpResult& winner() const { return winner_; }
   const PriorAgreement& winner_agreement() const { return agreement_; }
