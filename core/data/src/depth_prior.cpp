@@ -6,13 +6,18 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "i2p/common/named_enum.hpp"
+
 namespace i2p::data {
 
 Result<ConfidenceKind> parse_confidence_kind(const std::string& name) {
-  if (name == "uncertainty" || name == "unidepth") return ConfidenceKind::kUniDepthUncertainty;
-  if (name == "confidence" || name == "normalized") return ConfidenceKind::kNormalizedConfidence;
-  return invalid_argument("confidence kind '" + name +
-                          "' is unknown (expected 'uncertainty' or 'confidence')");
+  // "unidepth" and "normalized": older names of the same two kinds.
+  static constexpr std::array<EnumName<ConfidenceKind>, 4> kNames = {
+      {{ConfidenceKind::kUniDepthUncertainty, "uncertainty"},
+       {ConfidenceKind::kNormalizedConfidence, "confidence"},
+       {ConfidenceKind::kUniDepthUncertainty, "unidepth"},
+       {ConfidenceKind::kNormalizedConfidence, "normalized"}}};
+  return parse_enum(name, kNames, "confidence kind");
 }
 
 namespace {

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <opencv2/imgproc.hpp>
 
+#include "i2p/common/named_enum.hpp"
 #include "i2p/data/random.hpp"
 
 namespace i2p::data {
@@ -137,24 +138,17 @@ SimulatedPrior lowres(const GridF& truth, PriorLevel level, std::uint64_t seed) 
 
 }  // namespace
 
+namespace {
+constexpr std::array<EnumName<PriorModel>, 3> kPriorModelNames = {{{PriorModel::kLayered, "layered"},
+                                                                   {PriorModel::kTiltHaze, "tilt-haze"},
+                                                                   {PriorModel::kLowRes, "lowres"}}};
+}  // namespace
+
 Result<PriorModel> parse_prior_model(const std::string& name) {
-  for (PriorModel m : all_prior_models())
-    if (prior_model_name(m) == name) return m;
-  return invalid_argument("prior model '" + name.substr(0, 32) +
-                          "' is unknown (expected layered, tilt-haze or lowres)");
+  return parse_enum(name, kPriorModelNames, "prior model");
 }
 
-std::string prior_model_name(PriorModel model) {
-  switch (model) {
-    case PriorModel::kLayered:
-      return "layered";
-    case PriorModel::kTiltHaze:
-      return "tilt-haze";
-    case PriorModel::kLowRes:
-      return "lowres";
-  }
-  return "";
-}
+std::string prior_model_name(PriorModel model) { return enum_name(model, kPriorModelNames); }
 
 std::vector<PriorModel> all_prior_models() {
   return {PriorModel::kLayered, PriorModel::kTiltHaze, PriorModel::kLowRes};

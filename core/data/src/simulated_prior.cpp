@@ -4,14 +4,15 @@
 #include <cmath>
 #include <opencv2/imgproc.hpp>
 
+#include "i2p/common/named_enum.hpp"
 #include "i2p/data/random.hpp"
 
 namespace i2p::data {
 
 Result<PriorLevel> parse_prior_level(const std::string& name) {
-  if (name == "default") return PriorLevel::kDefault;
-  if (name == "poor") return PriorLevel::kPoor;
-  return invalid_argument("prior level '" + name + "' is unknown (expected 'default' or 'poor')");
+  static constexpr std::array<EnumName<PriorLevel>, 2> kNames = {
+      {{PriorLevel::kDefault, "default"}, {PriorLevel::kPoor, "poor"}}};
+  return parse_enum(name, kNames, "prior level");
 }
 
 SimulatedPriorSettings SimulatedPriorSettings::for_level(PriorLevel level) {

@@ -4,6 +4,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "i2p/common/named_enum.hpp"
 #include "i2p/data/kitti.hpp"
 #include "i2p/data/random.hpp"
 #include "i2p/eval/harness.hpp"
@@ -12,10 +13,9 @@
 namespace i2p::eval {
 
 Result<PriorSource> parse_prior_source(const std::string& name) {
-  if (name == "simulated") return PriorSource::kSimulated;
-  if (name == "npy") return PriorSource::kNpy;
-  if (name == "none") return PriorSource::kNone;
-  return invalid_argument("--prior '" + name + "' is unknown (expected simulated, npy or none)");
+  static constexpr std::array<EnumName<PriorSource>, 3> kNames = {
+      {{PriorSource::kSimulated, "simulated"}, {PriorSource::kNpy, "npy"}, {PriorSource::kNone, "none"}}};
+  return parse_enum(name, kNames, "--prior");
 }
 
 namespace {

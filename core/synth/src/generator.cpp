@@ -5,36 +5,26 @@
 #include <algorithm>
 #include <cmath>
 
+#include "i2p/common/named_enum.hpp"
 #include "i2p/data/random.hpp"
 #include "street_families.hpp"
 
 namespace i2p::synth {
 
+namespace {
+constexpr std::array<EnumName<SceneFamily>, 6> kSceneFamilyNames = {{{SceneFamily::kUrban, "urban"},
+                                                                     {SceneFamily::kHighway, "highway"},
+                                                                     {SceneFamily::kRural, "rural"},
+                                                                     {SceneFamily::kSuburban, "suburban"},
+                                                                     {SceneFamily::kCorridor, "corridor"},
+                                                                     {SceneFamily::kMixed, "mixed"}}};
+}  // namespace
+
 Result<SceneFamily> parse_scene_family(const std::string& name) {
-  for (SceneFamily f : all_scene_families())
-    if (scene_family_name(f) == name) return f;
-  if (name == "mixed") return SceneFamily::kMixed;
-  return invalid_argument("scene family '" + name.substr(0, 32) +
-                          "' is unknown (expected urban, highway, rural, suburban, corridor or mixed)");
+  return parse_enum(name, kSceneFamilyNames, "scene family");
 }
 
-std::string scene_family_name(SceneFamily family) {
-  switch (family) {
-    case SceneFamily::kUrban:
-      return "urban";
-    case SceneFamily::kHighway:
-      return "highway";
-    case SceneFamily::kRural:
-      return "rural";
-    case SceneFamily::kSuburban:
-      return "suburban";
-    case SceneFamily::kCorridor:
-      return "corridor";
-    case SceneFamily::kMixed:
-      return "mixed";
-  }
-  return "";
-}
+std::string scene_family_name(SceneFamily family) { return enum_name(family, kSceneFamilyNames); }
 
 std::vector<SceneFamily> all_scene_families() {
   return {SceneFamily::kUrban, SceneFamily::kHighway, SceneFamily::kRural, SceneFamily::kSuburban,
