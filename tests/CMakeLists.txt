@@ -86,7 +86,8 @@ endif()
 # The DPA-I2P network (LibTorch): RMDE, PVL, CQP, pose solver, whole-model shapes, gradients, checkpoints and a
 # short training run.
 if(I2P_WITH_MODEL)
-  i2p_test(test_model model_test.cpp)
+  # engine_contract_dpa_test.cpp: the engine contract suite for dpa (a small untrained checkpoint).
+  i2p_test(test_model model_test.cpp engine_contract_dpa_test.cpp)
   target_link_libraries(test_model PRIVATE i2p::model i2p::engines i2p::eval i2p::synth)
   target_precompile_headers(test_model PRIVATE <torch/torch.h>)
 endif()

@@ -1,16 +1,26 @@
 // The contract every engine of this build keeps (engine.hpp): one result per input in order, the same results
 // whatever the batch and however many threads call it, degenerate input answered not confident with a reason,
-// and no exception escaping. One suite, instantiated for every name make_engine knows.
+// and no exception escaping. One suite over every name make_engine knows: test_geometric_engine runs every
+// engine but dpa; test_model (built with the network) runs dpa with a checkpoint of a small untrained network
+// written here (engine_contract_dpa_test.cpp defines I2P_CONTRACT_DPA), since the contract does not depend on
+// what the weights learned.
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <cmath>
+#include <cstdlib>
+#include <filesystem>
 #include <limits>
 #include <map>
 #include <thread>
 
 #include "i2p/data/random.hpp"
 #include "i2p/engines/engine.hpp"
+#include "i2p/geometry/metrics.hpp"
 #include "i2p/synth/generator.hpp"
+#if I2P_CONTRACT_DPA
+#include "i2p/model/network.hpp"
+#endif
 
 using namespace i2p;
 
@@ -50,15 +60,47 @@ std::vector<const data::RegistrationInput*> pointers(const std::vector<data::Sam
 void expect_same(const engines::RegistrationResult& a, const engines::RegistrationResult& b,
                  const std::string& what) {
   EXPECT_EQ(a.status.ok(), b.status.ok()) << what;
-  EXPECT_TRUE(a.T_cam_cloud.is_approx(b.T_cam_cloud, 1e-9)) << what;
+  const auto d = geometry::pose_error(a.T_cam_cloud, b.T_cam_cloud);
+#if I2P_CONTRACT_DPA
+  // The network's float32 kernels sum a batch in another order than one sample: the same within rounding.
+  EXPECT_LT(d.rte_m, 1e-4) << what;
+  EXPECT_LT(d.rre_geodesic_deg, 1e-3) << what;
+#else
+  EXPECT_TRUE(a.T_cam_cloud.is_approx(b.T_cam_cloud, 1e-9))
+      << what << ": " << d.rte_m << " m, " << d.rre_geodesic_deg << " deg apart";
+#endif
   EXPECT_EQ(a.confident, b.confident) << what;
   EXPECT_EQ(engines::uncertain_reason(a), engines::uncertain_reason(b)) << what;
 }
+
+#if I2P_CONTRACT_DPA
+// A checkpoint of ModelConfig::small() at a fixed seed, written once per process.
+const std::string& small_checkpoint() {
+  static const std::string path = [] {
+    torch::manual_seed(3);
+    model::DpaNet net(model::ModelConfig::small());
+    const auto p =
+        (std::filesystem::temp_directory_path() / ("i2p_contract_dpa_" + std::to_string(::getpid()) + ".pt"))
+            .string();
+    EXPECT_TRUE(model::save_checkpoint(net, p, {0, "untrained, engine contract test"}).ok());
+    return p;
+  }();
+  static const bool removed_at_exit = [] {
+    std::atexit([] { std::filesystem::remove(small_checkpoint()); });
+    return true;
+  }();
+  (void)removed_at_exit;
+  return path;
+}
+#endif
 
 class EngineContract : public ::testing::TestWithParam<std::string> {
  protected:
   void SetUp() override {
     engines::EngineOptions o;
+#if I2P_CONTRACT_DPA
+    if (GetParam() == "dpa") o.checkpoint = small_checkpoint();
+#endif
     o.ground_truth = [](const std::string& id) -> std::optional<geometry::Pose> {
       auto it = inputs().truth.find(id);
       if (it == inputs().truth.end()) return std::nullopt;
@@ -129,7 +171,18 @@ TEST_P(EngineContract, DegenerateInputIsAnsweredNotConfident) {
   EXPECT_TRUE(out[4].T_cam_cloud.matrix().allFinite()) << GetParam();
 }
 
-INSTANTIATE_TEST_SUITE_P(EveryEngine, EngineContract, ::testing::ValuesIn(engines::engine_names()),
+std::vector<std::string> engines_here() {
+#if I2P_CONTRACT_DPA
+  return {"dpa"};
+#else
+  std::vector<std::string> names;
+  for (const auto& n : engines::engine_names())
+    if (n != "dpa") names.push_back(n);
+  return names;
+#endif
+}
+
+INSTANTIATE_TEST_SUITE_P(EveryEngine, EngineContract, ::testing::ValuesIn(engines_here()),
                          [](const ::testing::TestParamInfo<std::string>& p) {
                            std::string name = p.param;
                            for (char& c : name)

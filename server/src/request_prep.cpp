@@ -3,6 +3,7 @@
 #include <cctype>
 
 #include "i2p/api/convert.hpp"
+#include "i2p/common/hash.hpp"
 #include "i2p/common/text.hpp"
 #include "i2p/data/point_cloud.hpp"
 #include "i2p/data/random.hpp"
@@ -10,13 +11,6 @@
 namespace i2p::service {
 
 namespace {
-
-// FNV-1a of the request id: the seed of its point sample.
-std::uint64_t id_seed(const std::string& id) {
-  std::uint64_t h = 0xcbf29ce484222325ull;
-  for (unsigned char c : id) h = (h ^ c) * 0x100000001b3ull;
-  return h;
-}
 
 Result<data::DepthPrior> prepare_prior(data::DepthPrior prior, const data::ProtocolSettings& s) {
   if (at_input_size(prior.width(), prior.height(), s)) return prior;
@@ -100,7 +94,7 @@ Result<data::RegistrationInput> prepare_input(DecodedRequest d, const CachedPrio
   if (d.cloud.size() == s.num_points) {
     in.cloud = std::move(d.cloud);
   } else {
-    data::Rng rng(id_seed(id));
+    data::Rng rng(fnv1a_64(id));  // the request id: the seed of its point sample
     const data::PointCloud vox = s.voxel_m > 0 ? data::voxel_downsample(d.cloud, s.voxel_m) : d.cloud;
     if (vox.size() < limits.min_cloud_voxels)
       return invalid_argument("cloud.data: the " + std::to_string(d.cloud.size()) + " points occupy " +

@@ -3,6 +3,7 @@
 #include <chrono>
 #include <opencv2/calib3d.hpp>
 
+#include "i2p/common/hash.hpp"
 #include "i2p/engines/geometric_engine.hpp"
 #include "i2p/model/network.hpp"
 
@@ -44,6 +45,7 @@ class DpaEngine final : public Engine {
         continue;
       }
       views.push_back(sample_view(in));
+      views.back().sampling_key = fnv1a_64(in.id);  // the same request gives the same pose in any batch
       slot.push_back(i);
     }
     // External coarse pose: the geometric engine's result for each input (its failures are the input's).

@@ -87,6 +87,16 @@ NetworkInputs NetworkInputs::to(const torch::Device& device) const {
   return o;
 }
 
+namespace {
+// A seed from the batch's seed and a sample's key (SampleView::sampling_key): splitmix64's finaliser of both.
+std::uint64_t mix_seed(std::uint64_t seed, std::uint64_t key) {
+  std::uint64_t z = seed ^ (key + 0x9e3779b97f4a7c15ull + (seed << 6) + (seed >> 2));
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
+  return z ^ (z >> 31);
+}
+}  // namespace
+
 Result<NetworkInputs> make_inputs(std::span<const SampleView> samples, const ModelConfig& c,
                                   std::uint64_t seed) {
   if (samples.empty()) return invalid_argument("batch: no samples");
@@ -124,10 +134,11 @@ Result<NetworkInputs> make_inputs(std::span<const SampleView> samples, const Mod
     Kb[0][2] = static_cast<float>(s.camera.cx);
     Kb[1][2] = static_cast<float>(s.camera.cy);
     Kb[2][2] = 1.0f;
-    Eigen::Matrix3Xf pts = sample_fixed_count(s.xyz, s.num_points, s.point_stride, c.num_points,
-                                              seed + static_cast<std::uint64_t>(b));
+    const std::uint64_t sample_seed =
+        s.sampling_key ? mix_seed(seed, *s.sampling_key) : seed + static_cast<std::uint64_t>(b);
+    Eigen::Matrix3Xf pts = sample_fixed_count(s.xyz, s.num_points, s.point_stride, c.num_points, sample_seed);
     if (!pts.allFinite()) return invalid_argument(who + "cloud: non-finite coordinates");
-    pyramids.push_back(build_pyramid(pts, c, seed + static_cast<std::uint64_t>(b)));
+    pyramids.push_back(build_pyramid(pts, c, sample_seed));
   }
   // Depth must be finite and non-negative; C-bar in [0, 1]; no confidence without depth.
   if (!torch::isfinite(in.depth_m).all().item<bool>() || (in.depth_m < 0).any().item<bool>())

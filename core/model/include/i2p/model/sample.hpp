@@ -3,6 +3,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <optional>
 
 #include "i2p/geometry/camera.hpp"
 
@@ -17,6 +18,10 @@ struct SampleView {
   const float* xyz = nullptr;         // cloud in its own frame, metres
   size_t num_points = 0;
   int point_stride = 3;  // floats between consecutive points (3 for xyz, 4 for xyzi)
+  // When set, the cloud's point sampling is seeded from it and make_inputs' seed alone, so a sample's inputs
+  // do not depend on its place in the batch (a served request must not depend on its batch neighbours);
+  // unset, from the seed and the place (training's batches).
+  std::optional<std::uint64_t> sampling_key;
 };
 
 }  // namespace i2p::model
