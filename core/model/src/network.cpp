@@ -88,7 +88,8 @@ NetworkInputs NetworkInputs::to(const torch::Device& device) const {
 }
 
 namespace {
-// A seed from the batch's seed and a sample's key (SampleView::sampling_key): splitmix64's finaliser of both.
+// A seed from the batch's seed and a sample's key (SampleView::sampling_key): the two combined, then
+// splitmix64's finaliser.
 std::uint64_t mix_seed(std::uint64_t seed, std::uint64_t key) {
   std::uint64_t z = seed ^ (key + 0x9e3779b97f4a7c15ull + (seed << 6) + (seed >> 2));
   z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
