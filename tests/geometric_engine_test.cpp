@@ -462,6 +462,18 @@ TEST(GeometricEngine, RescueTurnsAFacadeBackOnKitti) {
   }
 }
 
+namespace {
+// Today's defaults with the rescue of 2026-12-14 (slides of 3 and 6 m, 8 starts), which leaves KITTI
+// 000001's hedged road 1-1.9 m back.
+engines::GeometricSettings long_rescue_slides() {
+  engines::GeometricSettings s;
+  s.rescue_slide_m = 3.0;
+  s.rescue_slides = 4;  // 3 and 6 m
+  s.rescue_starts = 8;
+  return s;
+}
+}  // namespace
+
 // The rescue's short slides (1.5 m, then 3 and 6), with today's defaults: on KITTI frame 000001 (a straight
 // road between hedges) the ICP stops 1-1.9 m off (turned ~2 deg, 1.2 m back) where the prior agrees
 // 0.64-0.69; the rescue's slides of 3 and 6 m alone leave it there (flagged), a 1.5 m slide reaches the
@@ -470,10 +482,7 @@ TEST(GeometricEngine, RescueShortSlideReachesTheTruthOnKitti) {
   I2P_REQUIRE_KITTI();
   auto src = kitti_bench_frame("000001");
   ASSERT_TRUE(src.ok()) << src.error().message;
-  engines::GeometricSettings long_slides;
-  long_slides.rescue_slide_m = 3.0;
-  long_slides.rescue_slides = 4;  // 3 and 6 m, as before
-  long_slides.rescue_starts = 8;
+  engines::GeometricSettings long_slides = long_rescue_slides();
   long_slides.corridor_starts = 0;  // the corridor search finds these too (CorridorSearch.*)
   const auto before_engine = engines::make_geometric_engine(long_slides),
              engine = engines::make_geometric_engine();
@@ -499,10 +508,7 @@ TEST(CorridorSearch, ReachesTheTruthOnKittisHedgedRoad) {
   I2P_REQUIRE_KITTI();
   auto src = kitti_bench_frame("000001");
   ASSERT_TRUE(src.ok()) << src.error().message;
-  engines::GeometricSettings with;
-  with.rescue_slide_m = 3.0;
-  with.rescue_slides = 4;
-  with.rescue_starts = 8;
+  const engines::GeometricSettings with = long_rescue_slides();
   engines::GeometricSettings without = with;
   without.corridor_starts = 0;
   for (size_t k : {13u, 41u}) {

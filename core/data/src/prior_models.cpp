@@ -151,7 +151,9 @@ Result<PriorModel> parse_prior_model(const std::string& name) {
 std::string prior_model_name(PriorModel model) { return enum_name(model, kPriorModelNames); }
 
 std::vector<PriorModel> all_prior_models() {
-  return {PriorModel::kLayered, PriorModel::kTiltHaze, PriorModel::kLowRes};
+  std::vector<PriorModel> models;
+  for (const auto& e : kPriorModelNames) models.push_back(e.value);
+  return models;
 }
 
 SimulatedPrior simulate_prior_model(PriorModel model, const GridF& truth, PriorLevel level,
