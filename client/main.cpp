@@ -362,7 +362,7 @@ int cmd_put_depth(const Common& c, const PutArgs& a) {
     auto s = load_sample(a.sample);
     if (!s) return fail(s.error().message);
     if (s->input.prior.empty()) return fail("the sample has no depth prior");
-    api::encode_depth_prior(s->input.prior, put.mutable_prior());
+    api::encode_depth_prior(*s->input.prior, put.mutable_prior());
   }
   int worst = 0;
   for (const auto& server : c.servers) {
@@ -423,7 +423,7 @@ int cmd_bench(const Common& c, const BenchArgs& a, client::BenchOptions o) {
       v1::PutDepthPriorRequest put;
       put.set_key("bench-" + (*src)->data_name() + "-" + std::to_string(a.sample.seed) + "-" +
                   std::to_string(i));
-      api::encode_depth_prior(s->input.prior, put.mutable_prior());
+      api::encode_depth_prior(*s->input.prior, put.mutable_prior());
       for (const auto& server : c.servers) {
         auto s2 = v1::Registration::NewStub(c.channel(server));
         grpc::ClientContext ctx;

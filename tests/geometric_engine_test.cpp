@@ -194,8 +194,9 @@ TEST(GeometricEngine, DegenerateInputIsNotConfidentAndNeverThrows) {
   tiny.cloud.xyz_m = fx.base.input.cloud.xyz_m.leftCols(10);
   tiny.cloud.intensity.resize(0);
   data::RegistrationInput no_valid_prior = fx.base.input;
-  std::fill(no_valid_prior.prior.confidence.values.begin(), no_valid_prior.prior.confidence.values.end(),
-            0.0f);
+  data::DepthPrior unconfident = *no_valid_prior.prior;
+  std::fill(unconfident.confidence.values.begin(), unconfident.confidence.values.end(), 0.0f);
+  no_valid_prior.prior = std::move(unconfident);
   data::RegistrationInput behind = fx.base.input;  // every point 5 m behind the camera, nothing in view
   behind.cloud.xyz_m = Eigen::Matrix3Xf::Random(3, 5000);
   behind.cloud.xyz_m.row(2).array() = behind.cloud.xyz_m.row(2).array() * 0.5f - 5.0f;

@@ -550,7 +550,9 @@ TEST(DpaEngine, PriorAgreementSeparatesTheTruePoseFromAWrongOne) {
                 right.share, right.tested, wrong.share, wrong.tested);
     // A prior 20 % too deep fails the 10 % tolerance beyond 5 m; told its scale, the check agrees again.
     data::RegistrationInput scaled = s.input;
-    for (auto& d : scaled.prior.depth_m.values) d *= 1.2f;
+    data::DepthPrior deeper = *scaled.prior;
+    for (auto& d : deeper.depth_m.values) d *= 1.2f;
+    scaled.prior = std::move(deeper);
     const auto unscaled = engines::prior_agreement(scaled, s.T_cam_cloud_gt);
     const auto compensated = engines::prior_agreement(scaled, s.T_cam_cloud_gt, 4000, 1.2);
     EXPECT_LT(unscaled.share, right.share - 0.2) << s.frame_id;

@@ -103,3 +103,53 @@ TEST(Rng, DeterministicUniformAndNormal) {
   for (int i = 0; i < 1000; ++i) EXPECT_LT(r.index(7), 7u);
   EXPECT_NE(derive_seed(1, {2, 3}), derive_seed(1, {3, 2}));
 }
+
+// The lane-wise pass against Eigen's own reductions, for every remainder of the four-point lanes.
+TEST(PackedPoints, BoundingBoxMatchesTheReductionForAnySize) {
+  Rng rng(11);
+  for (Eigen::Index n = 1; n <= 23; ++n) {
+    PointCloud c;
+    c.xyz_m = Eigen::Matrix3Xf::Random(3, n) * 50.0f;
+    c.xyz_m(static_cast<Eigen::Index>(rng.index(3)), n - 1) = -1e4f;  // an extreme in the tail
+    const Eigen::AlignedBox3f box = bounding_box(c);
+    EXPECT_EQ(box.min(), c.xyz_m.rowwise().minCoeff()) << n << " points";
+    EXPECT_EQ(box.max(), c.xyz_m.rowwise().maxCoeff()) << n << " points";
+  }
+  EXPECT_TRUE(bounding_box(PointCloud{}).isEmpty());
+}
+
+TEST(PackedPoints, NamesTheFirstNonFiniteValueOfAnyLayout) {
+  std::vector<float> v(4 * 9, 1.0f);
+  v[4 * 6 + 3] = INFINITY;  // the intensity of point 6
+  auto c = parse_packed_float32(v.data(), v.size() * sizeof(float), 4);
+  ASSERT_FALSE(c.ok());
+  EXPECT_NE(c.error().message.find("point 6 has a non-finite value"), std::string::npos);
+  v[4 * 6 + 3] = 1.0f;
+  auto ok = parse_packed_float32(v.data(), v.size() * sizeof(float), 4);
+  ASSERT_TRUE(ok.ok());
+  EXPECT_FLOAT_EQ(ok->intensity[8], 1.0f);
+  v[7] = -NAN;  // xyz layout: value 7 is point 2's y
+  auto x = parse_packed_float32(v.data(), 3 * 5 * sizeof(float), 3);
+  ASSERT_FALSE(x.ok());
+  EXPECT_NE(x.error().message.find("point 2 has a non-finite value"), std::string::npos);
+  v[7] = 1.0f;
+  v[3 * 4 + 1] = INFINITY;  // past the last whole group of four points
+  auto tail = parse_packed_float32(v.data(), 3 * 5 * sizeof(float), 3);
+  ASSERT_FALSE(tail.ok());
+  EXPECT_NE(tail.error().message.find("point 4 has a non-finite value"), std::string::npos);
+}
+
+TEST(PackedPoints, TheParsedBoxIsTheCloudsBoundingBoxInBothLayouts) {
+  Rng rng(5);
+  for (const int floats : {3, 4})
+    for (const size_t n : {1, 2, 7, 40}) {
+      std::vector<float> v(n * static_cast<size_t>(floats));
+      for (auto& x : v) x = static_cast<float>(rng.uniform(-80, 80));
+      Eigen::AlignedBox3f box;
+      auto c = parse_packed_float32(v.data(), v.size() * sizeof(float), floats, &box);
+      ASSERT_TRUE(c.ok());
+      const Eigen::AlignedBox3f expected = bounding_box(*c);
+      EXPECT_EQ(box.min(), expected.min()) << floats << " floats, " << n << " points";
+      EXPECT_EQ(box.max(), expected.max()) << floats << " floats, " << n << " points";
+    }
+}

@@ -56,8 +56,8 @@ TEST(Protocol, CentreCropAndIntrinsicsAsTheBaselines) {
   // The prior went through the same resize and crop as the image: cropped pixel c is resized column c + 54,
   // whose centre is original column 2 (c + 54) + 0.5, so nearest takes original column 2 (c + 54) or the
   // next.
-  EXPECT_NEAR(in.prior.depth_m.at(0, 0), 2 * 54 + 0.5, 0.5);
-  EXPECT_NEAR(in.prior.depth_m.at(100, 50), 2 * 154 + 0.5, 0.5);
+  EXPECT_NEAR(in.prior->depth_m.at(0, 0), 2 * 54 + 0.5, 0.5);
+  EXPECT_NEAR(in.prior->depth_m.at(100, 50), 2 * 154 + 0.5, 0.5);
   // And the image: column c + 54 of the resized image blends original columns 2(c+54) and 2(c+54)+1.
   EXPECT_NEAR(in.image.pixel(100, 50)[0], (2 * 154) % 256 + 0.5, 1.0);
 }

@@ -159,7 +159,7 @@ TEST(ServiceSecurity, HostileRequestsAreRefusedAndTheServerStaysUp) {
   for (const std::string* npy : {&big_descr, &big_shape, &negative}) {
     v1::PutDepthPriorRequest p;
     p.set_key("hostile");
-    api::encode_depth_prior(sample().input.prior, p.mutable_prior());
+    api::encode_depth_prior(*sample().input.prior, p.mutable_prior());
     p.mutable_prior()->mutable_depth_m()->set_npy(*npy);
     const auto st = put(h, p);
     EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << st.error_message().substr(0, 300);
@@ -167,7 +167,7 @@ TEST(ServiceSecurity, HostileRequestsAreRefusedAndTheServerStaysUp) {
   }
   v1::PutDepthPriorRequest long_key;
   long_key.set_key(std::string(5000, 'k'));
-  api::encode_depth_prior(sample().input.prior, long_key.mutable_prior());
+  api::encode_depth_prior(*sample().input.prior, long_key.mutable_prior());
   EXPECT_THAT(put(h, long_key).error_message(), HasSubstr("key: 5000 characters, at most 200"));
   // Still serving, and nothing hostile reached the engine.
   v1::RegisterResponse resp;
@@ -282,7 +282,7 @@ TEST(ServiceSecurity, TokensAreRequiredNamedInMetricsAndReloaded) {
   // Uploads and streams need the token too.
   v1::PutDepthPriorRequest p;
   p.set_key("k1");
-  api::encode_depth_prior(sample().input.prior, p.mutable_prior());
+  api::encode_depth_prior(*sample().input.prior, p.mutable_prior());
   EXPECT_EQ(put(h, p).error_code(), grpc::StatusCode::UNAUTHENTICATED);
   EXPECT_TRUE(put(h, p, bob).ok());
   {

@@ -194,7 +194,7 @@ TEST(Service, ExpiredDeadlineIsNeverComputed) {
 TEST(Service, DepthCacheCountsHitsAndMissesThatAddUpToLookups) {
   const auto dir = std::filesystem::temp_directory_path() / ("i2p_depth_dir_" + std::to_string(::getpid()));
   std::filesystem::create_directories(dir);
-  const auto& prior = sample().input.prior;
+  const data::DepthPrior& prior = *sample().input.prior;
   const std::vector<long> shape = {prior.height(), prior.width()};
   ASSERT_TRUE(data::write_npy(dir / "disk1.npy", shape, prior.depth_m.values).ok());
   ASSERT_TRUE(data::write_npy(dir / "disk1.confidence.npy", shape, prior.confidence.values).ok());
@@ -442,7 +442,7 @@ TEST(Service, ContentKeysAreReservedForTheServer) {
   Harness h;
   v1::PutDepthPriorRequest put;
   put.set_key("h:0123");
-  api::encode_depth_prior(sample().input.prior, put.mutable_prior());
+  api::encode_depth_prior(*sample().input.prior, put.mutable_prior());
   v1::PutDepthPriorResponse resp;
   grpc::ClientContext ctx;
   const auto st = h.stub->PutDepthPrior(&ctx, put, &resp);

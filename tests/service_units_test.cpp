@@ -13,6 +13,7 @@
 #include "i2p/service/admission.hpp"
 #include "i2p/service/metrics.hpp"
 #include "i2p/service/prior_resolver.hpp"
+#include "i2p/service/request_prep.hpp"
 #include "i2p/service/response.hpp"
 
 namespace {
@@ -207,6 +208,34 @@ TEST(PriorResolver, AnInlinePriorIsDecodedOnceThenCachedUnderItsContent) {
   auto nothing = r.resolve(none, "", 10, 10);
   ASSERT_TRUE(nothing.ok());
   EXPECT_FALSE(nothing->entry);
+}
+
+// The engine's input shares the cached map (no copy of 2 x W x H floats per request), and keeps it alive
+// after the cache has let it go.
+TEST(PriorResolver, ARequestSharesTheCachedMapAndOutlivesItsEviction) {
+  const auto s = sources();
+  auto entry = cached_prior(test_prior(s.protocol), s.protocol, "depth_prior");
+  ASSERT_TRUE(entry.ok()) << entry.error().message;
+  DecodedRequest d;
+  d.image = {
+      s.protocol.crop_width, s.protocol.crop_height,
+      std::vector<std::uint8_t>(static_cast<size_t>(s.protocol.crop_width * s.protocol.crop_height * 3))};
+  d.camera = {300,
+              300,
+              s.protocol.crop_width / 2.0,
+              s.protocol.crop_height / 2.0,
+              s.protocol.crop_width,
+              s.protocol.crop_height};
+  d.cloud.xyz_m = Eigen::Matrix3Xf::Random(3, s.protocol.num_points) * 20.0f;
+  CachedPriorPtr held = *entry;
+  auto in = prepare_input(std::move(d), held, s.protocol, s.limits, "shared");
+  ASSERT_TRUE(in.ok()) << in.error().message;
+  EXPECT_EQ(&in->prior.get(), &held->prior);
+  const float first = held->prior.depth_m.values[7];
+  held.reset();  // the cache's reference gone
+  entry = Error{ErrorCode::kInternal, "released"};
+  EXPECT_EQ(in->prior->depth_m.values[7], first);
+  EXPECT_EQ(in->prior.width(), s.protocol.crop_width);
 }
 
 TEST(PriorResolver, KeysComeFromUploadsTheFolderOrTheSharedTier) {

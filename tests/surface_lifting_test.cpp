@@ -26,12 +26,14 @@ data::RegistrationInput input_with(const std::function<double(int, int)>& depth,
   in.camera.cy = kHeight / 2.0;
   in.camera.width = kWidth;
   in.camera.height = kHeight;
-  in.prior.depth_m = data::GridF(kWidth, kHeight);
-  in.prior.confidence = data::GridF(kWidth, kHeight, 1.0f);
+  data::DepthPrior prior;
+  prior.depth_m = data::GridF(kWidth, kHeight);
+  prior.confidence = data::GridF(kWidth, kHeight, 1.0f);
   data::Rng rng(seed);
   for (int r = 0; r < kHeight; ++r)
     for (int c = 0; c < kWidth; ++c)
-      in.prior.depth_m.at(c, r) = static_cast<float>(depth(c, r) * std::exp(sigma_log * rng.normal()));
+      prior.depth_m.at(c, r) = static_cast<float>(depth(c, r) * std::exp(sigma_log * rng.normal()));
+  in.prior = std::move(prior);
   return in;
 }
 
@@ -115,9 +117,11 @@ TEST(SurfaceLifting, NonFiniteAndNegativePriorValuesAreSkippedNotSpread) {
   // A noisy wall with holes of NaN, +inf, negative and zero depth and a NaN confidence, smoothing forced on.
   auto in = input_with([](int, int) { return 15.0; }, 0.04, 5);
   const float bad[] = {std::nanf(""), std::numeric_limits<float>::infinity(), -3.0f, 0.0f};
+  data::DepthPrior holed = *in.prior;
   for (int r = 0; r < kHeight; r += 7)
-    for (int c = 0; c < kWidth; c += 5) in.prior.depth_m.at(c, r) = bad[(r + c) % 4];
-  in.prior.confidence.at(101, 51) = std::nanf("");
+    for (int c = 0; c < kWidth; c += 5) holed.depth_m.at(c, r) = bad[(r + c) % 4];
+  holed.confidence.at(101, 51) = std::nanf("");
+  in.prior = std::move(holed);
   const auto l = engines::lift_surface(in, smoothing_always());
   ASSERT_TRUE(l.smoothed);
   ASSERT_GT(l.points.cols(), 1000);

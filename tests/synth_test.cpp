@@ -188,7 +188,7 @@ TEST(Synth, KittiLayoutRoundTripAndSameSamples) {
     EXPECT_EQ(a->input.image.rgb, b->input.image.rgb);
     EXPECT_TRUE(a->T_cam_cloud_gt.is_approx(b->T_cam_cloud_gt, 1e-12));
     EXPECT_TRUE(a->input.cloud.xyz_m.isApprox(b->input.cloud.xyz_m, 1e-6f));
-    EXPECT_EQ(a->input.prior.confidence.values, b->input.prior.confidence.values);
+    EXPECT_EQ(a->input.prior->confidence.values, b->input.prior->confidence.values);
     // The rig's scanner origin: from the simulated mounting, and from the calibration file written for it.
     ASSERT_TRUE(a->input.scanner_origin_cam_m && b->input.scanner_origin_cam_m);
     EXPECT_LT((*a->input.scanner_origin_cam_m - *b->input.scanner_origin_cam_m).norm(), 1e-5);

@@ -1,6 +1,9 @@
 #include "i2p/api/convert.hpp"
 
 #include <xxhash.h>
+#if defined(__x86_64__)
+#include <xxh_x86dispatch.h>  // XXH3 with the widest vector unit the CPU has (same hash values)
+#endif
 
 #include <algorithm>
 #include <cmath>
@@ -13,7 +16,7 @@ namespace {
 
 std::string size_str(int w, int h) { return std::to_string(w) + "x" + std::to_string(h); }
 
-// XXH3-128 (xxHash) over the maps' sizes and bytes: ~10 GB/s, stable across processes and machines.
+// XXH3-128 (xxHash) over the maps' sizes and bytes: stable across processes, machines and vector units.
 struct Hasher {
   XXH3_state_t* state = XXH3_createState();
   Hasher() { XXH3_128bits_reset(state); }
@@ -152,7 +155,8 @@ Result<data::ImageRgb8> decode_image(const v1::Image& image, const data::Protoco
       data::ImageRgb8 img;
       img.width = static_cast<int>(r.width());
       img.height = static_cast<int>(r.height());
-      img.rgb.assign(r.rgb().begin(), r.rgb().end());
+      const auto* rgb = reinterpret_cast<const std::uint8_t*>(r.rgb().data());
+      img.rgb.assign(rgb, rgb + r.rgb().size());  // one memcpy
       return img;
     }
     case v1::Image::DATA_NOT_SET:
@@ -195,7 +199,8 @@ Result<data::PointCloud> decode_cloud(const v1::PointCloud& cloud, const Request
                               std::to_string(static_cast<int>(cloud.layout())) + ")");
   }
   if (cloud.data().empty()) return invalid_argument("cloud.data: empty (the point cloud has no points)");
-  auto pc = data::parse_packed_float32(cloud.data().data(), cloud.data().size(), floats);
+  Eigen::AlignedBox3f box;
+  auto pc = data::parse_packed_float32(cloud.data().data(), cloud.data().size(), floats, &box);
   if (!pc) {
     std::string m = pc.error().message;
     if (m.rfind("points: ", 0) == 0) m = m.substr(8);
@@ -204,26 +209,14 @@ Result<data::PointCloud> decode_cloud(const v1::PointCloud& cloud, const Request
   if (pc->size() < limits.min_cloud_points)
     return invalid_argument("cloud.data: " + std::to_string(pc->size()) + " points; at least " +
                             std::to_string(limits.min_cloud_points) + " are needed to place the camera");
-  // Beyond 100 km a coordinate is garbage for a LiDAR scan (and would overflow the voxel grid's keys). One
-  // pass over the 3 x N column-major coordinates: the bounds per axis, and the first point beyond the limit.
+  // Beyond 100 km a coordinate is garbage for a LiDAR scan (and would overflow the voxel grid's keys).
   const float limit = 1e5f;
-  const float* xyz = pc->xyz_m.data();
-  const Eigen::Index n = pc->size();
-  float lo[3] = {xyz[0], xyz[1], xyz[2]}, hi[3] = {xyz[0], xyz[1], xyz[2]};
-  bool beyond = false;
-  for (Eigen::Index i = 0; i < n; ++i)
-    for (int a = 0; a < 3; ++a) {
-      const float v = xyz[3 * i + a];
-      lo[a] = std::min(lo[a], v);
-      hi[a] = std::max(hi[a], v);
-      beyond |= !(std::abs(v) <= limit);  // NaN cannot reach here (parse_packed_float32 refuses it)
-    }
-  if (beyond)
-    for (Eigen::Index i = 0; i < n; ++i)
+  if ((box.min().array() < -limit).any() || (box.max().array() > limit).any())
+    for (Eigen::Index i = 0; i < pc->size(); ++i)
       if (pc->xyz_m.col(i).cwiseAbs().maxCoeff() > limit)
         return invalid_argument("cloud.data: point " + std::to_string(i) +
                                 " lies beyond 100 km of the origin");
-  const Eigen::Vector3f extent(hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]);
+  const Eigen::Vector3f extent = box.sizes();
   if (static_cast<double>(extent.maxCoeff()) < limits.min_cloud_extent_m)
     return invalid_argument("cloud.data: the " + std::to_string(pc->size()) + " points span " +
                             std::to_string(extent.maxCoeff()) + " m at most; a cloud must span at least " +
@@ -338,7 +331,7 @@ v1::RegisterRequest make_request(const data::RegistrationInput& in, ImageEncodin
   }
   req.mutable_cloud()->set_data(std::move(packed));
   req.mutable_cloud()->set_layout(xyzi ? v1::POINT_LAYOUT_XYZI : v1::POINT_LAYOUT_XYZ);
-  if (with_prior && !in.prior.empty()) encode_depth_prior(in.prior, req.mutable_depth_prior());
+  if (with_prior && !in.prior.empty()) encode_depth_prior(*in.prior, req.mutable_depth_prior());
   if (in.T_cam_cloud_init) to_proto(*in.T_cam_cloud_init, req.mutable_initial_guess());
   if (in.scanner_origin_cam_m) {
     auto* o = req.mutable_scanner_origin_cam_m();

@@ -73,7 +73,7 @@ Result<CachedPriorPtr> cached_prior(data::DepthPrior prior, const data::Protocol
   return CachedPriorPtr(e);
 }
 
-Result<data::RegistrationInput> prepare_input(DecodedRequest d, const CachedPrior* prior,
+Result<data::RegistrationInput> prepare_input(DecodedRequest d, const CachedPriorPtr& prior,
                                               const data::ProtocolSettings& s,
                                               const api::RequestLimits& limits, const std::string& id) {
   data::RegistrationInput in;
@@ -90,7 +90,8 @@ Result<data::RegistrationInput> prepare_input(DecodedRequest d, const CachedPrio
     in.image = std::move(view->image);
     in.camera = view->camera;
   }
-  if (prior) in.prior = prior->prior;
+  // Shared with the cache entry, not copied (the entry lives while any request holds it).
+  if (prior) in.prior = data::SharedDepthPrior(std::shared_ptr<const data::DepthPrior>(prior, &prior->prior));
   if (d.cloud.size() == s.num_points) {
     in.cloud = std::move(d.cloud);
   } else {

@@ -264,7 +264,7 @@ Status Server::Impl::decode(Job& job) {
   if (!prior) return prior.error();
   job.depth_from_cache = prior->from_cache;
   job.t_decoded = Clock::now();
-  auto input = prepare_input(std::move(*decoded), prior->entry.get(), options_.protocol, limits_, job.id);
+  auto input = prepare_input(std::move(*decoded), prior->entry, options_.protocol, limits_, job.id);
   if (!input) return input.error();
   job.input = std::move(*input);
   job.t_prepared = Clock::now();
@@ -455,8 +455,10 @@ Status Server::Impl::warm_up() {
   for (size_t i = 0; i < in.image.rgb.size(); ++i)
     in.image.rgb[i] = static_cast<std::uint8_t>((i * 37) % 251);
   in.camera = {360.0, 360.0, s.crop_width / 2.0, s.crop_height / 2.0, s.crop_width, s.crop_height};
-  in.prior.depth_m = data::GridF(s.crop_width, s.crop_height, 10.0f);
-  in.prior.confidence = data::GridF(s.crop_width, s.crop_height, 1.0f);
+  data::DepthPrior prior;
+  prior.depth_m = data::GridF(s.crop_width, s.crop_height, 10.0f);
+  prior.confidence = data::GridF(s.crop_width, s.crop_height, 1.0f);
+  in.prior = std::move(prior);
   data::Rng rng(1);
   in.cloud.xyz_m.resize(3, s.num_points);
   for (int i = 0; i < s.num_points; ++i)

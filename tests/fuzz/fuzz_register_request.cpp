@@ -22,6 +22,6 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   if (!decoded) return 0;
   auto prior = priors.resolve(r, inline_key, decoded->image.width, decoded->image.height);
   if (!prior) return 0;
-  (void)service::prepare_input(std::move(*decoded), prior->entry.get(), p, l, r.request_id());
+  (void)service::prepare_input(std::move(*decoded), prior->entry, p, l, r.request_id());
   return 0;
 }

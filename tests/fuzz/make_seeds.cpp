@@ -34,10 +34,12 @@ data::RegistrationInput small_input() {
               std::vector<std::uint8_t>(static_cast<size_t>(p.crop_width * p.crop_height * 3))};
   for (size_t i = 0; i < in.image.rgb.size(); ++i) in.image.rgb[i] = static_cast<std::uint8_t>(i * 7);
   in.camera = {20.0, 20.0, p.crop_width / 2.0, p.crop_height / 2.0, p.crop_width, p.crop_height};
-  in.prior.depth_m = data::GridF(p.crop_width, p.crop_height);
-  in.prior.confidence = data::GridF(p.crop_width, p.crop_height, 0.8f);
-  for (size_t i = 0; i < in.prior.depth_m.size(); ++i)
-    in.prior.depth_m.values[i] = 5.0f + 0.05f * static_cast<float>(i % 97);
+  data::DepthPrior prior;
+  prior.depth_m = data::GridF(p.crop_width, p.crop_height);
+  prior.confidence = data::GridF(p.crop_width, p.crop_height, 0.8f);
+  for (size_t i = 0; i < prior.depth_m.size(); ++i)
+    prior.depth_m.values[i] = 5.0f + 0.05f * static_cast<float>(i % 97);
+  in.prior = std::move(prior);
   data::Rng rng(3);
   in.cloud.xyz_m.resize(3, 300);
   for (int i = 0; i < 300; ++i)
@@ -61,13 +63,13 @@ int main(int argc, char** argv) {
   put(out / "fuzz_register_request", "png_by_key.pb", png.SerializeAsString());
   auto npy = raw;
   npy.mutable_depth_prior()->mutable_depth_m()->set_npy(
-      str(data::encode_npy({in.prior.depth_m.height, in.prior.depth_m.width}, in.prior.depth_m.values)));
+      str(data::encode_npy({in.prior->depth_m.height, in.prior->depth_m.width}, in.prior->depth_m.values)));
   npy.mutable_initial_guess()->mutable_rotation()->set_w(1);
   npy.mutable_scanner_origin_cam_m()->set_z(-0.27);
   put(out / "fuzz_register_request", "npy_prior.pb", npy.SerializeAsString());
   v1::PutDepthPriorRequest up;
   up.set_key("seed-key");
-  api::encode_depth_prior(in.prior, up.mutable_prior());
+  api::encode_depth_prior(*in.prior, up.mutable_prior());
   put(out / "fuzz_put_prior", "raw.pb", up.SerializeAsString());
   up.mutable_prior()->set_confidence_kind(v1::CONFIDENCE_KIND_UNIDEPTH_UNCERTAINTY);
   up.mutable_prior()->mutable_confidence()->set_npy(

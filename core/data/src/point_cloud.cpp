@@ -4,12 +4,59 @@
 #include <cmath>
 #include <cstring>
 #include <fstream>
+#include <limits>
 #include <numeric>
 #include <unordered_map>
 
 namespace i2p::data {
 
-Result<PointCloud> parse_packed_float32(const void* data, size_t bytes, int floats_per_point) {
+namespace {
+
+// True when any of the `count` float32 at p (any alignment) is not finite (exponent bits all ones).
+bool any_non_finite(const unsigned char* p, size_t count) {
+  std::uint32_t bad = 0;
+  for (size_t i = 0; i < count; ++i) {
+    std::uint32_t w;
+    std::memcpy(&w, p + 4 * i, sizeof w);
+    bad |= static_cast<std::uint32_t>((w & 0x7f800000u) == 0x7f800000u);
+  }
+  return bad != 0;
+}
+
+// One pass over n points of 3 x N column-major coordinates: their box (empty for n = 0) and whether every
+// coordinate is finite. Four points at a time, as twelve lanes (lane j holds axis j % 3) of packet-wise
+// min/max and x - x (0 for a finite value, NaN otherwise); the lanes are folded per axis at the end and the
+// remaining points added one by one.
+bool finite_box(const float* v, Eigen::Index n, Eigen::AlignedBox3f* box) {
+  using Lanes = Eigen::Array<float, 12, 1>;
+  using Folded = Eigen::Matrix<float, 3, 4>;
+  box->setEmpty();
+  bool finite = true;
+  const Eigen::Index quads = n / 4;
+  if (quads > 0) {
+    Lanes lo = Eigen::Map<const Lanes>(v), hi = lo, nan_if_any = Lanes::Zero();
+    for (Eigen::Index q = 0; q < quads; ++q) {
+      const Eigen::Map<const Lanes> x(v + 12 * q);
+      lo = lo.min(x);
+      hi = hi.max(x);
+      nan_if_any += x - x;
+    }
+    finite = nan_if_any.allFinite();
+    box->extend(Eigen::Map<const Folded>(lo.data()).rowwise().minCoeff());
+    box->extend(Eigen::Map<const Folded>(hi.data()).rowwise().maxCoeff());
+  }
+  for (Eigen::Index i = 4 * quads; i < n; ++i) {
+    const Eigen::Map<const Eigen::Vector3f> p(v + 3 * i);
+    finite = finite && p.allFinite();
+    box->extend(p);
+  }
+  return finite;
+}
+
+}  // namespace
+
+Result<PointCloud> parse_packed_float32(const void* data, size_t bytes, int floats_per_point,
+                                        Eigen::AlignedBox3f* box) {
   if (floats_per_point != 3 && floats_per_point != 4)
     return invalid_argument("points: floats per point must be 3 (xyz) or 4 (xyzi), got " +
                             std::to_string(floats_per_point));
@@ -19,28 +66,50 @@ Result<PointCloud> parse_packed_float32(const void* data, size_t bytes, int floa
     return invalid_argument("points: " + std::to_string(bytes) + " bytes is not a multiple of " +
                             std::to_string(stride) + " (" + std::to_string(floats_per_point) +
                             " float32 per point)");
-  const Eigen::Index n = static_cast<Eigen::Index>(bytes / stride);
+  const auto* p = static_cast<const unsigned char*>(data);
+  const size_t n = bytes / stride;
   PointCloud cloud;
-  cloud.xyz_m.resize(3, n);
+  cloud.xyz_m.resize(3, static_cast<Eigen::Index>(n));
+  float* xyz = cloud.xyz_m.data();
+  bool non_finite = false;
   if (floats_per_point == 3) {
     // xyz is exactly Matrix3Xf's column-major layout: one copy (little-endian hosts: x86_64, aarch64).
-    std::memcpy(cloud.xyz_m.data(), data, bytes);
+    std::memcpy(xyz, data, bytes);
+    Eigen::AlignedBox3f b;
+    non_finite = !finite_box(xyz, static_cast<Eigen::Index>(n), &b);
+    if (!non_finite && box) *box = b;
   } else {
-    cloud.intensity.resize(n);
-    const auto* p = static_cast<const unsigned char*>(data);
-    for (Eigen::Index i = 0; i < n; ++i) {
-      float v[4];
-      std::memcpy(v, p + static_cast<size_t>(i) * stride, sizeof v);
-      cloud.xyz_m.col(i) << v[0], v[1], v[2];
-      cloud.intensity[i] = v[3];
+    // One pass: split off the intensity, and per point (one 4-float packet) the bounds and x - x, which is 0
+    // for a finite value and NaN otherwise (so the sum says whether any value was not finite).
+    cloud.intensity.resize(static_cast<Eigen::Index>(n));
+    float* intensity = cloud.intensity.data();
+    Eigen::Array4f lo = Eigen::Array4f::Constant(std::numeric_limits<float>::max()), hi = -lo;
+    Eigen::Array4f nan_if_any = Eigen::Array4f::Zero();
+    for (size_t i = 0; i < n; ++i) {
+      Eigen::Array4f v;
+      std::memcpy(v.data(), p + i * stride, sizeof(float) * 4);
+      xyz[3 * i] = v[0];
+      xyz[3 * i + 1] = v[1];
+      xyz[3 * i + 2] = v[2];
+      intensity[i] = v[3];
+      lo = lo.min(v);
+      hi = hi.max(v);
+      nan_if_any += v - v;
     }
+    non_finite = !nan_if_any.allFinite();
+    if (!non_finite && box) *box = Eigen::AlignedBox3f(lo.head<3>().matrix(), hi.head<3>().matrix());
   }
-  if (!cloud.xyz_m.allFinite() || (floats_per_point == 4 && !cloud.intensity.allFinite())) {
-    for (Eigen::Index i = 0; i < n; ++i)
-      if (!cloud.xyz_m.col(i).allFinite() || (floats_per_point == 4 && !std::isfinite(cloud.intensity[i])))
+  if (non_finite)
+    for (size_t i = 0; i < n; ++i)
+      if (any_non_finite(p + i * stride, static_cast<size_t>(floats_per_point)))
         return invalid_argument("points: point " + std::to_string(i) + " has a non-finite value");
-  }
   return cloud;
+}
+
+Eigen::AlignedBox3f bounding_box(const PointCloud& cloud) {
+  Eigen::AlignedBox3f box;
+  (void)finite_box(cloud.xyz_m.data(), cloud.size(), &box);
+  return box;
 }
 
 Result<PointCloud> read_kitti_bin(const std::filesystem::path& path) {

@@ -181,8 +181,8 @@ model::SampleView sample_view(const data::RegistrationInput& input) {
   v.camera = input.camera;
   if (!input.prior.empty() && input.prior.width() == input.image.width &&
       input.prior.height() == input.image.height) {
-    v.depth_m = input.prior.depth_m.values.data();
-    v.confidence = input.prior.confidence.values.data();
+    v.depth_m = input.prior->depth_m.values.data();
+    v.confidence = input.prior->confidence.values.data();
   }
   v.xyz = input.cloud.xyz_m.data();
   v.num_points = static_cast<size_t>(input.cloud.size());

@@ -33,7 +33,7 @@ double pixel_noise(const cv::Mat& logd, const cv::Mat& usable) {
 }  // namespace
 
 LiftedSurface lift_surface(const data::RegistrationInput& in, const LiftSettings& s) {
-  const auto& prior = in.prior;
+  const data::DepthPrior& prior = *in.prior;
   const int stride = std::max(1, s.stride_px), r0 = stride / 2, c0 = stride / 2;
   // The lifted grid: cell (i, j) is pixel (c0 + j stride, r0 + i stride).
   const int rows = prior.height() > r0 ? (prior.height() - r0 + stride - 1) / stride : 0;

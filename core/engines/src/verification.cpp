@@ -28,7 +28,7 @@ std::vector<PriorAgreement> prior_agreement_slid(
     const std::function<double(int col, int row)>& prior_scale_at, std::optional<double> cloud_ground_y_m,
     int max_projected) {
   std::vector<PriorAgreement> out(slides_m.size());
-  const auto& prior = input.prior;
+  const data::DepthPrior& prior = *input.prior;
   if (prior.empty() || prior.width() != input.camera.width || prior.height() != input.camera.height ||
       input.cloud.size() == 0)
     return out;

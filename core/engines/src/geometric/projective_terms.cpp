@@ -15,7 +15,7 @@ ProjectiveTerms::ProjectiveTerms(const data::RegistrationInput& in, const Geomet
   const int w = in.prior.width(), h = in.prior.height();
   logd_.create(h, w, CV_32F);
   for (int r = 0; r < h; ++r)
-    for (int c = 0; c < w; ++c) logd_.at<float>(r, c) = std::log(std::max(in.prior.depth_m.at(c, r), 0.1f));
+    for (int c = 0; c < w; ++c) logd_.at<float>(r, c) = std::log(std::max(in.prior->depth_m.at(c, r), 0.1f));
   // Left and right contours of objects only (horizontal jumps of log depth): the ground's depth changes fast
   // along image columns near the horizon without being an occluding edge.
   cv::Sobel(logd_, gx_, CV_32F, 1, 0, 3, 0.125);
@@ -32,10 +32,11 @@ ProjectiveTerms::ProjectiveTerms(const data::RegistrationInput& in, const Geomet
     cv::Mat usable(h, w, CV_8U);
     for (int r = 0; r < h; ++r)
       for (int c = 0; c < w; ++c) {
-        const float d = in.prior.depth_m.at(c, r);
+        const float d = in.prior->depth_m.at(c, r);
         usable.at<uchar>(r, c) =
-            d >= s.min_depth_m && d <= s.max_depth_m && in.prior.confidence.at(c, r) >= s.min_confidence ? 255
-                                                                                                         : 0;
+            d >= s.min_depth_m && d <= s.max_depth_m && in.prior->confidence.at(c, r) >= s.min_confidence
+                ? 255
+                : 0;
       }
     const float gmax = static_cast<float>(s.depth_term_max_gradient);
     const cv::Mat smooth = (cv::abs(gx_) <= gmax) & (cv::abs(gy_) <= gmax) & usable;

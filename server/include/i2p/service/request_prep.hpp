@@ -41,7 +41,7 @@ Result<CachedPriorPtr> cached_prior(data::DepthPrior prior, const data::Protocol
 // The engine's input: the image prepared like the protocol (taken as is at the input size), `prior` (may be
 // null) already prepared, the cloud taken as is at exactly num_points or voxelised and sampled (seeded by the
 // request id, so a request always gets the same sample). INVALID_ARGUMENT when the voxels are too few.
-Result<data::RegistrationInput> prepare_input(DecodedRequest decoded, const CachedPrior* prior,
+Result<data::RegistrationInput> prepare_input(DecodedRequest decoded, const CachedPriorPtr& prior,
                                               const data::ProtocolSettings& protocol,
                                               const api::RequestLimits& limits, const std::string& id);
 

@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <memory>
 #include <optional>
 #include <span>
 
@@ -22,6 +23,31 @@ struct DepthPrior {
   int width() const { return depth_m.width; }
   int height() const { return depth_m.height; }
   bool empty() const { return depth_m.empty(); }
+};
+
+// A depth prior shared read-only: copies share one map, so the server's cache hands the same prior to every
+// request that names it without copying 2 x W x H floats. Empty by default. To change a map, copy *it, change
+// the copy and assign it back.
+class SharedDepthPrior {
+ public:
+  SharedDepthPrior() = default;
+  SharedDepthPrior(DepthPrior prior)  // NOLINT(google-explicit-constructor): `in.prior = prior` reads well
+      : p_(std::make_shared<const DepthPrior>(std::move(prior))) {}
+  explicit SharedDepthPrior(std::shared_ptr<const DepthPrior> prior) : p_(std::move(prior)) {}
+
+  const DepthPrior& get() const { return p_ ? *p_ : empty_prior(); }
+  const DepthPrior& operator*() const { return get(); }
+  const DepthPrior* operator->() const { return &get(); }
+  int width() const { return get().width(); }
+  int height() const { return get().height(); }
+  bool empty() const { return get().empty(); }
+
+ private:
+  static const DepthPrior& empty_prior() {
+    static const DepthPrior none;
+    return none;
+  }
+  std::shared_ptr<const DepthPrior> p_;
 };
 
 // What a confidence map handed in means. Told apart by this explicit field, never guessed from the values.

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <filesystem>
 
 #include "i2p/common/result.hpp"
@@ -20,8 +21,13 @@ struct PointCloud {
 
 // KITTI velodyne .bin: packed little-endian float32 (x, y, z, reflectance) per point.
 Result<PointCloud> read_kitti_bin(const std::filesystem::path& path);
-// Packed little-endian float32 with 3 (xyz) or 4 (xyzi) values per point; rejects non-finite values.
-Result<PointCloud> parse_packed_float32(const void* data, size_t bytes, int floats_per_point);
+// Packed little-endian float32 with 3 (xyz) or 4 (xyzi) values per point; rejects non-finite values. With
+// `box`, also the points' bounding_box (computed in the same pass where the layout allows).
+Result<PointCloud> parse_packed_float32(const void* data, size_t bytes, int floats_per_point,
+                                        Eigen::AlignedBox3f* box = nullptr);
+// The smallest axis-aligned box holding every point (metres; empty for an empty cloud). Precondition: every
+// coordinate is finite (parse_packed_float32 ensures it); a NaN gives an unspecified box.
+Eigen::AlignedBox3f bounding_box(const PointCloud& cloud);
 
 // Voxel grid: points falling into the same cube of side voxel_m are replaced by their centroid (intensity
 // averaged too), like Open3D's voxel_down_sample used by the baselines. Output order is deterministic.

@@ -52,7 +52,7 @@ struct RegistrationInput {
   std::string id;
   ImageRgb8 image;                 // the cropped image
   geometry::PinholeCamera camera;  // intrinsics of the cropped image
-  DepthPrior prior;                // same size as the image (may be empty when the engine needs none)
+  SharedDepthPrior prior;          // same size as the image (may be empty when the engine needs none)
   PointCloud cloud;                // in the cloud's own frame
   std::optional<geometry::Pose> T_cam_cloud_init;  // optional initial guess
   // Where the scanner that took the cloud sat, in the camera frame (metres): the translation of the rig's
