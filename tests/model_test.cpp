@@ -292,6 +292,14 @@ TEST(ModelConfig, TextRoundTripsAndBadInputIsNamed) {
   auto typo = ModelConfig::parse("rmde = ful\n");
   ASSERT_FALSE(typo.ok());
   EXPECT_NE(typo.error().message.find("ful"), std::string::npos);
+  EXPECT_NE(typo.error().message.find("uniform-rays or full"), std::string::npos) << typo.error().message;
+  // A value from a file is quoted cut, not echoed whole.
+  auto long_value = ModelConfig::parse("prune = " + std::string(5000, 'x') + "\n");
+  ASSERT_FALSE(long_value.ok());
+  EXPECT_LT(long_value.error().message.size(), 300u) << long_value.error().message.size();
+  for (auto v : {RmdeVariant::kNone, RmdeVariant::kRawDepth, RmdeVariant::kDepthRay,
+                 RmdeVariant::kSurfacePoint, RmdeVariant::kUniformRays, RmdeVariant::kFull})
+    EXPECT_EQ(*parse_rmde_variant(to_string(v)), v);
 }
 
 // ---- Point operations -------------------------------------------------------------------------------------

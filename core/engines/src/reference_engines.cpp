@@ -1,6 +1,8 @@
 // Engines that prove the harness: identity (returns the identity pose) and oracle (returns the ground truth).
 #include <algorithm>
+#include <array>
 
+#include "i2p/common/named_enum.hpp"
 #if I2P_WITH_MODEL
 #include "i2p/engines/dpa_engine.hpp"
 #endif
@@ -50,21 +52,15 @@ class OracleEngine final : public Engine {
 }  // namespace
 
 const char* uncertain_reason_name(UncertainReason reason) {
-  switch (reason) {
-    case UncertainReason::kNone:
-      return "";
-    case UncertainReason::kNotConfident:
-      return "not_confident";
-    case UncertainReason::kEngineError:
-      return "engine_error";
-    case UncertainReason::kTooFewPoints:
-      return "too_few_points";
-    case UncertainReason::kPriorDisagrees:
-      return "prior_disagrees";
-    case UncertainReason::kAmbiguousAlongAxis:
-      return "ambiguous_along_axis";
-  }
-  return "not_confident";
+  static constexpr std::array<EnumName<UncertainReason>, 6> kNames{{
+      {UncertainReason::kNone, ""},
+      {UncertainReason::kNotConfident, "not_confident"},
+      {UncertainReason::kEngineError, "engine_error"},
+      {UncertainReason::kTooFewPoints, "too_few_points"},
+      {UncertainReason::kPriorDisagrees, "prior_disagrees"},
+      {UncertainReason::kAmbiguousAlongAxis, "ambiguous_along_axis"},
+  }};
+  return enum_name(reason, kNames);
 }
 
 UncertainReason uncertain_reason(const RegistrationResult& r) {

@@ -1,55 +1,43 @@
 #include "i2p/model/config.hpp"
 
+#include <array>
 #include <charconv>
 #include <cmath>
 #include <map>
 #include <sstream>
 #include <type_traits>
 
+#include "i2p/common/named_enum.hpp"
+
 namespace i2p::model {
 
-const char* to_string(RmdeVariant v) {
-  switch (v) {
-    case RmdeVariant::kNone:
-      return "none";
-    case RmdeVariant::kRawDepth:
-      return "raw-depth";
-    case RmdeVariant::kDepthRay:
-      return "depth-ray";
-    case RmdeVariant::kSurfacePoint:
-      return "surface-point";
-    case RmdeVariant::kUniformRays:
-      return "uniform-rays";
-    case RmdeVariant::kFull:
-      return "full";
-  }
-  return "?";
-}
+namespace {
 
-const char* to_string(PruneSchedule p) {
-  switch (p) {
-    case PruneSchedule::kNone:
-      return "none";
-    case PruneSchedule::kEarly:
-      return "early";
-    case PruneSchedule::kAll:
-      return "all";
-  }
-  return "?";
-}
+constexpr std::array<EnumName<RmdeVariant>, 6> kRmdeVariants{{
+    {RmdeVariant::kNone, "none"},
+    {RmdeVariant::kRawDepth, "raw-depth"},
+    {RmdeVariant::kDepthRay, "depth-ray"},
+    {RmdeVariant::kSurfacePoint, "surface-point"},
+    {RmdeVariant::kUniformRays, "uniform-rays"},
+    {RmdeVariant::kFull, "full"},
+}};
+constexpr std::array<EnumName<PruneSchedule>, 3> kPruneSchedules{{
+    {PruneSchedule::kNone, "none"},
+    {PruneSchedule::kEarly, "early"},
+    {PruneSchedule::kAll, "all"},
+}};
+
+}  // namespace
+
+const char* to_string(RmdeVariant v) { return enum_name(v, kRmdeVariants); }
+const char* to_string(PruneSchedule p) { return enum_name(p, kPruneSchedules); }
 
 Result<RmdeVariant> parse_rmde_variant(const std::string& s) {
-  for (auto v : {RmdeVariant::kNone, RmdeVariant::kRawDepth, RmdeVariant::kDepthRay,
-                 RmdeVariant::kSurfacePoint, RmdeVariant::kUniformRays, RmdeVariant::kFull})
-    if (s == to_string(v)) return v;
-  return invalid_argument("rmde: '" + s +
-                          "' is not one of none, raw-depth, depth-ray, surface-point, uniform-rays, full");
+  return parse_enum(s, kRmdeVariants, "RMDE variant");
 }
 
 Result<PruneSchedule> parse_prune_schedule(const std::string& s) {
-  for (auto p : {PruneSchedule::kNone, PruneSchedule::kEarly, PruneSchedule::kAll})
-    if (s == to_string(p)) return p;
-  return invalid_argument("prune: '" + s + "' is not one of none, early, all");
+  return parse_enum(s, kPruneSchedules, "pruning schedule");
 }
 
 ModelConfig ModelConfig::paper() { return {}; }
