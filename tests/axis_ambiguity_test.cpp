@@ -3,6 +3,7 @@
 // ambiguous_along_axis; the check must not take confidence from poses that are right on ordinary streets.
 #include <gtest/gtest.h>
 
+#include "geometric_test_settings.hpp"
 #include "i2p/data/random.hpp"
 #include "i2p/engines/geometric_engine.hpp"
 #include "i2p/geometry/metrics.hpp"
@@ -106,13 +107,9 @@ TEST(AxisCheck, ACorridorWithOneKioskIsLocated) {
 // no rescue, no slide search or check), the walls hold the ICP where it starts; the profile of the prior's
 // agreement along the axis peaks at the kiosk, and the search goes there. Without it the pose stays wrong.
 TEST(CorridorSearch, FindsTheKioskFromAStartSlidAlongTheAxis) {
-  engines::GeometricSettings s;
-  s.global_search = false;
-  s.rescue_starts = 0;
-  s.slide_search_m = 0;
-  s.slide_check_m = 0;
-  engines::GeometricSettings without = s;
-  without.corridor_starts = 0;
+  engines::GeometricSettings s = test::refinement_only();
+  s.corridor_starts = engines::GeometricSettings{}.corridor_starts;
+  const engines::GeometricSettings without = test::refinement_only();
   int right = 0, right_without = 0;
   for (std::uint64_t k = 0; k < kScenes; ++k) {
     auto smp = kiosk_corridor_sample(k);

@@ -10,6 +10,7 @@
 #include <limits>
 #include <map>
 
+#include "geometric_test_settings.hpp"
 #include "i2p/data/random.hpp"
 #include "i2p/data/simulated_prior.hpp"
 #include "i2p/eval/harness.hpp"
@@ -224,9 +225,7 @@ TEST(GeometricEngine, DeterministicAndBatchOrderIndependent) {
 }
 
 TEST(GeometricEngine, InitialGuessAloneIsRefined) {
-  engines::GeometricSettings s;
-  s.global_search = false;
-  const auto engine = engines::make_geometric_engine(s);
+  const auto engine = engines::make_geometric_engine(test::refinement_only());
   auto smp = perturbed(scene(1), 30, 2, 2);
   // Start 0.8 m and 2 deg off the truth.
   smp.input.T_cam_cloud_init = Pose::from_yaw_y(2.0 * M_PI / 180, {0.5, 0, 0.6}) * smp.T_cam_cloud_gt;
@@ -241,9 +240,7 @@ TEST(GeometricEngine, InitialGuessAloneIsRefined) {
 // camera: seen from a camera 0.27 m ahead of the LiDAR, the LiDAR's first background return beside an object
 // lies inside the object's silhouette, which shrinks the projected contours and pulls the camera forward.
 TEST(GeometricEngine, ScannerOriginRemovesTheEdgeTermsForwardBias) {
-  engines::GeometricSettings with_origin;
-  with_origin.global_search = false;
-  with_origin.rescue_starts = 0;
+  engines::GeometricSettings with_origin = test::refinement_only();
   with_origin.depth_term_weight = 0.0;  // the edge term's own bias, which the depth term would dilute
   engines::GeometricSettings without = with_origin;
   without.edge_scanner_origin = false;
@@ -280,12 +277,7 @@ TEST(GeometricEngine, ScannerOriginRemovesTheEdgeTermsForwardBias) {
 // depth, it is the scale field the refinement estimates), and with the full default prior the RRE (0.56 ->
 // 0.24 deg).
 TEST(GeometricEngine, DepthTermReducesTheRefinementError) {
-  engines::GeometricSettings with_depth;
-  with_depth.global_search = false;
-  with_depth.rescue_starts = 0;
-  with_depth.slide_search_m = 0;
-  with_depth.slide_check_below = 0;
-  with_depth.turn_check_vif = 1e9;
+  engines::GeometricSettings with_depth = test::refinement_only();
   engines::GeometricSettings without = with_depth;
   without.depth_term_weight = 0.0;
   ASSERT_GT(with_depth.depth_term_weight, 0.0);
