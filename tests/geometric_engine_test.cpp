@@ -539,6 +539,41 @@ TEST(GeometricEngine, SlideCheckFindsTheTruthAlongTheStreet) {
   EXPECT_GT(r.agreement, before.agreement);
 }
 
+// The axis climb (GeometricSettings::axis_climb_m, off by default): on rural roads, started only from the
+// truth slid 2.5 m along the optical axis (no search stage), some refined poses stay metres off; refined
+// again from the 1 m slide the prior agrees with more, they come closer, and none moves away. Without it the
+// test fails (the two engines then agree).
+TEST(GeometricEngine, AxisClimbMovesANearMissTowardsThePriorsPeak) {
+  eval::SyntheticSourceOptions so;
+  so.count = 8;
+  so.seed = 99;
+  so.scene_family = synth::SceneFamily::kRural;
+  auto source = eval::make_synthetic_source(so);
+  ASSERT_TRUE(source.ok()) << source.error().message;
+  engines::GeometricSettings climb = test::refinement_only();
+  climb.axis_climb_m = 1.0;  // off by default (docs/geometric-engine.md, "axis_climb")
+  const auto with = engines::make_geometric_engine(climb);
+  const auto without = engines::make_geometric_engine(test::refinement_only());
+  double sum_with = 0, sum_without = 0;
+  int closer = 0, further = 0;
+  for (size_t k = 0; k < 8; ++k) {
+    auto smp = (*source)->sample(k);
+    ASSERT_TRUE(smp.ok());
+    const double d = k % 2 ? 2.5 : -2.5;  // the camera moved d m along its optical axis
+    smp->input.T_cam_cloud_init =
+        Pose(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, -d)) * smp->T_cam_cloud_gt;
+    const double a = geometry::pose_error(run(*with, smp->input).T_cam_cloud, smp->T_cam_cloud_gt).rte_m;
+    const double b = geometry::pose_error(run(*without, smp->input).T_cam_cloud, smp->T_cam_cloud_gt).rte_m;
+    std::printf("rural %zu: %.2f m with the climb, %.2f m without\n", k, a, b);
+    sum_with += a;
+    sum_without += b;
+    closer += a < b - 0.3;
+    further += a > b + 0.3;
+  }
+  EXPECT_LT(sum_with, sum_without - 1.0);
+  EXPECT_GT(closer, further);
+}
+
 // The wider rescue (GeometricSettings::rescue_peaks): where neither the candidates nor the rescue's starts
 // hold the truth (the global search ranked its heading below the first six peaks), the search's next peaks
 // do. Synthetic scene 000011 of i2p-eval --seed 11 (5.3 m / 6.4 deg off without them), and on KITTI two

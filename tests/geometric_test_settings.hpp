@@ -6,8 +6,8 @@
 namespace i2p::test {
 
 // The refinement from the request's initial guess (T_cam_cloud_init) and no stage that searches for another
-// start: no global search, rescue, slide search, turn or slide check, or corridor search. A test of one of
-// those switches it back on from here; the confidence flag and the axis check still run.
+// start: no global search, rescue, slide search, turn or slide check, corridor search or axis climb. A test
+// of one of those switches it back on from here; the confidence flag and the axis check still run.
 inline engines::GeometricSettings refinement_only(engines::GeometricSettings s = {}) {
   s.global_search = false;
   s.rescue_starts = 0;
@@ -16,6 +16,7 @@ inline engines::GeometricSettings refinement_only(engines::GeometricSettings s =
   s.slide_check_below = 0;
   s.slide_check_m = 0;
   s.corridor_starts = 0;
+  s.axis_climb_m = 0;
   return s;
 }
 

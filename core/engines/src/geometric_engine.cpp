@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <optional>
 
 #include "geometric/confidence.hpp"
 #include "geometric/pose_moves.hpp"
@@ -267,11 +268,37 @@ struct Registration {
     }
     t0 = Clock::now();
     const IcpResult& w = screening.winner();
-    const IcpResult final_fit =
+    IcpResult final_fit =
         refine(surf, fine, *index, *normals, w.T_cam_cloud, w.log_scale, std::max(1, s.edge_iterations), s,
                s.edge_iterations > 0 ? projective.get() : nullptr);
     if (s.edge_iterations > 0) stage("edge_refine", t0);
-    const PriorAgreement agree = fit_agreement(in, gy_cloud, final_fit, 4000, s);
+    PriorAgreement agree = fit_agreement(in, gy_cloud, final_fit, 4000, s);
+    std::optional<std::pair<IcpResult, double>> before_climb;  // the pose and agreement the climb left
+    if (s.axis_climb_m > 0) {
+      t0 = Clock::now();
+      // Axis climb: where the prior agrees more with the final pose slid by -+axis_climb_m along the optical
+      // axis, the final refinement runs again from that slide and its result is kept if the prior agrees
+      // with it more.
+      geometry::Pose best_slide;
+      double best_share = agree.share;
+      for (double sign : {-1.0, 1.0}) {
+        const geometry::Pose T = slid_along_axis(final_fit.T_cam_cloud, sign * s.axis_climb_m);
+        const double a = fit_agreement(in, gy_cloud, IcpResult{T, final_fit.log_scale}, 4000, s).share;
+        if (a > best_share) best_share = a, best_slide = T;
+      }
+      if (best_share > agree.share) {
+        IcpResult climbed =
+            refine(surf, fine, *index, *normals, best_slide, final_fit.log_scale,
+                   std::max(1, s.edge_iterations), s, s.edge_iterations > 0 ? projective.get() : nullptr);
+        const PriorAgreement climbed_agree = fit_agreement(in, gy_cloud, climbed, 4000, s);
+        if (climbed_agree.share > agree.share) {
+          before_climb.emplace(final_fit, agree.share);
+          final_fit = std::move(climbed);
+          agree = climbed_agree;
+        }
+      }
+      stage("axis_climb", t0);
+    }
     res.T_cam_cloud = final_fit.T_cam_cloud;
     res.fitness = final_fit.fitness;
     res.iterations = final_fit.iterations;
@@ -284,13 +311,19 @@ struct Registration {
     }
     res.confident = flag_says_confident(in, gy_cloud, final_fit, agree.share, screening.screened(), s,
                                         s.record_flag_features ? &res.diagnostics : nullptr);
+    // A move along the axis does not make a pose confident by itself: the pose it left must pass too.
+    if (res.confident && before_climb)
+      res.confident = flag_says_confident(in, gy_cloud, before_climb->first, before_climb->second,
+                                          screening.screened(), s, nullptr);
     stage("flag", t0);
     if (!res.confident) {
       res.reason = UncertainReason::kPriorDisagrees;
       return;
     }
     t0 = Clock::now();
-    if (corridor_unsure || ambiguous_along_axis(in, gy_cloud, final_fit, s)) {
+    // Ambiguity along the axis is the scene's: the pose the climb left is checked too.
+    if (corridor_unsure || ambiguous_along_axis(in, gy_cloud, final_fit, s) ||
+        (before_climb && ambiguous_along_axis(in, gy_cloud, before_climb->first, s))) {
       res.confident = false;
       res.reason = UncertainReason::kAmbiguousAlongAxis;
     }

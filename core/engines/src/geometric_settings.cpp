@@ -52,6 +52,7 @@ const std::vector<std::pair<std::string, Field>>& fields() {
       I2P_FIELD(turn_check_margin),
       I2P_FIELD(slide_check_below),
       I2P_FIELD(slide_check_m),
+      I2P_FIELD(axis_climb_m),
       I2P_FIELD(corridor_starts),
       I2P_FIELD(corridor_step_m),
       I2P_FIELD(corridor_gain),
