@@ -556,6 +556,7 @@ TEST(GeometricEngine, AxisClimbMovesANearMissTowardsThePriorsPeak) {
   const auto without = engines::make_geometric_engine(test::refinement_only());
   double sum_with = 0, sum_without = 0;
   int closer = 0, further = 0;
+  std::string errors;
   for (size_t k = 0; k < 8; ++k) {
     auto smp = (*source)->sample(k);
     ASSERT_TRUE(smp.ok());
@@ -564,14 +565,15 @@ TEST(GeometricEngine, AxisClimbMovesANearMissTowardsThePriorsPeak) {
         Pose(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, -d)) * smp->T_cam_cloud_gt;
     const double a = geometry::pose_error(run(*with, smp->input).T_cam_cloud, smp->T_cam_cloud_gt).rte_m;
     const double b = geometry::pose_error(run(*without, smp->input).T_cam_cloud, smp->T_cam_cloud_gt).rte_m;
-    std::printf("rural %zu: %.2f m with the climb, %.2f m without\n", k, a, b);
+    errors += "\nrural " + std::to_string(k) + ": " + std::to_string(a) + " m with the climb, " +
+              std::to_string(b) + " m without";
     sum_with += a;
     sum_without += b;
     closer += a < b - 0.3;
     further += a > b + 0.3;
   }
-  EXPECT_LT(sum_with, sum_without - 1.0);
-  EXPECT_GT(closer, further);
+  EXPECT_LT(sum_with, sum_without - 1.0) << errors;
+  EXPECT_GT(closer, further) << errors;
 }
 
 // The wider rescue (GeometricSettings::rescue_peaks): where neither the candidates nor the rescue's starts

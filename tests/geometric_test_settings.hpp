@@ -13,7 +13,6 @@ inline engines::GeometricSettings refinement_only(engines::GeometricSettings s =
   s.rescue_starts = 0;
   s.slide_search_m = 0;
   s.turn_check_vif = 1e9;
-  s.slide_check_below = 0;
   s.slide_check_m = 0;
   s.corridor_starts = 0;
   s.axis_climb_m = 0;

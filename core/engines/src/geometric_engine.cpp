@@ -268,29 +268,27 @@ struct Registration {
     }
     t0 = Clock::now();
     const IcpResult& w = screening.winner();
-    IcpResult final_fit =
-        refine(surf, fine, *index, *normals, w.T_cam_cloud, w.log_scale, std::max(1, s.edge_iterations), s,
-               s.edge_iterations > 0 ? projective.get() : nullptr);
+    // The final refinement: more points, with the projective terms.
+    auto final_refine = [&](const geometry::Pose& T, const Eigen::VectorXd& log_scale) {
+      return refine(surf, fine, *index, *normals, T, log_scale, std::max(1, s.edge_iterations), s,
+                    s.edge_iterations > 0 ? projective.get() : nullptr);
+    };
+    IcpResult final_fit = final_refine(w.T_cam_cloud, w.log_scale);
     if (s.edge_iterations > 0) stage("edge_refine", t0);
-    PriorAgreement agree = fit_agreement(in, gy_cloud, final_fit, 4000, s);
+    PriorAgreement agree = fit_agreement(in, gy_cloud, final_fit, kFinalAgreementPoints, s);
     std::optional<std::pair<IcpResult, double>> before_climb;  // the pose and agreement the climb left
     if (s.axis_climb_m > 0) {
       t0 = Clock::now();
       // Axis climb: where the prior agrees more with the final pose slid by -+axis_climb_m along the optical
       // axis, the final refinement runs again from that slide and its result is kept if the prior agrees
       // with it more.
-      geometry::Pose best_slide;
-      double best_share = agree.share;
-      for (double sign : {-1.0, 1.0}) {
-        const geometry::Pose T = slid_along_axis(final_fit.T_cam_cloud, sign * s.axis_climb_m);
-        const double a = fit_agreement(in, gy_cloud, IcpResult{T, final_fit.log_scale}, 4000, s).share;
-        if (a > best_share) best_share = a, best_slide = T;
-      }
-      if (best_share > agree.share) {
+      const std::vector<double> slides_m = {-s.axis_climb_m, s.axis_climb_m};
+      const auto slid = fit_agreement_slid(in, gy_cloud, final_fit, slides_m, kFinalAgreementPoints, s);
+      const size_t up = slid[1].share > slid[0].share ? 1 : 0;  // the slide the prior agrees with more
+      if (slid[up].share > agree.share) {
         IcpResult climbed =
-            refine(surf, fine, *index, *normals, best_slide, final_fit.log_scale,
-                   std::max(1, s.edge_iterations), s, s.edge_iterations > 0 ? projective.get() : nullptr);
-        const PriorAgreement climbed_agree = fit_agreement(in, gy_cloud, climbed, 4000, s);
+            final_refine(slid_along_axis(final_fit.T_cam_cloud, slides_m[up]), final_fit.log_scale);
+        const PriorAgreement climbed_agree = fit_agreement(in, gy_cloud, climbed, kFinalAgreementPoints, s);
         if (climbed_agree.share > agree.share) {
           before_climb.emplace(final_fit, agree.share);
           final_fit = std::move(climbed);

@@ -55,7 +55,7 @@ bool flag_says_confident(const data::RegistrationInput& in, double cloud_ground_
     return h < -1e-9 || l > 1e-9;
   };
   auto agreement_at = [&](const geometry::Pose& T) {
-    return fit_agreement(in, cloud_ground_y, IcpResult{T, fit.log_scale}, 4000, s).share;
+    return fit_agreement(in, cloud_ground_y, IcpResult{T, fit.log_scale}, kFinalAgreementPoints, s).share;
   };
   // The higher agreement of each pair: turned by -+flag_turn_deg, slid by -+flag_slide_m.
   auto best_turned = [&] {

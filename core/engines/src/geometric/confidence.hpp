@@ -12,6 +12,10 @@
 
 namespace i2p::engines::geometric {
 
+// Structure points tested by the agreement of the final pose and of its slides and turns (the flag, the axis
+// climb).
+inline constexpr int kFinalAgreementPoints = 4000;
+
 // The prior's agreement with a refined pose (verification.hpp), its depths corrected by the estimated global
 // scale and, with agreement_uses_field, by the smooth scale field too; at most max_points points tested.
 // cloud_ground_y: ground_height_y of the input's cloud.
