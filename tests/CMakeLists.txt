@@ -33,7 +33,7 @@ add_dependencies(test_eval i2p-eval)
 i2p_test(test_nuscenes nuscenes_test.cpp)
 target_link_libraries(test_nuscenes PRIVATE i2p::synth i2p::eval nlohmann_json::nlohmann_json)
 
-i2p_test(test_synth synth_test.cpp scene_families_test.cpp named_enum_test.cpp)
+i2p_test(test_synth synth_test.cpp scene_families_test.cpp named_enum_test.cpp hash_test.cpp)
 target_link_libraries(test_synth PRIVATE i2p::synth i2p::eval)
 
 i2p_test(test_geometric_engine geometric_engine_test.cpp axis_ambiguity_test.cpp engine_contract_test.cpp)

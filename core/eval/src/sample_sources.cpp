@@ -4,6 +4,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "i2p/common/hash.hpp"
 #include "i2p/common/named_enum.hpp"
 #include "i2p/data/kitti.hpp"
 #include "i2p/data/random.hpp"
@@ -20,11 +21,12 @@ Result<PriorSource> parse_prior_source(const std::string& name) {
 
 namespace {
 
-std::uint64_t hash_id(const std::string& s) {  // FNV-1a, so a frame's samples do not depend on the selection
-  std::uint64_t h = 1469598103934665603ull;
-  for (unsigned char c : s) h = (h ^ c) * 1099511628211ull;
-  return h;
-}
+// The basis the evaluation's frame seeds have always used (FNV's basis with its last decimal digit lost).
+// Kept so that every published sample (BENCHMARK.md) is drawn again as it was; changing it redraws them all.
+constexpr std::uint64_t kFrameSeedBasis = 1469598103934665603ull;
+
+// A frame's seed from its id, so that a frame's samples do not depend on which frames are selected.
+std::uint64_t hash_id(const std::string& s) { return fnv1a_64(s, kFrameSeedBasis); }
 
 using FramePtr = std::shared_ptr<const data::ProtocolFrame>;
 
