@@ -8,7 +8,7 @@ tool="$2"
 dir="$(mktemp -d)"
 trap 'rm -rf "$dir"' EXIT
 
-"$eval_bin" --no-progress --engine geometric --threads 2 --data synthetic --seed 7 --count 12 --prior-level poor \
+"$eval_bin" --no-progress --engine geometric --threads 2 --data synthetic --seed 7 --count 20 --prior-level poor \
   --set record_flag_features=true --csv "$dir/f.csv" >"$dir/eval.txt" 2>&1 || { cat "$dir/eval.txt"; exit 1; }
 "$eval_bin" --print-settings >"$dir/settings.txt"
 grep -q "^flag_w_agreement = " "$dir/settings.txt" || { cat "$dir/settings.txt"; exit 1; }

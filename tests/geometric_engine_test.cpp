@@ -349,8 +349,8 @@ TEST(PclFpfhEngine, RecoversThePoseFromExactDepth) {
 // The stage tests below use cases found with the engine of 2026-12-14 (the ICP's error model at
 // prior_sigma_rel = 0.06, LiDAR normals from 10 neighbours without the scan-ring test, the rescue's slides of
 // 3 and 6 m each screened in full, no slide check, a final refinement of 10 steps on 2000 ICP points without
-// the depth term, no corridor search), where the ICP ends where the stage is needed; with today's
-// defaults most of them no longer do. Each test compares the stage off and on in that configuration.
+// the depth term, no corridor search or axis climb), where the ICP ends where the stage is needed; with
+// today's defaults most of them no longer do. Each test compares the stage off and on in that configuration.
 namespace {
 engines::GeometricSettings earlier_engine() {
   engines::GeometricSettings s;
@@ -366,6 +366,7 @@ engines::GeometricSettings earlier_engine() {
   s.edge_iterations = 10;
   s.icp_points = 2000;
   s.corridor_starts = 0;
+  s.axis_climb_m = 0;
   return s;
 }
 
@@ -456,10 +457,11 @@ TEST(GeometricEngine, RescueTurnsAFacadeBackOnKitti) {
 }
 
 namespace {
-// Today's defaults with the rescue of 2026-12-14 (slides of 3 and 6 m, 8 starts), which leaves KITTI
-// 000001's hedged road 1-1.9 m back.
+// Today's defaults with the rescue of 2026-12-14 (slides of 3 and 6 m, 8 starts) and no axis climb, which
+// leaves KITTI 000001's hedged road 1-1.9 m back (the climb, which runs last, brings some of it closer).
 engines::GeometricSettings long_rescue_slides() {
   engines::GeometricSettings s;
+  s.axis_climb_m = 0;
   s.rescue_slide_m = 3.0;
   s.rescue_slides = 4;  // 3 and 6 m
   s.rescue_starts = 8;
@@ -539,7 +541,7 @@ TEST(GeometricEngine, SlideCheckFindsTheTruthAlongTheStreet) {
   EXPECT_GT(r.agreement, before.agreement);
 }
 
-// The axis climb (GeometricSettings::axis_climb_m, off by default): on rural roads, started only from the
+// The axis climb (GeometricSettings::axis_climb_m): on rural roads, started only from the
 // truth slid 2.5 m along the optical axis (no search stage), some refined poses stay metres off; refined
 // again from the 1 m slide the prior agrees with more, they come closer, and none moves away. Without it the
 // test fails (the two engines then agree).
@@ -551,7 +553,7 @@ TEST(GeometricEngine, AxisClimbMovesANearMissTowardsThePriorsPeak) {
   auto source = eval::make_synthetic_source(so);
   ASSERT_TRUE(source.ok()) << source.error().message;
   engines::GeometricSettings climb = test::refinement_only();
-  climb.axis_climb_m = 1.0;  // off by default (docs/geometric-engine.md, "axis_climb")
+  climb.axis_climb_m = 1.0;  // refinement_only() switched it off
   const auto with = engines::make_geometric_engine(climb);
   const auto without = engines::make_geometric_engine(test::refinement_only());
   double sum_with = 0, sum_without = 0;

@@ -19,7 +19,8 @@
 # Then a two-minute soak (tools/soak.sh 2): RSS, open files and answers by code under mixed load.
 # Then the robustness table (`make bench-robustness`): every scene family x prior model x level, held-out seed.
 # The third argument picks a part: all (default), engines, nuscenes, robustness, serving (`make bench-serving`),
-# model or soak.
+# model or soak. BENCH_ENGINES="geometric" leaves the pcl-fpfh rows out; ROBUSTNESS_SET="name=value" runs the
+# robustness table with one geometric setting changed (to measure a stage before it becomes a default).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${1:-build}"
@@ -28,7 +29,8 @@ part="${3:-all}"
 eval_bin="$build/tools/i2p-eval"
 out="$build/bench"
 mkdir -p "$out"
-engines=(geometric pcl-fpfh)
+read -r -a compared <<< "${BENCH_ENGINES:-geometric pcl-fpfh}"
+engines=("${compared[@]}")
 
 # i2p-eval's CSV columns are read by their header names (col["success"] is the column's number).
 csv_header='NR == 1 { for (i = 1; i <= NF; i++) col[$i] = i; next }'
@@ -52,7 +54,7 @@ run() {  # name, then i2p-eval arguments
   for engine in "${engines[@]}"; do
     echo "== $name: $engine"
     "$eval_bin" --no-progress --engine "$engine" --threads 1 "$@" \
-      --json "$out/${name}_$engine.json" --csv "$out/${name}_$engine.csv" | tail -n 1
+      --json "$out/${name}_$engine.json" --csv "$out/${name}_$engine.csv" | tail -n 2
     flag_rates "$out/${name}_$engine.csv"
     if [[ $engine == geometric ]]; then stage_median "$out/${name}_$engine.csv" global_search; fi
   done
@@ -83,8 +85,9 @@ json_number() { sed -n "s/.*\"$2\": \([0-9.e+-]*\).*/\1/p" "$1" | head -n 1; }
 # default and the poor level, --count 100 on --seed 2027 (held out: the axis check's margin was chosen on
 # --seed 4242 of highway, corridor and urban with the layered prior; nothing was fitted on tilt-haze, lowres,
 # rural or suburban). Two threads: the table is about accuracy and the flag, not latency.
-robustness() {
-  local seed=2027 count=100
+robustness() {  # ROBUSTNESS_SET="name=value" measures the table with one engine setting changed
+  local seed=2027 count=100 extra=()
+  if [[ -n ${ROBUSTNESS_SET:-} ]]; then extra=(--set "$ROBUSTNESS_SET"); echo "with --set $ROBUSTNESS_SET"; fi
   echo "| family | prior model | level | n | Acc % | RTE m | RRE deg | confident % | confidently wrong % | successes not confident % | not confident by reason |"
   echo "|---|---|---|---|---|---|---|---|---|---|---|"
   for family in urban highway rural suburban corridor; do
@@ -92,7 +95,7 @@ robustness() {
       for level in default poor; do
         local name="robust_${family}_${model}_${level}"
         "$eval_bin" --no-progress --engine geometric --threads 2 --data synthetic --scene "$family" \
-          --prior-model "$model" --prior-level "$level" --count "$count" --seed "$seed" \
+          --prior-model "$model" --prior-level "$level" --count "$count" --seed "$seed" "${extra[@]}" \
           --json "$out/$name.json" --csv "$out/$name.csv" > /dev/null
         local reasons
         reasons=$(awk -F, "$csv_header"' $col["confident"] == 0 { r[$col["uncertain_reason"]]++ }
@@ -175,7 +178,7 @@ if [[ $part == all || $part == engines ]]; then
     for model in tilt-haze lowres; do
       run "kitti_$model" --data kitti --root "$kitti" --perturbations 50 --seed 7 --prior-model "$model"
     done
-    engines=(geometric pcl-fpfh)
+    engines=("${compared[@]}")
   else
     echo "bench: no KITTI frames at $kitti; the KITTI row is skipped"
   fi
@@ -194,7 +197,7 @@ if [[ $part == all || $part == engines || $part == nuscenes ]]; then
     run "nuscenes_lidarprior_${model}_10sweeps" --data nuscenes --root "$nus" --prior simulated --prior-model "$model" \
       --perturbations 2 --seed 7
   done
-  engines=(geometric pcl-fpfh)
+  engines=("${compared[@]}")
   echo "paper, nuScenes: DPA-I2P RTE 0.54 m, RRE 1.92 deg, Acc 92.02 %; RayI2P 0.39 m / 1.48 deg / 96.61 %; GraphI2P Acc 99.48 %"
 fi
 if [[ $part == all || $part == robustness ]]; then

@@ -89,8 +89,8 @@ struct GeometricSettings {
   // road's walls and hedges can hold the ICP metres from the sign or post that places it; where the prior
   // agrees clearly more with a slide than with the winner, the slide is refined and screened.
   int corridor_starts = 2;  // the profile's highest local maxima tried at most (0: off)
-  double axis_climb_m =
-      0;  // the final pose slid -+this (m) is refined again where the prior agrees more (0: off)
+  // Axis climb (last): the final pose slid -+this (m) is refined again where the prior agrees more (0: off).
+  double axis_climb_m = 1.0;
   double corridor_step_m = 2.0;   // the profile's step (m)
   double corridor_gain = 0.02;    // a maximum is tried where it agrees by this much more than the winner
   double corridor_margin = 0.01;  // a tried slide, once screened, wins by this much more agreement

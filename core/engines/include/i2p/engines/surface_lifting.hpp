@@ -18,9 +18,8 @@ struct LiftSettings {
   // stays a plane) averaged with a spatial std of smooth_px image pixels and a range std of smooth_log in log
   // depth (depth edges keep). Why: a lifted point's depth error lies along its ray, so pixel noise scatters
   // the surface in depth, and nearest-neighbour association then matches a closed object's too-near points to
-  // its front face and its too-far ones to its sides or nothing: the fit slides forward (measured from the
-  // true pose, synthetic --seed 7 x 100 at the poor prior: mean forward error 0.66 m, 0.34 m with the default
-  // prior's noise instead).
+  // its front face and its too-far ones to its sides or nothing: the fit slides forward (BENCHMARK.md, "Why
+  // the geometric engine's defaults", lift_smooth_*).
   double smooth_px = 0.0, smooth_log = 0.2, smooth_above_noise = 0.0;
 };
 
@@ -29,8 +28,7 @@ struct LiftedSurface {
   Eigen::VectorXf weights;  // the prior's confidence of each point
   // The prior's pixel noise in log depth: 1.4826 x the median over lifted pixels of |log D - the mean of its
   // four grid neighbours' log D| (a robust std of the high-frequency part; 0 when there are too few pixels).
-  // Measured (x 200 each): simulated default prior 0.012-0.015, poor 0.024-0.030; KITTI's (default)
-  // 0.015-0.019.
+  // The levels of the simulated and KITTI priors are on the benchmark page (BENCHMARK.md, lift_smooth_*).
   double pixel_noise_log = 0.0;
   bool smoothed = false;  // whether LiftSettings' smoothing ran
 };
