@@ -20,7 +20,8 @@
 # Then the robustness table (`make bench-robustness`): every scene family x prior model x level, held-out seed.
 # The third argument picks a part: all (default), engines, nuscenes, robustness, serving (`make bench-serving`),
 # model or soak. BENCH_ENGINES="geometric" leaves the pcl-fpfh rows out; ROBUSTNESS_SET="name=value" runs the
-# robustness table with one geometric setting changed (to measure a stage before it becomes a default).
+# robustness table with one geometric setting changed (to measure a stage before it becomes a default), and
+# ROBUSTNESS_SEED=S on another seed than 2027.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${1:-build}"
@@ -85,9 +86,10 @@ json_number() { sed -n "s/.*\"$2\": \([0-9.e+-]*\).*/\1/p" "$1" | head -n 1; }
 # default and the poor level, --count 100 on --seed 2027 (held out: the axis check's margin was chosen on
 # --seed 4242 of highway, corridor and urban with the layered prior; nothing was fitted on tilt-haze, lowres,
 # rural or suburban). Two threads: the table is about accuracy and the flag, not latency.
-robustness() {  # ROBUSTNESS_SET="name=value" measures the table with one engine setting changed
-  local seed=2027 count=100 extra=()
+robustness() {  # ROBUSTNESS_SET="name=value": one engine setting changed; ROBUSTNESS_SEED: another seed
+  local seed="${ROBUSTNESS_SEED:-2027}" count=100 extra=()
   if [[ -n ${ROBUSTNESS_SET:-} ]]; then extra=(--set "$ROBUSTNESS_SET"); echo "with --set $ROBUSTNESS_SET"; fi
+  echo "seed $seed"
   echo "| family | prior model | level | n | Acc % | RTE m | RRE deg | confident % | confidently wrong % | successes not confident % | not confident by reason |"
   echo "|---|---|---|---|---|---|---|---|---|---|---|"
   for family in urban highway rural suburban corridor; do

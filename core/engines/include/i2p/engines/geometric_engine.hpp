@@ -88,15 +88,16 @@ struct GeometricSettings {
   // confidence.hpp axis_profile, slides -+corridor_step_m, -+2 corridor_step_m, .. <= axis_check_range_m). A
   // road's walls and hedges can hold the ICP metres from the sign or post that places it; where the prior
   // agrees clearly more with a slide than with the winner, the slide is refined and screened.
-  int corridor_starts = 2;  // the profile's highest local maxima tried at most (0: off)
-  // Axis climb (last): the final pose slid -+this (m) is refined again where the prior agrees more (0: off).
-  double axis_climb_m = 1.0;
+  int corridor_starts = 2;        // the profile's highest local maxima tried at most (0: off)
   double corridor_step_m = 2.0;   // the profile's step (m)
   double corridor_gain = 0.02;    // a maximum is tried where it agrees by this much more than the winner
   double corridor_margin = 0.01;  // a tried slide, once screened, wins by this much more agreement
   double corridor_confident_gain =
       0.10;  // a winner that moved by less than this (screening agreement) is ambiguous_along_axis
   int corridor_projected = 4000;  // structure points projected per slide of the profile at most
+  // Axis climb (after the final refinement): the pose slid -+this (m) is refined again where the prior agrees
+  // more with the slide, and kept where it then agrees more (0: off).
+  double axis_climb_m = 1.0;
 
   // ---- projective (geometric/projective_terms.hpp): edge and depth terms of the final refinement
   int edge_iterations = 14;         // joint steps of ICP, edge and depth terms (0: one plain ICP step)
