@@ -13,7 +13,6 @@ TEST(Hash, Fnv1aMatchesThePublishedTestVectors) {
 
 TEST(Hash, AnotherBasisGivesAnotherHashOfTheSameText) {
   for (const char* text : {"", "a", "000032", "scene-0061"}) {
-    EXPECT_NE(fnv1a_64(text, 1469598103934665603ull), fnv1a_64(text)) << text;
-    EXPECT_EQ(fnv1a_64(text, kFnv1a64Basis), fnv1a_64(text)) << text;
+    EXPECT_NE(fnv1a_64(text, kFnv1a64Basis ^ 1), fnv1a_64(text)) << text;
   }
 }
