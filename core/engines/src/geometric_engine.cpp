@@ -221,19 +221,43 @@ struct Registration {
     }
   }
 
+  // A refined pose with the prior's agreement with it.
+  struct Judged {
+    IcpResult fit;
+    PriorAgreement agree;
+  };
+
   // Screening of the finals, the checks and rescues where the prior's agreement calls for them, the final
-  // refinement with the projective terms and the flag.
+  // refinement with the projective terms, the axis climb and the verdict.
   void screen_and_finish() {
     StartScreening screening(
         ScreeningContext{in, gy_cloud, surf, *index, *normals, screen, coarse, refined[best].log_scale, s});
     auto t0 = Clock::now();
     for (size_t i = 0; i < finals.size(); ++i) screening.screen(finals[i], i == 0, 0.0);
     stage("refine", t0);
+    checks_and_rescues(screening);
+    t0 = Clock::now();
+    const IcpResult& w = screening.winner();
+    Judged final_pose{final_refine(w.T_cam_cloud, w.log_scale), {}};
+    if (s.edge_iterations > 0) stage("edge_refine", t0);
+    final_pose.agree = fit_agreement(in, gy_cloud, final_pose.fit, kFinalAgreementPoints, s);
+    std::optional<Judged> left;  // the pose the climb left, when it moved
+    if (s.axis_climb_m > 0) {
+      t0 = Clock::now();
+      left = axis_climb(final_pose);
+      stage("axis_climb", t0);
+    }
+    judge(final_pose, left, screening);
+  }
+
+  // The checks of the screened winner (turn, slide, corridor), then the rescues where the prior disagrees
+  // with it.
+  void checks_and_rescues(StartScreening& screening) {
     // Turn check (turn_check_vif): where the heading is weakly held apart from the scale field, the winner
     // turned by -+rescue_yaw_deg is screened even though the prior agrees with it.
     if (screening.winner().yaw_vif >= s.turn_check_vif &&
         screening.winner_agreement().share >= s.min_agreement && s.rescue_yaw_deg > 0) {
-      t0 = Clock::now();
+      const auto t0 = Clock::now();
       const geometry::Pose T0 = screening.winner().T_cam_cloud;
       for (double sign : {-1.0, 1.0})
         screening.screen(turned_about_camera(T0, sign * s.rescue_yaw_deg), false, s.turn_check_margin);
@@ -244,7 +268,7 @@ struct Registration {
     // The threshold is the winner's agreement at each try (the first slid start may have replaced it).
     if (const double share = screening.winner_agreement().share;
         share >= s.min_agreement && share < s.slide_check_below && s.slide_check_m > 0) {
-      t0 = Clock::now();
+      const auto t0 = Clock::now();
       const geometry::Pose T0 = screening.winner().T_cam_cloud;
       for (double sign : {-1.0, 1.0})
         screening.quick_then_screen(slid_along_axis(T0, sign * s.slide_check_m),
@@ -252,12 +276,12 @@ struct Registration {
       stage("slide_check", t0);
     }
     if (s.corridor_starts > 0 && s.corridor_step_m > 0) {
-      t0 = Clock::now();
+      const auto t0 = Clock::now();
       corridor_unsure = corridor_search(screening);
       stage("corridor_search", t0);
     }
     if (s.rescue_starts > 0 && screening.winner_agreement().share < s.min_agreement) {
-      t0 = Clock::now();
+      auto t0 = Clock::now();
       const auto extra_starts = rescue(screening);
       stage("rescue", t0);
       if (screening.winner_agreement().share < s.min_agreement && !reserve_peaks.empty()) {
@@ -266,53 +290,50 @@ struct Registration {
         stage("rescue_peaks", t0);
       }
     }
-    t0 = Clock::now();
-    const IcpResult& w = screening.winner();
-    // The final refinement: more points, with the projective terms.
-    auto final_refine = [&](const geometry::Pose& T, const Eigen::VectorXd& log_scale) {
-      return refine(surf, fine, *index, *normals, T, log_scale, std::max(1, s.edge_iterations), s,
-                    s.edge_iterations > 0 ? projective.get() : nullptr);
-    };
-    IcpResult final_fit = final_refine(w.T_cam_cloud, w.log_scale);
-    if (s.edge_iterations > 0) stage("edge_refine", t0);
-    PriorAgreement agree = fit_agreement(in, gy_cloud, final_fit, kFinalAgreementPoints, s);
-    std::optional<std::pair<IcpResult, double>> before_climb;  // the pose and agreement the climb left
-    if (s.axis_climb_m > 0) {
-      t0 = Clock::now();
-      // Axis climb: where the prior agrees more with the final pose slid by -+axis_climb_m along the optical
-      // axis, the final refinement runs again from that slide and its result is kept if the prior agrees
-      // with it more.
-      const std::vector<double> slides_m = {-s.axis_climb_m, s.axis_climb_m};
-      const auto slid = fit_agreement_slid(in, gy_cloud, final_fit, slides_m, kFinalAgreementPoints, s);
-      const size_t up = slid[1].share > slid[0].share ? 1 : 0;  // the slide the prior agrees with more
-      if (slid[up].share > agree.share) {
-        IcpResult climbed =
-            final_refine(slid_along_axis(final_fit.T_cam_cloud, slides_m[up]), final_fit.log_scale);
-        const PriorAgreement climbed_agree = fit_agreement(in, gy_cloud, climbed, kFinalAgreementPoints, s);
-        if (climbed_agree.share > agree.share) {
-          before_climb.emplace(final_fit, agree.share);
-          final_fit = std::move(climbed);
-          agree = climbed_agree;
-        }
-      }
-      stage("axis_climb", t0);
-    }
-    res.T_cam_cloud = final_fit.T_cam_cloud;
-    res.fitness = final_fit.fitness;
-    res.iterations = final_fit.iterations;
-    t0 = Clock::now();
-    res.agreement = agree.share;
+  }
+
+  // The final refinement from T: more points, with the projective terms.
+  IcpResult final_refine(const geometry::Pose& T, const Eigen::VectorXd& log_scale) const {
+    return refine(surf, fine, *index, *normals, T, log_scale, std::max(1, s.edge_iterations), s,
+                  s.edge_iterations > 0 ? projective.get() : nullptr);
+  }
+
+  // Axis climb (GeometricSettings::axis_climb_m): where the prior agrees more with the final pose slid by
+  // -+axis_climb_m along the optical axis, the final refinement runs again from that slide; its result
+  // replaces `final_pose` if the prior agrees with it more. Returns the pose it left when it did.
+  std::optional<Judged> axis_climb(Judged& final_pose) const {
+    const std::vector<double> slides_m = {-s.axis_climb_m, s.axis_climb_m};
+    const auto slid = fit_agreement_slid(in, gy_cloud, final_pose.fit, slides_m, kFinalAgreementPoints, s);
+    const size_t up = slid[1].share > slid[0].share ? 1 : 0;  // the slide the prior agrees with more
+    if (slid[up].share <= final_pose.agree.share) return std::nullopt;
+    Judged climbed{
+        final_refine(slid_along_axis(final_pose.fit.T_cam_cloud, slides_m[up]), final_pose.fit.log_scale),
+        {}};
+    climbed.agree = fit_agreement(in, gy_cloud, climbed.fit, kFinalAgreementPoints, s);
+    if (climbed.agree.share <= final_pose.agree.share) return std::nullopt;
+    std::swap(final_pose, climbed);
+    return climbed;  // the pose it left
+  }
+
+  // The result: the final pose and the verdict (too few points tested, the flag, the axis check). A pose the
+  // climb reached is confident only if the pose it left passes the flag and the axis check too.
+  void judge(const Judged& final_pose, const std::optional<Judged>& left, const StartScreening& screening) {
+    res.T_cam_cloud = final_pose.fit.T_cam_cloud;
+    res.fitness = final_pose.fit.fitness;
+    res.iterations = final_pose.fit.iterations;
+    auto t0 = Clock::now();
+    res.agreement = final_pose.agree.share;
     res.reason = UncertainReason::kNone;
-    if (agree.tested < s.min_agreement_points || agree.share <= 0) {
+    if (final_pose.agree.tested < s.min_agreement_points || final_pose.agree.share <= 0) {
       res.reason = UncertainReason::kTooFewPoints;
       return;
     }
-    res.confident = flag_says_confident(in, gy_cloud, final_fit, agree.share, screening.screened(), s,
-                                        s.record_flag_features ? &res.diagnostics : nullptr);
-    // A move along the axis does not make a pose confident by itself: the pose it left must pass too.
-    if (res.confident && before_climb)
-      res.confident = flag_says_confident(in, gy_cloud, before_climb->first, before_climb->second,
-                                          screening.screened(), s, nullptr);
+    res.confident =
+        flag_says_confident(in, gy_cloud, final_pose.fit, final_pose.agree.share, screening.screened(), s,
+                            s.record_flag_features ? &res.diagnostics : nullptr);
+    if (res.confident && left)
+      res.confident =
+          flag_says_confident(in, gy_cloud, left->fit, left->agree.share, screening.screened(), s);
     stage("flag", t0);
     if (!res.confident) {
       res.reason = UncertainReason::kPriorDisagrees;
@@ -320,8 +341,8 @@ struct Registration {
     }
     t0 = Clock::now();
     // Ambiguity along the axis is the scene's: the pose the climb left is checked too.
-    if (corridor_unsure || ambiguous_along_axis(in, gy_cloud, final_fit, s) ||
-        (before_climb && ambiguous_along_axis(in, gy_cloud, before_climb->first, s))) {
+    if (corridor_unsure || ambiguous_along_axis(in, gy_cloud, final_pose.fit, s) ||
+        (left && ambiguous_along_axis(in, gy_cloud, left->fit, s))) {
       res.confident = false;
       res.reason = UncertainReason::kAmbiguousAlongAxis;
     }
