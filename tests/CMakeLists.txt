@@ -97,6 +97,9 @@ add_test(NAME fit_flag COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/fit_flag_test.sh
          ${CMAKE_SOURCE_DIR}/tools/fit_flag.py)
 set_tests_properties(fit_flag PROPERTIES TIMEOUT 300)
 
+# Every relative Markdown link of the README, the benchmark page and docs/ names a file and a heading there.
+add_test(NAME doc_links COMMAND python3 ${CMAKE_SOURCE_DIR}/tools/check_doc_links.py ${CMAKE_SOURCE_DIR})
+
 # i2p-train as a process: a tiny run, --resume, the checkpoint through i2p-eval --engine dpa, refusals.
 if(I2P_WITH_MODEL)
   add_test(NAME train_e2e COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/train_e2e.sh $<TARGET_FILE:i2p-train> $<TARGET_FILE:i2p-eval>
