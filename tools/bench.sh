@@ -82,6 +82,10 @@ start_and_port() {  # log file, then the command; prints the gRPC port once it l
 
 json_number() { sed -n "s/.*\"$2\": \([0-9.e+-]*\).*/\1/p" "$1" | head -n 1; }
 
+# CPU time (user + system, ms) a process has used so far, from /proc/PID/stat (fields 14 and 15, after the
+# parenthesised command name).
+cpu_ms() { awk -v hz="$(getconf CLK_TCK)" '{ sub(/.*\) /, ""); print ($12 + $13) * 1000 / hz }' "/proc/$1/stat"; }
+
 # The robustness table (issue 23): the geometric engine on every scene family x every prior model, at the
 # default and the poor level, --count 100 on --seed 2027 (held out: the axis check's margin was chosen on
 # --seed 4242 of highway, corridor and urban with the layered prior; nothing was fitted on tilt-haze, lowres,
@@ -127,19 +131,27 @@ serving() {
   p_null=$(start_and_port "$out/serving_null.log" "$build/bench/i2p-null-server" --listen 127.0.0.1:0)
   local load=(--data synthetic --seed 7 --count 8 --concurrency 16 --duration 10 --warmup 100)
   # Alternate the three servers, twice each, so drift on this shared machine hits them alike.
-  declare -A sum=([null]=0 [server]=0 [tls]=0)
+  declare -A sum=([null]=0 [server]=0 [tls]=0) cpu=([null]=0 [server]=0 [tls]=0) n_calls=([null]=0 [server]=0 [tls]=0)
   for round in 1 2; do
     for who in null server tls; do
-      local target=(--server "127.0.0.1:$p_server")
+      local target=(--server "127.0.0.1:$p_server") pid_file="$out/serving_${who}.log.pid"
       [[ $who == null ]] && target=(--server "127.0.0.1:$p_null")
       [[ $who == tls ]] && target=(--server "localhost:$p_tls" --tls-ca "$certs/ca.pem" --token-file "$certs/token")
+      local pid cpu0 cpu1 rps calls
+      pid=$(cat "$pid_file")
+      cpu0=$(cpu_ms "$pid")
       "$client" bench "${target[@]}" "${load[@]}" --json "$out/serving_${who}_$round.json" \
         >"$out/serving_${who}_$round.txt" 2>/dev/null
-      local rps
+      cpu1=$(cpu_ms "$pid")
       rps=$(json_number "$out/serving_${who}_$round.json" throughput_rps)
+      calls=$(json_number "$out/serving_${who}_$round.json" requests)
+      # The server's CPU per call includes the warm-up's calls and the client's connection set-up.
       awk -v w="$who" -v r="$round" -v x="$rps" -v p="$(json_number "$out/serving_${who}_$round.json" p50)" \
-        'BEGIN { printf "== serving overhead, round %s, %s: %.1f calls/s (p50 %.2f ms)\n", r, w, x, p }'
+        -v c="$(awk -v a="$cpu0" -v b="$cpu1" -v n="$calls" -v wu=100 'BEGIN { printf "%.3f", (b - a) / (n + wu) }')" \
+        'BEGIN { printf "== serving overhead, round %s, %s: %.1f calls/s (p50 %.2f ms), server CPU %.3f ms a call\n", r, w, x, p, c }'
       sum[$who]=$(awk -v a="${sum[$who]}" -v b="$rps" 'BEGIN { print a + b }')
+      cpu[$who]=$(awk -v a="${cpu[$who]}" -v b="$cpu0" -v e="$cpu1" 'BEGIN { print a + e - b }')
+      n_calls[$who]=$(awk -v a="${n_calls[$who]}" -v b="$calls" 'BEGIN { print a + b + 100 }')
     done
   done
   cat "$out/serving_server_2.txt"
@@ -149,6 +161,10 @@ serving() {
     printf "serving overhead: i2p-server --engine identity %.1f calls/s vs i2p-null-server %.1f calls/s: throughput ratio %.2f (target >= 0.95)\n",
            s / 2, n / 2, s / n
     printf "TLS + bearer token: %.1f calls/s, %.2f of plaintext i2p-server (%.2f of i2p-null-server)\n", t / 2, t / s, t / n }'
+  awk -v cs="${cpu[server]}" -v ns="${n_calls[server]}" -v cn="${cpu[null]}" -v nn="${n_calls[null]}" \
+    -v ct="${cpu[tls]}" -v nt="${n_calls[tls]}" 'BEGIN {
+    printf "server CPU per call (user + system): i2p-server %.3f ms, i2p-null-server %.3f ms (ratio %.2f), TLS + token %.3f ms\n",
+           cs / ns, cn / nn, (cn / nn) / (cs / ns), ct / nt }'
 }
 
 model() {
