@@ -3,6 +3,10 @@
 // ambiguous_along_axis; the check must not take confidence from poses that are right on ordinary streets.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
 #include "geometric_test_settings.hpp"
 #include "i2p/data/random.hpp"
 #include "i2p/engines/geometric_engine.hpp"
@@ -124,4 +128,50 @@ TEST(CorridorSearch, FindsTheKioskFromAStartSlidAlongTheAxis) {
   }
   EXPECT_GE(right, kScenes - 1);
   EXPECT_LE(right_without, kScenes / 4);
+}
+
+// The image check. The frame's image rendered again from the camera slid d_m along its optical axis, the
+// cloud and the prior unchanged: the cloud and the prior still agree with the true pose, the image with a
+// pose d_m ahead (where the prior points the engine somewhere the camera was not, as on a road where the
+// prior agrees with a pose metres along it). The pose does not depend on the image; its confidence does.
+data::Sample sample_seen_from(synth::SceneFamily family, std::uint64_t k, double d_m) {
+  synth::SceneInfo info;
+  const std::uint64_t seed = data::derive_seed(33, {k});
+  const synth::Scene scene = synth::generate_scene(seed, &info, family);
+  synth::SyntheticFrame f = synth::render_synthetic_frame(scene, info, seed);
+  const geometry::Pose T_world_velo =
+      geometry::Pose::from_translation({0, 0, synth::LidarSettings{}.mount_height_m});
+  const geometry::Pose T_world_cam =
+      T_world_velo * f.T_cam_velo.inverse() * geometry::Pose::from_translation({0, 0, d_m});
+  data::GridF depth_m;
+  synth::render_camera(scene, f.camera, T_world_cam, Eigen::Vector3f(0.5f, 0.3f, 0.81f).normalized(), 2.0,
+                       data::derive_seed(seed, {1}), f.image, depth_m);
+  return sample_of(f, k);
+}
+
+TEST(ImageCheck, AnImageSeenFromFurtherAlongTheAxisTakesConfidenceAndNotThePose) {
+  engines::GeometricSettings on;
+  on.image_check_gain = 0.3;  // off by default (docs/geometric-engine.md)
+  engines::GeometricSettings off = on;
+  off.image_check_gain = 0;
+  int base = 0, kept = 0, doubted = 0;
+  for (std::uint64_t k = 0; k < kScenes; ++k) {
+    const auto family = k % 2 ? synth::SceneFamily::kSuburban : synth::SceneFamily::kUrban;
+    const auto same = sample_seen_from(family, k, 0.0), ahead = sample_seen_from(family, k, 2.5);
+    const auto r_off = run(off, same), r = run(on, same), a = run(on, ahead), a_off = run(off, ahead);
+    for (const auto* x : {&r, &a, &a_off})
+      EXPECT_LT(geometry::pose_error(r_off.T_cam_cloud, x->T_cam_cloud).rte_m, 1e-9)
+          << "scene " << k << ": the image moved the pose";
+    EXPECT_EQ(a_off.confident, r_off.confident)
+        << "scene " << k << ": without the check the image has no say";
+    if (!r_off.confident || !geometry::pose_error(r_off.T_cam_cloud, same.T_cam_cloud_gt).success) continue;
+    ++base;
+    kept += r.confident;
+    doubted += !a.confident && engines::uncertain_reason(a) == engines::UncertainReason::kAmbiguousAlongAxis;
+  }
+  EXPECT_GE(base, kScenes - 2);
+  EXPECT_GE(kept, base - 1) << "the image seen from the pose leaves right poses confident";
+  // The check's threshold is set for real images' texture, well above what synthetic ones need: it catches
+  // most such poses, not all.
+  EXPECT_GE(doubted, base / 2) << "the image seen from 2.5 m ahead doubts them";
 }

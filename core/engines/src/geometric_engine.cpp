@@ -9,6 +9,7 @@
 #include <optional>
 
 #include "geometric/confidence.hpp"
+#include "geometric/image_check.hpp"
 #include "geometric/pose_moves.hpp"
 #include "geometric/projective_terms.hpp"
 #include "geometric/scaled_icp.hpp"
@@ -70,6 +71,8 @@ struct Registration {
   std::vector<size_t> by_fitness;                  // refined's indices, best first
   geometry::Pose T_slid;                           // the best candidate after the slide search
   std::unique_ptr<ProjectiveTerms> projective;
+  std::optional<double> image_gain;  // the image check's measure of the final pose, once taken
+  bool image_measured = false;
   std::vector<geometry::Pose> finals;  // the starts screened in full first
   bool corridor_unsure = false;        // the corridor search moved the winner by a small gain
 
@@ -315,8 +318,18 @@ struct Registration {
     return climbed;  // the pose it left
   }
 
-  // The result: the final pose and the verdict (too few points tested, the flag, the axis check). A pose the
-  // climb reached is confident only if the pose it left passes the flag and the axis check too.
+  // The image check's measure (image_axis_gain) of the final pose T, taken once.
+  std::optional<double> image_measure(const geometry::Pose& T) {
+    if (!image_measured && projective)
+      image_gain =
+          image_axis_gain(*projective, ImageEdgeMap(in.image, s.edge_truncate_px), in.cloud.xyz_m, T);
+    image_measured = true;
+    return image_gain;
+  }
+
+  // The result: the final pose and the verdict (too few points tested, the flag, the axis check, the image
+  // check). A pose the climb reached is confident only if the pose it left passes the flag and the axis check
+  // too.
   void judge(const Judged& final_pose, const std::optional<Judged>& left, const StartScreening& screening) {
     res.T_cam_cloud = final_pose.fit.T_cam_cloud;
     res.fitness = final_pose.fit.fitness;
@@ -331,6 +344,9 @@ struct Registration {
     res.confident =
         flag_says_confident(in, gy_cloud, final_pose.fit, final_pose.agree.share, screening.screened(), s,
                             s.record_flag_features ? &res.diagnostics : nullptr);
+    if (s.record_flag_features)
+      if (const auto gain = image_measure(final_pose.fit.T_cam_cloud))
+        res.diagnostics.emplace_back(kDiagnosticImageAxisGain, *gain);
     if (res.confident && left)
       res.confident =
           flag_says_confident(in, gy_cloud, left->fit, left->agree.share, screening.screened(), s);
@@ -347,6 +363,14 @@ struct Registration {
       res.reason = UncertainReason::kAmbiguousAlongAxis;
     }
     stage("axis_check", t0);
+    if (res.confident && s.image_check_gain > 0) {
+      t0 = Clock::now();
+      if (const auto gain = image_measure(final_pose.fit.T_cam_cloud); gain && *gain >= s.image_check_gain) {
+        res.confident = false;
+        res.reason = UncertainReason::kAmbiguousAlongAxis;
+      }
+      stage("image_check", t0);
+    }
   }
 };
 

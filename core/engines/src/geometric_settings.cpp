@@ -108,6 +108,7 @@ const std::vector<std::pair<std::string, Field>>& fields() {
       I2P_FIELD(axis_check_margin),
       I2P_FIELD(axis_check_points),
       I2P_FIELD(axis_check_projected),
+      I2P_FIELD(image_check_gain),
       I2P_FIELD(record_flag_features),
   };
   return table;

@@ -187,20 +187,48 @@ void ProjectiveTerms::accumulate_depth(const geometry::Pose& T, const Eigen::Vec
   }
 }
 
+std::optional<Eigen::Vector2d> ProjectiveTerms::midpoint_pixel(const geometry::Pose& T,
+                                                               const Eigen::Vector3f& fg,
+                                                               const Eigen::Vector3f& bg) const {
+  const Eigen::Vector3d a = T * fg.cast<double>(), b = T * bg.cast<double>();
+  if (a.z() <= 1.0 || b.z() <= 1.0) return std::nullopt;
+  const double u = 0.5 * (cam_.fx * a.x() / a.z() + cam_.fx * b.x() / b.z()) + cam_.cx;
+  const double v = 0.5 * (cam_.fy * a.y() / a.z() + cam_.fy * b.y() / b.z()) + cam_.cy;
+  if (u < 1 || v < 1 || u > cam_.width - 2 || v > cam_.height - 2) return std::nullopt;
+  return Eigen::Vector2d(u, v);
+}
+
 double ProjectiveTerms::chamfer(const geometry::Pose& T) const {
   if (edges_.empty()) return s_.edge_truncate_px;
   double sum = 0;
   for (const auto& [c, fg, bg] : edges_) {
-    const Eigen::Vector3d a = T * fg.cast<double>(), b = T * bg.cast<double>();
-    double d = s_.edge_truncate_px;
-    if (a.z() > 1.0 && b.z() > 1.0) {
-      const double u = 0.5 * (cam_.fx * a.x() / a.z() + cam_.fx * b.x() / b.z()) + cam_.cx;
-      const double v = 0.5 * (cam_.fy * a.y() / a.z() + cam_.fy * b.y() / b.z()) + cam_.cy;
-      if (u >= 1 && v >= 1 && u <= cam_.width - 2 && v <= cam_.height - 2) d = bilinear(dt_, u, v);
-    }
-    sum += d;
+    const auto uv = midpoint_pixel(T, fg, bg);
+    sum += uv ? bilinear(dt_, uv->x(), uv->y()) : s_.edge_truncate_px;
   }
   return sum / static_cast<double>(edges_.size());
+}
+
+ProjectiveTerms::EdgeMeans ProjectiveTerms::mean_over_edges(
+    const std::vector<geometry::Pose>& poses, double max_range_m,
+    const std::function<double(double, double)>& score) const {
+  EdgeMeans m{std::vector<double>(poses.size(), 0.0), 0};
+  if (poses.empty()) return m;
+  std::vector<double> at(poses.size());
+  for (const auto& [c, fg, bg] : edges_) {
+    if ((poses[0] * fg.cast<double>()).z() > max_range_m) continue;
+    bool inside = true;
+    for (size_t k = 0; k < poses.size() && inside; ++k) {
+      const auto uv = midpoint_pixel(poses[k], fg, bg);
+      inside = uv.has_value();
+      if (inside) at[k] = score(uv->x(), uv->y());
+    }
+    if (!inside) continue;
+    for (size_t k = 0; k < poses.size(); ++k) m.means[k] += at[k];
+    ++m.edges;
+  }
+  if (m.edges > 0)
+    for (auto& x : m.means) x /= m.edges;
+  return m;
 }
 
 double ProjectiveTerms::bilinear(const cv::Mat& m, double u, double v) {

@@ -15,7 +15,9 @@
 
 #include <Eigen/Core>
 #include <array>
+#include <functional>
 #include <opencv2/core.hpp>
+#include <optional>
 #include <vector>
 
 #include "i2p/data/protocol.hpp"
@@ -52,8 +54,23 @@ class ProjectiveTerms {
   // of the two returns' projections, not at the contour point the refinement uses (docs/geometric-engine.md).
   double chamfer(const geometry::Pose& T) const;
 
+  // The mean of score(u, v) (px coordinates) at the selected edges' projections (the midpoint of the two
+  // returns, as chamfer) under each of `poses`, over the edges whose foreground lies within max_range_m
+  // (depth, m) under poses[0] and that project inside the image under every pose; `edges` counts them.
+  struct EdgeMeans {
+    std::vector<double> means;  // one per pose (0 when no edge counts)
+    int edges = 0;
+  };
+  EdgeMeans mean_over_edges(const std::vector<geometry::Pose>& poses, double max_range_m,
+                            const std::function<double(double, double)>& score) const;
+  const geometry::PinholeCamera& camera() const { return cam_; }
+
  private:
   static double bilinear(const cv::Mat& m, double u, double v);
+  // The pixel of the midpoint of fg's and bg's projections under T; nullopt when either is within 1 m of
+  // the camera plane or the pixel is outside [1, width - 2] x [1, height - 2].
+  std::optional<Eigen::Vector2d> midpoint_pixel(const geometry::Pose& T, const Eigen::Vector3f& fg,
+                                                const Eigen::Vector3f& bg) const;
   geometry::PinholeCamera cam_;
   Eigen::Vector3d scanner_cam_;  // the scanner's origin in the camera frame (m)
   ScaleGrid grid_;               // the scale field's layout (the depth term's taps)

@@ -133,9 +133,14 @@ struct GeometricSettings {
   double axis_check_margin = 0.01;
   int axis_check_points = 2000;     // cloud points tested per slide at most
   int axis_check_projected = 8000;  // structure points projected per slide at most (0: all)
+  // Image check (geometric/image_check.hpp), on poses the score and the axis check call confident: where the
+  // image's vertical edges fit the cloud's near occluding contours better, by at least this share of their
+  // mean relative distance, with the pose slid -+2 to 3 m along the optical axis, the image doubts the
+  // position along the road: not confident, reason ambiguous_along_axis. 0: off.
+  double image_check_gain = 0.0;
   // Compute every term (no early decision, ~2 ms more) and return them in RegistrationResult::diagnostics as
   // flag_agreement, flag_turned, flag_slid, flag_rival, flag_fitness, flag_log_yaw_vif (tools/fit_flag.py's
-  // input).
+  // input), and image_axis_gain where the image check can measure it.
   bool record_flag_features = false;
 };
 
