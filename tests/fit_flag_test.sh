@@ -8,7 +8,8 @@ tool="$2"
 dir="$(mktemp -d)"
 trap 'rm -rf "$dir"' EXIT
 
-"$eval_bin" --no-progress --engine geometric --threads 2 --data synthetic --seed 7 --count 20 --prior-level poor \
+# 40 poor-prior samples, so that the fit learns from several failures rather than one.
+"$eval_bin" --no-progress --engine geometric --threads 2 --data synthetic --seed 7 --count 40 --prior-level poor \
   --set record_flag_features=true --csv "$dir/f.csv" >"$dir/eval.txt" 2>&1 || { cat "$dir/eval.txt"; exit 1; }
 "$eval_bin" --print-settings >"$dir/settings.txt"
 grep -q "^flag_w_agreement = " "$dir/settings.txt" || { cat "$dir/settings.txt"; exit 1; }
