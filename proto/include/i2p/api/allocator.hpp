@@ -1,8 +1,8 @@
 // Allocator settings for the programs that move megabyte messages (server, client, benchmark baseline).
 // glibc serves allocations above 128 KiB with mmap and gives freed memory back (munmap / madvise) at once, so
-// every 1.5 MiB request is page-faulted in again: measured here, a minimal gRPC server answered 4.5x fewer
-// calls per second with the defaults than with these. Memory stays with the process for reuse instead
-// (resident memory levels off at the working set; process_resident_memory_bytes shows it).
+// every 1.5 MiB request is page-faulted in again (BENCHMARK.md, "Serving overhead", has what that cost).
+// Memory stays with the process for reuse instead (resident memory levels off at the working set;
+// process_resident_memory_bytes shows it).
 #pragma once
 
 #include <malloc.h>
