@@ -129,7 +129,8 @@ serving() {
     --metrics-listen 127.0.0.1:0 --engine identity --lanes 1 --prepare-workers 2 \
     --tls-cert "$certs/server.pem" --tls-key "$certs/server.key" --auth-tokens "$certs/tokens")
   p_null=$(start_and_port "$out/serving_null.log" "$build/bench/i2p-null-server" --listen 127.0.0.1:0)
-  local load=(--data synthetic --seed 7 --count 8 --concurrency 16 --duration 10 --warmup 100)
+  local warmup=100
+  local load=(--data synthetic --seed 7 --count 8 --concurrency 16 --duration 10 --warmup "$warmup")
   # Alternate the three servers, twice each, so drift on this shared machine hits them alike.
   declare -A sum=([null]=0 [server]=0 [tls]=0) cpu=([null]=0 [server]=0 [tls]=0) n_calls=([null]=0 [server]=0 [tls]=0)
   for round in 1 2; do
@@ -147,11 +148,11 @@ serving() {
       calls=$(json_number "$out/serving_${who}_$round.json" requests)
       # The server's CPU per call includes the warm-up's calls and the client's connection set-up.
       awk -v w="$who" -v r="$round" -v x="$rps" -v p="$(json_number "$out/serving_${who}_$round.json" p50)" \
-        -v c="$(awk -v a="$cpu0" -v b="$cpu1" -v n="$calls" -v wu=100 'BEGIN { printf "%.3f", (b - a) / (n + wu) }')" \
+        -v c="$(awk -v a="$cpu0" -v b="$cpu1" -v n="$calls" -v wu="$warmup" 'BEGIN { printf "%.3f", (b - a) / (n + wu) }')" \
         'BEGIN { printf "== serving overhead, round %s, %s: %.1f calls/s (p50 %.2f ms), server CPU %.3f ms a call\n", r, w, x, p, c }'
       sum[$who]=$(awk -v a="${sum[$who]}" -v b="$rps" 'BEGIN { print a + b }')
       cpu[$who]=$(awk -v a="${cpu[$who]}" -v b="$cpu0" -v e="$cpu1" 'BEGIN { print a + e - b }')
-      n_calls[$who]=$(awk -v a="${n_calls[$who]}" -v b="$calls" 'BEGIN { print a + b + 100 }')
+      n_calls[$who]=$(awk -v a="${n_calls[$who]}" -v b="$calls" -v wu="$warmup" 'BEGIN { print a + b + wu }')
     done
   done
   cat "$out/serving_server_2.txt"
