@@ -72,8 +72,7 @@ def main():
                 if why:
                     broken += 1
                     print(f"{page.relative_to(root)}:{number}: {target} ({why})")
-    pages_checked = len(pages)
-    print(f"check_doc_links: {pages_checked} pages, {broken} broken link(s)")
+    print(f"check_doc_links: {len(pages)} pages, {broken} broken link(s)")
     sys.exit(1 if broken else 0)
 
 

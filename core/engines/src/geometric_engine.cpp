@@ -71,8 +71,6 @@ struct Registration {
   std::vector<size_t> by_fitness;                  // refined's indices, best first
   geometry::Pose T_slid;                           // the best candidate after the slide search
   std::unique_ptr<ProjectiveTerms> projective;
-  std::optional<double> image_gain;  // the image check's measure of the final pose, once taken
-  bool image_measured = false;
   std::vector<geometry::Pose> finals;  // the starts screened in full first
   bool corridor_unsure = false;        // the corridor search moved the winner by a small gain
 
@@ -318,13 +316,10 @@ struct Registration {
     return climbed;  // the pose it left
   }
 
-  // The image check's measure (image_axis_gain) of the final pose T, taken once.
-  std::optional<double> image_measure(const geometry::Pose& T) {
-    if (!image_measured && projective)
-      image_gain =
-          image_axis_gain(*projective, ImageEdgeMap(in.image, s.edge_truncate_px), in.cloud.xyz_m, T);
-    image_measured = true;
-    return image_gain;
+  // The image check's measure (image_axis_gain) of pose T; nullopt where it cannot be taken.
+  std::optional<double> image_measure(const geometry::Pose& T) const {
+    if (!projective) return std::nullopt;
+    return image_axis_gain(*projective, ImageEdgeMap(in.image, s.edge_truncate_px), in.cloud.xyz_m, T);
   }
 
   // The result: the final pose and the verdict (too few points tested, the flag, the axis check, the image
@@ -344,9 +339,12 @@ struct Registration {
     res.confident =
         flag_says_confident(in, gy_cloud, final_pose.fit, final_pose.agree.share, screening.screened(), s,
                             s.record_flag_features ? &res.diagnostics : nullptr);
-    if (s.record_flag_features)
-      if (const auto gain = image_measure(final_pose.fit.T_cam_cloud))
-        res.diagnostics.emplace_back(kDiagnosticImageAxisGain, *gain);
+    // The image check's measure: taken here where it is recorded, else only where the check runs.
+    std::optional<double> image_gain;
+    if (s.record_flag_features) {
+      image_gain = image_measure(final_pose.fit.T_cam_cloud);
+      if (image_gain) res.diagnostics.emplace_back(kDiagnosticImageAxisGain, *image_gain);
+    }
     if (res.confident && left)
       res.confident =
           flag_says_confident(in, gy_cloud, left->fit, left->agree.share, screening.screened(), s);
@@ -365,7 +363,8 @@ struct Registration {
     stage("axis_check", t0);
     if (res.confident && s.image_check_gain > 0) {
       t0 = Clock::now();
-      if (const auto gain = image_measure(final_pose.fit.T_cam_cloud); gain && *gain >= s.image_check_gain) {
+      if (!s.record_flag_features) image_gain = image_measure(final_pose.fit.T_cam_cloud);
+      if (image_gain && *image_gain >= s.image_check_gain) {
         res.confident = false;
         res.reason = UncertainReason::kAmbiguousAlongAxis;
       }

@@ -35,12 +35,7 @@ ImageEdgeMap::ImageEdgeMap(const data::ImageRgb8& image, float truncate_px) {
   map_ = dt / (local + 1.0f);
 }
 
-double ImageEdgeMap::at(double u, double v) const {
-  const int c = static_cast<int>(u), r = static_cast<int>(v);
-  const double a = u - c, b = v - r;
-  return (1 - a) * (1 - b) * map_.at<float>(r, c) + a * (1 - b) * map_.at<float>(r, c + 1) +
-         (1 - a) * b * map_.at<float>(r + 1, c) + a * b * map_.at<float>(r + 1, c + 1);
-}
+double ImageEdgeMap::at(double u, double v) const { return bilinear(map_, u, v); }
 
 std::optional<double> image_axis_gain(ProjectiveTerms& projective, const ImageEdgeMap& map,
                                       const Eigen::Matrix3Xf& cloud, const geometry::Pose& T) {

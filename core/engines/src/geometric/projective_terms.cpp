@@ -231,7 +231,7 @@ ProjectiveTerms::EdgeMeans ProjectiveTerms::mean_over_edges(
   return m;
 }
 
-double ProjectiveTerms::bilinear(const cv::Mat& m, double u, double v) {
+double bilinear(const cv::Mat& m, double u, double v) {
   const int c = static_cast<int>(u), r = static_cast<int>(v);
   const double a = u - c, b = v - r;
   return (1 - a) * (1 - b) * m.at<float>(r, c) + a * (1 - b) * m.at<float>(r, c + 1) +

@@ -26,6 +26,9 @@
 
 namespace i2p::engines::geometric {
 
+// Bilinear read of a CV_32F map at (u, v) px; u in [0, cols - 1), v in [0, rows - 1).
+double bilinear(const cv::Mat& m, double u, double v);
+
 class ProjectiveTerms {
  public:
   // Reads the prior's log depth, its edges and (with the depth term) its usable pixels. `s` must outlive
@@ -66,7 +69,6 @@ class ProjectiveTerms {
   const geometry::PinholeCamera& camera() const { return cam_; }
 
  private:
-  static double bilinear(const cv::Mat& m, double u, double v);
   // The pixel of the midpoint of fg's and bg's projections under T; nullopt when either is within 1 m of
   // the camera plane or the pixel is outside [1, width - 2] x [1, height - 2].
   std::optional<Eigen::Vector2d> midpoint_pixel(const geometry::Pose& T, const Eigen::Vector3f& fg,
