@@ -120,3 +120,44 @@ TEST(SceneFamilies, TheCorridorLooksTheSameWhenMovedAlongItsAxis) {
     }
   }
 }
+
+// LidarSettings::foliage_depth_m: a scanner's returns from foliage lie behind the crown's surface by the
+// asked mean depth (capped), every other return on its surface; at 0 foliage returns lie on the surface too.
+// Each return's ray is cast again from the scanner: a ray that grazes a crown's rim may meet another surface
+// than the scan's own did, so the bounds hold for nearly all returns, not every one.
+TEST(SceneFamilies, FoliageIsPorousToTheScannerWhenAskedAndOnlyThen) {
+  const double cap = synth::LidarSettings::kFoliageDepthCap;
+  for (double depth_m : {0.0, 0.5}) {
+    SCOPED_TRACE("foliage_depth_m " + std::to_string(depth_m));
+    double foliage_sum = 0, other_sum = 0;
+    int foliage = 0, foliage_within = 0, other = 0;
+    for (std::uint64_t seed = 0; seed < 3; ++seed) {
+      const auto scene = synth::generate_scene(seed, nullptr, synth::SceneFamily::kRural);
+      synth::LidarSettings lidar;
+      lidar.foliage_depth_m = depth_m;
+      const auto cloud = synth::simulate_scan(scene, lidar, seed);
+      const Eigen::Vector3f origin(0, 0, static_cast<float>(lidar.mount_height_m));
+      for (Eigen::Index i = 0; i < cloud.xyz_m.cols(); i += 3) {
+        const Eigen::Vector3f p = cloud.xyz_m.col(i);
+        synth::Hit hit;
+        if (!scene.intersect({origin, p.normalized()}, 200, hit)) continue;
+        const double behind_m = p.norm() - hit.t;  // how far the return lies behind the surface
+        const bool near = behind_m > -0.1 && behind_m < cap * depth_m + 0.1;
+        if (scene.material(hit.material).pattern == synth::Pattern::kFoliage) {
+          ++foliage;
+          if (!near) continue;
+          foliage_sum += behind_m;
+          ++foliage_within;
+        } else if (std::abs(behind_m) < 0.1) {
+          other_sum += behind_m;
+          ++other;
+        }
+      }
+    }
+    ASSERT_GT(foliage, 1000);
+    EXPECT_GT(foliage_within, 0.97 * foliage);
+    EXPECT_NEAR(other_sum / other, 0.0, 0.01);
+    // The capped exponential's mean: depth (1 - e^-cap).
+    EXPECT_NEAR(foliage_sum / foliage_within, depth_m * (1 - std::exp(-cap)), 0.03);
+  }
+}

@@ -82,6 +82,11 @@ int main(int argc, char** argv) {
          "synthetic: scene family urban, highway, rural, suburban, corridor or mixed (a seeded draw of "
          "the first four; docs/data-and-protocol.md)")
       ->capture_default_str();
+  double foliage_depth_m = 0;
+  app.add_option("--lidar-foliage-m", foliage_depth_m,
+                 "synthetic: mean depth (m) the scanner's returns reach behind foliage's surface (0: on it; "
+                 "docs/data-and-protocol.md)")
+      ->capture_default_str();
   std::string prior_model = "layered";
   app.add_option("--prior-model", prior_model,
                  "simulated prior's error model: layered, tilt-haze or lowres (docs/data-and-protocol.md)")
@@ -147,6 +152,10 @@ int main(int argc, char** argv) {
   if (!model) return fail(model.error());
   auto family = i2p::synth::parse_scene_family(scene);
   if (!family) return fail(family.error());
+  if (app.count("--lidar-foliage-m") && data != "synthetic")
+    return fail(i2p::invalid_argument("--lidar-foliage-m applies to --data synthetic only"));
+  if (!(foliage_depth_m >= 0 && foliage_depth_m <= 5))
+    return fail(i2p::invalid_argument("--lidar-foliage-m must be in [0, 5] m"));
   if (app.count("--scene") && data != "synthetic")
     return fail(i2p::invalid_argument("--scene applies to --data synthetic only"));
   if (crop != "centre" && crop != "random")
@@ -174,6 +183,7 @@ int main(int argc, char** argv) {
     so.frames = i2p::tools::split_csv(frames);
     set_sampling(so);
     so.scene_family = *family;
+    so.foliage_depth_m = foliage_depth_m;
     source = i2p::eval::make_synthetic_source(so);
   } else if (data == "kitti") {
     if (root.empty()) return fail(i2p::invalid_argument("--root is required with --data kitti"));

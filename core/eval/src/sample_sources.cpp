@@ -1,3 +1,4 @@
+#include <cstdio>
 #include <deque>
 #include <future>
 #include <map>
@@ -224,7 +225,15 @@ class SyntheticSource final : public FrameSampleSource {
     scenes_ = std::move(scenes);
   }
   std::string data_name() const override { return "synthetic"; }
-  std::string scene_label() const override { return synth::scene_family_name(o_.scene_family); }
+  std::string scene_label() const override {
+    std::string label = synth::scene_family_name(o_.scene_family);
+    if (o_.foliage_depth_m > 0) {
+      char depth[32];
+      std::snprintf(depth, sizeof depth, ", foliage %.2g m", o_.foliage_depth_m);
+      label += depth;
+    }
+    return label;
+  }
   std::string prior_label() const override {
     return o_.prior == PriorSource::kNone ? "none" : simulated_text(o_.prior_model, o_.prior_level);
   }
@@ -239,6 +248,7 @@ class SyntheticSource final : public FrameSampleSource {
     settings.prior_level = o_.prior_level;
     settings.prior_model = o_.prior_model;
     settings.scene_family = o_.scene_family;
+    settings.lidar.foliage_depth_m = o_.foliage_depth_m;
     // Scene f of seed S is scene f of `i2p-synth --seed S`.
     auto frame =
         synth::make_synthetic_frame(data::derive_seed(seed(), {static_cast<std::uint64_t>(f)}), settings);

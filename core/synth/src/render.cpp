@@ -159,7 +159,10 @@ data::PointCloud simulate_scan(const Scene& scene, const LidarSettings& s,
       Hit h;
       if (!scene.intersect({origin, d_world}, static_cast<float>(s.max_range_m), h)) continue;
       const Material& m = scene.material(h.material);
-      const double range = h.t + s.range_noise_m * rng.normal();
+      double range = h.t + s.range_noise_m * rng.normal();
+      if (s.foliage_depth_m > 0 && m.pattern == Pattern::kFoliage)
+        range += std::min(LidarSettings::kFoliageDepthCap * s.foliage_depth_m,
+                          -s.foliage_depth_m * std::log(1.0 - rng.uniform()));
       // Returns fade with range on dark surfaces; a few vanish at random.
       const double p_drop = s.dropout + 0.5 * std::pow(range / s.max_range_m, 2) * (1.0 - m.reflectance);
       if (rng.uniform() < p_drop || range < s.min_range_m) continue;

@@ -81,6 +81,7 @@ struct SyntheticSourceOptions {
   data::PriorLevel prior_level = data::PriorLevel::kDefault;
   data::PriorModel prior_model = data::PriorModel::kLayered;     // of the simulated prior (prior_models.hpp)
   synth::SceneFamily scene_family = synth::kDefaultSceneFamily;  // kMixed: drawn per scene
+  double foliage_depth_m = 0;  // synth::LidarSettings::foliage_depth_m (0: returns on foliage's surface)
   data::ProtocolSettings protocol;
   data::CropMode crop = data::CropMode::kCentre;
 };

@@ -46,6 +46,12 @@ struct LidarSettings {
   double range_noise_m = 0.02;
   double dropout = 0.04;         // random loss of returns
   double mount_height_m = 1.73;  // above the road, as KITTI's Velodyne
+  // Foliage (Pattern::kFoliage) is porous to a real scanner: its returns come from leaves behind the crown's
+  // outer surface, which the camera (and a depth network) sees. With foliage_depth_m > 0 (m) a return from
+  // foliage lies an exponential depth of that mean behind the surface, cut at kFoliageDepthCap times it;
+  // 0: on the surface, and the scan draws exactly what it draws without this option.
+  double foliage_depth_m = 0;
+  static constexpr double kFoliageDepthCap = 3.0;
 
   // nuScenes' LIDAR_TOP, an HDL-32E: 32 beams from +10.67 to -30.67 deg (1.33 deg apart), 20 Hz, so about
   // 1,090 firings per turn (0.33 deg) and ~35k points per sweep; 1.84 m above the road.
