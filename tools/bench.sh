@@ -21,7 +21,8 @@
 # The third argument picks a part: all (default), engines, nuscenes, robustness, serving (`make bench-serving`),
 # model or soak. BENCH_ENGINES="geometric" leaves the pcl-fpfh rows out; ROBUSTNESS_SET="name=value" runs the
 # robustness table with one geometric setting changed (to measure a stage before it becomes a default), and
-# ROBUSTNESS_SEED=S on another seed than 2027.
+# ROBUSTNESS_SEED=S on another seed than 2027; ROBUSTNESS_FOLIAGE_M=D on scans that see D m into foliage
+# (i2p-eval --lidar-foliage-m).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${1:-build}"
@@ -90,10 +91,11 @@ cpu_ms() { awk -v hz="$(getconf CLK_TCK)" '{ sub(/.*\) /, ""); print ($12 + $13)
 # default and the poor level, --count 100 on --seed 2027 (held out: the axis check's margin was chosen on
 # --seed 4242 of highway, corridor and urban with the layered prior; nothing was fitted on tilt-haze, lowres,
 # rural or suburban). Two threads: the table is about accuracy and the flag, not latency.
-robustness() {  # ROBUSTNESS_SET="name=value": one engine setting changed; ROBUSTNESS_SEED: another seed
-  local seed="${ROBUSTNESS_SEED:-2027}" count=100 extra=()
+robustness() {  # ROBUSTNESS_SET="name=value": one engine setting changed; ROBUSTNESS_SEED: another seed;
+  # ROBUSTNESS_FOLIAGE_M: porous foliage in the scans
+  local seed="${ROBUSTNESS_SEED:-2027}" foliage="${ROBUSTNESS_FOLIAGE_M:-0}" count=100 extra=()
   if [[ -n ${ROBUSTNESS_SET:-} ]]; then extra=(--set "$ROBUSTNESS_SET"); echo "with --set $ROBUSTNESS_SET"; fi
-  echo "seed $seed"
+  echo "seed $seed, foliage $foliage m"
   echo "| family | prior model | level | n | Acc % | RTE m | RRE deg | confident % | confidently wrong % | successes not confident % | not confident by reason |"
   echo "|---|---|---|---|---|---|---|---|---|---|---|"
   for family in urban highway rural suburban corridor; do
@@ -101,7 +103,8 @@ robustness() {  # ROBUSTNESS_SET="name=value": one engine setting changed; ROBUS
       for level in default poor; do
         local name="robust_${family}_${model}_${level}"
         "$eval_bin" --no-progress --engine geometric --threads 2 --data synthetic --scene "$family" \
-          --prior-model "$model" --prior-level "$level" --count "$count" --seed "$seed" "${extra[@]}" \
+          --prior-model "$model" --prior-level "$level" --count "$count" --seed "$seed" \
+          --lidar-foliage-m "$foliage" "${extra[@]}" \
           --json "$out/$name.json" --csv "$out/$name.csv" > /dev/null
         local reasons
         reasons=$(awk -F, "$csv_header"' $col["confident"] == 0 { r[$col["uncertain_reason"]]++ }

@@ -229,7 +229,7 @@ class SyntheticSource final : public FrameSampleSource {
     std::string label = synth::scene_family_name(o_.scene_family);
     if (o_.foliage_depth_m > 0) {
       char depth[32];
-      std::snprintf(depth, sizeof depth, ", foliage %.2g m", o_.foliage_depth_m);
+      std::snprintf(depth, sizeof depth, ", foliage %g m", o_.foliage_depth_m);
       label += depth;
     }
     return label;
