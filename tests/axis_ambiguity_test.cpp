@@ -175,3 +175,30 @@ TEST(ImageCheck, AnImageSeenFromFurtherAlongTheAxisTakesConfidenceAndNotThePose)
   // most such poses, not all.
   EXPECT_GE(doubted, base / 2) << "the image seen from 2.5 m ahead doubts them";
 }
+
+// GeometricSettings::scale_hold_vif: on rural roads the plain refinements trade the prior's global scale
+// against the translation along the optical axis and carry the camera forward, even from the true pose
+// (metres in a few scenes). Held where it is confounded, the scale keeps those drifts far shorter: the mean
+// error along the axis from the same true poses drops well below what the free scale leaves.
+TEST(ScaleHold, KeepsTheRefinementsFromDriftingAlongARuralRoad) {
+  constexpr int kRural = 16;
+  auto mean_drift_m = [](const engines::GeometricSettings& s) {
+    double sum = 0;
+    for (std::uint64_t k = 0; k < kRural; ++k) {
+      auto smp = family_sample(synth::SceneFamily::kRural, 100 + k);
+      smp.input.T_cam_cloud_init = smp.T_cam_cloud_gt;
+      const auto r = run(s, smp);
+      // The camera centre's error in the true camera frame; z is along the optical axis.
+      sum += std::abs((smp.T_cam_cloud_gt * (r.T_cam_cloud.inverse() * Eigen::Vector3d::Zero())).z());
+    }
+    return sum / kRural;
+  };
+  engines::GeometricSettings s = test::refinement_only();
+  s.scale_hold_vif = 20;
+  const double held = mean_drift_m(s);
+  s.scale_hold_vif = 0;
+  const double free = mean_drift_m(s);
+  std::printf("from the true pose, mean |error along the axis|: held %.2f m, free %.2f m (%d rural scenes)\n",
+              held, free, kRural);
+  EXPECT_LT(held, 0.6 * free);
+}

@@ -76,6 +76,8 @@ const std::vector<std::pair<std::string, Field>>& fields() {
       I2P_FIELD(scale_grid_cols),
       I2P_FIELD(scale_grid_rows),
       I2P_FIELD(scale_field_log_std),
+      I2P_FIELD(scale_hold_vif),
+      I2P_FIELD(scale_hold_log_std),
       I2P_FIELD(edge_iterations),
       I2P_FIELD(depth_term_weight),
       I2P_FIELD(depth_term_max_gradient),

@@ -27,6 +27,15 @@ Eigen::Vector3f NormalCache::normal(int j) {
   return normals_.col(j);
 }
 
+double scale_vif(Eigen::MatrixXd H, int scale_terms) {
+  if (scale_terms <= 0) return 1.0;
+  H.bottomLeftCorner(scale_terms, kPoseParams) = H.topRightCorner(kPoseParams, scale_terms).transpose();
+  H.diagonal().array() += 1e-9;
+  Eigen::VectorXd e = Eigen::VectorXd::Zero(H.rows());
+  e[kGlobalScale] = 1;
+  return H.ldlt().solve(e)[kGlobalScale] * H(kGlobalScale, kGlobalScale);
+}
+
 IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset,
                  const solvers::PointIndex& cloud, NormalCache& normals, const geometry::Pose& T0,
                  const Eigen::VectorXd& log_scale0, int iterations, const GeometricSettings& s,
@@ -105,6 +114,14 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset,
         g[i] += d / field_var;
         g[k2] -= d / field_var;
       }
+    }
+    // Where s_0 is confounded with the pose (GeometricSettings::scale_hold_vif), a prior about the metric
+    // scale.
+    if (!projective && s.scale_hold_vif > 0 && s.scale_hold_log_std > 0 && scale_terms > 0 &&
+        scale_vif(H, scale_terms) > s.scale_hold_vif) {
+      const double w = 1.0 / (s.scale_hold_log_std * s.scale_hold_log_std);
+      H(kGlobalScale, kGlobalScale) += w;
+      g[kGlobalScale] += w * res.log_scale[0];
     }
     H_last = H;                                                             // for IcpResult::yaw_vif
     H.diagonal() += 1e-6 * Eigen::VectorXd::Ones(P) + 1e-3 * H.diagonal();  // Levenberg damping

@@ -60,6 +60,11 @@ class NormalCache {
 // a. Residuals are Huber-weighted in units of their sigma and gated at gate_sigma (and at a shrinking metric
 // gate). `subset`: the surface points used; `log_scale0`: the start's scale unknowns when it has as many as
 // this refinement estimates (else zeros); at most `iterations` steps.
+// The variance inflation of the global log scale s_0 in normal equations H (pose-scale block filled above the
+// diagonal only, as refine builds it): (H^-1)_00 H_00 at s_0, 1 when it is independent of every other
+// unknown; 1 without scale unknowns.
+double scale_vif(Eigen::MatrixXd H, int scale_terms);
+
 IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset,
                  const solvers::PointIndex& cloud, NormalCache& normals, const geometry::Pose& T0,
                  const Eigen::VectorXd& log_scale0, int iterations, const GeometricSettings& s,

@@ -60,7 +60,13 @@ struct GeometricSettings {
   int normal_neighbours = 20;                  // LiDAR normals by PCA of this many nearest points
   double normal_min_ratio = 0.05;  // no normal where the middle eigenvalue < this x the largest (a ring)
   bool estimate_scale = true;      // estimate the prior's global log scale s_0
-  double min_scale = 0.8, max_scale = 1.25;      // bounds of the global scale k = exp(s_0)
+  double min_scale = 0.8, max_scale = 1.25;  // bounds of the global scale k = exp(s_0)
+  // The quick and screening refinements (not the final, projective one): at a step where s_0's variance
+  // inflation against the pose (scale_vif, from the normal equations) exceeds scale_hold_vif, s_0 gets a
+  // Gaussian prior of scale_hold_log_std (log) about the prior's own metric scale. On a road with little
+  // but the ground and trees the scale trades against the translation along the axis and drifts the pose
+  // forward. 0: never (the default; 20 is the measured setting, BENCHMARK.md "The scale hold").
+  double scale_hold_vif = 0, scale_hold_log_std = 0.01;
   bool smooth_scale = true;                      // estimate a smooth log-scale field over the image too
   int scale_grid_cols = 7, scale_grid_rows = 5;  // the field's nodes (bilinear between them)
   double scale_field_log_std = 0.03;  // Gaussian prior of each node and of neighbours' difference (log)
