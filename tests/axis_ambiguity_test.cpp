@@ -188,8 +188,7 @@ TEST(ScaleHold, KeepsTheRefinementsFromDriftingAlongARuralRoad) {
       auto smp = family_sample(synth::SceneFamily::kRural, 100 + k);
       smp.input.T_cam_cloud_init = smp.T_cam_cloud_gt;
       const auto r = run(s, smp);
-      // The camera centre's error in the true camera frame; z is along the optical axis.
-      sum += std::abs((smp.T_cam_cloud_gt * (r.T_cam_cloud.inverse() * Eigen::Vector3d::Zero())).z());
+      sum += std::abs(geometry::centre_error_cam_m(r.T_cam_cloud, smp.T_cam_cloud_gt).z());  // along the axis
     }
     return sum / kRural;
   };

@@ -119,8 +119,7 @@ Result<EvalReport> evaluate(const engines::Engine& engine, const SampleSource& s
         for (const auto& d : samples[k].diagnostics) r.result.diagnostics.push_back(d);
         const geometry::Pose pred = r.result.status.ok() ? r.result.T_cam_cloud : geometry::Pose{};
         r.error = geometry::pose_error(pred, samples[k].T_cam_cloud_gt, options.thresholds);
-        // A camera centre in the cloud frame is T^-1 (0); mapped by the true pose into the true camera frame.
-        r.centre_error_cam_m = samples[k].T_cam_cloud_gt * (pred.inverse() * Eigen::Vector3d::Zero());
+        r.centre_error_cam_m = geometry::centre_error_cam_m(pred, samples[k].T_cam_cloud_gt);
         const Eigen::AngleAxisd rot_err(pred.rotation() * samples[k].T_cam_cloud_gt.rotation().transpose());
         r.rotation_error_cam_deg = rot_err.axis() * rot_err.angle() * 180.0 / M_PI;
         if (!r.result.status.ok()) r.error.success = false;

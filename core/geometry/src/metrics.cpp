@@ -36,6 +36,10 @@ double geodesic_angle_deg(const Eigen::Matrix3d& R) {
   return std::acos(std::clamp((R.trace() - 1.0) / 2.0, -1.0, 1.0)) * kRadToDeg;
 }
 
+Eigen::Vector3d centre_error_cam_m(const Pose& T_pred, const Pose& T_gt) {
+  return T_gt * (T_pred.inverse() * Eigen::Vector3d::Zero());
+}
+
 PoseError pose_error(const Pose& T_pred, const Pose& T_gt, const SuccessThresholds& thresholds) {
   const Pose P_diff = T_pred.inverse() * T_gt;
   const Eigen::Matrix3d R = P_diff.rotation();

@@ -27,13 +27,11 @@ Eigen::Vector3f NormalCache::normal(int j) {
   return normals_.col(j);
 }
 
-double scale_vif(Eigen::MatrixXd H, int scale_terms) {
-  if (scale_terms <= 0) return 1.0;
-  H.bottomLeftCorner(scale_terms, kPoseParams) = H.topRightCorner(kPoseParams, scale_terms).transpose();
+double variance_inflation(Eigen::MatrixXd H, int i) {
   H.diagonal().array() += 1e-9;
   Eigen::VectorXd e = Eigen::VectorXd::Zero(H.rows());
-  e[kGlobalScale] = 1;
-  return H.ldlt().solve(e)[kGlobalScale] * H(kGlobalScale, kGlobalScale);
+  e[i] = 1;
+  return H.ldlt().solve(e)[i] * H(i, i);
 }
 
 IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset,
@@ -118,7 +116,7 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset,
     // Where s_0 is confounded with the pose (GeometricSettings::scale_hold_vif), a prior about the metric
     // scale.
     if (!projective && s.scale_hold_vif > 0 && s.scale_hold_log_std > 0 && scale_terms > 0 &&
-        scale_vif(H, scale_terms) > s.scale_hold_vif) {
+        variance_inflation(H, kGlobalScale) > s.scale_hold_vif) {
       const double w = 1.0 / (s.scale_hold_log_std * s.scale_hold_log_std);
       H(kGlobalScale, kGlobalScale) += w;
       g[kGlobalScale] += w * res.log_scale[0];
@@ -135,13 +133,8 @@ IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset,
     }
     if (dx.head<6>().norm() < 1e-6) break;
   }
-  if (H_last.size() >
-      0) {  // dx's rotation is left-multiplied, so unknown 1 is the yaw about the camera's y axis
-    Eigen::VectorXd e_yaw = Eigen::VectorXd::Zero(P);
-    e_yaw[1] = 1;
-    H_last.diagonal().array() += 1e-9;
-    res.yaw_vif = H_last.ldlt().solve(e_yaw)[1] * H_last(1, 1);
-  }
+  // dx's rotation is left-multiplied, so unknown 1 is the yaw about the camera's y axis.
+  if (H_last.size() > 0) res.yaw_vif = variance_inflation(H_last, 1);
   // Fitness: share of the subset's structure points (the ground fits anywhere) within inlier_m of the cloud
   // (the tolerance grows with depth beyond 10 m, as the prior's error does).
   const geometry::Pose Tinv = res.T_cam_cloud.inverse();

@@ -60,10 +60,10 @@ class NormalCache {
 // a. Residuals are Huber-weighted in units of their sigma and gated at gate_sigma (and at a shrinking metric
 // gate). `subset`: the surface points used; `log_scale0`: the start's scale unknowns when it has as many as
 // this refinement estimates (else zeros); at most `iterations` steps.
-// The variance inflation of the global log scale s_0 in normal equations H (pose-scale block filled above the
-// diagonal only, as refine builds it): (H^-1)_00 H_00 at s_0, 1 when it is independent of every other
-// unknown; 1 without scale unknowns.
-double scale_vif(Eigen::MatrixXd H, int scale_terms);
+// The variance inflation of unknown i in symmetric normal equations H: (H^-1)_ii H_ii (with 1e-9 added to
+// the diagonal), 1 when it is independent of every other unknown. IcpResult::yaw_vif (i = 1) and the scale
+// hold's test (i = kGlobalScale) read it.
+double variance_inflation(Eigen::MatrixXd H, int i);
 
 IcpResult refine(const Surface& surf, const std::vector<Eigen::Index>& subset,
                  const solvers::PointIndex& cloud, NormalCache& normals, const geometry::Pose& T0,

@@ -62,7 +62,7 @@ struct GeometricSettings {
   bool estimate_scale = true;      // estimate the prior's global log scale s_0
   double min_scale = 0.8, max_scale = 1.25;  // bounds of the global scale k = exp(s_0)
   // The quick and screening refinements (not the final, projective one): at a step where s_0's variance
-  // inflation against the pose (scale_vif, from the normal equations) exceeds scale_hold_vif, s_0 gets a
+  // inflation against the pose (from the normal equations) exceeds scale_hold_vif, s_0 gets a
   // Gaussian prior of scale_hold_log_std (log) about the prior's own metric scale. On a road with little
   // but the ground and trees the scale trades against the translation along the axis and drifts the pose
   // forward. 0: never (the default; 20 is the measured setting, BENCHMARK.md "The scale hold").

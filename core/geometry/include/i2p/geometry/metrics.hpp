@@ -34,6 +34,10 @@ struct SuccessThresholds {
 
 PoseError pose_error(const Pose& T_pred, const Pose& T_gt, const SuccessThresholds& thresholds = {});
 
+// The predicted camera centre's error (m) in the true camera frame (z along the optical axis): the centre
+// in the cloud frame is T^-1 (0), mapped by the true pose.
+Eigen::Vector3d centre_error_cam_m(const Pose& T_pred, const Pose& T_gt);
+
 struct MeanStd {
   double mean = 0;
   double std = 0;  // population standard deviation (numpy's default, ddof = 0), as the baselines report
