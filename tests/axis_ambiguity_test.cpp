@@ -62,6 +62,43 @@ TEST(AxisCheck, ACorridorComesBackNotConfidentAndSaysWhy) {
   EXPECT_GE(confident_without_check, kScenes / 2);
 }
 
+// The self-similarity check alone (the agreement's axis check and the corridor search off): the scan of a
+// corridor lies on itself however far it is moved along the camera's axis, so the check says
+// ambiguous_along_axis whatever the prior; on streets with anything along them it measures far less. The
+// measure is recorded with record_flag_features, and the test fails when the check is off (then the score
+// calls corridors confident).
+double self_similarity_of(const engines::RegistrationResult& r) {
+  for (const auto& [name, value] : r.diagnostics)
+    if (name == "axis_self_similarity") return value;
+  ADD_FAILURE() << "no axis_self_similarity diagnostic";
+  return -1;
+}
+
+TEST(SelfSimilarityCheck, ACorridorsScanIsTheSameAlongItsAxisAndAStreetsIsNot) {
+  engines::GeometricSettings
+      only;                     // the defaults with the agreement's axis check and the corridor search off
+  only.axis_check_margin = -1;  // no slide agrees within a negative margin
+  only.corridor_starts = 0;
+  only.record_flag_features = true;
+  engines::GeometricSettings none = only;
+  none.self_similar_share = 0;
+  int confident_without = 0;
+  for (std::uint64_t k = 0; k < kScenes; ++k) {
+    const auto smp = family_sample(synth::SceneFamily::kCorridor, k);
+    const auto r = run(only, smp);
+    EXPECT_GE(self_similarity_of(r), only.self_similar_share) << "corridor " << k;
+    EXPECT_FALSE(r.confident) << "corridor " << k;
+    confident_without += run(none, smp).confident;
+  }
+  EXPECT_GE(confident_without, kScenes / 2) << "the check is what says no";
+  for (auto family : {synth::SceneFamily::kUrban, synth::SceneFamily::kSuburban})
+    for (std::uint64_t k = 0; k < kScenes; ++k) {
+      const auto smp = family_sample(family, k);
+      const auto r = run(only, smp);
+      EXPECT_LT(self_similarity_of(r), 0.95) << synth::scene_family_name(family) << " " << k;
+    }
+}
+
 TEST(AxisCheck, RightPosesOnOrdinaryStreetsKeepTheirConfidence) {
   int right = 0, right_and_confident = 0;
   for (std::uint64_t k = 0; k < kScenes; ++k) {

@@ -13,6 +13,7 @@
 #include "geometric/pose_moves.hpp"
 #include "geometric/projective_terms.hpp"
 #include "geometric/scaled_icp.hpp"
+#include "geometric/self_similarity.hpp"
 #include "geometric/start_screening.hpp"
 #include "geometric/surface.hpp"
 #include "i2p/engines/surface_lifting.hpp"
@@ -344,6 +345,9 @@ struct Registration {
     if (s.record_flag_features) {
       image_gain = image_measure(final_pose.fit.T_cam_cloud);
       if (image_gain) res.diagnostics.emplace_back(kDiagnosticImageAxisGain, *image_gain);
+      res.diagnostics.emplace_back(
+          kDiagnosticAxisSelfSimilarity,
+          axis_self_similarity(in, gy_cloud, final_pose.fit.T_cam_cloud, *index, *normals, s, 0.0));
     }
     if (res.confident && left)
       res.confident =
@@ -361,6 +365,15 @@ struct Registration {
       res.reason = UncertainReason::kAmbiguousAlongAxis;
     }
     stage("axis_check", t0);
+    if (res.confident && s.self_similar_share > 0) {
+      t0 = Clock::now();
+      if (axis_self_similarity(in, gy_cloud, final_pose.fit.T_cam_cloud, *index, *normals, s,
+                               s.self_similar_share) >= s.self_similar_share) {
+        res.confident = false;
+        res.reason = UncertainReason::kAmbiguousAlongAxis;
+      }
+      stage("self_similarity", t0);
+    }
     if (res.confident && s.image_check_gain > 0) {
       t0 = Clock::now();
       if (!s.record_flag_features) image_gain = image_measure(final_pose.fit.T_cam_cloud);

@@ -89,14 +89,22 @@ bool flag_says_confident(const data::RegistrationInput& in, double cloud_ground_
   return with_turned + s.flag_w_slid * slid / share < 0;
 }
 
+std::vector<double> axis_slides_m(double min_m, double step_m, double range_m) {
+  std::vector<double> slides;
+  if (range_m <= 0 || step_m <= 0) return slides;
+  for (double d = std::max(step_m, min_m); d <= range_m + 1e-9; d += step_m)
+    slides.insert(slides.end(), {d, -d});
+  return slides;
+}
+
 AxisProfile axis_profile(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit,
                          double min_m, double step_m, double range_m, int max_points, int max_projected,
                          const GeometricSettings& s) {
   AxisProfile p;
   if (range_m <= 0 || step_m <= 0) return p;
   p.slides_m = {0.0};  // the pose itself, measured alike
-  for (double d = std::max(step_m, min_m); d <= range_m + 1e-9; d += step_m)
-    p.slides_m.insert(p.slides_m.end(), {d, -d});
+  const std::vector<double> slides = axis_slides_m(min_m, step_m, range_m);
+  p.slides_m.insert(p.slides_m.end(), slides.begin(), slides.end());
   for (const PriorAgreement& a :
        fit_agreement_slid(in, cloud_ground_y, fit, p.slides_m, max_points, s, max_projected))
     p.shares.push_back(a.share);

@@ -36,6 +36,11 @@ bool flag_says_confident(const data::RegistrationInput& in, double cloud_ground_
                          const GeometricSettings& s,
                          std::vector<std::pair<std::string, double>>* features = nullptr);
 
+// The slides +d, -d for d = min_m, min_m + step_m, .. <= range_m (m, + = forward); none when step_m or
+// range_m
+// <= 0.
+std::vector<double> axis_slides_m(double min_m, double step_m, double range_m);
+
 // The agreement profile along the camera's optical axis: the fit's pose slid by 0 (first), then +d, -d for
 // d = min_m, min_m + step_m, .. <= range_m (m, + = forward), same scale field, no refinement, each on at most
 // max_points tested and max_projected projected points (fit_agreement_slid). Empty when step_m or range_m

@@ -139,6 +139,14 @@ struct GeometricSettings {
   double axis_check_margin = 0.01;
   int axis_check_points = 2000;     // cloud points tested per slide at most
   int axis_check_projected = 8000;  // structure points projected per slide at most (0: all)
+  // Self-similarity check (geometric/self_similarity.hpp), on poses the score and the axis check call
+  // confident: the cloud's structure points in the camera's view moved by the axis check's slides along the
+  // optical axis; where at least self_similar_share of them lie on the cloud again (within
+  // self_similar_tolerance_m, x depth / 10 m beyond 10 m) after one slide, the scene itself is the same along
+  // the axis: not confident, reason ambiguous_along_axis. A property of the scan, not of the prior. 0: off.
+  double self_similar_share = 0.995;
+  double self_similar_tolerance_m = 0.15;
+  int self_similar_points = 300;  // points tested per slide at most
   // Image check (geometric/image_check.hpp), on poses the score and the axis check call confident: where the
   // image's vertical edges fit the cloud's near occluding contours better, by at least this share of their
   // mean relative distance, with the pose slid -+2 to 3 m along the optical axis, the image doubts the
