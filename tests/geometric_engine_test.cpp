@@ -185,6 +185,47 @@ TEST(GeometricEngine, ConfidentFlagSeparatesFailuresOnAPoorPrior) {
       << "the score flags no fewer successes than the agreement alone";
 }
 
+// The score's floor (GeometricSettings::flag_min_agreement): with a score that always says confident and the
+// axis checks off, a result is confident exactly where the prior agrees at least at the floor, and the reason
+// of the others is prior_disagrees; with the floor at 0 every one is confident. The poor prior's first 20
+// scenes, whose agreements lie on both sides of 0.7.
+TEST(GeometricEngine, NoPoseIsConfidentBelowTheAgreementFloor) {
+  eval::SyntheticSourceOptions so;
+  so.count = 20;
+  so.seed = 7;
+  so.prior_level = data::PriorLevel::kPoor;
+  auto src = eval::make_synthetic_source(so);
+  ASSERT_TRUE(src.ok()) << src.error().message;
+  engines::GeometricSettings floor_only;
+  floor_only.flag_bias = -1e3;  // the score alone would call every pose confident
+  floor_only.axis_check_range_m = 0;
+  floor_only.self_similar_share = 0;
+  floor_only.corridor_starts = 0;
+  floor_only.flag_min_agreement = 0.7;
+  engines::GeometricSettings no_floor = floor_only;
+  no_floor.flag_min_agreement = 0;
+  const auto engine = engines::make_geometric_engine(floor_only);
+  const auto engine_no_floor = engines::make_geometric_engine(no_floor);
+  int above = 0, below = 0;
+  for (size_t i = 0; i < (*src)->size(); ++i) {
+    auto smp = (*src)->sample(i);
+    ASSERT_TRUE(smp.ok()) << smp.error().message;
+    const auto r = run(*engine, smp->input);
+    ASSERT_TRUE(r.agreement.has_value());
+    if (engines::uncertain_reason(r) == engines::UncertainReason::kTooFewPoints) continue;
+    const bool at_floor = *r.agreement >= floor_only.flag_min_agreement;
+    above += at_floor;
+    below += !at_floor;
+    EXPECT_EQ(r.confident, at_floor) << "scene " << i << ": agreement " << *r.agreement;
+    if (!at_floor) {
+      EXPECT_EQ(engines::uncertain_reason(r), engines::UncertainReason::kPriorDisagrees) << "scene " << i;
+    }
+    EXPECT_TRUE(run(*engine_no_floor, smp->input).confident) << "scene " << i;
+  }
+  EXPECT_GE(above, 1);
+  EXPECT_GE(below, 1);
+}
+
 TEST(GeometricEngine, DegenerateInputIsNotConfidentAndNeverThrows) {
   const auto engine = engines::make_geometric_engine();
   const auto& fx = scene(0);

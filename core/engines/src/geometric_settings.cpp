@@ -95,6 +95,7 @@ const std::vector<std::pair<std::string, Field>>& fields() {
       I2P_FIELD(min_agreement),
       I2P_FIELD(agreement_uses_field),
       I2P_FIELD(min_agreement_points),
+      I2P_FIELD(flag_min_agreement),
       I2P_FIELD(flag_bias),
       I2P_FIELD(flag_w_agreement),
       I2P_FIELD(flag_w_turned),

@@ -78,8 +78,10 @@ bool flag_says_confident(const data::RegistrationInput& in, double cloud_ground_
                                        {"flag_rival", rival},
                                        {"flag_fitness", fit.fitness},
                                        {"flag_log_yaw_vif", log_yaw_vif}});
-    return known + s.flag_w_turned * turned / share + s.flag_w_slid * slid / share < 0;
+    return share >= s.flag_min_agreement &&
+           known + s.flag_w_turned * turned / share + s.flag_w_slid * slid / share < 0;
   }
+  if (share < s.flag_min_agreement) return false;
   if (decided(known, {s.flag_w_turned, s.flag_w_slid}))
     return known + lo(s.flag_w_turned) + lo(s.flag_w_slid) < 0;
   const double turned = s.flag_w_turned != 0 ? best_turned() : 0.0;

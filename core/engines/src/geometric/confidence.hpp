@@ -27,7 +27,8 @@ std::vector<PriorAgreement> fit_agreement_slid(const data::RegistrationInput& in
                                                int max_points, const GeometricSettings& s,
                                                int max_projected = 0);
 
-// Whether the flag's failure score is below 0, i.e. the pose is to be called confident. `share`: the final
+// Whether the flag's failure score is below 0 and `share` at least flag_min_agreement, i.e. the pose is to be
+// called confident. `share`: the final
 // pose's agreement (> 0); `screened`: every screened start's pose and agreement (the nearest rival). With
 // `features`, every term is computed and appended to it (GeometricSettings::record_flag_features); without, a
 // term that cannot move the score across 0 is skipped (the flag is the same).

@@ -121,12 +121,15 @@ struct GeometricSettings {
   // ---- flag (geometric/confidence.hpp): the confident flag's failure score
   //   z = flag_bias + flag_w_agreement a + flag_w_turned a_turned / a + flag_w_slid a_slid / a
   //       + flag_w_rival a_rival / a + flag_w_fitness fitness + flag_w_log_yaw_vif ln(yaw_vif)
-  // confident when z < 0 and the agreement a was tested on at least min_agreement_points points. a_turned /
-  // a_slid: the higher agreement of the pose turned by -+flag_turn_deg / slid by -+flag_slide_m (no
-  // refinement); a_rival: the best screened agreement of a start that ended >= 2 m or >= 4 deg away. The
+  // confident when z < 0, a >= flag_min_agreement and a was tested on at least min_agreement_points points.
+  // a_turned / a_slid: the higher agreement of the pose turned by -+flag_turn_deg / slid by -+flag_slide_m
+  // (no refinement); a_rival: the best screened agreement of a start that ended >= 2 m or >= 4 deg away. The
   // agreement alone is flag_bias = min_agreement, flag_w_agreement = -1, other weights 0. Fitted by
   // tools/fit_flag.py.
   int min_agreement_points = 100;
+  // The score's floor: a pose the prior agrees with on fewer than this share of the tested points is not
+  // confident whatever its score (reason prior_disagrees); the score was fitted where agreements are high.
+  double flag_min_agreement = 0.5;
   double flag_bias = -1.3844, flag_w_agreement = -13.5439, flag_w_turned = 5.5906, flag_w_slid = 7.7461;
   double flag_w_rival = 2.4928, flag_w_fitness = -4.5336, flag_w_log_yaw_vif = 0.5390;
   double flag_turn_deg = 5.0, flag_slide_m = 1.0;
