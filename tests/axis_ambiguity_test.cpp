@@ -75,8 +75,8 @@ double self_similarity_of(const engines::RegistrationResult& r) {
 }
 
 TEST(SelfSimilarityCheck, ACorridorsScanIsTheSameAlongItsAxisAndAStreetsIsNot) {
-  engines::GeometricSettings
-      only;                     // the defaults with the agreement's axis check and the corridor search off
+  // The defaults with the agreement's axis check and the corridor search off.
+  engines::GeometricSettings only;
   only.axis_check_margin = -1;  // no slide agrees within a negative margin
   only.corridor_starts = 0;
   only.record_flag_features = true;

@@ -3,6 +3,8 @@
 #include <cstdio>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <set>
+#include <sstream>
 
 #include "i2p/engines/geometric_engine.hpp"
 #include "i2p/eval/harness.hpp"
@@ -155,6 +157,14 @@ TEST(Harness, EngineSettingsAreCheckedAndNamed) {
   EXPECT_FALSE(gs.global_search);
   EXPECT_NE(engines::geometric_settings_text(gs).find("edge_weight = 2.5"), std::string::npos);
   EXPECT_FALSE(engines::set_geometric_setting(gs, "global_search", "maybe").ok());
+  // Every field is listed once ("key = value" lines), so the printed configuration is the effective one.
+  std::istringstream lines(engines::geometric_settings_text(gs));
+  std::set<std::string> keys;
+  for (std::string line; std::getline(lines, line);) {
+    const std::string key = line.substr(0, line.find(" = "));
+    EXPECT_TRUE(keys.insert(key).second) << key << " is listed twice";
+  }
+  EXPECT_GT(keys.size(), 50u);
 }
 
 TEST(Harness, ThreadsAndBatchesDoNotChangeResults) {

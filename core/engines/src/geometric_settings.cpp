@@ -110,8 +110,6 @@ const std::vector<std::pair<std::string, Field>>& fields() {
       I2P_FIELD(axis_check_range_m),
       I2P_FIELD(axis_check_margin),
       I2P_FIELD(axis_check_points),
-      I2P_FIELD(self_similar_share),
-      I2P_FIELD(self_similar_tolerance_m),
       I2P_FIELD(axis_check_projected),
       I2P_FIELD(self_similar_share),
       I2P_FIELD(self_similar_tolerance_m),

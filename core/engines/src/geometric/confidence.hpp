@@ -28,18 +28,17 @@ std::vector<PriorAgreement> fit_agreement_slid(const data::RegistrationInput& in
                                                int max_projected = 0);
 
 // Whether the flag's failure score is below 0 and `share` at least flag_min_agreement, i.e. the pose is to be
-// called confident. `share`: the final
-// pose's agreement (> 0); `screened`: every screened start's pose and agreement (the nearest rival). With
-// `features`, every term is computed and appended to it (GeometricSettings::record_flag_features); without, a
-// term that cannot move the score across 0 is skipped (the flag is the same).
+// called confident. `share`: the final pose's agreement (> 0); `screened`: every screened start's pose and
+// agreement (the nearest rival). With `features`, every term is computed and appended to it
+// (GeometricSettings::record_flag_features); without, a term that cannot move the score across 0 is skipped
+// (the flag is the same).
 bool flag_says_confident(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit,
                          double share, const std::vector<std::pair<geometry::Pose, double>>& screened,
                          const GeometricSettings& s,
                          std::vector<std::pair<std::string, double>>* features = nullptr);
 
 // The slides +d, -d for d = min_m, min_m + step_m, .. <= range_m (m, + = forward); none when step_m or
-// range_m
-// <= 0.
+// range_m <= 0.
 std::vector<double> axis_slides_m(double min_m, double step_m, double range_m);
 
 // The agreement profile along the camera's optical axis: the fit's pose slid by 0 (first), then +d, -d for
