@@ -141,17 +141,24 @@ TEST(GeometricEngine, ResultDoesNotDependOnThePerturbation) {
   EXPECT_EQ(far_confident, 0) << "results more than 3 m off that were confident";
 }
 
+// The first `count` scenes of i2p-eval --data synthetic --seed 7 --prior-level poor (make bench's poor set).
+namespace {
+Result<std::unique_ptr<eval::SampleSource>> poor_prior_set(int count) {
+  eval::SyntheticSourceOptions so;
+  so.count = count;
+  so.seed = 7;
+  so.prior_level = data::PriorLevel::kPoor;
+  return eval::make_synthetic_source(so);
+}
+}  // namespace
+
 // The confident flag's failure score (GeometricSettings::flag_*) on a noisy prior, where the agreement alone
 // cannot tell a correct pose from a wrong one (correct poses agree 0.6-0.75): the first 80 scenes of
 // i2p-eval --data synthetic --seed 7 --prior-level poor (make bench's poor set). Today 12 of its 14 failures
 // flagged and 1 of 66 successes, where the agreement alone at min_agreement flags 12 and 5. (80 rather than
 // 40 scenes since the lifting's smoothing: 40 held 7 failures, so one miss moved the rate by 14 points.)
 TEST(GeometricEngine, ConfidentFlagSeparatesFailuresOnAPoorPrior) {
-  eval::SyntheticSourceOptions so;
-  so.count = 80;
-  so.seed = 7;
-  so.prior_level = data::PriorLevel::kPoor;
-  auto src = eval::make_synthetic_source(so);
+  auto src = poor_prior_set(80);
   ASSERT_TRUE(src.ok()) << src.error().message;
   const engines::GeometricSettings settings;
   const auto engine = engines::make_geometric_engine(settings);
@@ -190,11 +197,7 @@ TEST(GeometricEngine, ConfidentFlagSeparatesFailuresOnAPoorPrior) {
 // of the others is prior_disagrees; with the floor at 0 every one is confident. The poor prior's first 20
 // scenes, whose agreements lie on both sides of 0.7.
 TEST(GeometricEngine, NoPoseIsConfidentBelowTheAgreementFloor) {
-  eval::SyntheticSourceOptions so;
-  so.count = 20;
-  so.seed = 7;
-  so.prior_level = data::PriorLevel::kPoor;
-  auto src = eval::make_synthetic_source(so);
+  auto src = poor_prior_set(20);
   ASSERT_TRUE(src.ok()) << src.error().message;
   engines::GeometricSettings floor_only;
   floor_only.flag_bias = -1e3;  // the score alone would call every pose confident

@@ -340,14 +340,15 @@ struct Registration {
     res.confident =
         flag_says_confident(in, gy_cloud, final_pose.fit, final_pose.agree.share, screening.screened(), s,
                             s.record_flag_features ? &res.diagnostics : nullptr);
-    // The image check's measure: taken here where it is recorded, else only where the check runs.
-    std::optional<double> image_gain;
+    // The image check's and the self-similarity check's measures: taken here in full where they are recorded,
+    // else only where their checks run.
+    std::optional<double> image_gain, self_similarity;
     if (s.record_flag_features) {
       image_gain = image_measure(final_pose.fit.T_cam_cloud);
       if (image_gain) res.diagnostics.emplace_back(kDiagnosticImageAxisGain, *image_gain);
-      res.diagnostics.emplace_back(
-          kDiagnosticAxisSelfSimilarity,
-          axis_self_similarity(in, gy_cloud, final_pose.fit.T_cam_cloud, *index, *normals, s, 0.0));
+      self_similarity =
+          axis_self_similarity(in, gy_cloud, final_pose.fit.T_cam_cloud, *index, *normals, s, 0.0);
+      res.diagnostics.emplace_back(kDiagnosticAxisSelfSimilarity, *self_similarity);
     }
     if (res.confident && left)
       res.confident =
@@ -367,8 +368,11 @@ struct Registration {
     stage("axis_check", t0);
     if (res.confident && s.self_similar_share > 0) {
       t0 = Clock::now();
-      if (axis_self_similarity(in, gy_cloud, final_pose.fit.T_cam_cloud, *index, *normals, s,
-                               s.self_similar_share) >= s.self_similar_share) {
+      // Counted in full or stopped early, the share reaches self_similar_share alike (self_similarity.hpp).
+      if (!self_similarity)
+        self_similarity = axis_self_similarity(in, gy_cloud, final_pose.fit.T_cam_cloud, *index, *normals, s,
+                                               s.self_similar_share);
+      if (*self_similarity >= s.self_similar_share) {
         res.confident = false;
         res.reason = UncertainReason::kAmbiguousAlongAxis;
       }

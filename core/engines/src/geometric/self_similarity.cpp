@@ -11,8 +11,8 @@ namespace i2p::engines::geometric {
 
 namespace {
 
-constexpr double kMinDepthM = 3.0, kMaxDepthM = 50.0;  // tested points' depth in the camera (m)
-constexpr double kReachTolerances = 4.0;               // the nearest cloud point is searched this far (x tol)
+constexpr double kMinDepthM = 3.0;        // tested points lie this far in front of the camera at least (m)
+constexpr double kReachTolerances = 4.0;  // the nearest cloud point is searched this far (x tol)
 
 }  // namespace
 
@@ -24,7 +24,7 @@ double axis_self_similarity(const data::RegistrationInput& in, double cloud_grou
   for (Eigen::Index j = 0; j < P.cols(); ++j) {
     if (cloud_ground_y - P(1, j) < s.band_low_m) continue;  // y down: the ground and what lies on it
     const Eigen::Vector3d p = T_cam_cloud * P.col(j).cast<double>();
-    if (p.z() < kMinDepthM || p.z() > kMaxDepthM || !in.camera.project(p)) continue;
+    if (p.z() < kMinDepthM || p.z() > s.max_depth_m || !in.camera.project(p)) continue;  // the prior's range
     view.emplace_back(static_cast<int>(j), p.z());
   }
   std::vector<std::pair<int, double>> tested;
