@@ -200,7 +200,8 @@ struct RegisterArgs {
   std::string image, cloud, calib, intrinsics, depth, confidence, confidence_kind = "uncertainty", depth_key;
   std::string engine, overlay, image_format = "raw";
   std::string cloud_axes = "camera";
-  std::string scanner_origin;  // "x,y,z" (m, camera frame) or "calib"; empty: not sent
+  std::string scanner_origin;             // "x,y,z" (m, camera frame) or "calib"; empty: not sent
+  std::optional<double> scanner_top_deg;  // the scanner's highest beam (deg); not sent when absent
   bool json = false;
 };
 
@@ -214,8 +215,9 @@ int cmd_register(const Common& c, const RegisterArgs& a) {
   geometry::PinholeCamera camera;
   data::PointCloud cloud;
   const auto encoding = a.image_format == "png" ? api::ImageEncoding::kPng : api::ImageEncoding::kRaw;
-  if (!a.scanner_origin.empty() && a.image.empty())
-    return fail("--scanner-origin applies to --image / --cloud files (protocol samples carry their rig's)");
+  if (a.image.empty() && (!a.scanner_origin.empty() || a.scanner_top_deg))
+    return fail(std::string(a.scanner_origin.empty() ? "--scanner-top-deg" : "--scanner-origin") +
+                " applies to --image / --cloud files (protocol samples carry their rig's)");
   if (!a.image.empty()) {
     // Files: the image and cloud as given; intrinsics from a KITTI calib file or fx,fy,cx,cy.
     auto img = data::read_image(a.image);
@@ -255,6 +257,7 @@ int cmd_register(const Common& c, const RegisterArgs& a) {
     in.camera = camera;
     in.cloud = cloud;
     in.scanner_origin_cam_m = scanner_origin;
+    in.scanner_top_elevation_deg = a.scanner_top_deg;
     if (a.cloud_axes == "lidar") {
       // A LiDAR-style frame (x forward, y left, z up) is turned into camera axes (x right, y down, z forward)
       // before sending, and the pose composed back, so T_cam_cloud still refers to the file's frame.
@@ -524,6 +527,9 @@ int main(int argc, char** argv) {
       "--scanner-origin", ra.scanner_origin,
       "Where the scanner of --cloud sat, in the camera frame: x,y,z in metres, or calib (from the "
       "--calib file's LiDAR-to-camera-2 transform). For one scan; omit it for maps");
+  reg->add_option("--scanner-top-deg", ra.scanner_top_deg,
+                  "Elevation of the scanner's highest beam above its horizontal, degrees (KITTI's HDL-64E: "
+                  "2.0); sent with --scanner-origin for engines that use the scanner's reach");
   reg->add_option("--depth", ra.depth, "Depth prior .npy (metres)");
   reg->add_option("--confidence", ra.confidence, "Confidence .npy of --confidence-kind");
   reg->add_option("--confidence-kind", ra.confidence_kind, "uncertainty (UniDepthV2) or confidence ([0, 1])")

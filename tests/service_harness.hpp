@@ -58,6 +58,7 @@ class ControlledEngine final : public engines::Engine {
       last_points_ = in->cloud.size();
       last_camera_ = in->camera;
       last_scanner_ = in->scanner_origin_cam_m;
+      last_scanner_top_ = in->scanner_top_elevation_deg;
       last_prior_ = {in->prior.width(), in->prior.height()};
     }
     ++batches_;
@@ -100,10 +101,11 @@ class ControlledEngine final : public engines::Engine {
     Eigen::Index points = 0;
     geometry::PinholeCamera camera;
     std::optional<Eigen::Vector3d> scanner;
+    std::optional<double> scanner_top_deg;
   };
   Seen last() const {
     std::lock_guard lock(mutex_);
-    return {last_image_, last_prior_, last_points_, last_camera_, last_scanner_};
+    return {last_image_, last_prior_, last_points_, last_camera_, last_scanner_, last_scanner_top_};
   }
   std::atomic<int> delay_ms_{0};  // set by the test while lanes may read it
   mutable std::mutex mutex_;
@@ -114,6 +116,7 @@ class ControlledEngine final : public engines::Engine {
   mutable Eigen::Index last_points_ = 0;
   mutable geometry::PinholeCamera last_camera_;
   mutable std::optional<Eigen::Vector3d> last_scanner_;
+  mutable std::optional<double> last_scanner_top_;
   bool hold_ = false;
 };
 

@@ -69,6 +69,7 @@ TEST(Service, FullSizeInputsArePreparedLikeTheProtocol) {
   in.prior = frame.prior.prior;
   in.cloud = {frame.T_cam_velo.apply(frame.cloud_velo.xyz_m), frame.cloud_velo.intensity};
   in.scanner_origin_cam_m = frame.T_cam_velo.translation_m();
+  in.scanner_top_elevation_deg = 2.0;
   Harness h;
   v1::RegisterResponse resp;
   const auto st = h.call(api::make_request(in, api::ImageEncoding::kPng, true), &resp);
@@ -82,9 +83,12 @@ TEST(Service, FullSizeInputsArePreparedLikeTheProtocol) {
   ASSERT_TRUE(
       h.engine->last().scanner.has_value());  // passed through unchanged (the camera frame is not resized)
   EXPECT_TRUE(h.engine->last().scanner->isApprox(frame.T_cam_velo.translation_m(), 1e-12));
+  EXPECT_EQ(h.engine->last().scanner_top_deg, std::optional<double>(2.0));
   in.scanner_origin_cam_m.reset();
+  in.scanner_top_elevation_deg.reset();
   ASSERT_TRUE(h.call(api::make_request(in, api::ImageEncoding::kPng, true), &resp).ok());
   EXPECT_FALSE(h.engine->last().scanner.has_value());
+  EXPECT_FALSE(h.engine->last().scanner_top_deg.has_value());
   EXPECT_EQ(h.engine->last().image, std::make_pair(512, 160));
   EXPECT_EQ(h.engine->last().prior, std::make_pair(512, 160));
   EXPECT_EQ(h.engine->last().points, 40960);
@@ -359,6 +363,11 @@ TEST(Service, BadInputsGetTheirStatusAndAPreciseMessage) {
        grpc::StatusCode::INVALID_ARGUMENT, "scanner_origin_cam_m: x, y and z must be finite"},
       {"scanner origin far", [](auto& r) { r.mutable_scanner_origin_cam_m()->set_z(-40); },
        grpc::StatusCode::INVALID_ARGUMENT, "scanner_origin_cam_m: 40.0"},
+      {"scanner top elevation not finite",
+       [](auto& r) { r.set_scanner_top_elevation_deg(std::numeric_limits<double>::quiet_NaN()); },
+       grpc::StatusCode::INVALID_ARGUMENT, "scanner_top_elevation_deg: nan degrees is not within -+60"},
+      {"scanner top elevation past the zenith", [](auto& r) { r.set_scanner_top_elevation_deg(95); },
+       grpc::StatusCode::INVALID_ARGUMENT, "scanner_top_elevation_deg: 95.00 degrees is not within -+60"},
       {"image bomb",
        [](auto& r) {
          // A PNG header claiming 100000 x 100000 pixels: refused before any decoding.

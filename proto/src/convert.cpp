@@ -339,6 +339,7 @@ v1::RegisterRequest make_request(const data::RegistrationInput& in, ImageEncodin
     o->set_y(in.scanner_origin_cam_m->y());
     o->set_z(in.scanner_origin_cam_m->z());
   }
+  if (in.scanner_top_elevation_deg) req.set_scanner_top_elevation_deg(*in.scanner_top_elevation_deg);
   return req;
 }
 

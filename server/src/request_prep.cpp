@@ -1,6 +1,9 @@
 #include "i2p/service/request_prep.hpp"
 
 #include <cctype>
+#include <cmath>
+#include <cstdio>
+#include <string>
 
 #include "i2p/api/convert.hpp"
 #include "i2p/common/hash.hpp"
@@ -11,6 +14,10 @@
 namespace i2p::service {
 
 namespace {
+
+// The request's scanner fields (registration.proto): |scanner_origin_cam_m| (m) and
+// |scanner_top_elevation_deg| (deg) at most.
+constexpr double kMaxScannerOffsetM = 10.0, kMaxScannerElevationDeg = 60.0;
 
 Result<data::DepthPrior> prepare_prior(data::DepthPrior prior, const data::ProtocolSettings& s) {
   if (at_input_size(prior.width(), prior.height(), s)) return prior;
@@ -45,9 +52,19 @@ Result<DecodedRequest> decode_request(const v1::RegisterRequest& r, const data::
     d.T_cam_cloud_init = *init;
   }
   if (r.has_scanner_origin_cam_m()) {
-    auto origin = api::from_proto(r.scanner_origin_cam_m(), "scanner_origin_cam_m", 10.0);
+    auto origin = api::from_proto(r.scanner_origin_cam_m(), "scanner_origin_cam_m", kMaxScannerOffsetM);
     if (!origin) return origin.error();
     d.scanner_origin_cam_m = *origin;
+  }
+  if (r.has_scanner_top_elevation_deg()) {
+    const double e = r.scanner_top_elevation_deg();
+    if (!std::isfinite(e) || std::abs(e) > kMaxScannerElevationDeg) {
+      char text[96];
+      std::snprintf(text, sizeof text, "scanner_top_elevation_deg: %.2f degrees is not within -+%.0f", e,
+                    kMaxScannerElevationDeg);
+      return invalid_argument(text);
+    }
+    d.scanner_top_elevation_deg = e;
   }
   return d;
 }
@@ -80,6 +97,7 @@ Result<data::RegistrationInput> prepare_input(DecodedRequest d, const CachedPrio
   in.id = id;
   in.T_cam_cloud_init = d.T_cam_cloud_init;
   in.scanner_origin_cam_m = d.scanner_origin_cam_m;
+  in.scanner_top_elevation_deg = d.scanner_top_elevation_deg;
   if (at_input_size(d.image.width, d.image.height, s)) {
     in.image = std::move(d.image);
     in.camera = d.camera;

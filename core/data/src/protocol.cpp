@@ -98,6 +98,7 @@ Result<Sample> make_sample(const ProtocolFrame& frame, const ProtocolSettings& s
   s.input.cloud.xyz_m = P.apply(cloud_cam.xyz_m);
   s.input.cloud.intensity = cloud_cam.intensity;
   s.input.scanner_origin_cam_m = frame.scanner_origin_cam_m;
+  s.input.scanner_top_elevation_deg = frame.scanner_top_elevation_deg;
   s.diagnostics = frame.diagnostics;
   s.T_cam_cloud_gt = P.inverse();
   return s;

@@ -27,6 +27,7 @@ const std::vector<std::pair<std::string, Field>>& fields() {
       I2P_FIELD(lift_smooth_px),
       I2P_FIELD(lift_smooth_log),
       I2P_FIELD(lift_smooth_above_noise),
+      I2P_FIELD(scanner_top_margin_deg),
       I2P_FIELD(bev_cell_m),
       I2P_FIELD(bev_size),
       I2P_FIELD(yaw_step_deg),

@@ -32,9 +32,11 @@ std::uint64_t hash_id(const std::string& s) { return fnv1a_64(s, kFrameSeedBasis
 using FramePtr = std::shared_ptr<const data::ProtocolFrame>;
 
 // A frame of one scan from a camera-LiDAR rig: the scanner's origin in the camera frame is the translation of
-// the rig's T_cam_velo (every sample of the frame carries it).
-FramePtr rig_frame(data::ProtocolFrame frame, const geometry::Pose& T_cam_velo) {
+// the rig's T_cam_velo, and its highest beam's elevation the sensor's (every sample of the frame carries
+// both).
+FramePtr rig_frame(data::ProtocolFrame frame, const geometry::Pose& T_cam_velo, double top_elevation_deg) {
   frame.scanner_origin_cam_m = T_cam_velo.translation_m();
+  frame.scanner_top_elevation_deg = top_elevation_deg;
   return std::make_shared<const data::ProtocolFrame>(std::move(frame));
 }
 
@@ -174,7 +176,7 @@ class KittiSource final : public FrameSampleSource {
     if (!prior) return prior.error();
     return rig_frame(data::make_protocol_frame(ref.id, std::move(kf->image), kf->camera, std::move(*prior),
                                                cloud_cam, protocol()),
-                     kf->T_cam_velo);
+                     kf->T_cam_velo, data::kKittiScannerTopElevationDeg);
   }
 
  private:
@@ -209,7 +211,7 @@ class NuscenesSource final : public FrameSampleSource {
     frame.diagnostics = {{"sweeps", nf->sweeps_used}, {"sweeps_requested", nf->sweeps_requested}};
     // A merged cloud was taken from several places along the drive: it has no one scanner origin.
     if (nf->sweeps_used > 1) return std::make_shared<const data::ProtocolFrame>(std::move(frame));
-    return rig_frame(std::move(frame), nf->T_cam_lidar);
+    return rig_frame(std::move(frame), nf->T_cam_lidar, data::kNuscenesScannerTopElevationDeg);
   }
 
  private:
@@ -259,7 +261,7 @@ class SyntheticSource final : public FrameSampleSource {
     auto pf = data::make_protocol_frame(synthetic_frame_id(f), std::move(frame.image), frame.camera,
                                         std::move(prior), cloud_cam, protocol());
     pf.diagnostics.push_back({"scene_" + frame.info.family, 1.0});  // the drawn family (under mixed)
-    return rig_frame(std::move(pf), frame.T_cam_velo);
+    return rig_frame(std::move(pf), frame.T_cam_velo, settings.lidar.upper_top_deg);
   }
 
  private:

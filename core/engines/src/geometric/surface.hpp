@@ -22,7 +22,16 @@ struct Surface {
   bool smoothed = false;        // whether the lifting smoothed the prior (above lift_smooth_above_noise)
 };
 
+// The prior lifted (lift_surface), without the points the scanner could not have seen where the input says
+// where it was and how high it reached (GeometricSettings::scanner_top_margin_deg), with the field's taps.
 Surface lift(const data::RegistrationInput& in, const GeometricSettings& s);
+
+// Keeps the camera-frame points (and their weights) whose elevation seen from origin_cam_m, above the
+// camera's horizontal plane (y down), is at most max_elevation_deg. A surface point above the scanner's
+// highest beam has no LiDAR return to match: on a crown or a lamp head the refinement would pair it with the
+// lower part that the scanner did reach, and the pose would move to bring the two together.
+void keep_seen_by_scanner(Eigen::Matrix3Xf& points, Eigen::VectorXf& weights,
+                          const Eigen::Vector3d& origin_cam_m, double max_elevation_deg);
 
 // Marks the points at least band_low_m above the surface's ground (y down: ground_y - y).
 void mark_structure(Surface& surf, double ground_y, double band_low_m);

@@ -25,6 +25,7 @@ struct DecodedRequest {
   data::PointCloud cloud;          // as sent
   std::optional<geometry::Pose> T_cam_cloud_init;
   std::optional<Eigen::Vector3d> scanner_origin_cam_m;
+  std::optional<double> scanner_top_elevation_deg;
 };
 Result<DecodedRequest> decode_request(const v1::RegisterRequest& request,
                                       const data::ProtocolSettings& protocol,

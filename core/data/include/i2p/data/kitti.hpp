@@ -37,6 +37,9 @@ struct KittiFrameRef {
   std::filesystem::path depth_npy, confidence_npy;  // may not exist
 };
 
+// The highest beam of KITTI's Velodyne HDL-64E above its horizontal plane (deg; the sensor's data sheet).
+inline constexpr double kKittiScannerTopElevationDeg = 2.0;
+
 struct KittiFrame {
   std::string id;
   ImageRgb8 image;                 // full-size cam 2 image

@@ -32,6 +32,8 @@ inline constexpr int kNuscenesDefaultSweeps = 10;
 // remove_close), m.
 inline constexpr double kNuscenesEgoRadiusM = 1.0;
 inline constexpr const char* kNuscenesLidarChannel = "LIDAR_TOP";
+// The highest beam of nuScenes' LIDAR_TOP (a Velodyne HDL-32E) above its horizontal plane (deg; data sheet).
+inline constexpr double kNuscenesScannerTopElevationDeg = 10.67;
 
 struct NuscenesOptions {
   std::string version = "v1.0-mini";  // v1.0-mini | v1.0-trainval | v1.0-test (any folder name under ROOT)

@@ -60,6 +60,10 @@ struct RegistrationInput {
   // about the cloud's frame (the unknown), only the rig; absent for clouds without one viewpoint (maps,
   // merged scans).
   std::optional<Eigen::Vector3d> scanner_origin_cam_m;
+  // The elevation of the scanner's highest beam above the camera's horizontal plane (deg; HDL-64E +2.0,
+  // HDL-32E +10.67), read with scanner_origin_cam_m: above it, from that origin, the scanner saw nothing.
+  // Absent when unknown.
+  std::optional<double> scanner_top_elevation_deg;
 };
 
 // Named figures about the data behind a sample (e.g. {"sweeps", 3} when fewer LiDAR sweeps than asked were
@@ -82,6 +86,7 @@ struct ProtocolFrame {
   DepthPrior prior;
   PointCloud cloud_cam_voxelised;
   std::optional<Eigen::Vector3d> scanner_origin_cam_m;  // copied to every sample (RegistrationInput's field)
+  std::optional<double> scanner_top_elevation_deg;      // copied to every sample (RegistrationInput's field)
   DataDiagnostics diagnostics;                          // copied to every sample
 };
 

@@ -31,6 +31,10 @@ struct GeometricSettings {
   // its neighbours) is above lift_smooth_above_noise: spatial std lift_smooth_px (px, 0: off), range std
   // lift_smooth_log (log depth).
   double lift_smooth_px = 2.5, lift_smooth_log = 0.2, lift_smooth_above_noise = 0.021;
+  // Where the input names the scanner's origin and its highest beam (RegistrationInput), surface points more
+  // than this above that beam, seen from the origin, are not lifted: the scanner saw nothing there (deg;
+  // negative: every point is lifted). Off by default: measured at 0.5, docs/geometric-engine.md.
+  double scanner_top_margin_deg = -1;
 
   // ---- search (solvers/bev_search.hpp): heading and ground-plane offset by bird's-eye-view correlation
   bool global_search = true;  // false: refine only the input's initial guess (T_cam_cloud_init)
