@@ -1,25 +1,22 @@
 // i2p-client: health checks, single registrations (with overlay pictures) and load tests against i2p-server.
 #include <google/protobuf/text_format.h>
 #include <google/protobuf/util/json_util.h>
-#include <pcl/io/pcd_io.h>
-#include <pcl/point_types.h>
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
 #include <csignal>
 #include <cstdio>
-#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <optional>
-#include <sstream>
 
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "i2p/api/allocator.hpp"
 #include "i2p/api/convert.hpp"
 #include "i2p/client/client.hpp"
+#include "i2p/client/request_files.hpp"
 #include "i2p/data/kitti.hpp"
 #include "i2p/eval/harness.hpp"
 #include "i2p/geometry/metrics.hpp"
@@ -32,29 +29,6 @@ namespace v1 = ::i2p::v1;
 int fail(const std::string& message, int code = 1) {
   std::cerr << "i2p-client: " << message << "\n";
   return code;
-}
-
-std::string read_file(const std::string& path) {
-  std::ifstream f(path, std::ios::binary);
-  std::ostringstream s;
-  s << f.rdbuf();
-  return s.str();
-}
-
-Result<data::PointCloud> read_cloud(const std::string& path) {
-  if (path.size() > 4 && path.substr(path.size() - 4) == ".pcd") {
-    pcl::PointCloud<pcl::PointXYZI> pc;
-    if (pcl::io::loadPCDFile(path, pc) != 0) return io_error(path + ": not a readable PCD file");
-    data::PointCloud c;
-    c.xyz_m.resize(3, static_cast<Eigen::Index>(pc.size()));
-    c.intensity.resize(static_cast<Eigen::Index>(pc.size()));
-    for (size_t i = 0; i < pc.size(); ++i) {
-      c.xyz_m.col(static_cast<Eigen::Index>(i)) << pc[i].x, pc[i].y, pc[i].z;
-      c.intensity[static_cast<Eigen::Index>(i)] = pc[i].intensity;
-    }
-    return c;
-  }
-  return data::read_kitti_bin(path);
 }
 
 struct Common {
@@ -129,19 +103,6 @@ std::string fmt_number(double v) {
 
 double ms_of(std::int64_t us) { return static_cast<double>(us) / 1e3; }
 
-// The prior from .npy files as np.save wrote them (sent as they are; the server checks and normalises them).
-Status npy_prior(const std::string& depth, const std::string& confidence, const std::string& kind,
-                 v1::DepthPrior* p) {
-  if (confidence.empty()) return invalid_argument("--confidence is required with --depth");
-  for (const auto& f : {depth, confidence})
-    if (!std::filesystem::is_regular_file(f)) return not_found(f + ": no such file");
-  p->mutable_depth_m()->set_npy(read_file(depth));
-  p->mutable_confidence()->set_npy(read_file(confidence));
-  p->set_confidence_kind(kind == "confidence" ? v1::CONFIDENCE_KIND_NORMALIZED_CONFIDENCE
-                                              : v1::CONFIDENCE_KIND_UNIDEPTH_UNCERTAINTY);
-  return {};
-}
-
 // One protocol sample: the KITTI frame (--kitti-root, --frame) or synthetic scene --synthetic of --seed.
 Result<data::Sample> load_sample(const SampleArgs& a) {
   const long index = a.kitti_root.empty() && a.nuscenes_root.empty() ? std::max(0L, a.synthetic) : 0;
@@ -197,76 +158,33 @@ int cmd_info(const Common& c) {
 
 struct RegisterArgs {
   SampleArgs sample;
-  std::string image, cloud, calib, intrinsics, depth, confidence, confidence_kind = "uncertainty", depth_key;
-  std::string engine, overlay, image_format = "raw";
-  std::string cloud_axes = "camera";
-  std::string scanner_origin;             // "x,y,z" (m, camera frame) or "calib"; empty: not sent
-  std::optional<double> scanner_top_deg;  // the scanner's highest beam (deg); not sent when absent
+  client::FileRequestArgs files;  // used when files.image is given
+  std::string depth_key, engine, overlay, image_format = "raw";
   bool json = false;
 };
 
 int cmd_register(const Common& c, const RegisterArgs& a) {
-  Eigen::Matrix3d R_axes;
-  R_axes << 0, -1, 0, 0, 0, -1, 1, 0, 0;  // camera x = -lidar y, camera y = -lidar z, camera z = lidar x
-  const geometry::Pose T_axes(R_axes, Eigen::Vector3d::Zero());  // T_camaxes_lidar
   v1::RegisterRequest req;
   std::optional<geometry::Pose> gt;
   data::ImageRgb8 image;
   geometry::PinholeCamera camera;
   data::PointCloud cloud;
+  geometry::Pose T_sent_file;  // composed onto the server's pose so that it refers to the --cloud file
   const auto encoding = a.image_format == "png" ? api::ImageEncoding::kPng : api::ImageEncoding::kRaw;
-  if (a.image.empty() && (!a.scanner_origin.empty() || a.scanner_top_deg))
-    return fail(std::string(a.scanner_origin.empty() ? "--scanner-top-deg" : "--scanner-origin") +
+  const auto& f = a.files;
+  if (f.image.empty() && (!f.scanner_origin.empty() || f.scanner_top_deg))
+    return fail(std::string(f.scanner_origin.empty() ? "--scanner-top-deg" : "--scanner-origin") +
                 " applies to --image / --cloud files (protocol samples carry their rig's)");
-  if (!a.image.empty()) {
-    // Files: the image and cloud as given; intrinsics from a KITTI calib file or fx,fy,cx,cy.
-    auto img = data::read_image(a.image);
-    if (!img) return fail(img.error().message);
-    image = std::move(*img);
-    if (a.cloud.empty()) return fail("--cloud is required with --image");
-    auto pc = read_cloud(a.cloud);
-    if (!pc) return fail(pc.error().message);
-    cloud = std::move(*pc);
-    std::optional<Eigen::Vector3d> scanner_origin;
-    if (!a.calib.empty()) {
-      const std::string text = read_file(a.calib);
-      auto cal = data::parse_object_calibration(text, a.calib);
-      if (!cal) cal = data::parse_odometry_calibration(text, a.calib);
-      if (!cal) return fail(cal.error().message);
-      camera = {cal->K(0, 0), cal->K(1, 1), cal->K(0, 2), cal->K(1, 2), image.width, image.height};
-      if (a.scanner_origin == "calib") scanner_origin = cal->T_cam2_velo.translation_m();
-    } else if (!a.intrinsics.empty()) {
-      double k[4];
-      if (std::sscanf(a.intrinsics.c_str(), "%lf,%lf,%lf,%lf", &k[0], &k[1], &k[2], &k[3]) != 4)
-        return fail("--intrinsics: expected fx,fy,cx,cy");
-      camera = {k[0], k[1], k[2], k[3], image.width, image.height};
-    } else {
-      return fail("give --calib or --intrinsics with --image");
-    }
-    if (a.scanner_origin == "calib" && a.calib.empty()) return fail("--scanner-origin calib needs --calib");
-    if (!a.scanner_origin.empty() && a.scanner_origin != "calib") {
-      double o[3];
-      char tail = 0;
-      if (std::sscanf(a.scanner_origin.c_str(), "%lf,%lf,%lf%c", &o[0], &o[1], &o[2], &tail) != 3)
-        return fail("--scanner-origin: expected x,y,z (metres, camera frame) or calib");
-      scanner_origin = Eigen::Vector3d(o[0], o[1], o[2]);
-    }
-    data::RegistrationInput in;
-    in.id = "cli";
-    in.image = image;
-    in.camera = camera;
-    in.cloud = cloud;
-    in.scanner_origin_cam_m = scanner_origin;
-    in.scanner_top_elevation_deg = a.scanner_top_deg;
-    if (a.cloud_axes == "lidar") {
-      // A LiDAR-style frame (x forward, y left, z up) is turned into camera axes (x right, y down, z forward)
-      // before sending, and the pose composed back, so T_cam_cloud still refers to the file's frame.
-      in.cloud.xyz_m = T_axes.apply(cloud.xyz_m);
-    }
-    req = api::make_request(in, encoding, false);
-    if (!a.depth.empty())
-      if (auto st = npy_prior(a.depth, a.confidence, a.confidence_kind, req.mutable_depth_prior()); !st)
-        return fail(st.error().message);
+  if (!f.image.empty()) {
+    auto files = f;
+    files.encoding = encoding;
+    auto built = client::request_from_files(files);
+    if (!built) return fail(built.error().message);
+    req = std::move(built->request);
+    image = std::move(built->image);
+    camera = built->camera;
+    cloud = std::move(built->cloud);
+    T_sent_file = built->T_sent_file;
   } else {
     // A protocol sample: a KITTI frame, a nuScenes sample or a synthetic scene, perturbed; the ground truth
     // is known.
@@ -298,8 +216,8 @@ int cmd_register(const Common& c, const RegisterArgs& a) {
   }
   auto T = api::from_proto(resp.t_cam_cloud(), "T_cam_cloud");
   if (!T) return fail(T.error().message);
-  if (!a.image.empty() && a.cloud_axes == "lidar") {
-    T = *T * T_axes;
+  if (!f.image.empty()) {
+    T = *T * T_sent_file;
     api::to_proto(*T, resp.mutable_t_cam_cloud());
   }
   std::optional<geometry::PoseError> err;
@@ -359,7 +277,7 @@ int cmd_put_depth(const Common& c, const PutArgs& a) {
   v1::PutDepthPriorRequest put;
   put.set_key(a.key);
   if (!a.depth.empty()) {
-    if (auto st = npy_prior(a.depth, a.confidence, a.confidence_kind, put.mutable_prior()); !st)
+    if (auto st = client::read_npy_prior(a.depth, a.confidence, a.confidence_kind, put.mutable_prior()); !st)
       return fail(st.error().message);
   } else {
     auto s = load_sample(a.sample);
@@ -513,26 +431,27 @@ int main(int argc, char** argv) {
   add_common(reg);
   add_sample(reg, ra.sample);
   reg->add_option("--synthetic", ra.sample.synthetic, "Index of a synthetic scene (with --seed)");
-  reg->add_option("--image", ra.image, "Image file (PNG/JPEG)");
-  reg->add_option("--cloud", ra.cloud, "Point cloud (.bin KITTI float32 xyzi, or .pcd)");
-  reg->add_option("--calib", ra.calib, "KITTI calibration file (intrinsics from P2)");
+  reg->add_option("--image", ra.files.image, "Image file (PNG/JPEG)");
+  reg->add_option("--cloud", ra.files.cloud, "Point cloud (.bin KITTI float32 xyzi, or .pcd)");
+  reg->add_option("--calib", ra.files.calib, "KITTI calibration file (intrinsics from P2)");
   reg->add_option(
-         "--cloud-axes", ra.cloud_axes,
+         "--cloud-axes", ra.files.cloud_axes,
          "Axes of the --cloud file: camera (x right, y down; sent as is) or lidar (x forward, y left, "
          "z up; turned into camera axes for the engines, the pose composed back)")
       ->check(CLI::IsMember({"camera", "lidar"}))
       ->capture_default_str();
-  reg->add_option("--intrinsics", ra.intrinsics, "fx,fy,cx,cy at the image's size");
+  reg->add_option("--intrinsics", ra.files.intrinsics, "fx,fy,cx,cy at the image's size");
   reg->add_option(
-      "--scanner-origin", ra.scanner_origin,
+      "--scanner-origin", ra.files.scanner_origin,
       "Where the scanner of --cloud sat, in the camera frame: x,y,z in metres, or calib (from the "
       "--calib file's LiDAR-to-camera-2 transform). For one scan; omit it for maps");
-  reg->add_option("--scanner-top-deg", ra.scanner_top_deg,
+  reg->add_option("--scanner-top-deg", ra.files.scanner_top_deg,
                   "Elevation of the scanner's highest beam above its horizontal, degrees (KITTI's HDL-64E: "
                   "2.0); sent with --scanner-origin for engines that use the scanner's reach");
-  reg->add_option("--depth", ra.depth, "Depth prior .npy (metres)");
-  reg->add_option("--confidence", ra.confidence, "Confidence .npy of --confidence-kind");
-  reg->add_option("--confidence-kind", ra.confidence_kind, "uncertainty (UniDepthV2) or confidence ([0, 1])")
+  reg->add_option("--depth", ra.files.depth, "Depth prior .npy (metres)");
+  reg->add_option("--confidence", ra.files.confidence, "Confidence .npy of --confidence-kind");
+  reg->add_option("--confidence-kind", ra.files.confidence_kind,
+                  "uncertainty (UniDepthV2) or confidence ([0, 1])")
       ->check(CLI::IsMember({"uncertainty", "confidence"}))
       ->capture_default_str();
   reg->add_option("--depth-key", ra.depth_key, "Name a depth prior stored on the server instead");

@@ -39,6 +39,8 @@ target_link_libraries(test_synth PRIVATE i2p::synth i2p::eval)
 i2p_test(test_geometric_engine geometric_engine_test.cpp axis_ambiguity_test.cpp engine_contract_test.cpp
          scanner_reach_test.cpp)
 target_link_libraries(test_geometric_engine PRIVATE i2p::engines i2p::synth i2p::eval)
+# scanner_reach_test.cpp also tests one of the engine's private units.
+target_include_directories(test_geometric_engine PRIVATE ${CMAKE_SOURCE_DIR}/core/engines/src)
 
 i2p_test(test_surface_lifting surface_lifting_test.cpp)
 target_link_libraries(test_surface_lifting PRIVATE i2p::engines)
@@ -50,7 +52,8 @@ target_link_libraries(test_solvers PRIVATE i2p::solvers)
 i2p_test(test_service_units batcher_test.cpp service_units_test.cpp)
 target_link_libraries(test_service_units PRIVATE i2p::service)
 
-i2p_test(test_service service_test.cpp service_security_test.cpp service_protocol_test.cpp admission_test.cpp client_bench_test.cpp)
+i2p_test(test_service service_test.cpp service_security_test.cpp service_protocol_test.cpp admission_test.cpp client_bench_test.cpp
+                       client_request_test.cpp)
 target_link_libraries(test_service PRIVATE i2p::service i2p::server_cli i2p::client i2p::eval i2p::synth)
 target_compile_definitions(test_service PRIVATE I2P_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 # GCC 12 reports a false -Wrestrict inside std::string's operator+ at -O3 (GCC bug 105329).

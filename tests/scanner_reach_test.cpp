@@ -10,6 +10,7 @@
 #include <cmath>
 #include <vector>
 
+#include "geometric/surface.hpp"  // the engine's private unit (core/engines/src)
 #include "geometric_test_settings.hpp"
 #include "i2p/data/random.hpp"
 #include "i2p/engines/geometric_engine.hpp"
@@ -100,5 +101,44 @@ TEST(ScannerReach, WithoutTheTopElevationEveryPointIsLifted) {
     const auto a = run(reach_on(), smp), b = run(off, smp);
     EXPECT_TRUE(a.T_cam_cloud.matrix().isApprox(b.T_cam_cloud.matrix(), 1e-12)) << "road " << k;
     EXPECT_EQ(a.agreement, b.agreement);
+  }
+}
+
+// The mask alone, on random points seen from random scanner origins: it keeps exactly the points at or below
+// the elevation, in their order, each with its own weight.
+TEST(ScannerReach, KeepsExactlyThePointsAtOrBelowTheElevationInOrder) {
+  data::Rng rng(2032);
+  for (int trial = 0; trial < 40; ++trial) {
+    const int n = 500;
+    Eigen::Matrix3Xf points(3, n);
+    Eigen::VectorXf weights(n);
+    for (int i = 0; i < n; ++i) {
+      points.col(i) << static_cast<float>(rng.uniform(-20, 20)), static_cast<float>(rng.uniform(-8, 3)),
+          static_cast<float>(rng.uniform(0.5, 60));
+      weights[i] = static_cast<float>(i);  // the weight names the point
+    }
+    const Eigen::Vector3d origin(rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5));
+    const double max_deg = rng.uniform(-10, 30);
+    std::vector<int> expected;
+    int on_boundary = 0;
+    for (int i = 0; i < n; ++i) {
+      const Eigen::Vector3d v = points.col(i).cast<double>() - origin;
+      const double elevation_deg = std::atan2(-v.y(), std::hypot(v.x(), v.z())) * 180.0 / M_PI;
+      if (std::abs(elevation_deg - max_deg) < 1e-6) ++on_boundary;  // either answer is right there
+      if (elevation_deg <= max_deg) expected.push_back(i);
+    }
+    ASSERT_EQ(on_boundary, 0) << "trial " << trial << ": draw again";
+    Eigen::Matrix3Xf kept = points;
+    Eigen::VectorXf kept_w = weights;
+    engines::geometric::keep_seen_by_scanner(kept, kept_w, origin, max_deg);
+    ASSERT_EQ(kept.cols(), kept_w.size());
+    ASSERT_EQ(static_cast<size_t>(kept.cols()), expected.size()) << "trial " << trial;
+    ASSERT_GT(expected.size(), 0u);
+    ASSERT_LT(expected.size(), static_cast<size_t>(n));
+    for (Eigen::Index k = 0; k < kept.cols(); ++k) {
+      const int i = static_cast<int>(kept_w[k]);
+      ASSERT_EQ(i, expected[static_cast<size_t>(k)]) << "trial " << trial;
+      EXPECT_EQ(kept.col(k), points.col(i));
+    }
   }
 }

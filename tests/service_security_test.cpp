@@ -217,6 +217,8 @@ TEST(ServiceSecurity, InfoReportsTheLimits) {
   EXPECT_EQ(info.limits().min_image_width(), 1023u);  // 1023 * 0.5 rounds to 512
   EXPECT_EQ(info.limits().min_image_height(), 319u);
   EXPECT_DOUBLE_EQ(info.limits().max_prior_depth_m(), data::kMaxPriorDepthM);
+  EXPECT_DOUBLE_EQ(info.limits().max_scanner_offset_m(), api::RequestLimits{}.max_scanner_offset_m);
+  EXPECT_DOUBLE_EQ(info.limits().max_scanner_elevation_deg(), api::RequestLimits{}.max_scanner_elevation_deg);
   EXPECT_FALSE(info.security().tls());
   EXPECT_FALSE(info.security().tokens());
   EXPECT_DOUBLE_EQ(info.drain_grace_s(), 5.0);

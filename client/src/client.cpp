@@ -17,6 +17,7 @@
 #include <thread>
 
 #include "i2p/api/convert.hpp"
+#include "i2p/common/file.hpp"
 #include "i2p/eval/harness.hpp"
 
 namespace i2p::client {
@@ -73,13 +74,6 @@ void summarise(BenchReport& r, double elapsed_s) {
 }  // namespace
 
 Result<Security> load_security(const SecurityFiles& f) {
-  auto read = [](const std::string& path, const std::string& flag) -> Result<std::string> {
-    std::ifstream in(path);
-    if (!in) return not_found(flag + " " + path + ": cannot be read");
-    std::ostringstream s;
-    s << in.rdbuf();
-    return s.str();
-  };
   Security s;
   s.tls = f.tls || !f.ca.empty() || !f.cert.empty() || !f.key.empty() || !f.server_name.empty();
   if (f.cert.empty() != f.key.empty()) return invalid_argument("--tls-cert and --tls-key go together");
@@ -88,7 +82,7 @@ Result<Security> load_security(const SecurityFiles& f) {
   const char* flags[] = {"--tls-ca", "--tls-cert", "--tls-key"};
   for (size_t i = 0; i < 3; ++i) {
     if (pems[i].first->empty()) continue;
-    auto text = read(*pems[i].first, flags[i]);
+    auto text = read_file(*pems[i].first, flags[i]);
     if (!text) return text.error();
     if (text->find("-----BEGIN ") == std::string::npos)
       return invalid_argument(std::string(flags[i]) + " " + *pems[i].first + ": not a PEM file");
@@ -96,7 +90,7 @@ Result<Security> load_security(const SecurityFiles& f) {
   }
   s.server_name = f.server_name;
   if (!f.token_file.empty()) {
-    auto text = read(f.token_file, "--token-file");
+    auto text = read_file(f.token_file, "--token-file");
     if (!text) return text.error();
     s.token = *text;
   } else if (const char* env = f.token_from_env ? std::getenv("I2P_TOKEN") : nullptr) {

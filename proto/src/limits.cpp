@@ -29,6 +29,8 @@ void to_proto(const RequestLimits& l, v1::RequestLimits* out) {
   out->set_min_cloud_voxels(static_cast<std::uint32_t>(l.min_cloud_voxels));
   out->set_max_prior_depth_m(data::kMaxPriorDepthM);
   out->set_min_prior_usable_fraction(data::kMinPriorUsableFraction);
+  out->set_max_scanner_offset_m(l.max_scanner_offset_m);
+  out->set_max_scanner_elevation_deg(l.max_scanner_elevation_deg);
 }
 
 Status check_image_size(long w, long h, const data::ProtocolSettings& p, const RequestLimits& l,

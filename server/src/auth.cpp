@@ -4,9 +4,10 @@
 #include <openssl/evp.h>
 
 #include <cctype>
-#include <fstream>
 #include <set>
 #include <sstream>
+
+#include "i2p/common/file.hpp"
 
 namespace i2p::service {
 
@@ -72,11 +73,9 @@ Result<TokenTable> TokenTable::parse(const std::string& text, const std::string&
 }
 
 Result<TokenTable> TokenTable::load(const std::filesystem::path& path) {
-  std::ifstream f(path);
-  if (!f) return not_found("--auth-tokens " + path.string() + ": cannot be read");
-  std::ostringstream s;
-  s << f.rdbuf();
-  return parse(s.str(), path.string());
+  auto text = read_file(path, "--auth-tokens");
+  if (!text) return text.error();
+  return parse(*text, path.string());
 }
 
 std::optional<std::string> TokenTable::lookup(std::string_view token) const {

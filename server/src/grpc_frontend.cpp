@@ -6,11 +6,10 @@
 #include <spdlog/spdlog.h>
 
 #include <deque>
-#include <fstream>
 #include <mutex>
-#include <sstream>
 
 #include "i2p/api/convert.hpp"
+#include "i2p/common/file.hpp"
 #include "i2p/common/text.hpp"
 #include "i2p/service/response.hpp"
 #include "i2p/v1/registration.grpc.pb.h"
@@ -45,13 +44,11 @@ JobPtr make_job(const char* method, grpc::CallbackServerContext* ctx, std::strin
 
 // A PEM file's text (`flag` names it in errors).
 Result<std::string> read_pem(const std::filesystem::path& path, const std::string& flag) {
-  std::ifstream f(path);
-  if (!f) return not_found(flag + " " + path.string() + ": cannot be read");
-  std::ostringstream s;
-  s << f.rdbuf();
-  if (s.str().find("-----BEGIN ") == std::string::npos)
+  auto text = read_file(path, flag);
+  if (!text) return text.error();
+  if (text->find("-----BEGIN ") == std::string::npos)
     return invalid_argument(flag + " " + path.string() + ": not a PEM file (no -----BEGIN line)");
-  return s.str();
+  return text;
 }
 
 Result<std::shared_ptr<grpc::ServerCredentials>> credentials(const ServerOptions& o) {

@@ -15,10 +15,6 @@ namespace i2p::service {
 
 namespace {
 
-// The request's scanner fields (registration.proto): |scanner_origin_cam_m| (m) and
-// |scanner_top_elevation_deg| (deg) at most.
-constexpr double kMaxScannerOffsetM = 10.0, kMaxScannerElevationDeg = 60.0;
-
 Result<data::DepthPrior> prepare_prior(data::DepthPrior prior, const data::ProtocolSettings& s) {
   if (at_input_size(prior.width(), prior.height(), s)) return prior;
   data::Rng unused(0);
@@ -52,16 +48,17 @@ Result<DecodedRequest> decode_request(const v1::RegisterRequest& r, const data::
     d.T_cam_cloud_init = *init;
   }
   if (r.has_scanner_origin_cam_m()) {
-    auto origin = api::from_proto(r.scanner_origin_cam_m(), "scanner_origin_cam_m", kMaxScannerOffsetM);
+    auto origin =
+        api::from_proto(r.scanner_origin_cam_m(), "scanner_origin_cam_m", limits.max_scanner_offset_m);
     if (!origin) return origin.error();
     d.scanner_origin_cam_m = *origin;
   }
   if (r.has_scanner_top_elevation_deg()) {
     const double e = r.scanner_top_elevation_deg();
-    if (!std::isfinite(e) || std::abs(e) > kMaxScannerElevationDeg) {
+    if (!std::isfinite(e) || std::abs(e) > limits.max_scanner_elevation_deg) {
       char text[96];
       std::snprintf(text, sizeof text, "scanner_top_elevation_deg: %.2f degrees is not within -+%.0f", e,
-                    kMaxScannerElevationDeg);
+                    limits.max_scanner_elevation_deg);
       return invalid_argument(text);
     }
     d.scanner_top_elevation_deg = e;

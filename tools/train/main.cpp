@@ -17,6 +17,7 @@
 #include <set>
 #include <sstream>
 
+#include "i2p/common/file.hpp"
 #include "i2p/engines/dpa_engine.hpp"
 #include "i2p/eval/harness.hpp"
 #include "i2p/geometry/metrics.hpp"
@@ -346,11 +347,9 @@ int main(int argc, char** argv) {
   model::ModelConfig c = *cfg;
   std::string config_text;
   if (!config_path.empty()) {
-    std::ifstream f(config_path);
-    if (!f) return fail("--config " + config_path + ": cannot read");
-    std::stringstream ss;
-    ss << f.rdbuf();
-    config_text = ss.str();
+    auto text = read_file(config_path, "--config");
+    if (!text) return fail(text.error().message);
+    config_text = std::move(*text);
     auto parsed = model::ModelConfig::parse(config_text, c);
     if (!parsed) return fail("--config " + config_path + ": " + parsed.error().message);
     c = *parsed;

@@ -1,9 +1,10 @@
 #include "i2p/data/kitti.hpp"
 
 #include <algorithm>
-#include <fstream>
 #include <map>
 #include <sstream>
+
+#include "i2p/common/file.hpp"
 
 namespace i2p::data {
 
@@ -63,14 +64,6 @@ Result<KittiCalibration> finish(const Eigen::Matrix<double, 3, 4>& P2, const Eig
     return invalid_argument(what + ": the LiDAR-to-camera rotation is not orthonormal");
   c.T_cam2_velo = geometry::Pose::from_matrix(T_cam2_cam0 * T_cam0_velo);
   return c;
-}
-
-Result<std::string> read_text(const fs::path& path) {
-  std::ifstream in(path);
-  if (!in) return not_found(path.string() + ": file not found");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
 }
 
 bool is_frame_file(const fs::directory_entry& e, const std::string& ext) {
@@ -171,7 +164,7 @@ Status KittiDataset::select_sequences(const std::vector<std::string>& sequences)
 }
 
 Result<KittiFrame> KittiDataset::load(const KittiFrameRef& ref) {
-  auto text = read_text(ref.calib);
+  auto text = read_file(ref.calib, "");
   if (!text) return text.error();
   auto calib = ref.layout == KittiLayout::kObject ? parse_object_calibration(*text, ref.calib.string())
                                                   : parse_odometry_calibration(*text, ref.calib.string());

@@ -1,6 +1,7 @@
 #include <cstdio>
 
 #include "i2p/data/random.hpp"
+#include "i2p/geometry/axes.hpp"
 #include "i2p/synth/generator.hpp"
 
 namespace i2p::synth {
@@ -10,8 +11,7 @@ namespace {
 // KITTI's Velodyne-to-cam-0 mounting: x_cam = -y_velo, y_cam = -z_velo, z_cam = x_velo, camera 27 cm ahead
 // of and 8 cm below the LiDAR (object-split calibration files, e.g. 000001), jittered per seed.
 geometry::Pose kitti_like_T_cam0_velo(data::Rng& rng) {
-  Eigen::Matrix3d R;
-  R << 0, -1, 0, 0, 0, -1, 1, 0, 0;
+  const Eigen::Matrix3d R = geometry::R_camaxes_lidar();
   const Eigen::Vector3d jitter(rng.normal(0, 0.003), rng.normal(0, 0.003), rng.normal(0, 0.003));  // ~0.2 deg
   const Eigen::Vector3d t(-0.004 + rng.normal(0, 0.01), -0.076 + rng.normal(0, 0.01),
                           -0.272 + rng.normal(0, 0.01));

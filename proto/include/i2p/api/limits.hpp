@@ -32,6 +32,10 @@ struct RequestLimits {
   int min_cloud_points = 100;
   double min_cloud_extent_m = 1.0;
   int min_cloud_voxels = 100;
+  // The optional scanner fields: |scanner_origin_cam_m| at most max_scanner_offset_m (m), and
+  // |scanner_top_elevation_deg| at most max_scanner_elevation_deg (deg).
+  double max_scanner_offset_m = 10.0;
+  double max_scanner_elevation_deg = 60.0;
 };
 
 // The limits of a server preparing inputs with `protocol` (the image sides follow from it).
