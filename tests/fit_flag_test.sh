@@ -28,4 +28,28 @@ grep -q "^--set flag_bias=" "$dir/fit.txt" || { cat "$dir/fit.txt"; exit 1; }
 "$eval_bin" --no-progress --engine geometric --data synthetic --seed 7 --count 1 --csv "$dir/plain.csv" >/dev/null 2>&1
 if python3 "$tool" --fit "$dir/plain.csv" >"$dir/plain.txt" 2>&1; then echo "a CSV without features was accepted"; exit 1; fi
 grep -q "record_flag_features=true" "$dir/plain.txt" || { cat "$dir/plain.txt"; exit 1; }
+# The fit learns from the rows whose verdict the score decides: failures that only the axis checks caught
+# (reason ambiguous_along_axis) or that sit below the floor are not its to learn, so a set whose failures are
+# all such has none to fit (--all-rows fits on them anyway).
+python3 - "$dir/others.csv" <<'PY'
+import csv, sys
+with open(sys.argv[1], "w", newline="") as f:
+    w = csv.writer(f)
+    w.writerow(["id", "success", "confident", "uncertain_reason", "diagnostics"])
+    for i in range(40):
+        fail = i % 4 == 0
+        a = 0.62 if fail else 0.9 - 0.002 * i
+        reason = "ambiguous_along_axis" if fail and i % 8 == 0 else ("prior_disagrees" if fail else "")
+        if fail and i % 8 != 0:
+            a = 0.45  # below the floor
+        d = "flag_agreement=%g;flag_turned=%g;flag_slid=%g;flag_rival=0;flag_fitness=0.5;flag_log_yaw_vif=0.1" % (
+            a, a * 0.9, a * (1.1 if fail else 0.9))
+        w.writerow(["s%d" % i, 0 if fail else 1, 0 if fail else 1, reason, d])
+PY
+if python3 "$tool" --fit "$dir/others.csv" --iterations 50 >"$dir/others.txt" 2>&1; then
+  echo "failures the score does not decide were fitted on"; cat "$dir/others.txt"; exit 1
+fi
+grep -q "need both failures and successes" "$dir/others.txt" || { cat "$dir/others.txt"; exit 1; }
+python3 "$tool" --fit "$dir/others.csv" --iterations 50 --all-rows >"$dir/others_all.txt" 2>&1 \
+  || { cat "$dir/others_all.txt"; exit 1; }
 echo "fit_flag: the engine's flag reproduced on $(($(wc -l < "$dir/f.csv") - 1)) rows"

@@ -19,8 +19,8 @@
 # Then a two-minute soak (tools/soak.sh 2): RSS, open files and answers by code under mixed load.
 # Then the robustness table (`make bench-robustness`): every scene family x prior model x level, held-out seed.
 # The third argument picks a part: all (default), engines, nuscenes, robustness, serving (`make bench-serving`),
-# model or soak. BENCH_ENGINES="geometric" leaves the pcl-fpfh rows out; ROBUSTNESS_SET="name=value" runs the
-# robustness table with one geometric setting changed (to measure a stage before it becomes a default), and
+# model or soak. BENCH_ENGINES="geometric" leaves the pcl-fpfh rows out; ROBUSTNESS_SET="name=value ..." runs the
+# robustness table with geometric settings changed (to measure a stage before it becomes a default), and
 # ROBUSTNESS_SEED=S on another seed than 2027; ROBUSTNESS_FOLIAGE_M=D on scans that see D m into foliage
 # (i2p-eval --lidar-foliage-m).
 set -euo pipefail
@@ -88,13 +88,16 @@ json_number() { sed -n "s/.*\"$2\": \([0-9.e+-]*\).*/\1/p" "$1" | head -n 1; }
 cpu_ms() { awk -v hz="$(getconf CLK_TCK)" '{ sub(/.*\) /, ""); print ($12 + $13) * 1000 / hz }' "/proc/$1/stat"; }
 
 # The robustness table (issue 23): the geometric engine on every scene family x every prior model, at the
-# default and the poor level, --count 100 on --seed 2027 (held out: the axis check's margin was chosen on
-# --seed 4242 of highway, corridor and urban with the layered prior; nothing was fitted on tilt-haze, lowres,
-# rural or suburban). Two threads: the table is about accuracy and the flag, not latency.
-robustness() {  # ROBUSTNESS_SET="name=value": one engine setting changed; ROBUSTNESS_SEED: another seed;
+# default and the poor level, --count 100 on --seed 2027 (held out: the defaults were fitted on --seed 4242 and
+# KITTI --seed 5; README "Not there yet" says which on which). Two threads: the table is about accuracy and
+# the flag, not latency.
+robustness() {  # ROBUSTNESS_SET="name=value ...": engine settings changed; ROBUSTNESS_SEED: another seed;
   # ROBUSTNESS_FOLIAGE_M: porous foliage in the scans
   local seed="${ROBUSTNESS_SEED:-2027}" foliage="${ROBUSTNESS_FOLIAGE_M:-0}" count=100 extra=()
-  if [[ -n ${ROBUSTNESS_SET:-} ]]; then extra=(--set "$ROBUSTNESS_SET"); echo "with --set $ROBUSTNESS_SET"; fi
+  if [[ -n ${ROBUSTNESS_SET:-} ]]; then
+    for kv in $ROBUSTNESS_SET; do extra+=(--set "$kv"); done
+    echo "with --set $ROBUSTNESS_SET"
+  fi
   echo "seed $seed, foliage $foliage m"
   echo "| family | prior model | level | n | Acc % | RTE m | RRE deg | confident % | confidently wrong % | successes not confident % | not confident by reason |"
   echo "|---|---|---|---|---|---|---|---|---|---|---|"

@@ -14,7 +14,8 @@ The CSVs must carry the features: run i2p-eval with --set record_flag_features=t
   tools/fit_flag.py --weights=BIAS,W_A,W_T,W_S,W_R,W_F,W_V --check some.csv   (rates of given weights)
   tools/fit_flag.py --settings <(i2p-eval --print-settings) --check some.csv --expect-same
       (the engine's configured weights; --expect-same fails when a row's decision differs from its CSV's
-      confident column, i.e. when this script and the engine disagree on the score)
+      confident column, i.e. when this script and the engine disagree on the score; a row another check
+      decided, or whose climbed-from pose failed the flag, counts as not confident)
 """
 import argparse
 import csv
@@ -24,21 +25,34 @@ import sys
 TERMS = ["flag_w_agreement", "flag_w_turned", "flag_w_slid", "flag_w_rival", "flag_w_fitness", "flag_w_log_yaw_vif"]
 
 
-def load(path):
-    """Rows of (term values, is_failure, the CSV's confident) for the samples that have flag features."""
-    rows = []
+# Verdicts the failure score does not take: the engine says these before or after the score whatever it is.
+OTHER_REASONS = ("ambiguous_along_axis", "too_few_points")
+
+
+def load(path, score_decided=False, floor=0.5):
+    """Rows of (term values, is_failure, the CSV's confident, whether nothing but the score could have said no)
+    for the samples that have flag features; with score_decided only those whose verdict the score decides
+    (agreement >= floor, not called ambiguous or short of points by the engine's other checks)."""
+    rows, with_features = [], 0
     with open(path, newline="") as f:
         for r in csv.DictReader(f):
             d = dict(kv.split("=", 1) for kv in (r.get("diagnostics") or "").split(";") if "=" in kv)
             if "flag_agreement" not in d:
                 continue
+            with_features += 1
             a = float(d["flag_agreement"])
             if a <= 0:
                 continue  # never confident (the engine's own rule); says nothing about the weights
+            if score_decided and (a < floor or r.get("uncertain_reason", "") in OTHER_REASONS):
+                continue
             x = [a, float(d["flag_turned"]) / a, float(d["flag_slid"]) / a, float(d["flag_rival"]) / a,
                  float(d["flag_fitness"]), float(d["flag_log_yaw_vif"])]
-            rows.append((x, r["success"] == "0", r["confident"] == "1"))
-    if not rows:
+            # The engine's verdict the score alone would give: not where another check decided (the axis
+            # checks, the floor) or the pose the axis climb left failed the flag (flag_left_confident 0).
+            decided = a >= floor and r.get("uncertain_reason", "") not in OTHER_REASONS
+            left_ok = d.get("flag_left_confident", "1") != "0"
+            rows.append((x, r["success"] == "0", r["confident"] == "1", decided and left_ok))
+    if not with_features:
         sys.exit(f"{path}: no rows with flag features (run i2p-eval with --set record_flag_features=true)")
     return rows
 
@@ -46,10 +60,10 @@ def load(path):
 def fit(rows, l2, iterations, rate):
     """Class-balanced logistic regression by gradient descent on standardised terms; returns raw (w, b)."""
     m = len(rows[0][0])
-    mu = [sum(x[i] for x, _, _ in rows) / len(rows) for i in range(m)]
-    sd = [max(1e-9, math.sqrt(sum((x[i] - mu[i]) ** 2 for x, _, _ in rows) / len(rows))) for i in range(m)]
-    xs = [[(x[i] - mu[i]) / sd[i] for i in range(m)] for x, _, _ in rows]
-    ys = [1.0 if y else 0.0 for _, y, _ in rows]
+    mu = [sum(x[i] for x, _, _, _ in rows) / len(rows) for i in range(m)]
+    sd = [max(1e-9, math.sqrt(sum((x[i] - mu[i]) ** 2 for x, _, _, _ in rows) / len(rows))) for i in range(m)]
+    xs = [[(x[i] - mu[i]) / sd[i] for i in range(m)] for x, _, _, _ in rows]
+    ys = [1.0 if y else 0.0 for _, y, _, _ in rows]
     n_fail = sum(ys)
     if n_fail == 0 or n_fail == len(ys):
         sys.exit("the fitting sets need both failures and successes")
@@ -89,8 +103,8 @@ def score(x, w, b):
 
 
 def rates(rows, w, b):
-    fails = [score(x, w, b) >= 0 for x, f, _ in rows if f]
-    oks = [score(x, w, b) >= 0 for x, f, _ in rows if not f]
+    fails = [score(x, w, b) >= 0 for x, f, _, _ in rows if f]
+    oks = [score(x, w, b) >= 0 for x, f, _, _ in rows if not f]
     return sum(fails), len(fails), sum(oks), len(oks)
 
 
@@ -103,13 +117,18 @@ def main():
                     help="with --weights or --settings: exit 1 when a row's decision differs from the CSV's confident")
     ap.add_argument("--check", nargs="*", default=[], help="held-out CSVs, rates only")
     ap.add_argument("--failures", type=float, default=0.90, help="share of the pooled failures to flag")
+    ap.add_argument("--all-rows", action="store_true",
+                    help="fit on every row with features, also those the engine's other checks decide (the "
+                         "axis and self-similarity checks, the floor); default: only the rows the score decides")
+    ap.add_argument("--floor", type=float, default=0.5, help="the engine's flag_min_agreement")
     ap.add_argument("--l2", type=float, default=0.01)
     ap.add_argument("--iterations", type=int, default=3000)
     ap.add_argument("--rate", type=float, default=0.5)
     args = ap.parse_args()
     if sum(map(bool, (args.fit, args.weights, args.settings))) != 1:
         sys.exit("give one of --fit CSVs, --weights or --settings")
-    data = {p: load(p) for p in args.fit + args.check}
+    data = {p: load(p, False, args.floor) for p in args.fit + args.check}
+    fit_rows = {p: load(p, not args.all_rows, args.floor) for p in args.fit}
     if args.settings:
         b, w = settings_weights(args.settings)
     elif args.weights:
@@ -118,10 +137,12 @@ def main():
             sys.exit("--weights needs %d numbers" % (1 + len(TERMS)))
         b, w = values[0], values[1:]
     else:
-        pooled = [r for p in args.fit for r in data[p]]
+        pooled = [r for p in args.fit for r in fit_rows[p]]
+        if not pooled:
+            sys.exit("no row of the fitting sets is decided by the score (--all-rows fits on every row)")
         w, b = fit(pooled, args.l2, args.iterations, args.rate)
         # Move the bias: the failure at the --failures quantile of the pooled failures' scores lands on 0.
-        fail_scores = sorted((score(x, w, 0.0) for x, f, _ in pooled if f), reverse=True)
+        fail_scores = sorted((score(x, w, 0.0) for x, f, _, _ in pooled if f), reverse=True)
         if not fail_scores:
             sys.exit("the fitting sets have no failures")
         k = max(0, math.ceil(args.failures * len(fail_scores)) - 1)
@@ -135,7 +156,7 @@ def main():
     if args.expect_same:
         differ = 0
         for p in args.check:
-            differ += sum((score(x, w, b) < 0) != confident for x, _, confident in data[p])
+            differ += sum((score(x, w, b) < 0 and alone) != confident for x, _, confident, alone in data[p])
         print("rows whose decision differs from the CSV's confident: %d" % differ)
         if differ:
             sys.exit(1)

@@ -350,9 +350,11 @@ struct Registration {
           axis_self_similarity(in, gy_cloud, final_pose.fit.T_cam_cloud, *index, *normals, s, 0.0);
       res.diagnostics.emplace_back(kDiagnosticAxisSelfSimilarity, *self_similarity);
     }
-    if (res.confident && left)
+    if (res.confident && left) {
       res.confident =
           flag_says_confident(in, gy_cloud, left->fit, left->agree.share, screening.screened(), s);
+      if (s.record_flag_features) res.diagnostics.emplace_back(kDiagnosticFlagLeftConfident, res.confident);
+    }
     stage("flag", t0);
     if (!res.confident) {
       res.reason = UncertainReason::kPriorDisagrees;

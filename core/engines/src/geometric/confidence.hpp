@@ -27,6 +27,10 @@ std::vector<PriorAgreement> fit_agreement_slid(const data::RegistrationInput& in
                                                int max_points, const GeometricSettings& s,
                                                int max_projected = 0);
 
+// With record_flag_features, where the axis climb moved the pose and the final pose passed the flag: whether
+// the pose the climb left passed it too (1 or 0; the result is confident only if it did).
+inline constexpr const char* kDiagnosticFlagLeftConfident = "flag_left_confident";
+
 // Whether the flag's failure score is below 0 and `share` at least flag_min_agreement, i.e. the pose is to be
 // called confident. `share`: the final pose's agreement (> 0); `screened`: every screened start's pose and
 // agreement (the nearest rival). With `features`, every term is computed and appended to it

@@ -129,13 +129,14 @@ struct GeometricSettings {
   // a_turned / a_slid: the higher agreement of the pose turned by -+flag_turn_deg / slid by -+flag_slide_m
   // (no refinement); a_rival: the best screened agreement of a start that ended >= 2 m or >= 4 deg away. The
   // agreement alone is flag_bias = min_agreement, flag_w_agreement = -1, other weights 0. Fitted by
-  // tools/fit_flag.py.
+  // tools/fit_flag.py --failures 0.95 on the fit seeds (every scene family x prior model x level of
+  // --seed 4242 --count 100, KITTI --seed 5 x 50 with each prior model); docs/geometric-engine.md.
   int min_agreement_points = 100;
   // The score's floor: a pose the prior agrees with on fewer than this share of the tested points is not
   // confident whatever its score (reason prior_disagrees); the score was fitted where agreements are high.
   double flag_min_agreement = 0.5;
-  double flag_bias = -1.3844, flag_w_agreement = -13.5439, flag_w_turned = 5.5906, flag_w_slid = 7.7461;
-  double flag_w_rival = 2.4928, flag_w_fitness = -4.5336, flag_w_log_yaw_vif = 0.5390;
+  double flag_bias = -0.6958, flag_w_agreement = -13.4426, flag_w_turned = 5.1229, flag_w_slid = 5.7537;
+  double flag_w_rival = 4.1161, flag_w_fitness = -3.6074, flag_w_log_yaw_vif = 0.8636;
   double flag_turn_deg = 5.0, flag_slide_m = 1.0;
   // Axis check (geometric/confidence.hpp, ambiguous_along_axis), on poses the score calls confident: the pose
   // slid along the camera's optical axis by -+d, d = axis_check_min_m, + axis_check_step_m, .. <=
