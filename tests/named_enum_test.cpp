@@ -48,6 +48,6 @@ TEST(NamedEnum, TheProjectsEnumerationsRoundTrip) {
   EXPECT_EQ(*data::parse_prior_level("poor"), data::PriorLevel::kPoor);
   EXPECT_EQ(*data::parse_confidence_kind("unidepth"), data::ConfidenceKind::kUniDepthUncertainty);
   for (const char* bad : {"", "URBAN", "urban "}) EXPECT_FALSE(synth::parse_scene_family(bad).ok()) << bad;
-  EXPECT_NE(data::parse_prior_model("foo").error().message.find("layered, tilt-haze or lowres"),
+  EXPECT_NE(data::parse_prior_model("foo").error().message.find("layered, tilt-haze, lowres or dilated"),
             std::string::npos);
 }

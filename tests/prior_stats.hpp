@@ -77,7 +77,8 @@ inline PriorStats measure_prior(const std::vector<GridF>& inputs, const std::vec
 
 // The layered model is held to UniDepthV2-on-KITTI's AbsRel (0.05..0.07, or max_abs_rel) and a doubling at
 // poor; the independent models to the band (0.05..0.08), "about twice" (1.6..2.6) and an uncertainty
-// that knows less of their error (rank correlation > 0.15).
+// that knows less of their error (rank correlation > 0.15; dilated's, overconfident by design, knows only
+// depth, noise and its mixed edges: > 0, i.e. no worse than uninformative).
 inline void check_prior_levels(const std::vector<GridF>& inputs, const std::vector<GridF>& truths,
                                const std::string& what, double max_abs_rel = 0.07,
                                data::PriorModel model = data::PriorModel::kLayered) {
@@ -93,7 +94,8 @@ inline void check_prior_levels(const std::vector<GridF>& inputs, const std::vect
   EXPECT_GE(d.log_scale_std, 0.03) << what;
   EXPECT_GE(p.abs_rel / d.abs_rel, layered ? 1.8 : 1.6) << what;
   EXPECT_LE(p.abs_rel / d.abs_rel, layered ? 2.2 : 2.6) << what;
-  EXPECT_GT(d.uncertainty_rank_corr, layered ? 0.3 : 0.15) << what;
+  const double min_rank_corr = layered ? 0.3 : model == data::PriorModel::kDilated ? 0.0 : 0.15;
+  EXPECT_GT(d.uncertainty_rank_corr, min_rank_corr) << what;
 }
 
 }  // namespace i2p::test

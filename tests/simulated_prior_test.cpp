@@ -76,9 +76,11 @@ TEST(SimulatedPrior, StatisticsOnDenseScenes) {
 TEST(PriorModels, EachModelIsAsHardAsANetworkAndPoorDoublesIt) {
   std::vector<GridF> depths;
   for (std::uint64_t s = 100; s < 120; ++s) depths.push_back(street_depth(s));
-  for (PriorModel m : {PriorModel::kTiltHaze, PriorModel::kLowRes})
-    i2p::test::check_prior_levels(depths, depths, "dense street scenes", 0.07, m);
+  for (PriorModel m : all_prior_models())
+    if (m != PriorModel::kLayered)
+      i2p::test::check_prior_levels(depths, depths, "dense street scenes", 0.07, m);
   EXPECT_EQ(parse_prior_model("lowres").value(), PriorModel::kLowRes);
+  EXPECT_EQ(parse_prior_model("dilated").value(), PriorModel::kDilated);
   EXPECT_FALSE(parse_prior_model("midas").ok());
 }
 
@@ -102,8 +104,8 @@ TEST(SimulatedPrior, StatisticsOnKittiLidar) {
     }
   }
   i2p::test::check_prior_levels(dense, sparse, "KITTI LiDAR");
-  for (PriorModel m : {PriorModel::kTiltHaze, PriorModel::kLowRes})
-    i2p::test::check_prior_levels(dense, sparse, "KITTI LiDAR", 0.07, m);
+  for (PriorModel m : all_prior_models())
+    if (m != PriorModel::kLayered) i2p::test::check_prior_levels(dense, sparse, "KITTI LiDAR", 0.07, m);
 }
 
 TEST(SimulatedPrior, DeterministicValidAndLabelled) {

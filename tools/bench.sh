@@ -6,7 +6,7 @@
 #   other prior models (geometric only); and nuScenes:
 #   a synthetic devkit layout (i2p-synth --layout nuscenes --count 100 --seed 2027, a seed nothing was tuned on)
 #   x 2 perturbations, with its npy prior and with the prior simulated from the LiDAR, each at 10 sweeps and 1, and
-#   the prior from the LiDAR by each of the other prior models (--prior-model tilt-haze, lowres).
+#   the prior from the LiDAR by each of the other prior models (--prior-model tilt-haze, lowres, dilated).
 # Prints the table rows, the confident flag's rates, the pcl-fpfh / geometric latency ratio and, as a reference for
 # the machine's speed during each row, the geometric engine's global-search stage median (a fixed cost).
 # Then the serving overhead: i2p-server --engine identity against i2p-null-server (same API, answers at once)
@@ -102,7 +102,7 @@ robustness() {  # ROBUSTNESS_SET="name=value ...": engine settings changed; ROBU
   echo "| family | prior model | level | n | Acc % | RTE m | RRE deg | confident % | confidently wrong % | successes not confident % | not confident by reason |"
   echo "|---|---|---|---|---|---|---|---|---|---|---|"
   for family in urban highway rural suburban corridor; do
-    for model in layered tilt-haze lowres; do
+    for model in layered tilt-haze lowres dilated; do
       for level in default poor; do
         local name="robust_${family}_${model}_${level}"
         "$eval_bin" --no-progress --engine geometric --threads 2 --data synthetic --scene "$family" \
@@ -200,7 +200,7 @@ if [[ $part == all || $part == engines ]]; then
   if [[ -d "$kitti/training/velodyne" ]]; then
     run kitti --data kitti --root "$kitti" --perturbations 50 --seed 7
     engines=(geometric)  # the other prior models (docs/data-and-protocol.md, "Prior models"): nothing was fitted on them
-    for model in tilt-haze lowres; do
+    for model in tilt-haze lowres dilated; do
       run "kitti_$model" --data kitti --root "$kitti" --perturbations 50 --seed 7 --prior-model "$model"
     done
     engines=("${compared[@]}")
@@ -218,7 +218,7 @@ if [[ $part == all || $part == engines || $part == nuscenes ]]; then
   run nuscenes_npy_1sweep --data nuscenes --root "$nus" --prior npy --perturbations 2 --seed 7 --sweeps 1
   run nuscenes_lidarprior_10sweeps --data nuscenes --root "$nus" --prior simulated --perturbations 2 --seed 7
   run nuscenes_lidarprior_1sweep --data nuscenes --root "$nus" --prior simulated --perturbations 2 --seed 7 --sweeps 1
-  for model in tilt-haze lowres; do
+  for model in tilt-haze lowres dilated; do
     run "nuscenes_lidarprior_${model}_10sweeps" --data nuscenes --root "$nus" --prior simulated --prior-model "$model" \
       --perturbations 2 --seed 7
   done

@@ -88,8 +88,9 @@ int main(int argc, char** argv) {
                  "docs/data-and-protocol.md)")
       ->capture_default_str();
   std::string prior_model = "layered";
-  app.add_option("--prior-model", prior_model,
-                 "simulated prior's error model: layered, tilt-haze or lowres (docs/data-and-protocol.md)")
+  app.add_option(
+         "--prior-model", prior_model,
+         "simulated prior's error model: layered, tilt-haze, lowres or dilated (docs/data-and-protocol.md)")
       ->capture_default_str();
   app.add_option("--prior-level", prior_level, "simulated prior level: default or poor")
       ->capture_default_str();

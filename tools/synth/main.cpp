@@ -68,7 +68,8 @@ int main(int argc, char** argv) {
          "four)")
       ->capture_default_str();
   std::string prior_model = "layered";
-  app.add_option("--prior-model", prior_model, "simulated prior's error model: layered, tilt-haze or lowres")
+  app.add_option("--prior-model", prior_model,
+                 "simulated prior's error model: layered, tilt-haze, lowres or dilated")
       ->capture_default_str();
   app.add_option("--threads", threads, "scenes generated in parallel")->capture_default_str();
   app.add_option("--figures", figures,

@@ -136,12 +136,72 @@ SimulatedPrior lowres(const GridF& truth, PriorLevel level, std::uint64_t seed) 
   return finish(log_pred, u);
 }
 
+// Errors of a network that is sure of the road and wrong about what stands on it, modelled apart from the
+// other three: near objects fattened over their edges (a grey dilation of inverse depth), edge pixels mixed
+// in depth (a blur of depth itself: "flying pixels" between the two sides), a depth-dependent scale (log
+// depth stretched by a power about 10 m), a global scale, a roll (a ramp across the columns) and a bent
+// ground (a quadratic down the rows), standing structure offset from the ground it stands on (weighted by how
+// little its depth changes down the image), and noise correlated over a few pixels growing with depth. Its
+// uncertainty is overconfident: it grows with depth and knows the noise level and half its mixed edge pixels,
+// but none of the systematic terms nor the fattening.
+SimulatedPrior dilated(const GridF& truth, PriorLevel level, std::uint64_t seed) {
+  const double k = level == PriorLevel::kPoor ? 2.0 : 1.0;
+  Rng rng(seed);
+  const int w = truth.width, h = truth.height;
+  const float sky_m = static_cast<float>(rng.uniform(50, 150));
+  const double g = rng.normal(0, 0.055 * k), power = rng.normal(0, 0.03 * k), roll = rng.normal(0, 0.04 * k),
+               bend = rng.normal(0, 0.12 * k), standing = rng.normal(0, 0.04 * k);
+  const GridF filled = extended_upward(truth, sky_m);
+  cv::Mat inv(h, w, CV_32F);
+  for (int r = 0; r < h; ++r)
+    for (int c = 0; c < w; ++c) inv.at<float>(r, c) = 1.0f / filled.at(c, r);
+  const int grow_px = level == PriorLevel::kPoor ? 5 : 3;
+  cv::Mat fat, depth, mixed;
+  cv::dilate(inv, fat, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(grow_px, grow_px)));
+  cv::divide(1.0, fat, depth);
+  cv::GaussianBlur(depth, mixed, cv::Size(0, 0), 0.8 * k);
+  cv::Mat logd;
+  cv::log(mixed, logd);
+  // Standing structure: where depth changes little down the image (a facade, a hedge, a trunk), unlike the
+  // ground, whose log depth changes by d / (f h) per row (a camera h = 1.65 m above it, f about 0.58 of the
+  // image's width in pixels as KITTI's; only a rough guide, as a network's own notion of "standing" is).
+  const double ground_per_row = 1.0 / (0.58 * w * 1.65);
+  cv::Mat dlog_dr;
+  cv::Sobel(logd, dlog_dr, CV_32F, 0, 1, 3, 0.125);
+  cv::Mat noise(h, w, CV_32F);
+  for (int r = 0; r < h; ++r)
+    for (int c = 0; c < w; ++c) noise.at<float>(r, c) = static_cast<float>(rng.normal());
+  cv::GaussianBlur(noise, noise, cv::Size(0, 0), 2.0);
+  cv::Scalar mean, sd;
+  cv::meanStdDev(noise, mean, sd);
+  noise = (noise - mean[0]) / std::max(sd[0], 1e-12);
+  const double log_ref = std::log(10.0);
+  cv::Mat log_pred(h, w, CV_32F), unc(h, w, CV_32F);
+  for (int r = 0; r < h; ++r)
+    for (int c = 0; c < w; ++c) {
+      const double lt = logd.at<float>(r, c);
+      const double d = std::min(std::exp(lt), 80.0);
+      const double ground_ratio = std::abs(dlog_dr.at<float>(r, c)) / (ground_per_row * d);
+      const double verticality = std::exp(-4.0 * ground_ratio * ground_ratio);
+      const double row = static_cast<double>(r) / h - 0.5, col = static_cast<double>(c) / w - 0.5;
+      const double noise_std = k * (0.008 + 0.0004 * d);
+      const double lp = lt + power * (lt - log_ref) + g + roll * col + bend * row * row +
+                        standing * verticality + noise_std * noise.at<float>(r, c) + rng.normal(0, 0.004 * k);
+      log_pred.at<float>(r, c) = static_cast<float>(lp);
+      const double mixing = std::abs(std::log(mixed.at<float>(r, c) / depth.at<float>(r, c)));
+      unc.at<float>(r, c) = static_cast<float>(noise_std + 0.0002 * d + 0.5 * mixing + 0.002);
+    }
+  cv::Mat u = unc.mul(jitter(w, h, 0.3, rng)) * 10.0;
+  return finish(log_pred, u);
+}
+
 }  // namespace
 
 namespace {
-constexpr std::array<EnumName<PriorModel>, 3> kPriorModelNames = {{{PriorModel::kLayered, "layered"},
+constexpr std::array<EnumName<PriorModel>, 4> kPriorModelNames = {{{PriorModel::kLayered, "layered"},
                                                                    {PriorModel::kTiltHaze, "tilt-haze"},
-                                                                   {PriorModel::kLowRes, "lowres"}}};
+                                                                   {PriorModel::kLowRes, "lowres"},
+                                                                   {PriorModel::kDilated, "dilated"}}};
 }  // namespace
 
 Result<PriorModel> parse_prior_model(const std::string& name) {
@@ -163,6 +223,8 @@ SimulatedPrior simulate_prior_model(PriorModel model, const GridF& truth, PriorL
       return tilt_haze(truth, level, seed);
     case PriorModel::kLowRes:
       return lowres(truth, level, seed);
+    case PriorModel::kDilated:
+      return dilated(truth, level, seed);
     case PriorModel::kLayered:
       break;
   }

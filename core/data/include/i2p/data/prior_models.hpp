@@ -15,6 +15,10 @@
 //              resampled (edges bleed over a cell, thin structures vanish), a global scale, a smooth field
 //              from a coarse grid, blocky noise; its uncertainty sees only its own output (its edges and far
 //              range).
+//   dilated    a network sure of the road and wrong about what stands on it: near objects fattened, edge
+//              pixels mixed in depth, a depth-dependent scale, a global scale, a roll and a bent ground,
+//              standing structure offset from the ground, noise growing with depth; an overconfident
+//              uncertainty that grows with depth only. Held out from every fit (README, "Not there yet").
 #pragma once
 
 #include <cstdint>
@@ -26,8 +30,9 @@
 
 namespace i2p::data {
 
-enum class PriorModel { kLayered, kTiltHaze, kLowRes };
-Result<PriorModel> parse_prior_model(const std::string& name);  // "layered" | "tilt-haze" | "lowres"
+enum class PriorModel { kLayered, kTiltHaze, kLowRes, kDilated };
+// "layered" | "tilt-haze" | "lowres" | "dilated"
+Result<PriorModel> parse_prior_model(const std::string& name);
 std::string prior_model_name(PriorModel model);
 std::vector<PriorModel> all_prior_models();
 
