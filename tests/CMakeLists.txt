@@ -36,8 +36,8 @@ target_link_libraries(test_nuscenes PRIVATE i2p::synth i2p::eval nlohmann_json::
 i2p_test(test_synth synth_test.cpp scene_families_test.cpp named_enum_test.cpp hash_test.cpp)
 target_link_libraries(test_synth PRIVATE i2p::synth i2p::eval)
 
-i2p_test(test_geometric_engine geometric_engine_test.cpp axis_ambiguity_test.cpp engine_contract_test.cpp
-         scanner_reach_test.cpp)
+i2p_test(test_geometric_engine geometric_engine_test.cpp stage_rescue_test.cpp axis_ambiguity_test.cpp
+         engine_contract_test.cpp scanner_reach_test.cpp)
 target_link_libraries(test_geometric_engine PRIVATE i2p::engines i2p::synth i2p::eval)
 # scanner_reach_test.cpp also tests one of the engine's private units.
 target_include_directories(test_geometric_engine PRIVATE ${CMAKE_SOURCE_DIR}/core/engines/src)
