@@ -12,6 +12,7 @@
 
 #include "geometric_test_scenes.hpp"
 #include "geometric_test_settings.hpp"
+#include "i2p/data/prior_models.hpp"
 #include "i2p/data/random.hpp"
 #include "i2p/data/simulated_prior.hpp"
 #include "i2p/eval/harness.hpp"
@@ -343,4 +344,34 @@ TEST(PclFpfhEngine, RecoversThePoseFromExactDepth) {
   data::RegistrationInput no_prior = s->input;
   no_prior.prior = {};
   EXPECT_FALSE(run(**engine, no_prior).status.ok());
+}
+
+// Every prior model, the held-out one (dilated) included, on urban streets: the engine finds the pose and
+// says so, and no wrong pose is confident. 8 scenes of --seed 13 per model (measured 2026-12-23 on its first
+// 12: 12 of 12 correct and confident for each of the four).
+TEST(GeometricEngine, EveryPriorModelOnUrbanStreets) {
+  const auto engine = engines::make_geometric_engine({});
+  for (const data::PriorModel model : data::all_prior_models()) {
+    eval::SyntheticSourceOptions so;
+    so.count = 8;
+    so.seed = 13;
+    so.prior_model = model;
+    so.scene_family = synth::SceneFamily::kUrban;
+    auto src = eval::make_synthetic_source(so);
+    ASSERT_TRUE(src.ok()) << src.error().message;
+    int successes = 0, confident_successes = 0;
+    for (size_t i = 0; i < (*src)->size(); ++i) {
+      auto smp = (*src)->sample(i);
+      ASSERT_TRUE(smp.ok()) << smp.error().message;
+      const auto r = run(*engine, smp->input);
+      ASSERT_TRUE(r.status.ok()) << r.status.error().message;
+      const auto e = geometry::pose_error(r.T_cam_cloud, smp->T_cam_cloud_gt);
+      successes += e.success;
+      confident_successes += e.success && r.confident;
+      EXPECT_FALSE(!e.success && r.confident) << data::prior_model_name(model) << " sample " << i
+                                              << ": confidently wrong, RTE " << e.rte_m << " m";
+    }
+    EXPECT_GE(successes, 7) << data::prior_model_name(model);
+    EXPECT_GE(confident_successes, 6) << data::prior_model_name(model);
+  }
 }
