@@ -44,7 +44,7 @@ bench: build
 bench-serving: build
 	@tools/bench.sh $(BUILD_DIR) "$(KITTI_ROOT)" serving
 
-# Only the robustness table of `make bench` (scene families x prior models x levels; about 10 minutes).
+# Only the robustness table of `make bench` (scene families x prior models x levels; about 15 minutes).
 bench-robustness: build
 	@tools/bench.sh $(BUILD_DIR) "$(KITTI_ROOT)" robustness
 

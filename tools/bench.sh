@@ -199,7 +199,7 @@ if [[ $part == all || $part == engines ]]; then
   run synthetic_poor --data synthetic --seed 7 --count 200 --prior-level poor
   if [[ -d "$kitti/training/velodyne" ]]; then
     run kitti --data kitti --root "$kitti" --perturbations 50 --seed 7
-    engines=(geometric)  # the other prior models (docs/data-and-protocol.md, "Prior models"): nothing was fitted on them
+    engines=(geometric)  # the other prior models (docs/data-and-protocol.md, "Prior models"; dilated held out from every fit)
     for model in tilt-haze lowres dilated; do
       run "kitti_$model" --data kitti --root "$kitti" --perturbations 50 --seed 7 --prior-model "$model"
     done
