@@ -1,6 +1,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <random>
 
 #include "i2p/solvers/bev_search.hpp"
@@ -136,4 +137,52 @@ TEST(BevSearch, FindsTheHeadingAndOffsetOfAConstructedScene) {
   }
   // Clutter and dropped points may hide an occasional scene; nearly all are found.
   EXPECT_GE(found, seeds - 2) << found << " of " << seeds;
+}
+
+// The search at several scales: a template drawn too large by k (a prior whose metric scale is off) is found
+// from the scale 1 / k, with the true heading and offset; at scales {1} the pooled search is the plain one.
+TEST(BevSearch, ScaledSearchFindsATemplateDrawnAtAnotherScale) {
+  const solvers::BevSearchSettings s{128, 1.0, 4.0, 15.0, 1.0, 2.5};
+  int found = 0, found_plain = 0;
+  const int seeds = 20;
+  for (int seed = 1; seed <= seeds; ++seed) {
+    std::mt19937 rng(static_cast<unsigned>(100 + seed));
+    std::uniform_real_distribution<float> pos(-35.0f, 35.0f), unit(0.0f, 1.0f);
+    std::vector<Eigen::Vector2f> ref;
+    for (int k = 0; k < 25; ++k) {  // posts and short walls
+      const Eigen::Vector2f c(pos(rng), pos(rng));
+      const float angle = unit(rng) * 6.283f, length = unit(rng) < 0.5f ? 0.0f : 2.0f + 6.0f * unit(rng);
+      for (float t = 0; t <= length; t += 0.3f)
+        ref.emplace_back(c + t * Eigen::Vector2f(std::cos(angle), std::sin(angle)));
+    }
+    const int bin = static_cast<int>(rng() % 90);
+    const double yaw = -M_PI + (bin + 0.5) * 2 * M_PI / 90;
+    const Eigen::Vector2d u(pos(rng) / 3.5, pos(rng) / 3.5);
+    const float k = 1.15f;  // the template is the scene drawn 15 % too large about its own origin
+    const float c = static_cast<float>(std::cos(yaw)), sn = static_cast<float>(std::sin(yaw));
+    std::vector<Eigen::Vector2f> tmpl;
+    for (const auto& p : ref) {  // ref = R tmpl / k + u, so tmpl = k R^T (ref - u)
+      const Eigen::Vector2f d = p - u.cast<float>();
+      tmpl.emplace_back(k * (c * d.x() + sn * d.y()), k * (-sn * d.x() + c * d.y()));
+    }
+    const std::vector<float> wr(ref.size(), 1.0f), wt(tmpl.size(), 1.0f);
+    const auto pooled = solvers::bev_search_scaled(ref, wr, tmpl, wt, s, {1.0, 1.0 / k}, 6);
+    ASSERT_FALSE(pooled.empty());
+    ASSERT_LE(pooled.size(), 6u);
+    for (size_t i = 1; i < pooled.size(); ++i) EXPECT_LE(pooled[i].score, pooled[i - 1].score);
+    const double dyaw = std::abs(std::remainder(pooled[0].yaw - yaw, 2 * M_PI));
+    if (dyaw < 4.0 * M_PI / 180 && (pooled[0].u - u).norm() <= 2.0) ++found;
+    const auto plain = solvers::bev_search(ref, wr, tmpl, wt, s, 6);
+    found_plain += std::abs(std::remainder(plain[0].yaw - yaw, 2 * M_PI)) < 4.0 * M_PI / 180 &&
+                   (plain[0].u - u).norm() <= 2.0;
+    const auto one = solvers::bev_search_scaled(ref, wr, tmpl, wt, s, {1.0}, 6);
+    ASSERT_EQ(one.size(), plain.size());
+    for (size_t i = 0; i < one.size(); ++i) {
+      EXPECT_EQ(one[i].yaw, plain[i].yaw);
+      EXPECT_EQ(one[i].u, plain[i].u);
+    }
+  }
+  std::printf("found at scales {1, 1/k}: %d of %d; at 1 alone: %d\n", found, seeds, found_plain);
+  EXPECT_GE(found, seeds - 1) << found << " of " << seeds;
+  EXPECT_LT(found_plain, seeds / 2) << "the plain search no longer needs the scales here";
 }

@@ -90,8 +90,11 @@ struct Registration {
     if (!s.global_search || surf_xz.size() < 20 || cloud_xz.size() < 20) return;
     const solvers::BevSearchSettings bev{s.bev_size,        s.bev_cell_m,     s.yaw_step_deg,
                                          s.search_radius_m, s.bev_blur_cells, s.bev_highpass_cells};
-    peaks = solvers::bev_search(cloud_xz, cloud_w, surf_xz, surf_w, bev,
-                                s.candidates + std::max(0, s.rescue_peaks));
+    const int count = s.candidates + std::max(0, s.rescue_peaks);
+    peaks = s.search_scale_step > 0 ? solvers::bev_search_scaled(
+                                          cloud_xz, cloud_w, surf_xz, surf_w, bev,
+                                          {1.0, 1.0 - s.search_scale_step, 1.0 + s.search_scale_step}, count)
+                                    : solvers::bev_search(cloud_xz, cloud_w, surf_xz, surf_w, bev, count);
     if (static_cast<int>(peaks.size()) > s.candidates) {
       reserve_peaks.assign(peaks.begin() + s.candidates, peaks.end());
       peaks.resize(static_cast<size_t>(s.candidates));

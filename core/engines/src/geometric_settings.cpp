@@ -36,6 +36,7 @@ const std::vector<std::pair<std::string, Field>>& fields() {
       I2P_FIELD(band_high_m),
       I2P_FIELD(bev_blur_cells),
       I2P_FIELD(bev_highpass_cells),
+      I2P_FIELD(search_scale_step),
       I2P_FIELD(candidates),
       I2P_FIELD(slide_search_m),
       I2P_FIELD(slide_step_m),

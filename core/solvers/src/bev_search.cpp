@@ -110,4 +110,29 @@ std::vector<BevPeak> bev_search(const std::vector<Eigen::Vector2f>& cloud_xz,
   return peaks;
 }
 
+std::vector<BevPeak> bev_search_scaled(const std::vector<Eigen::Vector2f>& reference_xz,
+                                       const std::vector<float>& reference_w,
+                                       const std::vector<Eigen::Vector2f>& template_xz,
+                                       const std::vector<float>& template_w, const BevSearchSettings& s,
+                                       const std::vector<double>& scales, int count) {
+  std::vector<BevPeak> all;
+  std::vector<Eigen::Vector2f> scaled(template_xz.size());
+  for (const double k : scales) {
+    for (size_t i = 0; i < template_xz.size(); ++i) scaled[i] = template_xz[i] * static_cast<float>(k);
+    const auto peaks = bev_search(reference_xz, reference_w, scaled, template_w, s, count);
+    all.insert(all.end(), peaks.begin(), peaks.end());
+  }
+  std::stable_sort(all.begin(), all.end(), [](const auto& a, const auto& b) { return a.score > b.score; });
+  const double half_bin = 0.5 * s.yaw_step_deg * M_PI / 180.0;
+  std::vector<BevPeak> out;
+  for (const auto& h : all) {
+    if (static_cast<int>(out.size()) >= count) break;
+    bool same = false;
+    for (const auto& p : out)
+      same |= std::abs(std::remainder(h.yaw - p.yaw, 2 * M_PI)) < half_bin && (h.u - p.u).norm() < s.cell_m;
+    if (!same) out.push_back(h);
+  }
+  return out;
+}
+
 }  // namespace i2p::solvers

@@ -47,8 +47,12 @@ struct GeometricSettings {
       15.0;                     // |offset| searched on the ground plane (m); the protocol's +-10 m needs 14.1
   double bev_blur_cells = 1.0;  // Gaussian blur of both rasters (cells)
   double bev_highpass_cells = 2.5;  // the cloud's raster minus its blur at this scale (cells; 0: off)
-  int candidates = 6;               // peaks refined as candidates
-  int rescue_peaks = 3;             // further peaks kept for the wider rescue (0: off)
+  // The search also at the surface's scales 1 -+ this (the prior's global scale error; 0: at 1 only), the
+  // peaks of the three pooled (solvers::bev_search_scaled). Off by default: BENCHMARK.md, "The search at
+  // three scales".
+  double search_scale_step = 0;
+  int candidates = 6;    // peaks refined as candidates
+  int rescue_peaks = 3;  // further peaks kept for the wider rescue (0: off)
 
   // ---- icp (geometric/scaled_icp.hpp): point-to-plane Gauss-Newton with the prior's error model
   int candidate_iterations = 4,

@@ -50,4 +50,14 @@ std::vector<BevPeak> bev_search(const std::vector<Eigen::Vector2f>& reference_xz
                                 const std::vector<Eigen::Vector2f>& template_xz,
                                 const std::vector<float>& template_w, const BevSearchSettings& s, int count);
 
+// The search repeated with the template's positions multiplied by each of `scales` (about its origin: a
+// monocular prior whose metric scale is off by a few per cent draws a road's edges too wide or too narrow,
+// and the overlay that fits them best may be turned): every scale's `count` peaks pooled, strongest first; a
+// peak in the heading bin of a stronger one and within one cell of it is dropped. At most `count` peaks.
+std::vector<BevPeak> bev_search_scaled(const std::vector<Eigen::Vector2f>& reference_xz,
+                                       const std::vector<float>& reference_w,
+                                       const std::vector<Eigen::Vector2f>& template_xz,
+                                       const std::vector<float>& template_w, const BevSearchSettings& s,
+                                       const std::vector<double>& scales, int count);
+
 }  // namespace i2p::solvers
