@@ -98,6 +98,23 @@ TEST(PointIndex, SeededSearchAndAnyWithinAnswerAsTheExactSearch) {
   EXPECT_EQ(solvers::PointIndex(none).nearest({0, 0, 0}, 4.0f, 0).first, -1);
 }
 
+namespace {
+
+// 25 posts and short wall segments scattered over -+35 m (points 0.3 m apart along each wall).
+std::vector<Eigen::Vector2f> posts_and_walls(std::mt19937& rng) {
+  std::uniform_real_distribution<float> pos(-35.0f, 35.0f), unit(0.0f, 1.0f);
+  std::vector<Eigen::Vector2f> out;
+  for (int k = 0; k < 25; ++k) {
+    const Eigen::Vector2f c(pos(rng), pos(rng));
+    const float angle = unit(rng) * 6.283f, length = unit(rng) < 0.5f ? 0.0f : 2.0f + 6.0f * unit(rng);
+    for (float t = 0; t <= length; t += 0.3f)
+      out.emplace_back(c + t * Eigen::Vector2f(std::cos(angle), std::sin(angle)));
+  }
+  return out;
+}
+
+}  // namespace
+
 // The bird's-eye-view search finds a constructed heading and offset: a template of scattered structure
 // (posts, wall segments), the reference the same structure turned and shifted, plus clutter and dropped
 // points, over many seeds. The strongest peak lies within a heading bin and two cells of the truth.
@@ -108,13 +125,7 @@ TEST(BevSearch, FindsTheHeadingAndOffsetOfAConstructedScene) {
   for (int seed = 1; seed <= seeds; ++seed) {
     std::mt19937 rng(static_cast<unsigned>(seed));
     std::uniform_real_distribution<float> pos(-35.0f, 35.0f), unit(0.0f, 1.0f);
-    std::vector<Eigen::Vector2f> tmpl;
-    for (int k = 0; k < 25; ++k) {  // posts and short walls
-      const Eigen::Vector2f c(pos(rng), pos(rng));
-      const float angle = unit(rng) * 6.283f, length = unit(rng) < 0.5f ? 0.0f : 2.0f + 6.0f * unit(rng);
-      for (float t = 0; t <= length; t += 0.3f)
-        tmpl.emplace_back(c + t * Eigen::Vector2f(std::cos(angle), std::sin(angle)));
-    }
+    const std::vector<Eigen::Vector2f> tmpl = posts_and_walls(rng);
     // The truth: a bin centre for the heading (bins of 4 degrees from -180), an offset within the radius.
     const int bin = static_cast<int>(rng() % 90);
     const double yaw = -M_PI + (bin + 0.5) * 2 * M_PI / 90;
@@ -148,13 +159,7 @@ TEST(BevSearch, ScaledSearchFindsATemplateDrawnAtAnotherScale) {
   for (int seed = 1; seed <= seeds; ++seed) {
     std::mt19937 rng(static_cast<unsigned>(100 + seed));
     std::uniform_real_distribution<float> pos(-35.0f, 35.0f), unit(0.0f, 1.0f);
-    std::vector<Eigen::Vector2f> ref;
-    for (int k = 0; k < 25; ++k) {  // posts and short walls
-      const Eigen::Vector2f c(pos(rng), pos(rng));
-      const float angle = unit(rng) * 6.283f, length = unit(rng) < 0.5f ? 0.0f : 2.0f + 6.0f * unit(rng);
-      for (float t = 0; t <= length; t += 0.3f)
-        ref.emplace_back(c + t * Eigen::Vector2f(std::cos(angle), std::sin(angle)));
-    }
+    const std::vector<Eigen::Vector2f> ref = posts_and_walls(rng);
     const int bin = static_cast<int>(rng() % 90);
     const double yaw = -M_PI + (bin + 0.5) * 2 * M_PI / 90;
     const Eigen::Vector2d u(pos(rng) / 3.5, pos(rng) / 3.5);

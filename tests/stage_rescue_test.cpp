@@ -20,9 +20,6 @@
 
 using namespace i2p;
 using geometry::Pose;
-using test::diagnostic;
-using test::exact_prior;
-using test::Fixture;
 using test::perturbed;
 using test::run;
 using test::scene;
