@@ -379,13 +379,22 @@ TEST(ServiceSecurity, PerCallerInflightBound) {
   EXPECT_TRUE(call_as("alice-0123456789abcdef", "a3").ok());  // released after the answer
 }
 
+// The certificate folders made in this run, removed when the test binary exits (they hold private keys).
+struct CertFolders {
+  std::map<std::string, fs::path> made;
+  std::mutex mutex;
+  ~CertFolders() {
+    std::error_code ignored;
+    for (const auto& [name, d] : made) fs::remove_all(d, ignored);
+  }
+};
+
 // Development certificates made by tools/dev-certs.sh, once per test run: `name` is a folder of its own
 // (each a separate CA).
 fs::path certs(const std::string& name = "main") {
-  static std::map<std::string, fs::path> made;
-  static std::mutex mutex;
-  std::lock_guard lock(mutex);
-  auto& d = made[name];
+  static CertFolders folders;
+  std::lock_guard lock(folders.mutex);
+  auto& d = folders.made[name];
   if (d.empty()) {
     d = fs::temp_directory_path() / ("i2p_certs_" + std::to_string(::getpid()) + "_" + name);
     const std::string cmd = "bash " I2P_SOURCE_DIR "/tools/dev-certs.sh " + d.string() + " >/dev/null";
