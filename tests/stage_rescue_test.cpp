@@ -296,6 +296,49 @@ TEST(GeometricEngine, WiderRescueTriesTheSearchsNextPeaksOnKitti) {
   }
 }
 
+// The scaled rescue (GeometricSettings::rescue_scale_step): where the verdict is not confident, the global
+// search at the surface's scales 1 -+ the step finds the start the search at scale 1 ranked nowhere. Three
+// suburban scenes of i2p-eval --data synthetic --scene suburban --prior-model tilt-haze --count 100 --seed
+// 4242 (a fit seed): without it each ends 4-40 m off and not confident; with it each is correct, and still
+// not confident. A result that was confident without it is left as it was (the stage runs only after a
+// verdict of not confident).
+TEST(GeometricEngine, ScaledRescueSearchesAtTheSurfacesOtherScales) {
+  eval::SyntheticSourceOptions so;
+  so.count = 100;
+  so.seed = 4242;
+  so.scene_family = synth::SceneFamily::kSuburban;
+  so.prior_model = data::PriorModel::kTiltHaze;
+  engines::GeometricSettings off;
+  off.rescue_scale_step = 0;
+  const auto plain = engines::make_geometric_engine(off);
+  const auto scaled = engines::make_geometric_engine({});
+  for (const std::string frame : {"000066", "000085", "000093", "000001"}) {
+    so.frames = {frame};
+    auto src = eval::make_synthetic_source(so);
+    ASSERT_TRUE(src.ok()) << src.error().message;
+    auto smp = (*src)->sample(0);
+    ASSERT_TRUE(smp.ok()) << smp.error().message;
+    const auto before = run(*plain, smp->input);
+    const auto after = run(*scaled, smp->input);
+    EXPECT_FALSE(has_stage(before, "rescue_scaled")) << frame;
+    if (frame == "000001") {  // the control, confident without the stage: left alone
+      EXPECT_TRUE(before.confident);
+      EXPECT_FALSE(has_stage(after, "rescue_scaled")) << frame;
+      EXPECT_LT(geometry::pose_error(after.T_cam_cloud, before.T_cam_cloud).rte_m, 1e-9) << frame;
+      continue;
+    }
+    EXPECT_FALSE(geometry::pose_error(before.T_cam_cloud, smp->T_cam_cloud_gt).success)
+        << frame << ": the case no longer needs the scaled rescue";
+    EXPECT_TRUE(has_stage(after, "rescue_scaled")) << frame;
+    const auto e = geometry::pose_error(after.T_cam_cloud, smp->T_cam_cloud_gt);
+    EXPECT_TRUE(e.success) << frame << ": RTE " << e.rte_m << " m, RRE " << e.rre_deg << " deg";
+    // A rescued pose is returned, never confident, and marked.
+    EXPECT_FALSE(after.confident) << frame;
+    EXPECT_EQ(after.reason, engines::UncertainReason::kPriorDisagrees) << frame;
+    EXPECT_GE(test::diagnostic(after, "scale_rescued"), 1.0) << frame;
+  }
+}
+
 // The turn check (GeometricSettings::turn_check_vif): on KITTI 000000 (a facade seen head-on, whose tilt the
 // scale field absorbs) the winner of sample #13 of --seed 7 stays 5.9 deg off in heading while the prior
 // agrees with it, so the rescue does not run; the turned starts screened anyway bring it back.

@@ -15,7 +15,8 @@ The CSVs must carry the features: run i2p-eval with --set record_flag_features=t
   tools/fit_flag.py --settings <(i2p-eval --print-settings) --check some.csv --expect-same
       (the engine's configured weights; --expect-same fails when a row's decision differs from its CSV's
       confident column, i.e. when this script and the engine disagree on the score; a row another check
-      decided, or whose climbed-from pose failed the flag, counts as not confident)
+      decided, a pose the scaled rescue found, or one whose climbed-from pose failed the flag, counts as not
+      confident)
 """
 import argparse
 import csv
@@ -43,13 +44,16 @@ def load(path, score_decided=False, floor=0.5):
             a = float(d["flag_agreement"])
             if a <= 0:
                 continue  # never confident (the engine's own rule); says nothing about the weights
-            if score_decided and (a < floor or r.get("uncertain_reason", "") in OTHER_REASONS):
+            # A pose the scaled rescue found is never confident, whatever the score (the engine's rule).
+            rescued = "scale_rescued" in d
+            if score_decided and (a < floor or r.get("uncertain_reason", "") in OTHER_REASONS or rescued):
                 continue
             x = [a, float(d["flag_turned"]) / a, float(d["flag_slid"]) / a, float(d["flag_rival"]) / a,
                  float(d["flag_fitness"]), float(d["flag_log_yaw_vif"])]
             # The engine's verdict the score alone would give: not where another check decided (the axis
-            # checks, the floor) or the pose the axis climb left failed the flag (flag_left_confident 0).
-            decided = a >= floor and r.get("uncertain_reason", "") not in OTHER_REASONS
+            # checks, the floor, the scaled rescue) or the pose the axis climb left failed the flag
+            # (flag_left_confident 0).
+            decided = a >= floor and r.get("uncertain_reason", "") not in OTHER_REASONS and not rescued
             left_ok = d.get("flag_left_confident", "1") != "0"
             rows.append((x, r["success"] == "0", r["confident"] == "1", decided and left_ok))
     if not with_features:

@@ -26,6 +26,11 @@ namespace {
 
 using namespace geometric;
 using Clock = std::chrono::steady_clock;
+
+// Where the scaled rescue replaced the winner: 2 if the new winner's verdict passed (it is still returned not
+// confident), 1 if not.
+constexpr const char* kDiagnosticScaleRescued = "scale_rescued";
+
 double us_since(Clock::time_point t0) {
   return std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
 }
@@ -62,7 +67,9 @@ struct Registration {
   Surface surf;
   double gy_surface = 0, gy_cloud = 0;  // ground heights (y, m) of the surface and of the cloud
   std::vector<solvers::BevPeak> peaks,
-      reserve_peaks;  // the search's candidates and the rescue's further peaks
+      reserve_peaks;                               // the search's candidates and the rescue's further peaks
+  std::vector<Eigen::Vector2f> cloud_xz, surf_xz;  // the structure bands searched (x, z in m)
+  std::vector<float> cloud_w, surf_w;              // their weights
   std::unique_ptr<solvers::PointIndex> index;
   std::unique_ptr<NormalCache> normals;
   std::vector<Eigen::Index> coarse, fine, screen;  // surface subsets: candidates, final refinement, screening
@@ -77,19 +84,21 @@ struct Registration {
 
   void stage(const char* name, Clock::time_point t0) { res.stages.push_back({name, us_since(t0)}); }
 
+  solvers::BevSearchSettings bev_settings() const {
+    return {s.bev_size,        s.bev_cell_m,     s.yaw_step_deg,
+            s.search_radius_m, s.bev_blur_cells, s.bev_highpass_cells};
+  }
+
   // Global search over heading and ground-plane translation (bird's-eye-view correlation by FFT).
   void search() {
     gy_surface = ground_height_y(surf.points);
     gy_cloud = ground_height_y(in.cloud.xyz_m);
     mark_structure(surf, gy_surface, s.band_low_m);
-    std::vector<Eigen::Vector2f> cloud_xz, surf_xz;
-    std::vector<float> cloud_w, surf_w;
     structure_band(in.cloud.xyz_m, nullptr, gy_cloud, s, cloud_xz, cloud_w);
     // Heights above each one's own ground; the prior's few per cent of scale error barely moves the band.
     structure_band(surf.points, &surf.weights, gy_surface, s, surf_xz, surf_w);
     if (!s.global_search || surf_xz.size() < 20 || cloud_xz.size() < 20) return;
-    const solvers::BevSearchSettings bev{s.bev_size,        s.bev_cell_m,     s.yaw_step_deg,
-                                         s.search_radius_m, s.bev_blur_cells, s.bev_highpass_cells};
+    const solvers::BevSearchSettings bev = bev_settings();
     const int count = s.candidates + std::max(0, s.rescue_peaks);
     peaks = s.search_scale_step > 0 ? solvers::bev_search_scaled(
                                           cloud_xz, cloud_w, surf_xz, surf_w, bev,
@@ -211,19 +220,28 @@ struct Registration {
 
   // Wider rescue (GeometricSettings::rescue_peaks): the global search's next peaks, refined like the
   // candidates, then the distinct ones screened where the prior nearly agrees.
-  void rescue_peaks(StartScreening& screening, const std::vector<geometry::Pose>& extra_starts) {
-    std::vector<geometry::Pose> screened = finals;
-    screened.insert(screened.end(), extra_starts.begin(), extra_starts.end());
-    for (const auto& h : reserve_peaks) {
+  // `tried`: the starts tried so far, extended by the distinct refined peaks.
+  void rescue_peaks(StartScreening& screening, const std::vector<solvers::BevPeak>& more_peaks,
+                    std::vector<geometry::Pose>& tried) {
+    for (const auto& h : more_peaks) {
       const IcpResult fit = refine(surf, coarse, *index, *normals, peak_pose(h, ty0), Eigen::VectorXd(),
                                    s.candidate_iterations, s);
-      if (near_any(fit.T_cam_cloud, screened, 1.0, 5.0)) continue;
-      screened.push_back(fit.T_cam_cloud);
+      if (near_any(fit.T_cam_cloud, tried, 1.0, 5.0)) continue;
+      tried.push_back(fit.T_cam_cloud);
       if (s.rescue_quick_slack >= 0 && fit_agreement(in, gy_cloud, fit, 2000, s).share <=
                                            screening.winner_agreement().share - s.rescue_quick_slack)
         continue;
       screening.screen(fit.T_cam_cloud, false, s.rescue_margin);
     }
+  }
+
+  // The global search again at the surface's scales 1 -+ rescue_scale_step (a prior whose metric scale is off
+  // by a few per cent draws the road's edges too wide or too narrow, and the search's peaks come out turned):
+  // the `candidates` strongest peaks of the two pooled.
+  std::vector<solvers::BevPeak> scaled_peaks() const {
+    if (surf_xz.size() < 20 || cloud_xz.size() < 20) return {};
+    return solvers::bev_search_scaled(cloud_xz, cloud_w, surf_xz, surf_w, bev_settings(),
+                                      {1.0 - s.rescue_scale_step, 1.0 + s.rescue_scale_step}, s.candidates);
   }
 
   // A refined pose with the prior's agreement with it.
@@ -237,22 +255,57 @@ struct Registration {
   void screen_and_finish() {
     StartScreening screening(
         ScreeningContext{in, gy_cloud, surf, *index, *normals, screen, coarse, refined[best].log_scale, s});
-    auto t0 = Clock::now();
+    const auto t0 = Clock::now();
     for (size_t i = 0; i < finals.size(); ++i) screening.screen(finals[i], i == 0, 0.0);
     stage("refine", t0);
     checks_and_rescues(screening);
-    t0 = Clock::now();
+    const size_t diagnostics_before = res.diagnostics.size();
+    finish(screening, true);
+    if (!res.confident && s.rescue_scale_step > 0 && s.global_search) {
+      const auto t1 = Clock::now();
+      if (scaled_rescue(screening)) {
+        // The new winner's pose and verdict replace the first one's (and its diagnostics), but it is never
+        // confident: which pose the prior prefers depended on its scale, and the flag was not fitted on
+        // such poses (held out, a tenth of those it passed were wrong: BENCHMARK.md, "The scaled rescue").
+        res.diagnostics.resize(diagnostics_before);
+        corridor_unsure = false;
+        finish(screening, false);
+        res.diagnostics.emplace_back(kDiagnosticScaleRescued, res.confident ? 2.0 : 1.0);
+        if (res.confident) {
+          res.confident = false;
+          res.reason = UncertainReason::kPriorDisagrees;
+        }
+      }
+      stage("rescue_scaled", t1);
+    }
+  }
+
+  // The final refinement of the screening's winner, the axis climb and the verdict; `record` the stages'
+  // times.
+  void finish(const StartScreening& screening, bool record) {
+    auto t0 = Clock::now();
     const IcpResult& w = screening.winner();
     Judged final_pose{final_refine(w.T_cam_cloud, w.log_scale), {}};
-    if (s.edge_iterations > 0) stage("edge_refine", t0);
+    if (record && s.edge_iterations > 0) stage("edge_refine", t0);
     final_pose.agree = fit_agreement(in, gy_cloud, final_pose.fit, kFinalAgreementPoints, s);
     std::optional<Judged> left;  // the pose the climb left, when it moved
     if (s.axis_climb_m > 0) {
       t0 = Clock::now();
       left = axis_climb(final_pose);
-      stage("axis_climb", t0);
+      if (record) stage("axis_climb", t0);
     }
     judge(final_pose, left, screening);
+  }
+
+  // Scaled rescue (GeometricSettings::rescue_scale_step), where the verdict is not confident: the global
+  // search's peaks at the surface's scales 1 -+ the step (scaled_peaks), refined and screened as the wider
+  // rescue's. Returns whether one replaced the winner.
+  bool scaled_rescue(StartScreening& screening) {
+    const double before = screening.winner_agreement().share;
+    std::vector<geometry::Pose> tried;
+    for (const auto& [T, share] : screening.screened()) tried.push_back(T);
+    rescue_peaks(screening, scaled_peaks(), tried);
+    return screening.winner_agreement().share > before;
   }
 
   // The checks of the screened winner (turn, slide, corridor), then the rescues where the prior disagrees
@@ -289,9 +342,11 @@ struct Registration {
       auto t0 = Clock::now();
       const auto extra_starts = rescue(screening);
       stage("rescue", t0);
+      std::vector<geometry::Pose> tried = finals;
+      tried.insert(tried.end(), extra_starts.begin(), extra_starts.end());
       if (screening.winner_agreement().share < s.min_agreement && !reserve_peaks.empty()) {
         t0 = Clock::now();
-        rescue_peaks(screening, extra_starts);
+        rescue_peaks(screening, reserve_peaks, tried);
         stage("rescue_peaks", t0);
       }
     }

@@ -50,6 +50,7 @@ const std::vector<std::pair<std::string, Field>>& fields() {
       I2P_FIELD(rescue_margin),
       I2P_FIELD(rescue_quick_slack),
       I2P_FIELD(rescue_peaks),
+      I2P_FIELD(rescue_scale_step),
       I2P_FIELD(turn_check_vif),
       I2P_FIELD(turn_check_margin),
       I2P_FIELD(slide_check_below),

@@ -94,6 +94,10 @@ struct GeometricSettings {
   double rescue_margin = 0.06;       // a rescued start wins only by this much more agreement
   double rescue_quick_slack =
       0.05;  // screened in full only within this of the winner's agreement (< 0: every start)
+  // Scaled rescue (after the verdict, where it is not confident): the global search again at the surface's
+  // scales 1 -+ this, its `candidates` strongest peaks refined and screened like the wider rescue's; a new
+  // winner is refined and judged again, and returned not confident whatever its verdict (0: off).
+  double rescue_scale_step = 0.06;
   double turn_check_vif = 12.0;     // turn check where the heading's variance inflation is at least this
   double turn_check_margin = 0.0;   // a turned start wins by this much more agreement
   double slide_check_below = 0.85;  // slide check where the agreement is in [min_agreement, this)
