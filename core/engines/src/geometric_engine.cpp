@@ -31,6 +31,9 @@ using Clock = std::chrono::steady_clock;
 // confident), 1 if not.
 constexpr const char* kDiagnosticScaleRescued = "scale_rescued";
 
+// The global search runs only where both structure bands hold at least this many points.
+constexpr size_t kMinBandPoints = 20;
+
 double us_since(Clock::time_point t0) {
   return std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
 }
@@ -84,6 +87,10 @@ struct Registration {
 
   void stage(const char* name, Clock::time_point t0) { res.stages.push_back({name, us_since(t0)}); }
 
+  bool bands_searchable() const {
+    return surf_xz.size() >= kMinBandPoints && cloud_xz.size() >= kMinBandPoints;
+  }
+
   solvers::BevSearchSettings bev_settings() const {
     return {s.bev_size,        s.bev_cell_m,     s.yaw_step_deg,
             s.search_radius_m, s.bev_blur_cells, s.bev_highpass_cells};
@@ -97,7 +104,7 @@ struct Registration {
     structure_band(in.cloud.xyz_m, nullptr, gy_cloud, s, cloud_xz, cloud_w);
     // Heights above each one's own ground; the prior's few per cent of scale error barely moves the band.
     structure_band(surf.points, &surf.weights, gy_surface, s, surf_xz, surf_w);
-    if (!s.global_search || surf_xz.size() < 20 || cloud_xz.size() < 20) return;
+    if (!s.global_search || !bands_searchable()) return;
     const solvers::BevSearchSettings bev = bev_settings();
     const int count = s.candidates + std::max(0, s.rescue_peaks);
     peaks = s.search_scale_step > 0 ? solvers::bev_search_scaled(
@@ -218,9 +225,9 @@ struct Registration {
     return moved && screening.winner_agreement().share < share0 + s.corridor_confident_gain;
   }
 
-  // Wider rescue (GeometricSettings::rescue_peaks): the global search's next peaks, refined like the
-  // candidates, then the distinct ones screened where the prior nearly agrees.
-  // `tried`: the starts tried so far, extended by the distinct refined peaks.
+  // Further peaks as starts (the wider rescue's reserve_peaks, the scaled rescue's scaled_peaks): each
+  // refined like a candidate, then the distinct ones screened where the prior nearly agrees. `tried`: the
+  // starts tried so far, extended by the distinct refined peaks.
   void rescue_peaks(StartScreening& screening, const std::vector<solvers::BevPeak>& more_peaks,
                     std::vector<geometry::Pose>& tried) {
     for (const auto& h : more_peaks) {
@@ -239,7 +246,7 @@ struct Registration {
   // by a few per cent draws the road's edges too wide or too narrow, and the search's peaks come out turned):
   // the `candidates` strongest peaks of the two pooled.
   std::vector<solvers::BevPeak> scaled_peaks() const {
-    if (surf_xz.size() < 20 || cloud_xz.size() < 20) return {};
+    if (!bands_searchable()) return {};
     return solvers::bev_search_scaled(cloud_xz, cloud_w, surf_xz, surf_w, bev_settings(),
                                       {1.0 - s.rescue_scale_step, 1.0 + s.rescue_scale_step}, s.candidates);
   }
@@ -342,10 +349,10 @@ struct Registration {
       auto t0 = Clock::now();
       const auto extra_starts = rescue(screening);
       stage("rescue", t0);
-      std::vector<geometry::Pose> tried = finals;
-      tried.insert(tried.end(), extra_starts.begin(), extra_starts.end());
       if (screening.winner_agreement().share < s.min_agreement && !reserve_peaks.empty()) {
         t0 = Clock::now();
+        std::vector<geometry::Pose> tried = finals;
+        tried.insert(tried.end(), extra_starts.begin(), extra_starts.end());
         rescue_peaks(screening, reserve_peaks, tried);
         stage("rescue_peaks", t0);
       }
