@@ -16,6 +16,20 @@ grep -q "^flag_w_agreement = " "$dir/settings.txt" || { cat "$dir/settings.txt";
 python3 "$tool" --settings "$dir/settings.txt" --check "$dir/f.csv" --expect-same >"$dir/check.txt" 2>&1 \
   || { cat "$dir/check.txt"; exit 1; }
 grep -q "differs from the CSV's confident: 0" "$dir/check.txt" || { cat "$dir/check.txt"; exit 1; }
+# The engine skips terms that cannot move the score across 0 (no features recorded): the same flags as with
+# every term computed (f.csv). The slide's hinge is used: without it some flag changes.
+"$eval_bin" --no-progress --engine geometric --threads 2 --data synthetic --seed 7 --count 40 --prior-level poor \
+  --csv "$dir/skip.csv" >"$dir/eval.txt" 2>&1 || { cat "$dir/eval.txt"; exit 1; }
+"$eval_bin" --no-progress --engine geometric --threads 2 --data synthetic --seed 7 --count 40 --prior-level poor \
+  --set flag_w_slid_excess=0 --csv "$dir/no_hinge.csv" >"$dir/eval.txt" 2>&1 || { cat "$dir/eval.txt"; exit 1; }
+python3 - "$dir/f.csv" "$dir/skip.csv" "$dir/no_hinge.csv" <<'PY'
+import csv, sys
+conf = [[r["confident"] for r in csv.DictReader(open(p))] for p in sys.argv[1:]]
+if conf[0] != conf[1]:
+    sys.exit("the flag with terms skipped differs from the flag with every term: %s vs %s" % (conf[1], conf[0]))
+if conf[0] == conf[2]:
+    sys.exit("flag_w_slid_excess=0 changed no flag: the test cannot tell whether the hinge is used")
+PY
 # A weight changed by --set shows in the printed settings, and the engine's flag differs from those weights.
 "$eval_bin" --print-settings --set flag_bias=100 >"$dir/changed.txt"
 grep -q "^flag_bias = 100$" "$dir/changed.txt" || { cat "$dir/changed.txt"; exit 1; }

@@ -2,7 +2,8 @@
 """Refit the geometric engine's confident-flag weights (GeometricSettings::flag_*) from i2p-eval CSVs.
 
 The flag is a failure score: z = flag_bias + w_a a + w_t a_turned/a + w_s a_slid/a + w_r a_rival/a
-+ w_f fitness + w_v ln(yaw_vif); a result is confident when z < 0. This fits the weights by a class-balanced,
++ w_f fitness + w_v ln(yaw_vif) + w_e max(0, a_slid/a - knot); a result is confident when z < 0 (knot:
+flag_slid_knot, --knot). This fits the weights by a class-balanced,
 L2-regularised logistic regression of "failure" (RTE >= 2 m or RRE >= 5 deg, the CSV's success column) on those
 terms, pooled over the fitting CSVs, then moves the bias so that --failures (default 90 %) of the pooled
 failures score >= 0. It prints the --set overrides and each CSV's rates (fitting and held-out ones).
@@ -11,7 +12,7 @@ The CSVs must carry the features: run i2p-eval with --set record_flag_features=t
 (no numpy), a few seconds for a few thousand rows.
 
   tools/fit_flag.py --fit a.csv b.csv --check held_out.csv
-  tools/fit_flag.py --weights=BIAS,W_A,W_T,W_S,W_R,W_F,W_V --check some.csv   (rates of given weights)
+  tools/fit_flag.py --weights=BIAS,W_A,W_T,W_S,W_R,W_F,W_V,W_E --check some.csv   (rates of given weights)
   tools/fit_flag.py --settings <(i2p-eval --print-settings) --check some.csv --expect-same
       (the engine's configured weights; --expect-same fails when a row's decision differs from its CSV's
       confident column, i.e. when this script and the engine disagree on the score; a row another check
@@ -23,14 +24,26 @@ import csv
 import math
 import sys
 
-TERMS = ["flag_w_agreement", "flag_w_turned", "flag_w_slid", "flag_w_rival", "flag_w_fitness", "flag_w_log_yaw_vif"]
+TERMS = ["flag_w_agreement", "flag_w_turned", "flag_w_slid", "flag_w_rival", "flag_w_fitness", "flag_w_log_yaw_vif",
+         "flag_w_slid_excess"]
+# The recorded diagnostics each row needs (i2p-eval --set record_flag_features=true).
+FEATURES = ["flag_agreement", "flag_turned", "flag_slid", "flag_rival", "flag_fitness", "flag_log_yaw_vif"]
+KNOT_DEFAULT = 0.97  # GeometricSettings::flag_slid_knot
 
 
 # Verdicts the failure score does not take: the engine says these before or after the score whatever it is.
 OTHER_REASONS = ("ambiguous_along_axis", "too_few_points")
 
 
-def load(path, score_decided=False, floor=0.5):
+def terms(d, knot):
+    """The score's terms, in TERMS' order, from one row's recorded diagnostics d."""
+    a = float(d["flag_agreement"])
+    slid = float(d["flag_slid"]) / a
+    return [a, float(d["flag_turned"]) / a, slid, float(d["flag_rival"]) / a, float(d["flag_fitness"]),
+            float(d["flag_log_yaw_vif"]), max(0.0, slid - knot)]
+
+
+def load(path, score_decided=False, floor=0.5, knot=KNOT_DEFAULT):
     """Rows of (term values, is_failure, the CSV's confident, whether nothing but the score could have said no)
     for the samples that have flag features; with score_decided only those whose verdict the score decides
     (agreement >= floor, not called ambiguous or short of points by the engine's other checks)."""
@@ -40,6 +53,9 @@ def load(path, score_decided=False, floor=0.5):
             d = dict(kv.split("=", 1) for kv in (r.get("diagnostics") or "").split(";") if "=" in kv)
             if "flag_agreement" not in d:
                 continue
+            missing = [k for k in FEATURES if k not in d]
+            if missing:
+                sys.exit(f"{path}: row {r.get('id', '?')} lacks {', '.join(missing)} (recorded by an older i2p-eval?)")
             with_features += 1
             a = float(d["flag_agreement"])
             if a <= 0:
@@ -48,8 +64,7 @@ def load(path, score_decided=False, floor=0.5):
             rescued = "scale_rescued" in d
             if score_decided and (a < floor or r.get("uncertain_reason", "") in OTHER_REASONS or rescued):
                 continue
-            x = [a, float(d["flag_turned"]) / a, float(d["flag_slid"]) / a, float(d["flag_rival"]) / a,
-                 float(d["flag_fitness"]), float(d["flag_log_yaw_vif"])]
+            x = terms(d, knot)
             # The engine's verdict the score alone would give: not where another check decided (the axis
             # checks, the floor, the scaled rescue) or the pose the axis climb left failed the flag
             # (flag_left_confident 0).
@@ -96,10 +111,11 @@ def settings_weights(path):
             if "=" in line:
                 k, v = line.split("=", 1)
                 kv[k.strip()] = v.strip()
-    missing = [k for k in ["flag_bias"] + TERMS if k not in kv]
+    missing = [k for k in ["flag_bias", "flag_slid_knot", "flag_min_agreement"] + TERMS if k not in kv]
     if missing:
         sys.exit("%s: no %s (expected i2p-eval --print-settings output)" % (path, ", ".join(missing)))
-    return float(kv["flag_bias"]), [float(kv[k]) for k in TERMS]
+    return (float(kv["flag_bias"]), [float(kv[k]) for k in TERMS], float(kv["flag_slid_knot"]),
+            float(kv["flag_min_agreement"]))
 
 
 def score(x, w, b):
@@ -124,23 +140,24 @@ def main():
     ap.add_argument("--all-rows", action="store_true",
                     help="fit on every row with features, also those the engine's other checks decide (the "
                          "axis and self-similarity checks, the floor); default: only the rows the score decides")
-    ap.add_argument("--floor", type=float, default=0.5, help="the engine's flag_min_agreement")
+    ap.add_argument("--floor", type=float, default=0.5, help="the engine's flag_min_agreement (--settings: its own)")
+    ap.add_argument("--knot", type=float, default=KNOT_DEFAULT, help="the engine's flag_slid_knot (--settings: its own)")
     ap.add_argument("--l2", type=float, default=0.01)
     ap.add_argument("--iterations", type=int, default=3000)
     ap.add_argument("--rate", type=float, default=0.5)
     args = ap.parse_args()
     if sum(map(bool, (args.fit, args.weights, args.settings))) != 1:
         sys.exit("give one of --fit CSVs, --weights or --settings")
-    data = {p: load(p, False, args.floor) for p in args.fit + args.check}
-    fit_rows = {p: load(p, not args.all_rows, args.floor) for p in args.fit}
     if args.settings:
-        b, w = settings_weights(args.settings)
-    elif args.weights:
+        b, w, args.knot, args.floor = settings_weights(args.settings)
+    data = {p: load(p, False, args.floor, args.knot) for p in args.fit + args.check}
+    fit_rows = {p: load(p, not args.all_rows, args.floor, args.knot) for p in args.fit}
+    if args.weights:
         values = [float(v) for v in args.weights.split(",")]
         if len(values) != 1 + len(TERMS):
             sys.exit("--weights needs %d numbers" % (1 + len(TERMS)))
         b, w = values[0], values[1:]
-    else:
+    elif not args.settings:
         pooled = [r for p in args.fit for r in fit_rows[p]]
         if not pooled:
             sys.exit("no row of the fitting sets is decided by the score (--all-rows fits on every row)")
@@ -151,7 +168,8 @@ def main():
             sys.exit("the fitting sets have no failures")
         k = max(0, math.ceil(args.failures * len(fail_scores)) - 1)
         b = -fail_scores[k]
-    print("--set flag_bias=%.4f " % b + " ".join("--set %s=%.4f" % (t, wi) for t, wi in zip(TERMS, w)))
+    print("--set flag_bias=%.4f " % b + " ".join("--set %s=%.4f" % (t, wi) for t, wi in zip(TERMS, w)) +
+          " --set flag_slid_knot=%.4f" % args.knot)
     for p in args.fit + args.check:
         ff, nf, fo, no = rates(data[p], w, b)
         kind = "fit " if p in args.fit else "held"

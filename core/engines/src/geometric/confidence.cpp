@@ -2,7 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
-#include <initializer_list>
+#include <iterator>
 
 #include "pose_moves.hpp"
 
@@ -42,18 +42,26 @@ bool flag_says_confident(const data::RegistrationInput& in, double cloud_ground_
     if (e.rte_m >= 2.0 || e.rre_geodesic_deg >= 4.0) rival = std::max(rival, a);
   }
   // The agreement's peak: the pose turned about the camera's y axis and slid along its optical axis, with the
-  // same scale field (no refinement). Each term w x / share has x in [0, 1]; where the terms not yet computed
-  // cannot move the score across 0, they are skipped (the flag is the same, ~2 ms less).
+  // same scale field (no refinement). Each of those terms is a piecewise-linear function of u = x / share
+  // with x in [0, 1]; where the terms not yet computed cannot move the score across 0, they are skipped (the
+  // flag is the same, ~2 ms less).
   const double log_yaw_vif = std::log(std::max(1.0, fit.yaw_vif));
   const double known = s.flag_bias + s.flag_w_agreement * share + s.flag_w_rival * rival / share +
                        s.flag_w_fitness * fit.fitness + s.flag_w_log_yaw_vif * log_yaw_vif;
-  auto lo = [&](double w) { return std::min(0.0, w / share); };
-  auto hi = [&](double w) { return std::max(0.0, w / share); };
-  auto decided = [&](double partial, std::initializer_list<double> left) {
-    double l = partial, h = partial;
-    for (double w : left) l += lo(w), h += hi(w);
-    return h < -1e-9 || l > 1e-9;
+  auto turned_term = [&](double u) { return s.flag_w_turned * u; };
+  auto slid_term = [&](double u) {
+    return s.flag_w_slid * u + s.flag_w_slid_excess * std::max(0.0, u - s.flag_slid_knot);
   };
+  // The range of a term over u in [0, 1 / share]: its ends and its knot.
+  const double u_max = 1.0 / share;
+  auto range = [&](const auto& term) {
+    const double at[] = {term(0.0), term(u_max), term(std::clamp(s.flag_slid_knot, 0.0, u_max))};
+    return std::pair{*std::min_element(std::begin(at), std::end(at)),
+                     *std::max_element(std::begin(at), std::end(at))};
+  };
+  const auto [turned_lo, turned_hi] = range(turned_term);
+  const auto [slid_lo, slid_hi] = range(slid_term);
+  auto decided = [](double lo, double hi) { return hi < -1e-9 || lo > 1e-9; };
   auto agreement_at = [&](const geometry::Pose& T) {
     return fit_agreement(in, cloud_ground_y, IcpResult{T, fit.log_scale}, kFinalAgreementPoints, s).share;
   };
@@ -78,17 +86,15 @@ bool flag_says_confident(const data::RegistrationInput& in, double cloud_ground_
                                        {"flag_rival", rival},
                                        {"flag_fitness", fit.fitness},
                                        {"flag_log_yaw_vif", log_yaw_vif}});
-    return share >= s.flag_min_agreement &&
-           known + s.flag_w_turned * turned / share + s.flag_w_slid * slid / share < 0;
+    return share >= s.flag_min_agreement && known + turned_term(turned / share) + slid_term(slid / share) < 0;
   }
   if (share < s.flag_min_agreement) return false;
-  if (decided(known, {s.flag_w_turned, s.flag_w_slid}))
-    return known + lo(s.flag_w_turned) + lo(s.flag_w_slid) < 0;
-  const double turned = s.flag_w_turned != 0 ? best_turned() : 0.0;
-  const double with_turned = known + s.flag_w_turned * turned / share;
-  if (decided(with_turned, {s.flag_w_slid})) return with_turned + lo(s.flag_w_slid) < 0;
-  const double slid = s.flag_w_slid != 0 ? best_slid() : 0.0;
-  return with_turned + s.flag_w_slid * slid / share < 0;
+  if (decided(known + turned_lo + slid_lo, known + turned_hi + slid_hi))
+    return known + turned_lo + slid_lo < 0;
+  const double with_turned = known + (s.flag_w_turned != 0 ? turned_term(best_turned() / share) : 0.0);
+  if (decided(with_turned + slid_lo, with_turned + slid_hi)) return with_turned + slid_lo < 0;
+  const bool slid_counts = s.flag_w_slid != 0 || s.flag_w_slid_excess != 0;
+  return with_turned + (slid_counts ? slid_term(best_slid() / share) : 0.0) < 0;
 }
 
 std::vector<double> axis_slides_m(double min_m, double step_m, double range_m) {

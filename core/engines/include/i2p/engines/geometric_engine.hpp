@@ -132,20 +132,25 @@ struct GeometricSettings {
 
   // ---- flag (geometric/confidence.hpp): the confident flag's failure score
   //   z = flag_bias + flag_w_agreement a + flag_w_turned a_turned / a + flag_w_slid a_slid / a
-  //       + flag_w_rival a_rival / a + flag_w_fitness fitness + flag_w_log_yaw_vif ln(yaw_vif)
+  //       + flag_w_slid_excess max(0, a_slid / a - flag_slid_knot) + flag_w_rival a_rival / a
+  //       + flag_w_fitness fitness + flag_w_log_yaw_vif ln(yaw_vif)
   // confident when z < 0, a >= flag_min_agreement and a was tested on at least min_agreement_points points.
   // a_turned / a_slid: the higher agreement of the pose turned by -+flag_turn_deg / slid by -+flag_slide_m
-  // (no refinement); a_rival: the best screened agreement of a start that ended >= 2 m or >= 4 deg away. The
-  // agreement alone is flag_bias = min_agreement, flag_w_agreement = -1, other weights 0. Fitted by
-  // tools/fit_flag.py --failures 0.95 on the fit seeds (every scene family x prior model x level of
-  // --seed 4242 --count 100, KITTI --seed 5 x 50 with each prior model); docs/geometric-engine.md.
+  // (no refinement); a_rival: the best screened agreement of a start that ended >= 2 m or >= 4 deg away;
+  // yaw_vif: the final refinement's (IcpResult, geometric/scaled_icp.hpp). The agreement alone is
+  // flag_bias = min_agreement, flag_w_agreement = -1, other weights 0. Fitted by
+  // tools/fit_flag.py --failures 0.95 on the fit seeds (every scene family x fitted prior model x level of
+  // --seed 4242, 4243 and 4244 --count 100, KITTI --seed 5 x 50 with each fitted prior model);
+  // docs/geometric-engine.md.
   int min_agreement_points = 100;
   // The score's floor: a pose the prior agrees with on fewer than this share of the tested points is not
   // confident whatever its score (reason prior_disagrees); the score was fitted where agreements are high.
   double flag_min_agreement = 0.5;
-  double flag_bias = -0.6958, flag_w_agreement = -13.4426, flag_w_turned = 5.1229, flag_w_slid = 5.7537;
-  double flag_w_rival = 4.1161, flag_w_fitness = -3.6074, flag_w_log_yaw_vif = 0.8636;
+  double flag_bias = -0.8044, flag_w_agreement = -10.4637, flag_w_turned = 4.0049, flag_w_slid = 3.9222;
+  double flag_w_rival = 4.5789, flag_w_fitness = -2.1217, flag_w_log_yaw_vif = 0.4807;
+  double flag_w_slid_excess = 62.1729;
   double flag_turn_deg = 5.0, flag_slide_m = 1.0;
+  double flag_slid_knot = 0.97;  // a_slid / a above this: the agreement's peak along the axis is flat
   // Axis check (geometric/confidence.hpp, ambiguous_along_axis), on poses the score calls confident: the pose
   // slid along the camera's optical axis by -+d, d = axis_check_min_m, + axis_check_step_m, .. <=
   // axis_check_range_m (m; the range is twice the protocol's largest camera offset), same scale field, no
