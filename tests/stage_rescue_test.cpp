@@ -299,9 +299,8 @@ TEST(GeometricEngine, WiderRescueTriesTheSearchsNextPeaksOnKitti) {
 // The scaled rescue (GeometricSettings::rescue_scale_step): where the verdict is not confident, the global
 // search at the surface's scales 1 -+ the step finds the start the search at scale 1 ranked nowhere. Three
 // suburban scenes of i2p-eval --data synthetic --scene suburban --prior-model tilt-haze --count 100 --seed
-// 4242 (a fit seed): without it each ends 4-40 m off and not confident; with it each is correct, and still
-// not confident. A result that was confident without it is left as it was (the stage runs only after a
-// verdict of not confident).
+// 4242 (a fit seed): without it each ends 4-40 m off and not confident; with it each is correct. A result
+// that was confident without it is left as it was (the stage runs only after a verdict of not confident).
 TEST(GeometricEngine, ScaledRescueSearchesAtTheSurfacesOtherScales) {
   eval::SyntheticSourceOptions so;
   so.count = 100;
@@ -312,6 +311,9 @@ TEST(GeometricEngine, ScaledRescueSearchesAtTheSurfacesOtherScales) {
   off.rescue_scale_step = 0;
   const auto plain = engines::make_geometric_engine(off);
   const auto scaled = engines::make_geometric_engine({});
+  engines::GeometricSettings never_confident;
+  never_confident.flag_rescued_margin = -1;
+  const auto never = engines::make_geometric_engine(never_confident);
   for (const std::string frame : {"000066", "000085", "000093", "000001"}) {
     so.frames = {frame};
     auto src = eval::make_synthetic_source(so);
@@ -332,10 +334,15 @@ TEST(GeometricEngine, ScaledRescueSearchesAtTheSurfacesOtherScales) {
     EXPECT_TRUE(has_stage(after, "rescue_scaled")) << frame;
     const auto e = geometry::pose_error(after.T_cam_cloud, smp->T_cam_cloud_gt);
     EXPECT_TRUE(e.success) << frame << ": RTE " << e.rte_m << " m, RRE " << e.rre_deg << " deg";
-    // A rescued pose is returned, never confident, and marked.
-    EXPECT_FALSE(after.confident) << frame;
-    EXPECT_EQ(after.reason, engines::UncertainReason::kPriorDisagrees) << frame;
-    EXPECT_GE(test::diagnostic(after, "scale_rescued"), 1.0) << frame;
+    // A rescued pose is marked, and confident only where its verdict at flag_rescued_margin passed.
+    const double mark = test::diagnostic(after, "scale_rescued");
+    EXPECT_GE(mark, 1.0) << frame;
+    EXPECT_EQ(after.confident, mark == 2.0) << frame;
+    // Under a negative margin the same pose comes back never confident.
+    const auto strict = run(*never, smp->input);
+    EXPECT_LT(geometry::pose_error(strict.T_cam_cloud, after.T_cam_cloud).rte_m, 1e-9) << frame;
+    EXPECT_FALSE(strict.confident) << frame;
+    EXPECT_EQ(strict.reason, engines::UncertainReason::kPriorDisagrees) << frame;
   }
 }
 

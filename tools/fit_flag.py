@@ -2,24 +2,27 @@
 """Refit the geometric engine's confident-flag weights (GeometricSettings::flag_*) from i2p-eval CSVs.
 
 The flag is a failure score: z = flag_bias + w_a a + w_t a_turned/a + w_s a_slid/a + w_r a_rival/a
-+ w_f fitness + w_v ln(yaw_vif) + w_e max(0, a_slid/a - knot); a result is confident when z < 0 (knot:
-flag_slid_knot, --knot). This fits the weights by a class-balanced,
-L2-regularised logistic regression of "failure" (RTE >= 2 m or RRE >= 5 deg, the CSV's success column) on those
++ w_f fitness + w_v ln(yaw_vif) + w_e max(0, a_slid/a - knot); a result is confident when z < 0, or z <
+-flag_rescued_margin for a pose the scaled rescue found (never where that margin is negative). The knot
+(flag_slid_knot), the floor (flag_min_agreement) and that margin are the engine's, read from --engine-settings
+or given by --knot, --floor and --rescued-margin. This fits the weights by a class-balanced, L2-regularised
+logistic regression of "failure" (RTE >= 2 m or RRE >= 5 deg, the CSV's success column) on those
 terms, pooled over the fitting CSVs, then moves the bias so that --failures (default 90 %) of the pooled
 failures score >= 0. It prints the --set overrides and each CSV's rates (fitting and held-out ones).
 
 The CSVs must carry the features: run i2p-eval with --set record_flag_features=true --csv FILE. Pure Python
 (no numpy), a few seconds for a few thousand rows.
 
-  tools/fit_flag.py --fit a.csv b.csv --check held_out.csv
-  tools/fit_flag.py --weights=BIAS,W_A,W_T,W_S,W_R,W_F,W_V,W_E --check some.csv   (rates of given weights)
+  tools/fit_flag.py --engine-settings <(i2p-eval --print-settings) --fit a.csv b.csv --check held_out.csv
+  tools/fit_flag.py --engine-settings <(i2p-eval --print-settings) --weights=BIAS,W_A,W_T,W_S,W_R,W_F,W_V,W_E \
+      --check some.csv   (rates of given weights)
   tools/fit_flag.py --settings <(i2p-eval --print-settings) --check some.csv --expect-same
       (the engine's configured weights; --expect-same fails when a row's decision differs from its CSV's
       confident column, i.e. when this script and the engine disagree on the score; a row another check
-      decided, a pose the scaled rescue found, or one whose climbed-from pose failed the flag, counts as not
-      confident)
+      decided, or one whose climbed-from pose failed the flag, counts as not confident)
 """
 import argparse
+import collections
 import csv
 import math
 import sys
@@ -28,7 +31,6 @@ TERMS = ["flag_w_agreement", "flag_w_turned", "flag_w_slid", "flag_w_rival", "fl
          "flag_w_slid_excess"]
 # The recorded diagnostics each row needs (i2p-eval --set record_flag_features=true).
 FEATURES = ["flag_agreement", "flag_turned", "flag_slid", "flag_rival", "flag_fitness", "flag_log_yaw_vif"]
-KNOT_DEFAULT = 0.97  # GeometricSettings::flag_slid_knot
 
 
 # Verdicts the failure score does not take: the engine says these before or after the score whatever it is.
@@ -43,10 +45,16 @@ def terms(d, knot):
             float(d["flag_log_yaw_vif"]), max(0.0, slid - knot)]
 
 
-def load(path, score_decided=False, floor=0.5, knot=KNOT_DEFAULT):
-    """Rows of (term values, is_failure, the CSV's confident, whether nothing but the score could have said no)
-    for the samples that have flag features; with score_decided only those whose verdict the score decides
-    (agreement >= floor, not called ambiguous or short of points by the engine's other checks)."""
+# One sample: its terms, whether it failed, the CSV's confident, whether nothing but the score could have said
+# no, and the margin its score must stay below -margin by (flag_rescued_margin for a pose the scaled rescue
+# found, else 0).
+Row = collections.namedtuple("Row", "x fail confident alone margin")
+
+
+def load(path, score_decided, floor, knot, rescued_margin):
+    """The Rows of the samples that have flag features; with score_decided only those whose verdict the score
+    decides (agreement >= floor, not called ambiguous or short of points by the engine's other checks, not
+    found by the scaled rescue)."""
     rows, with_features = [], 0
     with open(path, newline="") as f:
         for r in csv.DictReader(f):
@@ -60,17 +68,19 @@ def load(path, score_decided=False, floor=0.5, knot=KNOT_DEFAULT):
             a = float(d["flag_agreement"])
             if a <= 0:
                 continue  # never confident (the engine's own rule); says nothing about the weights
-            # A pose the scaled rescue found is never confident, whatever the score (the engine's rule).
+            # A pose the scaled rescue found is judged at flag_rescued_margin; never confident where it is < 0.
             rescued = "scale_rescued" in d
             if score_decided and (a < floor or r.get("uncertain_reason", "") in OTHER_REASONS or rescued):
                 continue
             x = terms(d, knot)
             # The engine's verdict the score alone would give: not where another check decided (the axis
-            # checks, the floor, the scaled rescue) or the pose the axis climb left failed the flag
+            # checks, the floor, a negative rescued margin) or the pose the axis climb left failed the flag
             # (flag_left_confident 0).
-            decided = a >= floor and r.get("uncertain_reason", "") not in OTHER_REASONS and not rescued
+            decided = a >= floor and r.get("uncertain_reason", "") not in OTHER_REASONS
+            decided = decided and not (rescued and rescued_margin < 0)
             left_ok = d.get("flag_left_confident", "1") != "0"
-            rows.append((x, r["success"] == "0", r["confident"] == "1", decided and left_ok))
+            rows.append(Row(x, r["success"] == "0", r["confident"] == "1", decided and left_ok,
+                            max(0.0, rescued_margin) if rescued else 0.0))
     if not with_features:
         sys.exit(f"{path}: no rows with flag features (run i2p-eval with --set record_flag_features=true)")
     return rows
@@ -78,11 +88,11 @@ def load(path, score_decided=False, floor=0.5, knot=KNOT_DEFAULT):
 
 def fit(rows, l2, iterations, rate):
     """Class-balanced logistic regression by gradient descent on standardised terms; returns raw (w, b)."""
-    m = len(rows[0][0])
-    mu = [sum(x[i] for x, _, _, _ in rows) / len(rows) for i in range(m)]
-    sd = [max(1e-9, math.sqrt(sum((x[i] - mu[i]) ** 2 for x, _, _, _ in rows) / len(rows))) for i in range(m)]
-    xs = [[(x[i] - mu[i]) / sd[i] for i in range(m)] for x, _, _, _ in rows]
-    ys = [1.0 if y else 0.0 for _, y, _, _ in rows]
+    m = len(rows[0].x)
+    mu = [sum(r.x[i] for r in rows) / len(rows) for i in range(m)]
+    sd = [max(1e-9, math.sqrt(sum((r.x[i] - mu[i]) ** 2 for r in rows) / len(rows))) for i in range(m)]
+    xs = [[(r.x[i] - mu[i]) / sd[i] for i in range(m)] for r in rows]
+    ys = [1.0 if r.fail else 0.0 for r in rows]
     n_fail = sum(ys)
     if n_fail == 0 or n_fail == len(ys):
         sys.exit("the fitting sets need both failures and successes")
@@ -103,19 +113,36 @@ def fit(rows, l2, iterations, rate):
     return raw, b - sum(raw[i] * mu[i] for i in range(m))
 
 
-def settings_weights(path):
-    """flag_bias and the TERMS from `i2p-eval --print-settings` output (key = value lines)."""
+def read_settings(path):
+    """The key = value lines of `i2p-eval --print-settings` output, as a dict of strings."""
     kv = {}
     with open(path) as f:
         for line in f:
             if "=" in line:
                 k, v = line.split("=", 1)
                 kv[k.strip()] = v.strip()
-    missing = [k for k in ["flag_bias", "flag_slid_knot", "flag_min_agreement"] + TERMS if k not in kv]
+    return kv
+
+
+def require(kv, keys, path):
+    missing = [k for k in keys if k not in kv]
     if missing:
         sys.exit("%s: no %s (expected i2p-eval --print-settings output)" % (path, ", ".join(missing)))
-    return (float(kv["flag_bias"]), [float(kv[k]) for k in TERMS], float(kv["flag_slid_knot"]),
-            float(kv["flag_min_agreement"]))
+
+
+SCORING = ["flag_slid_knot", "flag_min_agreement", "flag_rescued_margin"]  # how the engine scores a row
+
+
+def settings_weights(kv, path):
+    """flag_bias and the TERMS from read_settings(path)."""
+    require(kv, ["flag_bias"] + TERMS, path)
+    return float(kv["flag_bias"]), [float(kv[k]) for k in TERMS]
+
+
+def settings_scoring(kv, path):
+    """The SCORING settings (knot, floor, rescued margin) from read_settings(path)."""
+    require(kv, SCORING, path)
+    return [float(kv[k]) for k in SCORING]
 
 
 def score(x, w, b):
@@ -123,8 +150,8 @@ def score(x, w, b):
 
 
 def rates(rows, w, b):
-    fails = [score(x, w, b) >= 0 for x, f, _, _ in rows if f]
-    oks = [score(x, w, b) >= 0 for x, f, _, _ in rows if not f]
+    fails = [score(r.x, w, b) + r.margin >= 0 for r in rows if r.fail]
+    oks = [score(r.x, w, b) + r.margin >= 0 for r in rows if not r.fail]
     return sum(fails), len(fails), sum(oks), len(oks)
 
 
@@ -140,8 +167,13 @@ def main():
     ap.add_argument("--all-rows", action="store_true",
                     help="fit on every row with features, also those the engine's other checks decide (the "
                          "axis and self-similarity checks, the floor); default: only the rows the score decides")
-    ap.add_argument("--floor", type=float, default=0.5, help="the engine's flag_min_agreement (--settings: its own)")
-    ap.add_argument("--knot", type=float, default=KNOT_DEFAULT, help="the engine's flag_slid_knot (--settings: its own)")
+    ap.add_argument("--engine-settings",
+                    help="i2p-eval --print-settings output: the engine's " + ", ".join(SCORING) +
+                         " (how the rows are scored)")
+    ap.add_argument("--floor", type=float, help="the engine's flag_min_agreement (instead of --engine-settings)")
+    ap.add_argument("--knot", type=float, help="the engine's flag_slid_knot (instead of --engine-settings)")
+    ap.add_argument("--rescued-margin", type=float,
+                    help="the engine's flag_rescued_margin (instead of --engine-settings)")
     ap.add_argument("--l2", type=float, default=0.01)
     ap.add_argument("--iterations", type=int, default=3000)
     ap.add_argument("--rate", type=float, default=0.5)
@@ -149,9 +181,20 @@ def main():
     if sum(map(bool, (args.fit, args.weights, args.settings))) != 1:
         sys.exit("give one of --fit CSVs, --weights or --settings")
     if args.settings:
-        b, w, args.knot, args.floor = settings_weights(args.settings)
-    data = {p: load(p, False, args.floor, args.knot) for p in args.fit + args.check}
-    fit_rows = {p: load(p, not args.all_rows, args.floor, args.knot) for p in args.fit}
+        kv = read_settings(args.settings)  # once: the path may be a pipe
+        b, w = settings_weights(kv, args.settings)
+        args.knot, args.floor, args.rescued_margin = settings_scoring(kv, args.settings)
+    elif args.engine_settings:
+        knot, floor, margin = settings_scoring(read_settings(args.engine_settings), args.engine_settings)
+        args.knot = knot if args.knot is None else args.knot
+        args.floor = floor if args.floor is None else args.floor
+        args.rescued_margin = margin if args.rescued_margin is None else args.rescued_margin
+    if None in (args.knot, args.floor, args.rescued_margin):
+        sys.exit("give --engine-settings <(i2p-eval --print-settings), or --knot, --floor and --rescued-margin: "
+                 "the engine's " + ", ".join(SCORING))
+    scoring = (args.floor, args.knot, args.rescued_margin)
+    data = {p: load(p, False, *scoring) for p in args.fit + args.check}
+    fit_rows = {p: load(p, not args.all_rows, *scoring) for p in args.fit}
     if args.weights:
         values = [float(v) for v in args.weights.split(",")]
         if len(values) != 1 + len(TERMS):
@@ -163,7 +206,7 @@ def main():
             sys.exit("no row of the fitting sets is decided by the score (--all-rows fits on every row)")
         w, b = fit(pooled, args.l2, args.iterations, args.rate)
         # Move the bias: the failure at the --failures quantile of the pooled failures' scores lands on 0.
-        fail_scores = sorted((score(x, w, 0.0) for x, f, _, _ in pooled if f), reverse=True)
+        fail_scores = sorted((score(r.x, w, 0.0) for r in pooled if r.fail), reverse=True)
         if not fail_scores:
             sys.exit("the fitting sets have no failures")
         k = max(0, math.ceil(args.failures * len(fail_scores)) - 1)
@@ -178,7 +221,7 @@ def main():
     if args.expect_same:
         differ = 0
         for p in args.check:
-            differ += sum((score(x, w, b) < 0 and alone) != confident for x, _, confident, alone in data[p])
+            differ += sum((score(r.x, w, b) + r.margin < 0 and r.alone) != r.confident for r in data[p])
         print("rows whose decision differs from the CSV's confident: %d" % differ)
         if differ:
             sys.exit(1)

@@ -27,8 +27,9 @@ namespace {
 using namespace geometric;
 using Clock = std::chrono::steady_clock;
 
-// Where the scaled rescue replaced the winner: 2 if the new winner's verdict passed (it is still returned not
-// confident), 1 if not.
+// Where the scaled rescue replaced the winner: 2 if the new winner's verdict passed (the flag at
+// flag_rescued_margin; where that is negative, the plain flag, and the result is still not confident), 1 if
+// not.
 constexpr const char* kDiagnosticScaleRescued = "scale_rescued";
 
 // The global search runs only where both structure bands hold at least this many points.
@@ -84,6 +85,7 @@ struct Registration {
   std::unique_ptr<ProjectiveTerms> projective;
   std::vector<geometry::Pose> finals;  // the starts screened in full first
   bool corridor_unsure = false;        // the corridor search moved the winner by a small gain
+  double flag_margin = 0;              // the verdict's flag requires a failure score below -this
 
   void stage(const char* name, Clock::time_point t0) { res.stages.push_back({name, us_since(t0)}); }
 
@@ -271,14 +273,16 @@ struct Registration {
     if (!res.confident && s.rescue_scale_step > 0 && s.global_search) {
       const auto t1 = Clock::now();
       if (scaled_rescue(screening)) {
-        // The new winner's pose and verdict replace the first one's (and its diagnostics), but it is never
-        // confident: which pose the prior prefers depended on its scale, and the flag was not fitted on
-        // such poses (held out, a tenth of those it passed were wrong: BENCHMARK.md, "The scaled rescue").
+        // The new winner's pose and verdict replace the first one's (and its diagnostics), judged by a
+        // stricter flag: which pose the prior prefers depended on its scale, and the flag was not fitted on
+        // such poses (at the plain flag, a tenth of those it passed on one held-out seed were wrong:
+        // BENCHMARK.md, "The scaled rescue").
         res.diagnostics.resize(diagnostics_before);
         corridor_unsure = false;
+        flag_margin = std::max(0.0, s.flag_rescued_margin);
         finish(screening, false);
         res.diagnostics.emplace_back(kDiagnosticScaleRescued, res.confident ? 2.0 : 1.0);
-        if (res.confident) {
+        if (res.confident && s.flag_rescued_margin < 0) {
           res.confident = false;
           res.reason = UncertainReason::kPriorDisagrees;
         }
@@ -402,9 +406,12 @@ struct Registration {
       res.reason = UncertainReason::kTooFewPoints;
       return;
     }
+    // The flag's settings, its bias raised by flag_margin (z + margin < 0 <=> z < -margin).
+    GeometricSettings flag_s = s;
+    flag_s.flag_bias += flag_margin;
     res.confident =
-        flag_says_confident(in, gy_cloud, final_pose.fit, final_pose.agree.share, screening.screened(), s,
-                            s.record_flag_features ? &res.diagnostics : nullptr);
+        flag_says_confident(in, gy_cloud, final_pose.fit, final_pose.agree.share, screening.screened(),
+                            flag_s, s.record_flag_features ? &res.diagnostics : nullptr);
     // The image check's and the self-similarity check's measures: taken here in full where they are recorded,
     // else only where their checks run.
     std::optional<double> image_gain, self_similarity;
@@ -417,7 +424,7 @@ struct Registration {
     }
     if (res.confident && left) {
       res.confident =
-          flag_says_confident(in, gy_cloud, left->fit, left->agree.share, screening.screened(), s);
+          flag_says_confident(in, gy_cloud, left->fit, left->agree.share, screening.screened(), flag_s);
       if (s.record_flag_features) res.diagnostics.emplace_back(kDiagnosticFlagLeftConfident, res.confident);
     }
     stage("flag", t0);

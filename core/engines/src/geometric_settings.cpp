@@ -108,6 +108,7 @@ const std::vector<std::pair<std::string, Field>>& fields() {
       I2P_FIELD(flag_w_log_yaw_vif),
       I2P_FIELD(flag_w_slid_excess),
       I2P_FIELD(flag_slid_knot),
+      I2P_FIELD(flag_rescued_margin),
       I2P_FIELD(flag_turn_deg),
       I2P_FIELD(flag_slide_m),
       I2P_FIELD(axis_check_min_m),

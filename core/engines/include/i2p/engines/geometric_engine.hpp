@@ -96,7 +96,7 @@ struct GeometricSettings {
       0.05;  // screened in full only within this of the winner's agreement (< 0: every start)
   // Scaled rescue (after the verdict, where it is not confident): the global search again at the surface's
   // scales 1 -+ this, its `candidates` strongest peaks refined and screened like the wider rescue's; a new
-  // winner is refined and judged again, and returned not confident whatever its verdict (0: off).
+  // winner is refined and judged again with the stricter flag of flag_rescued_margin (0: off).
   double rescue_scale_step = 0.06;
   double turn_check_vif = 12.0;     // turn check where the heading's variance inflation is at least this
   double turn_check_margin = 0.0;   // a turned start wins by this much more agreement
@@ -151,6 +151,9 @@ struct GeometricSettings {
   double flag_w_slid_excess = 62.1729;
   double flag_turn_deg = 5.0, flag_slide_m = 1.0;
   double flag_slid_knot = 0.97;  // a_slid / a above this: the agreement's peak along the axis is flat
+  // A pose the scaled rescue found is confident only where z < -flag_rescued_margin (which pose the prior
+  // prefers depended on its scale; the score was fitted on other poses); negative: never confident.
+  double flag_rescued_margin = 1.0;
   // Axis check (geometric/confidence.hpp, ambiguous_along_axis), on poses the score calls confident: the pose
   // slid along the camera's optical axis by -+d, d = axis_check_min_m, + axis_check_step_m, .. <=
   // axis_check_range_m (m; the range is twice the protocol's largest camera offset), same scale field, no
