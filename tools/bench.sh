@@ -132,9 +132,10 @@ robustness_totals() {  # the table's CSVs (robust_FAMILY_MODEL_LEVEL.csv)
     { t[level]++; if ($col["success"] == 1) { ok[level]++; if ($col["confident"] == 0) snc[level]++ }
       else if ($col["confident"] == 1) { cw[level]++; if (level == "default") cwc[cell]++ }
       if (level == "default") nc[cell]++ }
-    END { for (l in t) printf "totals, %s level: %d of %d correct, %d confidently wrong (%.2f %%), %d successes not confident\n",
+    END { for (l in t) printf "1|totals, %s level: %d of %d correct, %d confidently wrong (%.2f %%), %d successes not confident\n",
                                l, ok[l], t[l], cw[l], 100 * cw[l] / t[l], snc[l]
-          for (k in cwc) if (cwc[k] / nc[k] > 0.005) printf "default level, confidently wrong over 0.5 %%: %s %.0f %%\n", k, 100 * cwc[k] / nc[k] }' "$@"
+          for (k in cwc) if (cwc[k] / nc[k] > 0.005) printf "2|default level, confidently wrong over 0.5 %%: %s %.0f %%\n", k, 100 * cwc[k] / nc[k] }' "$@" \
+    | LC_ALL=C sort | cut -d'|' -f2-  # awk's arrays have no order: totals first, then the cells, each sorted
 }
 
 serving() {
