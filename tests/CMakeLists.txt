@@ -52,7 +52,7 @@ target_link_libraries(test_solvers PRIVATE i2p::solvers)
 i2p_test(test_service_units batcher_test.cpp service_units_test.cpp)
 target_link_libraries(test_service_units PRIVATE i2p::service)
 
-i2p_test(test_service service_test.cpp service_security_test.cpp service_protocol_test.cpp admission_test.cpp client_bench_test.cpp
+i2p_test(test_service service_test.cpp service_cache_test.cpp service_security_test.cpp service_protocol_test.cpp admission_test.cpp client_bench_test.cpp
                        client_request_test.cpp)
 target_link_libraries(test_service PRIVATE i2p::service i2p::server_cli i2p::client i2p::eval i2p::synth)
 target_compile_definitions(test_service PRIVATE I2P_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
@@ -91,7 +91,7 @@ endif()
 # short training run.
 if(I2P_WITH_MODEL)
   # engine_contract_dpa_test.cpp: the engine contract suite for dpa (a small untrained checkpoint).
-  i2p_test(test_model model_test.cpp engine_contract_dpa_test.cpp)
+  i2p_test(test_model model_test.cpp model_engine_test.cpp engine_contract_dpa_test.cpp)
   target_link_libraries(test_model PRIVATE i2p::model i2p::engines i2p::eval i2p::synth)
   target_precompile_headers(test_model PRIVATE <torch/torch.h>)
 endif()
