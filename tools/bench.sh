@@ -124,16 +124,18 @@ robustness() {  # ROBUSTNESS_SET="name=value ...": engine settings changed; ROBU
   robustness_totals "$out"/robust_*_*_*.csv
 }
 
-# The table's totals by level, and the default-level cells whose confidently wrong share is over the target.
+# The table's totals by level (with the share of the confident poses that are right), and the default-level
+# cells whose confidently wrong share is over the target.
 robustness_totals() {  # the table's CSVs (robust_FAMILY_MODEL_LEVEL.csv)
   awk -F, '
     FNR == 1 { for (i = 1; i <= NF; i++) col[$i] = i; n = split(FILENAME, p, "/"); split(p[n], c, "_")
                level = c[4]; sub(/\.csv$/, "", level); cell = c[2] " " c[3]; next }
-    { t[level]++; if ($col["success"] == 1) { ok[level]++; if ($col["confident"] == 0) snc[level]++ }
+    { t[level]++; conf[level] += $col["confident"] == 1
+      if ($col["success"] == 1) { ok[level]++; if ($col["confident"] == 0) snc[level]++ }
       else if ($col["confident"] == 1) { cw[level]++; if (level == "default") cwc[cell]++ }
       if (level == "default") nc[cell]++ }
-    END { for (l in t) printf "1|totals, %s level: %d of %d correct, %d confidently wrong (%.2f %%), %d successes not confident\n",
-                               l, ok[l], t[l], cw[l], 100 * cw[l] / t[l], snc[l]
+    END { for (l in t) printf "1|totals, %s level: %d of %d correct, %d confidently wrong (%.2f %%), %d successes not confident; %d confident, %.2f %% of them right\n",
+                               l, ok[l], t[l], cw[l], 100 * cw[l] / t[l], snc[l], conf[l], conf[l] ? 100 * (conf[l] - cw[l]) / conf[l] : 0
           for (k in cwc) if (cwc[k] / nc[k] > 0.005) printf "2|default level, confidently wrong over 0.5 %%: %s %.0f %%\n", k, 100 * cwc[k] / nc[k] }' "$@" \
     | LC_ALL=C sort | cut -d'|' -f2-  # awk's arrays have no order: totals first, then the cells, each sorted
 }
