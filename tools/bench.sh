@@ -182,7 +182,7 @@ serving() {
   kill -TERM "$(cat "$out/serving_server.log.pid")" "$(cat "$out/serving_tls.log.pid")" "$(cat "$out/serving_null.log.pid")"
   wait 2>/dev/null || true
   awk -v s="${sum[server]}" -v n="${sum[null]}" -v t="${sum[tls]}" 'BEGIN {
-    printf "serving overhead: i2p-server --engine identity %.1f calls/s vs i2p-null-server %.1f calls/s: throughput ratio %.2f (target >= 0.95)\n",
+    printf "serving overhead: i2p-server --engine identity %.1f calls/s vs i2p-null-server %.1f calls/s: throughput ratio %.3f (target >= 0.95)\n",
            s / 2, n / 2, s / n
     printf "TLS + bearer token: %.1f calls/s, %.2f of plaintext i2p-server (%.2f of i2p-null-server)\n", t / 2, t / s, t / n }'
   awk -v cs="${cpu[server]}" -v ns="${n_calls[server]}" -v cn="${cpu[null]}" -v nn="${n_calls[null]}" \
