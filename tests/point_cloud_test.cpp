@@ -3,7 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
 #include <set>
+#include <vector>
 
 using namespace i2p::data;
 
@@ -151,5 +153,23 @@ TEST(PackedPoints, TheParsedBoxIsTheCloudsBoundingBoxInBothLayouts) {
       const Eigen::AlignedBox3f expected = bounding_box(*c);
       EXPECT_EQ(box.min(), expected.min()) << floats << " floats, " << n << " points";
       EXPECT_EQ(box.max(), expected.max()) << floats << " floats, " << n << " points";
+    }
+}
+
+// The xyz layout is copied in the pass that checks it: every value arrives, for every remainder of the
+// four-point lanes and from a source at any byte alignment.
+TEST(PackedPoints, XyzValuesArriveUnchangedFromAnyAlignment) {
+  Rng rng(9);
+  for (Eigen::Index n = 1; n <= 23; ++n)
+    for (size_t offset = 0; offset < 4; ++offset) {
+      std::vector<float> v(static_cast<size_t>(3 * n));
+      for (auto& x : v) x = static_cast<float>(rng.uniform(-80, 80));
+      std::vector<unsigned char> bytes(offset + v.size() * sizeof(float));
+      std::memcpy(bytes.data() + offset, v.data(), v.size() * sizeof(float));
+      auto c = parse_packed_float32(bytes.data() + offset, v.size() * sizeof(float), 3);
+      ASSERT_TRUE(c.ok());
+      ASSERT_EQ(c->size(), n);
+      EXPECT_EQ(c->xyz_m, Eigen::Map<const Eigen::Matrix3Xf>(v.data(), 3, n))
+          << n << " points, offset " << offset;
     }
 }
