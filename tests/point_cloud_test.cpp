@@ -173,3 +173,18 @@ TEST(PackedPoints, XyzValuesArriveUnchangedFromAnyAlignment) {
           << n << " points, offset " << offset;
     }
 }
+
+// A non-finite coordinate anywhere (inside the eight-point blocks of the check or in their remainder) is
+// found and named by its point.
+TEST(PackedPoints, EveryNonFiniteCoordinateIsFoundWherever) {
+  for (Eigen::Index n = 1; n <= 19; ++n)
+    for (Eigen::Index k = 0; k < 3 * n; ++k)
+      for (const float bad : {NAN, INFINITY, -INFINITY}) {
+        std::vector<float> v(static_cast<size_t>(3 * n), 2.5f);
+        v[static_cast<size_t>(k)] = bad;
+        auto c = parse_packed_float32(v.data(), v.size() * sizeof(float), 3);
+        ASSERT_FALSE(c.ok()) << n << " points, value " << k;
+        EXPECT_NE(c.error().message.find("point " + std::to_string(k / 3) + " has"), std::string::npos)
+            << c.error().message;
+      }
+}
