@@ -27,9 +27,10 @@ bool any_non_finite(const unsigned char* p, size_t count) {
 // at v (blocks >= 1): per lane the minimum, the maximum and the sum of x - x (0 for finite values, NaN
 // otherwise). A plain loop the compiler vectorises; on x86-64 with GCC also cloned for AVX2 and picked at
 // load time (twice the speed of the SSE2 build on a cached 40,960-point cloud), the build itself staying
-// portable.
+// portable. Not under ThreadSanitizer: the clones' resolver runs while the program is loaded, before TSan's
+// runtime is set up, and the program crashes there.
 constexpr int kBoxLanes = 24;
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && !defined(__SANITIZE_THREAD__)
 __attribute__((target_clones("avx2", "default")))
 #endif
 void box_lanes(const float* v, Eigen::Index blocks, float* lo, float* hi, float* nan_if_any) {
