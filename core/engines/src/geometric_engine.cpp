@@ -85,7 +85,6 @@ struct Registration {
   std::unique_ptr<ProjectiveTerms> projective;
   std::vector<geometry::Pose> finals;  // the starts screened in full first
   bool corridor_unsure = false;        // the corridor search moved the winner by a small gain
-  double flag_margin = 0;              // the verdict's flag requires a failure score below -this
 
   void stage(const char* name, Clock::time_point t0) { res.stages.push_back({name, us_since(t0)}); }
 
@@ -279,8 +278,7 @@ struct Registration {
         // BENCHMARK.md, "The scaled rescue").
         res.diagnostics.resize(diagnostics_before);
         corridor_unsure = false;
-        flag_margin = std::max(0.0, s.flag_rescued_margin);
-        finish(screening, false);
+        finish(screening, false, std::max(0.0, s.flag_rescued_margin));
         res.diagnostics.emplace_back(kDiagnosticScaleRescued, res.confident ? 2.0 : 1.0);
         if (res.confident && s.flag_rescued_margin < 0) {
           res.confident = false;
@@ -291,9 +289,9 @@ struct Registration {
     }
   }
 
-  // The final refinement of the screening's winner, the axis climb and the verdict; `record` the stages'
-  // times.
-  void finish(const StartScreening& screening, bool record) {
+  // The final refinement of the screening's winner, the axis climb and the verdict (the flag at
+  // `flag_margin`: confident where the failure score is below -flag_margin); `record` the stages' times.
+  void finish(const StartScreening& screening, bool record, double flag_margin = 0) {
     auto t0 = Clock::now();
     const IcpResult& w = screening.winner();
     Judged final_pose{final_refine(w.T_cam_cloud, w.log_scale), {}};
@@ -305,7 +303,7 @@ struct Registration {
       left = axis_climb(final_pose);
       if (record) stage("axis_climb", t0);
     }
-    judge(final_pose, left, screening);
+    judge(final_pose, left, screening, flag_margin);
   }
 
   // Scaled rescue (GeometricSettings::rescue_scale_step), where the verdict is not confident: the global
@@ -395,7 +393,8 @@ struct Registration {
   // The result: the final pose and the verdict (too few points tested, the flag, the axis check, the image
   // check). A pose the climb reached is confident only if the pose it left passes the flag and the axis check
   // too.
-  void judge(const Judged& final_pose, const std::optional<Judged>& left, const StartScreening& screening) {
+  void judge(const Judged& final_pose, const std::optional<Judged>& left, const StartScreening& screening,
+             double flag_margin) {
     res.T_cam_cloud = final_pose.fit.T_cam_cloud;
     res.fitness = final_pose.fit.fitness;
     res.iterations = final_pose.fit.iterations;
@@ -406,12 +405,9 @@ struct Registration {
       res.reason = UncertainReason::kTooFewPoints;
       return;
     }
-    // The flag's settings, its bias raised by flag_margin (z + margin < 0 <=> z < -margin).
-    GeometricSettings flag_s = s;
-    flag_s.flag_bias += flag_margin;
     res.confident =
-        flag_says_confident(in, gy_cloud, final_pose.fit, final_pose.agree.share, screening.screened(),
-                            flag_s, s.record_flag_features ? &res.diagnostics : nullptr);
+        flag_says_confident(in, gy_cloud, final_pose.fit, final_pose.agree.share, screening.screened(), s,
+                            flag_margin, s.record_flag_features ? &res.diagnostics : nullptr);
     // The image check's and the self-similarity check's measures: taken here in full where they are recorded,
     // else only where their checks run.
     std::optional<double> image_gain, self_similarity;
@@ -423,8 +419,8 @@ struct Registration {
       res.diagnostics.emplace_back(kDiagnosticAxisSelfSimilarity, *self_similarity);
     }
     if (res.confident && left) {
-      res.confident =
-          flag_says_confident(in, gy_cloud, left->fit, left->agree.share, screening.screened(), flag_s);
+      res.confident = flag_says_confident(in, gy_cloud, left->fit, left->agree.share, screening.screened(), s,
+                                          flag_margin);
       if (s.record_flag_features) res.diagnostics.emplace_back(kDiagnosticFlagLeftConfident, res.confident);
     }
     stage("flag", t0);

@@ -34,7 +34,8 @@ std::vector<PriorAgreement> fit_agreement_slid(const data::RegistrationInput& in
 
 bool flag_says_confident(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit,
                          double share, const std::vector<std::pair<geometry::Pose, double>>& screened,
-                         const GeometricSettings& s, std::vector<std::pair<std::string, double>>* features) {
+                         const GeometricSettings& s, double margin,
+                         std::vector<std::pair<std::string, double>>* features) {
   // A near tie: the best distinct pose among the screened starts (at the screening's 2000 points).
   double rival = 0;
   for (const auto& [T, a] : screened) {
@@ -46,7 +47,8 @@ bool flag_says_confident(const data::RegistrationInput& in, double cloud_ground_
   // with x in [0, 1]; where the terms not yet computed cannot move the score across 0, they are skipped (the
   // flag is the same, ~2 ms less).
   const double log_yaw_vif = std::log(std::max(1.0, fit.yaw_vif));
-  const double known = s.flag_bias + s.flag_w_agreement * share + s.flag_w_rival * rival / share +
+  // z < -margin <=> z + margin < 0: the margin joins the bias.
+  const double known = s.flag_bias + margin + s.flag_w_agreement * share + s.flag_w_rival * rival / share +
                        s.flag_w_fitness * fit.fitness + s.flag_w_log_yaw_vif * log_yaw_vif;
   auto turned_term = [&](double u) { return s.flag_w_turned * u; };
   auto slid_term = [&](double u) {

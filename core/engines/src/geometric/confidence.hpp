@@ -31,14 +31,15 @@ std::vector<PriorAgreement> fit_agreement_slid(const data::RegistrationInput& in
 // the pose the climb left passed it too (1 or 0; the result is confident only if it did).
 inline constexpr const char* kDiagnosticFlagLeftConfident = "flag_left_confident";
 
-// Whether the flag's failure score is below 0 and `share` at least flag_min_agreement, i.e. the pose is to be
+// Whether the flag's failure score is below -margin (0 for the search's poses; flag_rescued_margin, clamped
+// at 0, for a pose the scaled rescue found) and `share` at least flag_min_agreement, i.e. the pose is to be
 // called confident. `share`: the final pose's agreement (> 0); `screened`: every screened start's pose and
 // agreement (the nearest rival). With `features`, every term is computed and appended to it
 // (GeometricSettings::record_flag_features); without, a term that cannot move the score across 0 is skipped
 // (the flag is the same).
 bool flag_says_confident(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit,
                          double share, const std::vector<std::pair<geometry::Pose, double>>& screened,
-                         const GeometricSettings& s,
+                         const GeometricSettings& s, double margin = 0,
                          std::vector<std::pair<std::string, double>>* features = nullptr);
 
 // The slides +d, -d for d = min_m, min_m + step_m, .. <= range_m (m, + = forward); none when step_m or
