@@ -40,7 +40,7 @@ std::vector<PriorAgreement> prior_agreement_slid(
   // Only the visible surface is compared: the cloud's nearest point per kCell x kCell pixel cell (a
   // z-buffer), and the points within max(0.3 m, 3 %) behind it. A LiDAR sees through foliage and fences and
   // round corners that the camera does not; those points are not evidence against a pose.
-  constexpr int kCell = 4;
+  constexpr int kCell = kAgreementCellPx;
   const int cw = (prior.width() + kCell - 1) / kCell, ch = (prior.height() + kCell - 1) / kCell;
   std::vector<float> zmin(static_cast<size_t>(cw) * ch);
   struct Hit {
@@ -55,8 +55,8 @@ std::vector<PriorAgreement> prior_agreement_slid(
     hits.clear();
     for_each_point([&](const Eigen::Vector3d& p0) {
       const Eigen::Vector3d p(p0.x(), p0.y(), p0.z() - dz);
-      if (!(p.z() > 0.5)) return;  // behind the camera (project's own test, without the call)
-      auto uv = input.camera.project(p, 0.5);
+      if (!(p.z() > kAgreementMinDepthM)) return;  // behind the camera (project's own test, without the call)
+      auto uv = input.camera.project(p, kAgreementMinDepthM);
       if (!uv) return;
       const int col = static_cast<int>(std::lround((*uv).x())),
                 row = static_cast<int>(std::lround((*uv).y()));
@@ -71,17 +71,21 @@ std::vector<PriorAgreement> prior_agreement_slid(
     for (size_t k = 0; k < hits.size(); k += stride) {
       const Hit& h = hits[k];
       const float front = zmin[static_cast<size_t>(h.row / kCell) * cw + static_cast<size_t>(h.col / kCell)];
-      if (h.z > front + std::max(0.3f, 0.03f * front)) continue;  // hidden behind the visible surface
+      if (h.z > front + std::max(kVisibleBehindM, kVisibleBehindRel * front)) continue;  // hidden
       const double d = prior.depth_m.values[static_cast<size_t>(h.row) * static_cast<size_t>(prior.width()) +
                                             static_cast<size_t>(h.col)];
       if (!(d > 0)) continue;
       ++o.tested;
-      if (std::abs(prior_scale_at(h.col, h.row) * h.z - d) < std::max(0.5, 0.1 * d)) ++agree;
+      if (std::abs(prior_scale_at(h.col, h.row) * h.z - d) <
+          std::max(kAgreeToleranceM, kAgreeToleranceRel * d))
+        ++agree;
     }
     o.share = o.tested ? static_cast<double>(agree) / o.tested : 0.0;
     return o;
   };
-  auto is_structure = [&](Eigen::Index i) { return input.cloud.xyz_m(1, i) <= ground_y - 0.3; };
+  auto is_structure = [&](Eigen::Index i) {
+    return input.cloud.xyz_m(1, i) <= ground_y - kAgreementGroundBandM;
+  };
   if (slides_m.size() == 1 && max_projected <= 0) {  // one pose: transform the points as they are visited
     out[0] = measure(
         [&](auto&& visit) {

@@ -13,23 +13,24 @@ PriorAgreement fit_agreement(const data::RegistrationInput& in, double cloud_gro
   return fit_agreement_slid(in, cloud_ground_y, fit, {0.0}, max_points, s).front();
 }
 
+std::function<double(int, int)> fit_scale_at(const data::RegistrationInput& in, const IcpResult& fit,
+                                             const GeometricSettings& s) {
+  if (fit.log_scale.size() == 0) return [](int, int) { return 1.0; };
+  const double k0 = std::exp(fit.log_scale[0]);
+  if (!s.agreement_uses_field || fit.log_scale.size() == 1) return [k0](int, int) { return k0; };
+  const ScaleGrid grid(s.scale_grid_cols, s.scale_grid_rows, in.camera.width, in.camera.height);
+  if (fit.log_scale.size() != 1 + grid.nodes()) return [k0](int, int) { return k0; };
+  return [grid, log_scale = fit.log_scale](int col, int row) {
+    return std::exp(field_log_scale(log_scale, grid.taps(col, row)));
+  };
+}
+
 std::vector<PriorAgreement> fit_agreement_slid(const data::RegistrationInput& in, double cloud_ground_y,
                                                const IcpResult& fit, const std::vector<double>& slides_m,
                                                int max_points, const GeometricSettings& s,
                                                int max_projected) {
-  auto with_scale = [&](double k) {
-    return prior_agreement_slid(
-        in, fit.T_cam_cloud, slides_m, max_points, [k](int, int) { return k; }, cloud_ground_y,
-        max_projected);
-  };
-  if (fit.log_scale.size() == 0) return with_scale(1.0);
-  if (!s.agreement_uses_field || fit.log_scale.size() == 1) return with_scale(std::exp(fit.log_scale[0]));
-  const ScaleGrid grid(s.scale_grid_cols, s.scale_grid_rows, in.camera.width, in.camera.height);
-  if (fit.log_scale.size() != 1 + grid.nodes()) return with_scale(std::exp(fit.log_scale[0]));
-  return prior_agreement_slid(
-      in, fit.T_cam_cloud, slides_m, max_points,
-      [&](int col, int row) { return std::exp(field_log_scale(fit.log_scale, grid.taps(col, row))); },
-      cloud_ground_y, max_projected);
+  return prior_agreement_slid(in, fit.T_cam_cloud, slides_m, max_points, fit_scale_at(in, fit, s),
+                              cloud_ground_y, max_projected);
 }
 
 bool flag_says_confident(const data::RegistrationInput& in, double cloud_ground_y, const IcpResult& fit,

@@ -2,6 +2,7 @@
 // and the confident flag's failure score (GeometricSettings::flag_bias and the flag_w_ weights).
 #pragma once
 
+#include <functional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -26,6 +27,10 @@ std::vector<PriorAgreement> fit_agreement_slid(const data::RegistrationInput& in
                                                const IcpResult& fit, const std::vector<double>& slides_m,
                                                int max_points, const GeometricSettings& s,
                                                int max_projected = 0);
+// The prior's scale k(col, row) that fit_agreement corrects the cloud's depths by (prior depth = k x true
+// depth): the fit's global scale and, with agreement_uses_field, its scale field; 1 without a scale.
+std::function<double(int, int)> fit_scale_at(const data::RegistrationInput& in, const IcpResult& fit,
+                                             const GeometricSettings& s);
 
 // With record_flag_features, where the axis climb moved the pose and the final pose passed the flag: whether
 // the pose the climb left passed it too (1 or 0; the result is confident only if it did).

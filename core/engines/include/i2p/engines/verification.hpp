@@ -10,6 +10,16 @@
 
 namespace i2p::engines {
 
+// The agreement's constants, shared with the engines' variants of it (the geometric engine's facing
+// agreement): structure lies at least kAgreementGroundBandM above the ground (m); points nearer the camera
+// than kAgreementMinDepthM (m) are not projected; visible: within max(kVisibleBehindM, kVisibleBehindRel x
+// the nearest) behind the nearest point of its kAgreementCellPx square cell; agreeing: within
+// max(kAgreeToleranceM, kAgreeToleranceRel x the prior's depth).
+inline constexpr double kAgreementGroundBandM = 0.3, kAgreementMinDepthM = 0.5;
+inline constexpr int kAgreementCellPx = 4;
+inline constexpr float kVisibleBehindM = 0.3f, kVisibleBehindRel = 0.03f;
+inline constexpr double kAgreeToleranceM = 0.5, kAgreeToleranceRel = 0.1;
+
 // An independent check of a pose that the network's own correspondences cannot give (a PnP fits its own
 // keypoints whatever the pose): cloud points projected under T_cam_cloud into the image, and the share of
 // them, where the prior has depth, whose camera depth agrees with the prior's within max(0.5 m, 10 %). Ground
