@@ -73,6 +73,7 @@ add_library(i2p_engines
   engines/src/geometric_engine.cpp
   engines/src/geometric_settings.cpp
   engines/src/geometric/confidence.cpp
+  engines/src/geometric/facing_agreement.cpp
   engines/src/geometric/image_check.cpp
   engines/src/geometric/projective_terms.cpp
   engines/src/geometric/scaled_icp.cpp
@@ -119,7 +120,8 @@ if(I2P_WITH_MODEL)
   target_precompile_headers(i2p_engines PRIVATE <torch/torch.h>)
   set_source_files_properties(engines/src/reference_engines.cpp engines/src/surface_lifting.cpp
                               engines/src/geometric_engine.cpp engines/src/geometric_settings.cpp
-                              engines/src/geometric/confidence.cpp engines/src/geometric/projective_terms.cpp
+                              engines/src/geometric/confidence.cpp engines/src/geometric/facing_agreement.cpp
+                              engines/src/geometric/projective_terms.cpp
                               engines/src/geometric/scaled_icp.cpp engines/src/geometric/self_similarity.cpp
                               engines/src/geometric/start_screening.cpp
                               engines/src/geometric/surface.cpp engines/src/geometric/image_check.cpp

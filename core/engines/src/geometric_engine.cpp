@@ -9,6 +9,7 @@
 #include <optional>
 
 #include "geometric/confidence.hpp"
+#include "geometric/facing_agreement.hpp"
 #include "geometric/image_check.hpp"
 #include "geometric/pose_moves.hpp"
 #include "geometric/projective_terms.hpp"
@@ -390,9 +391,14 @@ struct Registration {
     return image_axis_gain(*projective, ImageEdgeMap(in.image, s.edge_truncate_px), in.cloud.xyz_m, T);
   }
 
-  // The result: the final pose and the verdict (too few points tested, the flag, the axis check, the image
-  // check). A pose the climb reached is confident only if the pose it left passes the flag and the axis check
-  // too.
+  // The facing check's measure of fit (facing_agreement.hpp) on at most kFinalAgreementPoints visible points.
+  FacingAgreement facing_of(const IcpResult& fit) const {
+    return facing_agreement(in, gy_cloud, fit, *normals, kFinalAgreementPoints, s);
+  }
+
+  // The result: the final pose and the verdict (too few points tested, the flag, the axis check, the
+  // self-similarity check, the image check, the facing check). A pose the climb reached is confident only if
+  // the pose it left passes the flag and the axis check too.
   void judge(const Judged& final_pose, const std::optional<Judged>& left, const StartScreening& screening,
              double flag_margin) {
     res.T_cam_cloud = final_pose.fit.T_cam_cloud;
@@ -411,12 +417,17 @@ struct Registration {
     // The image check's and the self-similarity check's measures: taken here in full where they are recorded,
     // else only where their checks run.
     std::optional<double> image_gain, self_similarity;
+    std::optional<FacingAgreement> facing;
     if (s.record_flag_features) {
       image_gain = image_measure(final_pose.fit.T_cam_cloud);
       if (image_gain) res.diagnostics.emplace_back(kDiagnosticImageAxisGain, *image_gain);
       self_similarity =
           axis_self_similarity(in, gy_cloud, final_pose.fit.T_cam_cloud, *index, *normals, s, 0.0);
       res.diagnostics.emplace_back(kDiagnosticAxisSelfSimilarity, *self_similarity);
+      facing = facing_of(final_pose.fit);
+      res.diagnostics.insert(res.diagnostics.end(), {{kDiagnosticFacingShare, facing->share},
+                                                     {kDiagnosticFacingTested, facing->tested},
+                                                     {kDiagnosticFacingTerm, facing_term(*facing)}});
     }
     if (res.confident && left) {
       res.confident = flag_says_confident(in, gy_cloud, left->fit, left->agree.share, screening.screened(), s,
@@ -456,6 +467,16 @@ struct Registration {
         res.reason = UncertainReason::kAmbiguousAlongAxis;
       }
       stage("image_check", t0);
+    }
+    if (res.confident && s.facing_check_min > 0) {
+      t0 = Clock::now();
+      if (!facing) facing = facing_of(final_pose.fit);
+      if (facing_term(*facing) < s.facing_check_min) {
+        res.confident = false;
+        res.reason = UncertainReason::kPriorDisagrees;
+        res.diagnostics.emplace_back(kDiagnosticFacingVetoed, 1.0);
+      }
+      stage("facing_check", t0);
     }
   }
 };

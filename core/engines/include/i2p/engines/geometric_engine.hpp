@@ -176,9 +176,15 @@ struct GeometricSettings {
   // mean relative distance, with the pose slid -+2 to 3 m along the optical axis, the image doubts the
   // position along the road: not confident, reason ambiguous_along_axis. 0: off.
   double image_check_gain = 0.0;
-  // Compute every term (no early decision, ~2 ms more) and return them in RegistrationResult::diagnostics as
-  // flag_agreement, flag_turned, flag_slid, flag_rival, flag_fitness, flag_log_yaw_vif (tools/fit_flag.py's
-  // input), and image_axis_gain where the image check can measure it.
+  // Facing check (geometric/facing_agreement.hpp), last, on poses every other check calls confident: the
+  // prior's agreement on the cloud's surfaces that face the camera (posts, signs, trunks, the backs of
+  // vehicles), drawn towards 0.5 where few are seen; below this share the prior disagrees with where along
+  // the road the pose puts the camera: not confident, reason prior_disagrees, diagnostic facing_vetoed 1. 0:
+  // off (0.3 caught 7 of 19 confident failures on the fit seeds, 1 of 16 on a held-out one: docs).
+  double facing_check_min = 0.0;
+  // Compute every term (no early decision, a few ms more) and return them in RegistrationResult::diagnostics
+  // (flag_says_confident's list, tools/fit_flag.py's input), with image_axis_gain where the image check can
+  // measure it, axis_self_similarity and the facing check's facing_share, facing_tested and facing_term.
   bool record_flag_features = false;
 };
 
