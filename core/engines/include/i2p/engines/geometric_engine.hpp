@@ -178,9 +178,9 @@ struct GeometricSettings {
   double image_check_gain = 0.0;
   // Facing check (geometric/facing_agreement.hpp), last, on poses every other check calls confident: the
   // prior's agreement on the cloud's surfaces that face the camera (posts, signs, trunks, the backs of
-  // vehicles), drawn towards 0.5 where few are seen; below this share the prior disagrees with where along
-  // the road the pose puts the camera: not confident, reason prior_disagrees, diagnostic facing_vetoed 1. 0:
-  // off (0.3 caught 7 of 19 confident failures on the fit seeds, 1 of 16 on a held-out one: docs).
+  // vehicles), drawn towards 0.5 where few are seen (facing_term); below this share the prior disagrees with
+  // where along the road the pose puts the camera: not confident, reason prior_disagrees, diagnostic
+  // facing_vetoed 1. 0: off (why it is off: docs/geometric-engine.md, stage facing_check).
   double facing_check_min = 0.0;
   // Compute every term (no early decision, a few ms more) and return them in RegistrationResult::diagnostics
   // (flag_says_confident's list, tools/fit_flag.py's input), with image_axis_gain where the image check can
