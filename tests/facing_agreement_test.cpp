@@ -115,9 +115,14 @@ TEST(FacingCheck, VetoesBelowItsThresholdWithTheReasonAndLetsRightStreetPosesThr
 
 TEST(FacingAgreement, EmptyOrMismatchedPriorMeasuresNothing) {
   data::RegistrationInput in = highway_input(0);
-  in.prior = data::DepthPrior{};
-  const Measured m = measure(in, geometry::Pose{});
-  EXPECT_EQ(m.facing.tested, 0);
-  EXPECT_EQ(m.facing.share, 0.0);
-  EXPECT_DOUBLE_EQ(engines::geometric::facing_term(m.facing), engines::geometric::kFacingPriorShare);
+  data::DepthPrior small;  // a prior of another size than the image
+  small.depth_m = data::GridF(in.camera.width / 2, in.camera.height / 2, 10.0f);
+  small.confidence = data::GridF(in.camera.width / 2, in.camera.height / 2, 1.0f);
+  for (const data::DepthPrior& prior : {data::DepthPrior{}, small}) {
+    in.prior = prior;
+    const Measured m = measure(in, geometry::Pose{});
+    EXPECT_EQ(m.facing.tested, 0);
+    EXPECT_EQ(m.facing.share, 0.0);
+    EXPECT_DOUBLE_EQ(engines::geometric::facing_term(m.facing), engines::geometric::kFacingPriorShare);
+  }
 }
