@@ -9,6 +9,41 @@
 
 namespace i2p::engines {
 
+AgreementGrid::AgreementGrid(const geometry::PinholeCamera& camera)
+    : camera_(camera),
+      cells_wide_((camera.width + kAgreementCellPx - 1) / kAgreementCellPx),
+      zmin_m_(static_cast<size_t>(cells_wide_) *
+                  static_cast<size_t>((camera.height + kAgreementCellPx - 1) / kAgreementCellPx),
+              std::numeric_limits<float>::infinity()) {}
+
+std::optional<AgreementGrid::Pixel> AgreementGrid::pixel(const Eigen::Vector3d& p_cam) const {
+  if (!(p_cam.z() > kAgreementMinDepthM)) return std::nullopt;  // behind the camera, or NaN
+  const auto uv = camera_.project(p_cam, kAgreementMinDepthM);
+  if (!uv) return std::nullopt;
+  const Pixel px{static_cast<int>(std::lround(uv->x())), static_cast<int>(std::lround(uv->y()))};
+  if (px.col < 0 || px.row < 0 || px.col >= camera_.width || px.row >= camera_.height) return std::nullopt;
+  return px;
+}
+
+void AgreementGrid::clear() {
+  std::fill(zmin_m_.begin(), zmin_m_.end(), std::numeric_limits<float>::infinity());
+}
+
+size_t AgreementGrid::cell(Pixel px) const {
+  return static_cast<size_t>(px.row / kAgreementCellPx) * static_cast<size_t>(cells_wide_) +
+         static_cast<size_t>(px.col / kAgreementCellPx);
+}
+
+void AgreementGrid::add(Pixel px, float z_m) {
+  float& z = zmin_m_[cell(px)];
+  z = std::min(z, z_m);
+}
+
+bool AgreementGrid::visible(Pixel px, float z_m) const {
+  const float front = zmin_m_[cell(px)];
+  return !(z_m > front + std::max(kVisibleBehindM, kVisibleBehindRel * front));
+}
+
 PriorAgreement prior_agreement(const data::RegistrationInput& input, const geometry::Pose& T_cam_cloud,
                                int max_points, double prior_scale, std::optional<double> cloud_ground_y_m) {
   return prior_agreement(
@@ -37,54 +72,44 @@ std::vector<PriorAgreement> prior_agreement_slid(
   const Eigen::Vector3d t = T_cam_cloud.translation_m();
   // Ground points agree with the prior's ground under any yaw and ground-plane shift: only structure counts.
   const double ground_y = cloud_ground_y_m ? *cloud_ground_y_m : ground_height_y(input.cloud.xyz_m);
-  // Only the visible surface is compared: the cloud's nearest point per kCell x kCell pixel cell (a
-  // z-buffer), and the points within max(0.3 m, 3 %) behind it. A LiDAR sees through foliage and fences and
-  // round corners that the camera does not; those points are not evidence against a pose.
-  constexpr int kCell = kAgreementCellPx;
-  const int cw = (prior.width() + kCell - 1) / kCell, ch = (prior.height() + kCell - 1) / kCell;
-  std::vector<float> zmin(static_cast<size_t>(cw) * ch);
+  // Only the visible surface is compared (AgreementGrid): a LiDAR sees through foliage and fences and round
+  // corners that the camera does not; those points are not evidence against a pose.
+  AgreementGrid grid(input.camera);
   struct Hit {
-    int col, row;
+    AgreementGrid::Pixel px;
     float z;
   };
   std::vector<Hit> hits;
   hits.reserve(static_cast<size_t>(n / 4));
   // One pose's figure: for_each_point(visit) calls visit(p) with every structure point p in the camera frame.
   auto measure = [&](auto&& for_each_point, double dz) {
-    std::fill(zmin.begin(), zmin.end(), std::numeric_limits<float>::infinity());
+    grid.clear();
     hits.clear();
     for_each_point([&](const Eigen::Vector3d& p0) {
       const Eigen::Vector3d p(p0.x(), p0.y(), p0.z() - dz);
-      if (!(p.z() > kAgreementMinDepthM)) return;  // behind the camera (project's own test, without the call)
-      auto uv = input.camera.project(p, kAgreementMinDepthM);
-      if (!uv) return;
-      const int col = static_cast<int>(std::lround((*uv).x())),
-                row = static_cast<int>(std::lround((*uv).y()));
-      if (col < 0 || row < 0 || col >= prior.width() || row >= prior.height()) return;
-      const size_t cell = static_cast<size_t>(row / kCell) * cw + static_cast<size_t>(col / kCell);
-      zmin[cell] = std::min(zmin[cell], static_cast<float>(p.z()));
-      hits.push_back({col, row, static_cast<float>(p.z())});
+      const auto px = grid.pixel(p);
+      if (!px) return;
+      grid.add(*px, static_cast<float>(p.z()));
+      hits.push_back({*px, static_cast<float>(p.z())});
     });
     const size_t stride = std::max<size_t>(1, hits.size() / static_cast<size_t>(std::max(1, max_points)));
     int agree = 0;
     PriorAgreement o;
     for (size_t k = 0; k < hits.size(); k += stride) {
       const Hit& h = hits[k];
-      const float front = zmin[static_cast<size_t>(h.row / kCell) * cw + static_cast<size_t>(h.col / kCell)];
-      if (h.z > front + std::max(kVisibleBehindM, kVisibleBehindRel * front)) continue;  // hidden
-      const double d = prior.depth_m.values[static_cast<size_t>(h.row) * static_cast<size_t>(prior.width()) +
-                                            static_cast<size_t>(h.col)];
+      if (!grid.visible(h.px, h.z)) continue;
+      const double d =
+          prior.depth_m.values[static_cast<size_t>(h.px.row) * static_cast<size_t>(prior.width()) +
+                               static_cast<size_t>(h.px.col)];
       if (!(d > 0)) continue;
       ++o.tested;
-      if (std::abs(prior_scale_at(h.col, h.row) * h.z - d) <
-          std::max(kAgreeToleranceM, kAgreeToleranceRel * d))
-        ++agree;
+      if (depth_agrees(prior_scale_at(h.px.col, h.px.row) * h.z, d)) ++agree;
     }
     o.share = o.tested ? static_cast<double>(agree) / o.tested : 0.0;
     return o;
   };
   auto is_structure = [&](Eigen::Index i) {
-    return input.cloud.xyz_m(1, i) <= ground_y - kAgreementGroundBandM;
+    return is_agreement_structure(input.cloud.xyz_m(1, i), ground_y);
   };
   if (slides_m.size() == 1 && max_projected <= 0) {  // one pose: transform the points as they are visited
     out[0] = measure(

@@ -1,11 +1,15 @@
 // Checks of a registration result that do not rely on the engine's own objective.
 #pragma once
 
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
 #include <functional>
 #include <optional>
 #include <vector>
 
 #include "i2p/data/protocol.hpp"
+#include "i2p/geometry/camera.hpp"
 #include "i2p/geometry/pose.hpp"
 
 namespace i2p::engines {
@@ -19,6 +23,40 @@ inline constexpr double kAgreementGroundBandM = 0.3, kAgreementMinDepthM = 0.5;
 inline constexpr int kAgreementCellPx = 4;
 inline constexpr float kVisibleBehindM = 0.3f, kVisibleBehindRel = 0.03f;
 inline constexpr double kAgreeToleranceM = 0.5, kAgreeToleranceRel = 0.1;
+
+// The agreement's image grid, one definition for every variant of the agreement: the pixel of a camera-frame
+// point, and the visible-surface z-buffer (the nearest point per kAgreementCellPx square cell). Use: clear(),
+// add() every projected point of one pose, then ask visible() of each.
+class AgreementGrid {
+ public:
+  struct Pixel {
+    int col, row;
+  };
+  explicit AgreementGrid(const geometry::PinholeCamera& camera);
+  // The pixel of p_cam (m, camera frame), rounded to the nearest; none nearer than kAgreementMinDepthM or
+  // outside the image.
+  std::optional<Pixel> pixel(const Eigen::Vector3d& p_cam) const;
+  void clear();                             // forget every point added
+  void add(Pixel px, float z_m);            // a projected point at camera depth z_m takes part
+  bool visible(Pixel px, float z_m) const;  // within the visible margin behind its cell's nearest point
+
+ private:
+  const geometry::PinholeCamera& camera_;
+  int cells_wide_;
+  std::vector<float> zmin_m_;  // per cell, the nearest depth added (m); infinity where none
+  size_t cell(Pixel px) const;
+};
+
+// Structure: a cloud point (y down, gravity-aligned frame) at least kAgreementGroundBandM above the ground.
+inline bool is_agreement_structure(float cloud_y_m, double cloud_ground_y_m) {
+  return cloud_y_m <= cloud_ground_y_m - kAgreementGroundBandM;
+}
+// Agreeing: the cloud's camera depth, times the prior's scale there (m), within max(kAgreeToleranceM,
+// kAgreeToleranceRel x the prior's depth) of the prior's depth prior_depth_m.
+inline bool depth_agrees(double scaled_cloud_depth_m, double prior_depth_m) {
+  return std::abs(scaled_cloud_depth_m - prior_depth_m) <
+         std::max(kAgreeToleranceM, kAgreeToleranceRel * prior_depth_m);
+}
 
 // An independent check of a pose that the network's own correspondences cannot give (a PnP fits its own
 // keypoints whatever the pose): cloud points projected under T_cam_cloud into the image, and the share of
