@@ -74,6 +74,7 @@ add_library(i2p_engines
   engines/src/geometric_settings.cpp
   engines/src/geometric/confidence.cpp
   engines/src/geometric/facing_agreement.cpp
+  engines/src/geometric/prior_coverage.cpp
   engines/src/geometric/image_check.cpp
   engines/src/geometric/projective_terms.cpp
   engines/src/geometric/scaled_icp.cpp

@@ -38,9 +38,10 @@ target_link_libraries(test_synth PRIVATE i2p::synth i2p::eval)
 
 i2p_test(test_geometric_engine geometric_engine_test.cpp stage_rescue_test.cpp axis_ambiguity_test.cpp
          facing_agreement_test.cpp engine_contract_test.cpp scanner_reach_test.cpp
-         agreement_grid_test.cpp)
+         agreement_grid_test.cpp prior_coverage_test.cpp)
 target_link_libraries(test_geometric_engine PRIVATE i2p::engines i2p::solvers i2p::synth i2p::eval)
-# scanner_reach_test.cpp and facing_agreement_test.cpp also test the engine's private units.
+# scanner_reach_test.cpp, facing_agreement_test.cpp and prior_coverage_test.cpp also test the engine's private
+# units.
 target_include_directories(test_geometric_engine PRIVATE ${CMAKE_SOURCE_DIR}/core/engines/src)
 
 i2p_test(test_surface_lifting surface_lifting_test.cpp)

@@ -87,7 +87,8 @@ with open(sys.argv[1], "w", newline="") as f:
     w.writerow(["plain", 1, 1, "", d])
     w.writerow(["rescued", 1, 1, "", d + ";scale_rescued=2"])
 PY
-# A row the facing check vetoed after the score passed it is not confident, and the script says so too.
+# A row the coverage or the facing check vetoed after the score passed it is not confident, and the script says
+# so too.
 python3 - "$dir/vetoed.csv" <<'PY'
 import csv, sys
 with open(sys.argv[1], "w", newline="") as f:
@@ -95,9 +96,10 @@ with open(sys.argv[1], "w", newline="") as f:
     w.writerow(["id", "success", "confident", "uncertain_reason", "diagnostics"])
     d = "flag_agreement=0.9;flag_turned=0.8;flag_slid=0.8;flag_rival=0;flag_fitness=0.5;flag_log_yaw_vif=0.1"
     w.writerow(["vetoed", 1, 0, "prior_disagrees", d + ";facing_vetoed=1"])
+    w.writerow(["vetoed_coverage", 1, 0, "prior_disagrees", d + ";coverage_vetoed=1"])
 PY
 python3 "$tool" --knot 0.97 --floor 0.5 --rescued-margin 1 --weights="-2,0,0,0,0,0,0,0" --check "$dir/vetoed.csv" \
-  --expect-same >"$dir/vetoed.txt" 2>&1 || { echo "a row the facing check vetoed was scored confident"; cat "$dir/vetoed.txt"; exit 1; }
+  --expect-same >"$dir/vetoed.txt" 2>&1 || { echo "a row a check vetoed was scored confident"; cat "$dir/vetoed.txt"; exit 1; }
 same() {  # BIAS MARGIN: the script's decisions on rescued.csv equal the CSV's
   python3 "$tool" --knot 0.97 --floor 0.5 --rescued-margin "$2" --weights="$1,0,0,0,0,0,0,0" \
     --check "$dir/rescued.csv" --expect-same >"$dir/rescued.txt" 2>&1

@@ -74,13 +74,14 @@ def load(path, score_decided, floor, knot, rescued_margin):
                 continue
             x = terms(d, knot)
             # The engine's verdict the score alone would give: not where another check decided (the axis
-            # checks, the floor, a negative rescued margin, the facing check) or the pose the axis climb left
+            # checks, the floor, a negative rescued margin, the coverage and facing checks) or the pose the axis climb left
             # failed the flag (flag_left_confident 0).
             decided = a >= floor and r.get("uncertain_reason", "") not in OTHER_REASONS
             decided = decided and not (rescued and rescued_margin < 0)
             left_ok = d.get("flag_left_confident", "1") != "0"
-            # The facing check, after the score, said no (GeometricSettings::facing_check_min).
-            decided = decided and d.get("facing_vetoed", "0") != "1"
+            # The coverage or the facing check, after the score, said no (GeometricSettings::coverage_check_min,
+            # facing_check_min).
+            decided = decided and d.get("facing_vetoed", "0") != "1" and d.get("coverage_vetoed", "0") != "1"
             rows.append(Row(x, r["success"] == "0", r["confident"] == "1", decided and left_ok,
                             max(0.0, rescued_margin) if rescued else 0.0))
     if not with_features:

@@ -12,6 +12,7 @@
 #include "geometric/facing_agreement.hpp"
 #include "geometric/image_check.hpp"
 #include "geometric/pose_moves.hpp"
+#include "geometric/prior_coverage.hpp"
 #include "geometric/projective_terms.hpp"
 #include "geometric/scaled_icp.hpp"
 #include "geometric/self_similarity.hpp"
@@ -396,39 +397,65 @@ struct Registration {
     return facing_agreement(in, gy_cloud, fit, *normals, kFinalAgreementPoints, s);
   }
 
-  // The result: the final pose and the verdict (too few points tested, the flag, the axis check, the
-  // self-similarity check, the image check, the facing check). A pose the climb reached is confident only if
-  // the pose it left passes the flag and the axis check too.
+  // The later checks' measures of the final pose: taken in full by record_measures where they are recorded,
+  // else only where their checks run.
+  struct CheckMeasures {
+    std::optional<double> image_gain, self_similarity;
+    std::optional<FacingAgreement> facing;
+    std::optional<PriorCoverage> coverage;
+  };
+
+  CheckMeasures record_measures(const IcpResult& fit) {
+    CheckMeasures m;
+    if (!s.record_flag_features) return m;
+    m.image_gain = image_measure(fit.T_cam_cloud);
+    if (m.image_gain) res.diagnostics.emplace_back(kDiagnosticImageAxisGain, *m.image_gain);
+    m.self_similarity = axis_self_similarity(in, gy_cloud, fit.T_cam_cloud, *index, *normals, s, 0.0);
+    res.diagnostics.emplace_back(kDiagnosticAxisSelfSimilarity, *m.self_similarity);
+    m.facing = facing_of(fit);
+    res.diagnostics.insert(res.diagnostics.end(), {{kDiagnosticFacingShare, m.facing->share},
+                                                   {kDiagnosticFacingTested, m.facing->tested},
+                                                   {kDiagnosticFacingTerm, facing_term(*m.facing)}});
+    m.coverage = prior_coverage(in, gy_cloud, fit, s);
+    res.diagnostics.insert(res.diagnostics.end(), {{kDiagnosticCoverageShare, m.coverage->share},
+                                                   {kDiagnosticCoverageTested, m.coverage->tested}});
+    return m;
+  }
+
+  // Stage `name` on a pose still confident, where `on`: vetoes() true makes it not confident with `reason`
+  // (and diagnostic `vetoed` 1 where one is named).
+  template <class Vetoes>
+  void check(const char* name, bool on, Vetoes&& vetoes, UncertainReason reason,
+             const char* vetoed = nullptr) {
+    if (!res.confident || !on) return;
+    const auto t0 = Clock::now();
+    if (vetoes()) {
+      res.confident = false;
+      res.reason = reason;
+      if (vetoed) res.diagnostics.emplace_back(vetoed, 1.0);
+    }
+    stage(name, t0);
+  }
+
+  // The result: the final pose and the verdict (too few points tested, the flag, then the checks in order:
+  // the axis check, the self-similarity check, the image check, the coverage check, the facing check). A
+  // pose the climb reached is confident only if the pose it left passes the flag and the axis check too.
   void judge(const Judged& final_pose, const std::optional<Judged>& left, const StartScreening& screening,
              double flag_margin) {
-    res.T_cam_cloud = final_pose.fit.T_cam_cloud;
-    res.fitness = final_pose.fit.fitness;
-    res.iterations = final_pose.fit.iterations;
-    auto t0 = Clock::now();
+    const IcpResult& fit = final_pose.fit;
+    res.T_cam_cloud = fit.T_cam_cloud;
+    res.fitness = fit.fitness;
+    res.iterations = fit.iterations;
+    const auto t0 = Clock::now();
     res.agreement = final_pose.agree.share;
     res.reason = UncertainReason::kNone;
     if (final_pose.agree.tested < s.min_agreement_points || final_pose.agree.share <= 0) {
       res.reason = UncertainReason::kTooFewPoints;
       return;
     }
-    res.confident =
-        flag_says_confident(in, gy_cloud, final_pose.fit, final_pose.agree.share, screening.screened(), s,
-                            flag_margin, s.record_flag_features ? &res.diagnostics : nullptr);
-    // The image check's and the self-similarity check's measures: taken here in full where they are recorded,
-    // else only where their checks run.
-    std::optional<double> image_gain, self_similarity;
-    std::optional<FacingAgreement> facing;
-    if (s.record_flag_features) {
-      image_gain = image_measure(final_pose.fit.T_cam_cloud);
-      if (image_gain) res.diagnostics.emplace_back(kDiagnosticImageAxisGain, *image_gain);
-      self_similarity =
-          axis_self_similarity(in, gy_cloud, final_pose.fit.T_cam_cloud, *index, *normals, s, 0.0);
-      res.diagnostics.emplace_back(kDiagnosticAxisSelfSimilarity, *self_similarity);
-      facing = facing_of(final_pose.fit);
-      res.diagnostics.insert(res.diagnostics.end(), {{kDiagnosticFacingShare, facing->share},
-                                                     {kDiagnosticFacingTested, facing->tested},
-                                                     {kDiagnosticFacingTerm, facing_term(*facing)}});
-    }
+    res.confident = flag_says_confident(in, gy_cloud, fit, final_pose.agree.share, screening.screened(), s,
+                                        flag_margin, s.record_flag_features ? &res.diagnostics : nullptr);
+    CheckMeasures m = record_measures(fit);
     if (res.confident && left) {
       res.confident = flag_says_confident(in, gy_cloud, left->fit, left->agree.share, screening.screened(), s,
                                           flag_margin);
@@ -439,45 +466,45 @@ struct Registration {
       res.reason = UncertainReason::kPriorDisagrees;
       return;
     }
-    t0 = Clock::now();
     // Ambiguity along the axis is the scene's: the pose the climb left is checked too.
-    if (corridor_unsure || ambiguous_along_axis(in, gy_cloud, final_pose.fit, s) ||
-        (left && ambiguous_along_axis(in, gy_cloud, left->fit, s))) {
-      res.confident = false;
-      res.reason = UncertainReason::kAmbiguousAlongAxis;
-    }
-    stage("axis_check", t0);
-    if (res.confident && s.self_similar_share > 0) {
-      t0 = Clock::now();
-      // Counted in full or stopped early, the share reaches self_similar_share alike (self_similarity.hpp).
-      if (!self_similarity)
-        self_similarity = axis_self_similarity(in, gy_cloud, final_pose.fit.T_cam_cloud, *index, *normals, s,
-                                               s.self_similar_share);
-      if (*self_similarity >= s.self_similar_share) {
-        res.confident = false;
-        res.reason = UncertainReason::kAmbiguousAlongAxis;
-      }
-      stage("self_similarity", t0);
-    }
-    if (res.confident && s.image_check_gain > 0) {
-      t0 = Clock::now();
-      if (!s.record_flag_features) image_gain = image_measure(final_pose.fit.T_cam_cloud);
-      if (image_gain && *image_gain >= s.image_check_gain) {
-        res.confident = false;
-        res.reason = UncertainReason::kAmbiguousAlongAxis;
-      }
-      stage("image_check", t0);
-    }
-    if (res.confident && s.facing_check_min > 0) {
-      t0 = Clock::now();
-      if (!facing) facing = facing_of(final_pose.fit);
-      if (facing_term(*facing) < s.facing_check_min) {
-        res.confident = false;
-        res.reason = UncertainReason::kPriorDisagrees;
-        res.diagnostics.emplace_back(kDiagnosticFacingVetoed, 1.0);
-      }
-      stage("facing_check", t0);
-    }
+    check(
+        "axis_check", true,
+        [&] {
+          return corridor_unsure || ambiguous_along_axis(in, gy_cloud, fit, s) ||
+                 (left && ambiguous_along_axis(in, gy_cloud, left->fit, s));
+        },
+        UncertainReason::kAmbiguousAlongAxis);
+    // Counted in full or stopped early, the share reaches self_similar_share alike (self_similarity.hpp).
+    check(
+        "self_similarity", s.self_similar_share > 0,
+        [&] {
+          if (!m.self_similarity)
+            m.self_similarity = axis_self_similarity(in, gy_cloud, fit.T_cam_cloud, *index, *normals, s,
+                                                     s.self_similar_share);
+          return *m.self_similarity >= s.self_similar_share;
+        },
+        UncertainReason::kAmbiguousAlongAxis);
+    check(
+        "image_check", s.image_check_gain > 0,
+        [&] {
+          if (!s.record_flag_features) m.image_gain = image_measure(fit.T_cam_cloud);
+          return m.image_gain && *m.image_gain >= s.image_check_gain;
+        },
+        UncertainReason::kAmbiguousAlongAxis);
+    check(
+        "coverage_check", s.coverage_check_min > 0,
+        [&] {
+          if (!m.coverage) m.coverage = prior_coverage(in, gy_cloud, fit, s);
+          return coverage_vetoes(*m.coverage, s.coverage_check_min);
+        },
+        UncertainReason::kPriorDisagrees, kDiagnosticCoverageVetoed);
+    check(
+        "facing_check", s.facing_check_min > 0,
+        [&] {
+          if (!m.facing) m.facing = facing_of(fit);
+          return facing_term(*m.facing) < s.facing_check_min;
+        },
+        UncertainReason::kPriorDisagrees, kDiagnosticFacingVetoed);
   }
 };
 

@@ -122,6 +122,7 @@ const std::vector<std::pair<std::string, Field>>& fields() {
       I2P_FIELD(self_similar_points),
       I2P_FIELD(image_check_gain),
       I2P_FIELD(facing_check_min),
+      I2P_FIELD(coverage_check_min),
       I2P_FIELD(record_flag_features),
   };
   return table;

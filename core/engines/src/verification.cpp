@@ -39,6 +39,8 @@ void AgreementGrid::add(Pixel px, float z_m) {
   z = std::min(z, z_m);
 }
 
+float AgreementGrid::nearest_m(Pixel px) const { return zmin_m_[cell(px)]; }
+
 bool AgreementGrid::visible(Pixel px, float z_m) const {
   const float front = zmin_m_[cell(px)];
   return !(z_m > front + std::max(kVisibleBehindM, kVisibleBehindRel * front));

@@ -30,9 +30,7 @@ void keep_seen_by_scanner(Eigen::Matrix3Xf& points, Eigen::VectorXf& weights,
   const double tan_max = std::tan(max_elevation_deg * M_PI / 180.0);
   Eigen::Index kept = 0;
   for (Eigen::Index i = 0; i < points.cols(); ++i) {
-    const Eigen::Vector3d v = points.col(i).cast<double>() - origin_cam_m;
-    // Elevation above the horizontal: atan2(-y, |(x, z)|) <= max, compared without the arc tangent.
-    if (-v.y() > tan_max * std::hypot(v.x(), v.z())) continue;
+    if (above_elevation(points.col(i).cast<double>(), origin_cam_m, tan_max)) continue;
     points.col(kept) = points.col(i);
     weights[kept] = weights[i];
     ++kept;

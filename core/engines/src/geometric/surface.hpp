@@ -3,6 +3,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <cmath>
 #include <vector>
 
 #include "i2p/data/protocol.hpp"
@@ -25,6 +26,15 @@ struct Surface {
 // The prior lifted (lift_surface), without the points the scanner could not have seen where the input says
 // where it was and how high it reached (GeometricSettings::scanner_top_margin_deg), with the field's taps.
 Surface lift(const data::RegistrationInput& in, const GeometricSettings& s);
+
+// Whether camera-frame point p_cam lies above the elevation whose tangent is tan_max_elevation, seen from
+// origin_cam_m above the camera's horizontal plane (y down): atan2(-y, |(x, z)|) > max, without the arc
+// tangent.
+inline bool above_elevation(const Eigen::Vector3d& p_cam, const Eigen::Vector3d& origin_cam_m,
+                            double tan_max_elevation) {
+  const Eigen::Vector3d v = p_cam - origin_cam_m;
+  return -v.y() > tan_max_elevation * std::hypot(v.x(), v.z());
+}
 
 // Keeps the camera-frame points (and their weights) whose elevation seen from origin_cam_m, above the
 // camera's horizontal plane (y down), is at most max_elevation_deg. A surface point above the scanner's

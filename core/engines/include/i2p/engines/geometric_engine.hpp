@@ -182,9 +182,17 @@ struct GeometricSettings {
   // where along the road the pose puts the camera: not confident, reason prior_disagrees, diagnostic
   // facing_vetoed 1. 0: off (why it is off: docs/geometric-engine.md, stage facing_check).
   double facing_check_min = 0.0;
+  // Coverage check (geometric/prior_coverage.hpp), on poses the checks above call confident and inputs that
+  // say where the scanner sat and its top beam: the share of the prior's near structure (within 30 m, below
+  // that beam) that a visible cloud point under the pose agrees with. Below this share, of at least 100
+  // cells tested, the pose looks away from what the camera saw (turned into a field, across the road): not
+  // confident, reason prior_disagrees, diagnostic coverage_vetoed 1. 0: off (measured at 0.55; why it is
+  // off: docs/geometric-engine.md, stage coverage_check).
+  double coverage_check_min = 0.0;
   // Compute every term (no early decision, a few ms more) and return them in RegistrationResult::diagnostics
   // (flag_says_confident's list, tools/fit_flag.py's input), with image_axis_gain where the image check can
-  // measure it, axis_self_similarity and the facing check's facing_share, facing_tested and facing_term.
+  // measure it, axis_self_similarity, the facing check's facing_share, facing_tested and facing_term, and the
+  // coverage check's coverage_share and coverage_tested.
   bool record_flag_features = false;
 };
 

@@ -39,9 +39,10 @@ class AgreementGrid {
   void clear();                             // forget every point added
   void add(Pixel px, float z_m);            // a projected point at camera depth z_m takes part
   bool visible(Pixel px, float z_m) const;  // within the visible margin behind its cell's nearest point
+  float nearest_m(Pixel px) const;          // its cell's nearest depth added (m); infinity where none
 
  private:
-  const geometry::PinholeCamera& camera_;
+  geometry::PinholeCamera camera_;
   int cells_wide_;
   std::vector<float> zmin_m_;  // per cell, the nearest depth added (m); infinity where none
   size_t cell(Pixel px) const;
