@@ -14,7 +14,6 @@
 #include "geometric_test_scenes.hpp"
 #include "i2p/engines/surface_lifting.hpp"
 #include "i2p/engines/verification.hpp"
-#include "i2p/geometry/metrics.hpp"
 #include "i2p/solvers/point_index.hpp"
 
 using namespace i2p;
@@ -25,15 +24,7 @@ namespace {
 // A highway frame with its exact depth as the prior, the cloud in the camera frame (the true pose is the
 // identity).
 data::RegistrationInput highway_input(std::uint64_t seed) {
-  synth::SynthSettings settings;
-  settings.scene_family = synth::SceneFamily::kHighway;
-  const synth::SyntheticFrame f = synth::make_synthetic_frame(data::derive_seed(57, {seed}), settings);
-  data::RegistrationInput in;
-  in.image = f.image;
-  in.camera = f.camera;
-  in.prior = test::exact_prior(f);
-  in.cloud = data::PointCloud{f.T_cam_velo.apply(f.cloud_velo.xyz_m), f.cloud_velo.intensity};
-  return in;
+  return test::exact_input(synth::SceneFamily::kHighway, 57, seed);
 }
 
 struct Measured {
@@ -94,23 +85,7 @@ TEST(FacingCheck, VetoesBelowItsThresholdWithTheReasonAndLetsRightStreetPosesThr
   engines::GeometricSettings measured, strict;
   measured.facing_check_min = 0.3;
   strict.facing_check_min = 1.0;
-  const auto by_default = engines::make_geometric_engine(measured);
-  const auto vetoing = engines::make_geometric_engine(strict);
-  int confident = 0;
-  for (std::uint64_t k = 0; k < 4; ++k) {
-    const test::Fixture& fx = test::scene(k);
-    const auto r = test::run(*by_default, fx.base.input);
-    const auto error = geometry::pose_error(r.T_cam_cloud, fx.base.T_cam_cloud_gt);
-    if (!r.confident || error.rte_m > 2.0) continue;
-    ++confident;
-    EXPECT_TRUE(std::isnan(test::diagnostic(r, engines::geometric::kDiagnosticFacingVetoed)))
-        << "scene " << k;
-    const auto v = test::run(*vetoing, fx.base.input);
-    EXPECT_FALSE(v.confident) << "scene " << k;
-    EXPECT_EQ(engines::uncertain_reason(v), engines::UncertainReason::kPriorDisagrees) << "scene " << k;
-    EXPECT_EQ(test::diagnostic(v, engines::geometric::kDiagnosticFacingVetoed), 1.0) << "scene " << k;
-  }
-  EXPECT_GE(confident, 3) << "urban scenes with the default prior come back right and confident";
+  test::expect_check_vetoes(measured, strict, engines::geometric::kDiagnosticFacingVetoed);
 }
 
 TEST(FacingAgreement, EmptyOrMismatchedPriorMeasuresNothing) {

@@ -1,5 +1,5 @@
 // Scenes and helpers shared by the geometric engine's tests (geometric_engine_test.cpp,
-// stage_rescue_test.cpp).
+// stage_rescue_test.cpp, the checks' tests).
 #pragma once
 
 #include <gtest/gtest.h>
@@ -12,6 +12,8 @@
 #include "i2p/data/protocol.hpp"
 #include "i2p/data/random.hpp"
 #include "i2p/engines/engine.hpp"
+#include "i2p/engines/geometric_engine.hpp"
+#include "i2p/geometry/metrics.hpp"
 #include "i2p/geometry/pose.hpp"
 #include "i2p/synth/generator.hpp"
 
@@ -58,6 +60,25 @@ inline data::DepthPrior exact_prior(const synth::SyntheticFrame& f) {
   return exact;
 }
 
+// A frame of the family drawn from derive_seed(seed_basis, {seed}) with its rendered depth as the prior, the
+// cloud in the camera frame (the true pose is the identity), and the scanner's origin and top beam as the
+// evaluation's frames carry them.
+inline data::RegistrationInput exact_input(synth::SceneFamily family, std::uint64_t seed_basis,
+                                           std::uint64_t seed) {
+  synth::SynthSettings settings;
+  settings.scene_family = family;
+  const synth::SyntheticFrame f =
+      synth::make_synthetic_frame(data::derive_seed(seed_basis, {seed}), settings);
+  data::RegistrationInput in;
+  in.image = f.image;
+  in.camera = f.camera;
+  in.prior = exact_prior(f);
+  in.cloud = data::PointCloud{f.T_cam_velo.apply(f.cloud_velo.xyz_m), f.cloud_velo.intensity};
+  in.scanner_origin_cam_m = f.T_cam_velo.translation_m();
+  in.scanner_top_elevation_deg = settings.lidar.upper_top_deg;
+  return in;
+}
+
 // A named figure of the result's diagnostics, or NaN when it is missing.
 inline double diagnostic(const engines::RegistrationResult& r, const std::string& name) {
   for (const auto& [n, v] : r.diagnostics)
@@ -70,6 +91,32 @@ inline engines::RegistrationResult run(const engines::Engine& e, const data::Reg
   auto r = e.register_batch({&p, 1});
   EXPECT_EQ(r.size(), 1u);
   return r[0];
+}
+
+// A check that runs after the flag, in the engine, on the first four urban scenes (given the scanner's top
+// beam): with `measured` the right and confident poses carry no diagnostic `vetoed`; with `strict` each of
+// them comes back not confident, prior_disagrees, with `vetoed` 1. At least 3 of the 4 must be right and
+// confident.
+inline void expect_check_vetoes(const engines::GeometricSettings& measured,
+                                const engines::GeometricSettings& strict, const char* vetoed) {
+  const auto by_measured = engines::make_geometric_engine(measured);
+  const auto vetoing = engines::make_geometric_engine(strict);
+  int confident = 0;
+  for (std::uint64_t k = 0; k < 4; ++k) {
+    const Fixture& fx = scene(k);
+    data::RegistrationInput in = fx.base.input;
+    in.scanner_top_elevation_deg = synth::LidarSettings{}.upper_top_deg;
+    const auto r = run(*by_measured, in);
+    const auto error = geometry::pose_error(r.T_cam_cloud, fx.base.T_cam_cloud_gt);
+    if (!r.confident || error.rte_m > 2.0) continue;
+    ++confident;
+    EXPECT_TRUE(std::isnan(diagnostic(r, vetoed))) << "scene " << k;
+    const auto v = run(*vetoing, in);
+    EXPECT_FALSE(v.confident) << "scene " << k;
+    EXPECT_EQ(engines::uncertain_reason(v), engines::UncertainReason::kPriorDisagrees) << "scene " << k;
+    EXPECT_EQ(diagnostic(v, vetoed), 1.0) << "scene " << k;
+  }
+  EXPECT_GE(confident, 3) << "urban scenes with the default prior come back right and confident";
 }
 
 }  // namespace i2p::test

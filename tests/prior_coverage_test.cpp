@@ -12,27 +12,14 @@
 #include "geometric_test_scenes.hpp"
 #include "i2p/engines/surface_lifting.hpp"
 #include "i2p/engines/verification.hpp"
-#include "i2p/geometry/metrics.hpp"
 
 using namespace i2p;
 using engines::geometric::PriorCoverage;
 
 namespace {
 
-// A frame of the family with its exact depth as the prior, the cloud in the camera frame (the true pose is
-// the identity).
 data::RegistrationInput exact_input(synth::SceneFamily family, std::uint64_t seed) {
-  synth::SynthSettings settings;
-  settings.scene_family = family;
-  const synth::SyntheticFrame f = synth::make_synthetic_frame(data::derive_seed(61, {seed}), settings);
-  data::RegistrationInput in;
-  in.image = f.image;
-  in.camera = f.camera;
-  in.prior = test::exact_prior(f);
-  in.cloud = data::PointCloud{f.T_cam_velo.apply(f.cloud_velo.xyz_m), f.cloud_velo.intensity};
-  in.scanner_origin_cam_m = f.T_cam_velo.translation_m();  // as the evaluation's frames carry them
-  in.scanner_top_elevation_deg = settings.lidar.upper_top_deg;
-  return in;
+  return test::exact_input(family, 61, seed);
 }
 
 PriorCoverage coverage_at(const data::RegistrationInput& in, const geometry::Pose& T) {
@@ -104,23 +91,5 @@ TEST(CoverageCheck, VetoesBelowItsThresholdWithTheReasonAndLetsRightStreetPosesT
   engines::GeometricSettings measured, strict;
   measured.coverage_check_min = 0.55;
   strict.coverage_check_min = 1.01;
-  const auto by_default = engines::make_geometric_engine(measured);
-  const auto vetoing = engines::make_geometric_engine(strict);
-  int confident = 0;
-  for (std::uint64_t k = 0; k < 4; ++k) {
-    const test::Fixture& fx = test::scene(k);
-    data::RegistrationInput in = fx.base.input;
-    in.scanner_top_elevation_deg = synth::LidarSettings{}.upper_top_deg;  // the check needs the beam
-    const auto r = test::run(*by_default, in);
-    const auto error = geometry::pose_error(r.T_cam_cloud, fx.base.T_cam_cloud_gt);
-    if (!r.confident || error.rte_m > 2.0) continue;
-    ++confident;
-    EXPECT_TRUE(std::isnan(test::diagnostic(r, engines::geometric::kDiagnosticCoverageVetoed)))
-        << "scene " << k;
-    const auto v = test::run(*vetoing, in);
-    EXPECT_FALSE(v.confident) << "scene " << k;
-    EXPECT_EQ(engines::uncertain_reason(v), engines::UncertainReason::kPriorDisagrees) << "scene " << k;
-    EXPECT_EQ(test::diagnostic(v, engines::geometric::kDiagnosticCoverageVetoed), 1.0) << "scene " << k;
-  }
-  EXPECT_GE(confident, 3) << "urban scenes with the default prior come back right and confident";
+  test::expect_check_vetoes(measured, strict, engines::geometric::kDiagnosticCoverageVetoed);
 }

@@ -100,9 +100,7 @@ std::vector<PriorAgreement> prior_agreement_slid(
     for (size_t k = 0; k < hits.size(); k += stride) {
       const Hit& h = hits[k];
       if (!grid.visible(h.px, h.z)) continue;
-      const double d =
-          prior.depth_m.values[static_cast<size_t>(h.px.row) * static_cast<size_t>(prior.width()) +
-                               static_cast<size_t>(h.px.col)];
+      const double d = prior.depth_m.at(h.px.col, h.px.row);
       if (!(d > 0)) continue;
       ++o.tested;
       if (depth_agrees(prior_scale_at(h.px.col, h.px.row) * h.z, d)) ++agree;

@@ -1,7 +1,6 @@
 #include "prior_coverage.hpp"
 
 #include <cmath>
-#include <limits>
 
 #include "confidence.hpp"
 #include "i2p/engines/verification.hpp"
@@ -18,12 +17,7 @@ PriorCoverage prior_coverage(const data::RegistrationInput& in, double cloud_gro
   const geometry::Pose& T = fit.T_cam_cloud;
   const geometry::Pose T_cloud_cam = T.inverse();
   AgreementGrid grid(in.camera);
-  const Eigen::Matrix3Xf& P = in.cloud.xyz_m;
-  for (Eigen::Index j = 0; j < P.cols(); ++j) {
-    if (!is_agreement_structure(P(1, j), cloud_ground_y)) continue;
-    const Eigen::Vector3d p = T * Eigen::Vector3d(P.col(j).cast<double>());
-    if (const auto px = grid.pixel(p)) grid.add(*px, static_cast<float>(p.z()));
-  }
+  add_structure(grid, in.cloud.xyz_m, T, cloud_ground_y);
   const bool scanner_known = in.scanner_origin_cam_m && in.scanner_top_elevation_deg;
   out.beam_known = scanner_known;
   const double tan_top = scanner_known ? std::tan(*in.scanner_top_elevation_deg * M_PI / 180.0) : 0.0;
@@ -32,8 +26,7 @@ PriorCoverage prior_coverage(const data::RegistrationInput& in, double cloud_gro
   int covered = 0;
   for (int row = kCell / 2; row < h; row += kCell)
     for (int col = kCell / 2; col < w; col += kCell) {
-      const double d =
-          prior.depth_m.values[static_cast<size_t>(row) * static_cast<size_t>(w) + static_cast<size_t>(col)];
+      const double d = prior.depth_m.at(col, row);
       if (!(d > 0)) continue;
       const double k = k_at(col, row), z = d / k;
       if (!(z > kAgreementMinDepthM) || z > kCoverageMaxDepthM) continue;

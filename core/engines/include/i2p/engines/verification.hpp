@@ -52,6 +52,28 @@ class AgreementGrid {
 inline bool is_agreement_structure(float cloud_y_m, double cloud_ground_y_m) {
   return cloud_y_m <= cloud_ground_y_m - kAgreementGroundBandM;
 }
+// Adds the cloud's structure points (cloud_xyz_m, is_agreement_structure against cloud_ground_y_m) that land
+// in the image under T_cam_cloud to grid, and calls on_point(index, pixel, p_cam) for each of them.
+template <class OnPoint>
+void add_structure(AgreementGrid& grid, const Eigen::Matrix3Xf& cloud_xyz_m,
+                   const geometry::Pose& T_cam_cloud, double cloud_ground_y_m, OnPoint&& on_point) {
+  const Eigen::Matrix3d R = T_cam_cloud.rotation();
+  const Eigen::Vector3d t = T_cam_cloud.translation_m();
+  for (Eigen::Index j = 0; j < cloud_xyz_m.cols(); ++j) {
+    if (!is_agreement_structure(cloud_xyz_m(1, j), cloud_ground_y_m)) continue;
+    const Eigen::Vector3d p = R * cloud_xyz_m.col(j).cast<double>() + t;
+    const auto px = grid.pixel(p);
+    if (!px) continue;
+    grid.add(*px, static_cast<float>(p.z()));
+    on_point(j, *px, p);
+  }
+}
+inline void add_structure(AgreementGrid& grid, const Eigen::Matrix3Xf& cloud_xyz_m,
+                          const geometry::Pose& T_cam_cloud, double cloud_ground_y_m) {
+  add_structure(grid, cloud_xyz_m, T_cam_cloud, cloud_ground_y_m,
+                [](Eigen::Index, AgreementGrid::Pixel, const Eigen::Vector3d&) {});
+}
+
 // Agreeing: the cloud's camera depth, times the prior's scale there (m), within max(kAgreeToleranceM,
 // kAgreeToleranceRel x the prior's depth) of the prior's depth prior_depth_m.
 inline bool depth_agrees(double scaled_cloud_depth_m, double prior_depth_m) {
